@@ -1,0 +1,28 @@
+# Simulator (truth plant, sensors, controller) parameters. ROS 2 params file: the
+# simulator node reads its section; in-process runs merge it after airframe.yaml.
+/**:
+  ros__parameters:
+    truth:
+      inertia_scale: 1.1            # J_true = inertia_scale * J_n (paper: 10 % model mismatch) [-]
+      c_moment_scale: 1.0           # C_moment,true = scale * nominal C_moment [-]
+      wind_moment_law: paper_eq2    # wind-moment law of the truth plant: paper_eq2 | flapping
+      rotor_time_constant_s: 0.02   # true rotor lag time constant [s]
+    sim:
+      rate_hz: 1000.0               # RK4 integration rate [Hz]; an integer multiple of sensors.imu_rate_hz
+    sensors:
+      imu_rate_hz: 500.0            # IMU / estimator sample rate [Hz]
+      gyro_noise_rad_s: 0.003       # gyro white noise, std per sample [rad/s]
+      gyro_bias_rad_s: [0.0, 0.0, 0.0]     # constant gyro bias FRD [rad/s]
+      accel_noise_m_s2: 0.05        # accelerometer white noise, std per sample [m/s^2]
+      accel_bias_m_s2: [0.0, 0.0, 0.0]     # constant accelerometer bias FRD [m/s^2]
+      velocity_noise_m_s: 0.02      # velocity (NED) white noise, std per sample [m/s]
+      attitude_noise_rad: 0.001     # attitude white noise, std per axis per sample [rad]
+    controller:
+      kp_pos: [1.5, 1.5, 4.0]       # position gain N, E, D [1/s^2]
+      kd_pos: [2.2, 2.2, 4.0]       # velocity gain N, E, D [1/s]
+      ki_pos: [0.4, 0.4, 1.0]       # position integral gain N, E, D [1/s^3]
+      kr_att: [4.0, 4.0, 3.0]       # attitude gain roll, pitch, yaw [N m/rad]
+      kw_att: [0.5, 0.5, 0.6]       # body-rate damping roll, pitch, yaw [N m s/rad]
+      ki_att: [8.0, 8.0, 4.0]       # attitude integral gain [N m/(rad s)]
+      tilt_max_deg: 40.0            # tilt limit of the position loop [deg]
+      att_integral_limit_n_m: 2.0   # anti-windup: limit of the attitude integral torque [N m]

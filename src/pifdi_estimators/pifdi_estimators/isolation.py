@@ -1,0 +1,65 @@
+r"""Fault isolation (eq. 6) and severity (eq. 7) from the decoupled residual.
+
+A thrust *loss* on motor i changes the body moment by ``-delta_f m_i`` (``m_i`` the i-th
+mixer column, eq. 5), so the residual ``d_fault`` points along ``-m_i``::
+
+    S_i = d_fault . (-m_i) / (||d_fault|| ||m_i||)            (eq. 6), in [-1, 1]
+    i*  = argmax_i S_i
+    delta_f [N] = ||d_fault|| / ||m_i*||                        (eq. 7), newtons
+    severity fraction = delta_f / f_cmd,i*                      of the commanded thrust
+
+This is a loss-only hypothesis: on geometries with opposite motors (m_4 = -m_1 on a
+Hexa-X) a loss on one motor is indistinguishable from a gain on its opposite.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+_EPS = 1e-12
+
+
+def isolation_scores(d_fault_n_m: np.ndarray, mixer: np.ndarray) -> np.ndarray:
+    """(B, N) scores S_i of eq. (6) for residuals (B, 3) [N m] and mixer (3, N) [m].
+
+    A zero residual gives zero scores.
+    """
+    d = np.asarray(d_fault_n_m, dtype=float)
+    if d.ndim != 2 or d.shape[1] != 3:
+        raise ValueError(f"d_fault_n_m: expected shape (B, 3), got {d.shape}")
+    M = np.asarray(mixer, dtype=float)
+    if M.ndim != 2 or M.shape[0] != 3:
+        raise ValueError(f"mixer: expected shape (3, N), got {M.shape}")
+    norms = np.linalg.norm(d, axis=1, keepdims=True) * np.linalg.norm(M, axis=0)[None, :]
+    return np.where(norms > _EPS, -(d @ M) / np.maximum(norms, _EPS), 0.0)
+
+
+def isolate(scores: np.ndarray) -> np.ndarray:
+    """(B,) 0-based index of the most likely faulty motor."""
+    return np.argmax(scores, axis=1)
+
+
+def severity(d_fault_n_m: np.ndarray, mixer: np.ndarray, motor_idx: np.ndarray,
+             f_cmd_n: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (7): lost thrust [N] (B,) and, given commanded thrusts (B, N) [N], the fraction.
+
+    The fraction is NaN where the commanded thrust of the motor is not positive.
+    """
+    d = np.asarray(d_fault_n_m, dtype=float)
+    idx = np.asarray(motor_idx, dtype=int)
+    if np.any(idx < 0) or np.any(idx >= mixer.shape[1]):
+        raise ValueError(f"motor index out of range 0..{mixer.shape[1] - 1}: {idx}")
+    col_norm = np.linalg.norm(mixer, axis=0)[idx]
+    sev_n = np.linalg.norm(d, axis=1) / col_norm
+    if f_cmd_n is None:
+        return sev_n, np.full_like(sev_n, np.nan)
+    f_i = np.take_along_axis(np.asarray(f_cmd_n, dtype=float), idx[:, None], axis=1)[:, 0]
+    frac = np.where(f_i > _EPS, sev_n / np.maximum(f_i, _EPS), np.nan)
+    return sev_n, frac
+
+
+def check_severity(fraction: float, name: str = "severity") -> float:
+    """Validate a loss fraction in [0, 1] (used for fault injection and configuration)."""
+    f = float(fraction)
+    if not np.isfinite(f) or f < 0.0 or f > 1.0:
+        raise ValueError(f"{name}: a thrust-loss fraction must be within [0, 1], got {fraction}")
+    return f

@@ -1,0 +1,278 @@
+"""The PI-FDI chain as three stages, each wrapped by one ROS 2 node, and their composition.
+
+One IMU sample flows through::
+
+    WindStage      IMU + velocity + command wrench -> wind EKF (eq. 1) -> d_wind (eq. 2)
+    DobStage       gyro + command wrench           -> DOB (eq. 3)      -> d_total
+    IsolatorStage  d_total, d_wind (+ motor cmds)  -> d_fault (eq. 4), scores (eq. 6),
+                                                      severity (eq. 7), detection
+    StandardDobDetector  the Table 2 baseline: the same detector on the raw DOB output
+
+:class:`FdiPipeline` chains the stages in-process (Case 1, Monte Carlo, bag analysis);
+the nodes call the very same stage classes, one per process. Every array has a leading
+batch axis B. Body frame FRD, world NED, SI units.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from ._checks import InputError, batch_array, positive_dt
+from .airframe import Airframe
+from .detection import ThresholdDetector
+from .dob import DisturbanceObserver
+from .frames import quat_to_rotmat
+from .isolation import isolate, isolation_scores, severity
+from .params import ParameterError, get_choice, get_float, get_int, get_vector
+from .rotor import RotorLag
+from .wind_ekf import BACKENDS, WindEKF
+from .wind_moment import wind_moment
+
+
+@dataclass(frozen=True)
+class FdiConfig:
+    """Estimator settings (config/fdi.yaml). Units in the names."""
+
+    rate_hz: float = 500.0                 # nominal estimator (IMU) rate
+    ekf_bandwidth_rad_s: float = 15.0
+    ekf_accel_noise_m_s2: float = 0.05
+    ekf_initial_std_m_s: float = 5.0
+    ekf_backend: str = "filterpy"
+    dob_tau_s: float = 0.02
+    threshold_n_m: float = 0.08
+    debounce_samples: int = 5
+    arm_time_s: float = 1.0
+    smoothing_s: float = 0.01
+    baseline_window_s: tuple[float, float] = (1.0, 3.0)
+
+    @classmethod
+    def from_params(cls, p: Mapping[str, Any]) -> "FdiConfig":
+        """Validate and collect the ``fdi.*``, ``wind_ekf.*``, ``dob.*``, ``detector.*``,
+        ``isolation.*`` and ``baseline.*`` parameters; bad values raise ParameterError."""
+        d = cls()
+        win = get_vector(p, "baseline.reference_window_s", 2, d.baseline_window_s, nonnegative=True)
+        if win[1] <= win[0]:
+            raise ParameterError("baseline.reference_window_s", "end must be after start")
+        return cls(
+            rate_hz=get_float(p, "fdi.rate_hz", d.rate_hz, strictly_positive=True),
+            ekf_bandwidth_rad_s=get_float(p, "wind_ekf.bandwidth_rad_s", d.ekf_bandwidth_rad_s, strictly_positive=True),
+            ekf_accel_noise_m_s2=get_float(p, "wind_ekf.accel_noise_m_s2", d.ekf_accel_noise_m_s2, strictly_positive=True),
+            ekf_initial_std_m_s=get_float(p, "wind_ekf.initial_std_m_s", d.ekf_initial_std_m_s, strictly_positive=True),
+            ekf_backend=get_choice(p, "wind_ekf.backend", BACKENDS, d.ekf_backend),
+            dob_tau_s=get_float(p, "dob.tau_s", d.dob_tau_s, strictly_positive=True),
+            threshold_n_m=get_float(p, "detector.threshold_n_m", d.threshold_n_m, strictly_positive=True),
+            debounce_samples=get_int(p, "detector.debounce_samples", d.debounce_samples, min_value=1),
+            arm_time_s=get_float(p, "detector.arm_time_s", d.arm_time_s, min_value=0.0),
+            smoothing_s=get_float(p, "isolation.smoothing_s", d.smoothing_s, min_value=0.0),
+            baseline_window_s=(float(win[0]), float(win[1])),
+        )
+
+
+class _Clock:
+    """dt from successive stamps; rejects stamps that do not increase."""
+
+    def __init__(self, nominal_dt_s: float):
+        self.nominal_dt_s = nominal_dt_s
+        self.t_prev: float | None = None
+        self.t0: float | None = None
+
+    def tick(self, t_s: float) -> float:
+        t = float(t_s)
+        if not np.isfinite(t):
+            raise InputError(f"stamp must be finite, got {t_s}")
+        if self.t_prev is None:
+            self.t0, self.t_prev = t, t
+            return self.nominal_dt_s
+        dt = positive_dt(t - self.t_prev, "stamp difference")
+        self.t_prev = t
+        return dt
+
+
+class WindStage:
+    """Wind EKF (eq. 1) + wind moment (eq. 2). Outputs NED wind [m/s] and d_wind [N m]."""
+
+    def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1):
+        self.af, self.cfg, self.B = airframe, cfg, int(batch_size)
+        self.ekf = WindEKF(self.B, c_drag_n_s_m=airframe.c_drag_n_s_m, mass_kg=airframe.mass_kg,
+                           dt_nominal_s=1.0 / cfg.rate_hz, bandwidth_rad_s=cfg.ekf_bandwidth_rad_s,
+                           accel_noise_m_s2=cfg.ekf_accel_noise_m_s2,
+                           initial_std_m_s=cfg.ekf_initial_std_m_s, backend=cfg.ekf_backend)
+        self.reset()
+
+    def reset(self) -> None:
+        self.clock = _Clock(1.0 / self.cfg.rate_hz)
+        self.lag = RotorLag(self.B, 4, self.af.rotor_tau_s)
+        self.ekf.reset()
+        self._initialised = False
+
+    def step(self, t_s: float, f_b_m_s2, q_nb, v_n_m_s, wrench_cmd) -> tuple[np.ndarray, np.ndarray]:
+        """IMU specific force (B,3) FRD [m/s^2], attitude quaternion (B,4) body->NED,
+        velocity (B,3) NED [m/s], command wrench [T N, tau N m] (B,4).
+        Returns (wind_n_m_s (B,3) NED with z = 0, d_wind_n_m (B,3) FRD)."""
+        B = self.B
+        f_b = batch_array(f_b_m_s2, "f_b_m_s2", B, (3,))
+        q = batch_array(q_nb, "q_nb", B, (4,))
+        v = batch_array(v_n_m_s, "v_n_m_s", B, (3,))
+        dt = self.clock.tick(t_s)
+        wrench = self.lag.step(dt, wrench_cmd)
+        R = quat_to_rotmat(q)
+        a_meas = np.einsum("bij,bj->bi", R, f_b)[:, :2]
+        a_thrust = R[:, :2, 2] * (-wrench[:, 0:1] / self.af.mass_kg)
+        if not self._initialised:
+            # invert eq. (1) on the first sample so the filter starts near the truth
+            self.ekf.set_state(v[:, :2] + (a_meas - a_thrust) / self.ekf.H_gain)
+            self._initialised = True
+        x = self.ekf.step(dt, a_meas, a_thrust, v[:, :2])
+        wind = np.concatenate([x, np.zeros((B, 1))], axis=1)
+        d_wind = wind_moment(self.af.wind_moment_law, self.af.c_moment_n_s, wind - v, R)
+        return wind, d_wind
+
+
+class DobStage:
+    """Disturbance observer (eq. 3) with u_m from the lagged command wrench."""
+
+    def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1):
+        self.af, self.cfg, self.B = airframe, cfg, int(batch_size)
+        self.reset()
+
+    def reset(self) -> None:
+        self.clock = _Clock(1.0 / self.cfg.rate_hz)
+        self.lag = RotorLag(self.B, 4, self.af.rotor_tau_s)
+        self.dob = DisturbanceObserver(self.B, self.af.inertia_kg_m2, self.cfg.dob_tau_s)
+
+    def step(self, t_s: float, omega_b_rad_s, wrench_cmd) -> np.ndarray:
+        """Gyro (B,3) FRD [rad/s] and command wrench (B,4) -> d_total (B,3) FRD [N m]."""
+        dt = self.clock.tick(t_s)
+        wrench = self.lag.step(dt, wrench_cmd)
+        return self.dob.step(dt, omega_b_rad_s, wrench[:, 1:4])
+
+
+@dataclass
+class IsolatorOutput:
+    """One isolator sample (arrays (B, ...)); motor indices are 0-based here."""
+
+    t_s: float
+    d_fault_n_m: np.ndarray
+    residual_norm_n_m: np.ndarray
+    scores: np.ndarray
+    motor_idx: np.ndarray
+    severity_n: np.ndarray
+    severity_fraction: np.ndarray
+    armed: bool
+    detected: np.ndarray
+    new_detection: np.ndarray
+    detection_time_s: np.ndarray
+
+
+class IsolatorStage:
+    """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector."""
+
+    def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
+        self.af, self.cfg, self.B = airframe, cfg, int(batch_size)
+        self.threshold_n_m = cfg.threshold_n_m if threshold_n_m is None else threshold_n_m
+        self.reset()
+
+    def reset(self) -> None:
+        self.clock = _Clock(1.0 / self.cfg.rate_hz)
+        self.lag = RotorLag(self.B, self.af.n_motors, self.af.rotor_tau_s)
+        self.detector = ThresholdDetector(self.B, self.threshold_n_m, self.cfg.debounce_samples)
+        self.latched_motor = np.zeros(self.B, dtype=int)
+        self.r_smooth = None
+
+    def step(self, t_s: float, d_total_n_m, d_wind_n_m, f_cmd_n=None) -> IsolatorOutput:
+        B = self.B
+        d_total = batch_array(d_total_n_m, "d_total_n_m", B, (3,))
+        d_wind = batch_array(d_wind_n_m, "d_wind_n_m", B, (3,))
+        dt = self.clock.tick(t_s)
+        f_model = self.lag.step(dt, f_cmd_n) if f_cmd_n is not None else None
+        d_fault = d_total - d_wind                                   # eq. (4)
+        norm = np.linalg.norm(d_fault, axis=1)
+        if self.r_smooth is None or self.cfg.smoothing_s <= 0:
+            self.r_smooth = d_fault.copy()
+        else:
+            a = np.exp(-dt / self.cfg.smoothing_s)
+            self.r_smooth = a * self.r_smooth + (1 - a) * d_fault
+        scores = isolation_scores(self.r_smooth, self.af.mixer)      # eq. (6)
+        best = isolate(scores)
+        armed = (float(t_s) - self.clock.t0) >= self.cfg.arm_time_s
+        new = self.detector.step(float(t_s), norm, armed)
+        self.latched_motor = np.where(new, best, self.latched_motor)
+        motor = np.where(self.detector.detected, self.latched_motor, best)
+        sev_n, frac = severity(self.r_smooth, self.af.mixer, motor, f_model)   # eq. (7)
+        return IsolatorOutput(float(t_s), d_fault, norm, scores, motor, sev_n, frac, armed,
+                              self.detector.detected.copy(), new, self.detector.detection_time_s.copy())
+
+
+class StandardDobDetector:
+    """Table 2's "standard DOB": the same detector on the raw DOB output.
+
+    The raw output is referenced to its mean over ``baseline_window_s`` (a trim taken in
+    calm flight), since the steady wind moment alone (about 1 N m at 10 m/s) would
+    otherwise trip any useful threshold at once; what remains is the disturbance
+    *change*, wind and fault lumped together.
+    """
+
+    def __init__(self, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
+        self.cfg, self.B = cfg, int(batch_size)
+        self.t0, self.t1 = cfg.baseline_window_s
+        self.detector = ThresholdDetector(self.B, cfg.threshold_n_m if threshold_n_m is None else threshold_n_m,
+                                          cfg.debounce_samples)
+        self._sum = np.zeros((self.B, 3))
+        self._n = 0
+        self._start: float | None = None
+        self.reference = None
+
+    def step(self, t_s: float, d_total_n_m) -> tuple[np.ndarray, np.ndarray]:
+        """Returns (residual (B,3) [N m] relative to the trim, newly declared (B,))."""
+        d = batch_array(d_total_n_m, "d_total_n_m", self.B, (3,))
+        if self._start is None:
+            self._start = float(t_s)
+        rel_t = float(t_s) - self._start
+        if self.reference is None:
+            if rel_t >= self.t0:
+                self._sum += d
+                self._n += 1
+            if rel_t >= self.t1 and self._n:
+                self.reference = self._sum / self._n
+            return np.zeros_like(d), np.zeros(self.B, dtype=bool)
+        r = d - self.reference
+        return r, self.detector.step(float(t_s), np.linalg.norm(r, axis=1))
+
+
+@dataclass
+class FdiSample:
+    """One IMU-rate sample of estimator inputs (arrays (B, ...), FRD/NED, SI units)."""
+
+    t_s: float
+    omega_b_rad_s: np.ndarray
+    f_b_m_s2: np.ndarray
+    q_nb: np.ndarray
+    v_n_m_s: np.ndarray
+    f_cmd_n: np.ndarray          # commanded, clipped per-motor thrusts issued at t_s
+
+
+class FdiPipeline:
+    """The three stages plus the baseline, chained in one process."""
+
+    def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
+        self.af, self.cfg, self.B = airframe, cfg, int(batch_size)
+        self.wind = WindStage(airframe, cfg, batch_size)
+        self.dob = DobStage(airframe, cfg, batch_size)
+        self.isolator = IsolatorStage(airframe, cfg, batch_size, threshold_n_m)
+        self.baseline = StandardDobDetector(cfg, batch_size, threshold_n_m)
+
+    def step(self, s: FdiSample) -> dict[str, Any]:
+        f_cmd = batch_array(s.f_cmd_n, "f_cmd_n", self.B, (self.af.n_motors,))
+        wrench_cmd = f_cmd @ self.af.allocation.T
+        wind, d_wind = self.wind.step(s.t_s, s.f_b_m_s2, s.q_nb, s.v_n_m_s, wrench_cmd)
+        d_total = self.dob.step(s.t_s, s.omega_b_rad_s, wrench_cmd)
+        iso = self.isolator.step(s.t_s, d_total, d_wind, f_cmd)
+        base_r, base_new = self.baseline.step(s.t_s, d_total)
+        return {"wind_n_m_s": wind, "d_wind_n_m": d_wind, "d_total_n_m": d_total, "iso": iso,
+                "baseline_residual_n_m": base_r, "baseline_new": base_new}
+
+
+def fdi_config_from_params(params: Mapping[str, Any]) -> FdiConfig:
+    return FdiConfig.from_params(params)

@@ -1,0 +1,113 @@
+r"""Flight controller: position hold -> thrust vector -> attitude (SO(3)) -> allocation.
+
+Position loop (NED)::
+
+    a_des = K_p e_p + K_d (v_ref - v) + K_i \int e_p,     |a_des,xy| <= g tan(tilt_max)
+    F_des = m (a_des - g e_z),   T = -F_des . z_b,   z_b,des = -F_des / ||F_des||
+
+Attitude loop (geometric, on the measured attitude R and gyro omega)::
+
+    e_R = 1/2 vee(R_des^T R - R^T R_des)
+    tau = -K_R e_R - K_w omega - K_I \int e_R + omega x J_n omega
+
+Allocation within thrust limits, giving up yaw first::
+
+    f_0 = A^+ [T, tau_x, tau_y, 0],  f_y = A^+ [0, 0, 0, tau_z]
+    f   = clip(f_0 + s f_y, f_min, f_max) with the largest s in [0, 1] that fits
+
+Gains are per axis and live in config/sim.yaml (``controller.*``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from pifdi_estimators.airframe import Airframe
+from pifdi_estimators.frames import cross, quat_to_rotmat
+from pifdi_estimators.params import get_float, get_vector
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    kp_pos: np.ndarray = field(default_factory=lambda: np.array([1.5, 1.5, 4.0]))       # [1/s^2]
+    kd_pos: np.ndarray = field(default_factory=lambda: np.array([2.2, 2.2, 4.0]))       # [1/s]
+    ki_pos: np.ndarray = field(default_factory=lambda: np.array([0.4, 0.4, 1.0]))       # [1/s^3]
+    kr_att: np.ndarray = field(default_factory=lambda: np.array([4.0, 4.0, 3.0]))       # [N m/rad]
+    kw_att: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.5, 0.6]))       # [N m s/rad]
+    ki_att: np.ndarray = field(default_factory=lambda: np.array([8.0, 8.0, 4.0]))       # [N m/(rad s)]
+    tilt_max_rad: float = np.deg2rad(40.0)
+    att_integral_limit_n_m: float = 2.0
+
+    @classmethod
+    def from_params(cls, p: Mapping[str, Any]) -> "ControllerGains":
+        d = cls()
+        return cls(
+            kp_pos=get_vector(p, "controller.kp_pos", 3, d.kp_pos, nonnegative=True),
+            kd_pos=get_vector(p, "controller.kd_pos", 3, d.kd_pos, nonnegative=True),
+            ki_pos=get_vector(p, "controller.ki_pos", 3, d.ki_pos, nonnegative=True),
+            kr_att=get_vector(p, "controller.kr_att", 3, d.kr_att, nonnegative=True),
+            kw_att=get_vector(p, "controller.kw_att", 3, d.kw_att, nonnegative=True),
+            ki_att=get_vector(p, "controller.ki_att", 3, d.ki_att, nonnegative=True),
+            tilt_max_rad=np.deg2rad(get_float(p, "controller.tilt_max_deg", 40.0, min_value=1.0, max_value=80.0)),
+            att_integral_limit_n_m=get_float(p, "controller.att_integral_limit_n_m", 2.0, min_value=0.0),
+        )
+
+
+def allocate_yaw_last(af: Airframe, wrench: np.ndarray) -> np.ndarray:
+    """Per-motor thrusts (B, N) [N] for wrench (B, 4) = [T, tau]; yaw is reduced first when
+    the request does not fit in [f_min, f_max], then the result is clipped."""
+    Ap = af.allocation_pinv
+    w0 = wrench.copy()
+    w0[:, 3] = 0.0
+    f0 = w0 @ Ap.T
+    fy = wrench[:, 3:4] * Ap[:, 3][None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lim = np.where(fy > 0, (af.f_max_n - f0) / fy, np.where(fy < 0, (af.f_min_n - f0) / fy, np.inf))
+    s = np.clip(np.min(lim, axis=1), 0.0, 1.0)
+    return np.clip(f0 + s[:, None] * fy, af.f_min_n, af.f_max_n)
+
+
+class FlightController:
+    """Batched position-hold controller using the *nominal* airframe."""
+
+    def __init__(self, airframe: Airframe, gains: ControllerGains, batch_size: int = 1):
+        self.af, self.k, self.B = airframe, gains, int(batch_size)
+        self.reset()
+
+    def reset(self) -> None:
+        self.i_pos = np.zeros((self.B, 3))
+        self.i_att = np.zeros((self.B, 3))
+        self.R_des = np.broadcast_to(np.eye(3), (self.B, 3, 3)).copy()
+
+    def update(self, dt_s: float, p_ref_n_m, yaw_ref_rad, p_n_m, v_n_m_s, q_nb, omega_b_rad_s):
+        """Returns (f_cmd_n (B,N) clipped thrust commands, wrench_cmd (B,4) requested)."""
+        af, k = self.af, self.k
+        g = af.gravity_m_s2
+        e_p = p_ref_n_m - p_n_m
+        self.i_pos = np.clip(self.i_pos + e_p * dt_s, -20.0, 20.0)
+        a_des = k.kp_pos * e_p - k.kd_pos * v_n_m_s + k.ki_pos * self.i_pos
+        a_xy = np.linalg.norm(a_des[:, :2], axis=1, keepdims=True)
+        a_lim = g * np.tan(k.tilt_max_rad)
+        a_des[:, :2] *= np.minimum(1.0, a_lim / np.maximum(a_xy, 1e-9))
+        F = af.mass_kg * (a_des - np.array([0.0, 0.0, g]))
+        R = quat_to_rotmat(q_nb)
+        T = np.maximum(0.0, -np.einsum("bi,bi->b", F, R[:, :, 2]))
+        zb = -F / np.linalg.norm(F, axis=1, keepdims=True)
+        yaw = np.broadcast_to(np.asarray(yaw_ref_rad, float), (self.B,))
+        xc = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1)
+        yb = cross(zb, xc)
+        yb /= np.linalg.norm(yb, axis=1, keepdims=True)
+        xb = cross(yb, zb)
+        Rd = np.stack([xb, yb, zb], axis=2)
+        self.R_des = Rd
+        E = np.einsum("bji,bjk->bik", Rd, R) - np.einsum("bji,bjk->bik", R, Rd)
+        e_R = 0.5 * np.stack([E[:, 2, 1], E[:, 0, 2], E[:, 1, 0]], axis=1)
+        lim = k.att_integral_limit_n_m / np.maximum(k.ki_att, 1e-9)
+        self.i_att = np.clip(self.i_att + e_R * dt_s, -lim, lim)
+        w = omega_b_rad_s
+        tau = (-k.kr_att * e_R - k.kw_att * w - k.ki_att * self.i_att
+               + cross(w, w @ af.inertia_kg_m2.T))
+        wrench = np.concatenate([T[:, None], tau], axis=1)
+        return allocate_yaw_last(af, wrench), wrench

@@ -1,0 +1,60 @@
+"""Sensor models: gyro, accelerometer, velocity and attitude with white noise and bias.
+
+Each measurement is ``truth + bias + sigma * n``, ``n ~ N(0, 1)`` drawn per sample (the
+sigma values are per-sample standard deviations at the IMU rate). Attitude noise is a
+small rotation ``q_meas = q (x) exp(delta/2)`` with ``delta ~ N(0, sigma_att^2 I)``
+[rad] in the body frame. Units: gyro rad/s (FRD), accelerometer m/s^2 specific force
+(FRD), velocity m/s (NED).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from pifdi_estimators.frames import quat_mul, quat_normalize
+from pifdi_estimators.params import get_float, get_vector
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    imu_rate_hz: float = 500.0
+    gyro_noise_rad_s: float = 0.003
+    gyro_bias_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    accel_noise_m_s2: float = 0.05
+    accel_bias_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    velocity_noise_m_s: float = 0.02
+    attitude_noise_rad: float = 0.001
+
+    @classmethod
+    def from_params(cls, p: Mapping[str, Any]) -> "SensorConfig":
+        d = cls()
+        return cls(
+            imu_rate_hz=get_float(p, "sensors.imu_rate_hz", d.imu_rate_hz, strictly_positive=True),
+            gyro_noise_rad_s=get_float(p, "sensors.gyro_noise_rad_s", d.gyro_noise_rad_s, min_value=0.0),
+            gyro_bias_rad_s=get_vector(p, "sensors.gyro_bias_rad_s", 3, d.gyro_bias_rad_s),
+            accel_noise_m_s2=get_float(p, "sensors.accel_noise_m_s2", d.accel_noise_m_s2, min_value=0.0),
+            accel_bias_m_s2=get_vector(p, "sensors.accel_bias_m_s2", 3, d.accel_bias_m_s2),
+            velocity_noise_m_s=get_float(p, "sensors.velocity_noise_m_s", d.velocity_noise_m_s, min_value=0.0),
+            attitude_noise_rad=get_float(p, "sensors.attitude_noise_rad", d.attitude_noise_rad, min_value=0.0),
+        )
+
+
+class Sensors:
+    """Batched sensor suite; ``rng`` is a numpy Generator (one stream for the batch)."""
+
+    def __init__(self, cfg: SensorConfig, batch_size: int, rng: np.random.Generator):
+        self.cfg, self.B, self.rng = cfg, int(batch_size), rng
+
+    def measure(self, omega_b_rad_s, f_b_m_s2, v_n_m_s, q_nb) -> dict[str, np.ndarray]:
+        c, B, r = self.cfg, self.B, self.rng
+        n = r.standard_normal((B, 12))
+        dq = np.ones((B, 4))
+        dq[:, 1:] = 0.5 * c.attitude_noise_rad * n[:, 9:12]
+        return {
+            "omega_b_rad_s": omega_b_rad_s + c.gyro_bias_rad_s + c.gyro_noise_rad_s * n[:, 0:3],
+            "f_b_m_s2": f_b_m_s2 + c.accel_bias_m_s2 + c.accel_noise_m_s2 * n[:, 3:6],
+            "v_n_m_s": v_n_m_s + c.velocity_noise_m_s * n[:, 6:9],
+            "q_nb": quat_normalize(quat_mul(q_nb, dq)),
+        }
