@@ -5,10 +5,11 @@
     fdi:
       rate_hz: 500.0                # nominal estimator rate (= IMU rate) [Hz]; dt itself comes from stamps
     wind_ekf:
-      bandwidth_rad_s: 15.0         # closed-loop bandwidth of the wind EKF; sets the random-walk noise [rad/s]
+      bandwidth_rad_s: 50.0         # closed-loop bandwidth of the wind EKF, matched to the DOB (1/dob.tau_s); sets the random-walk noise [rad/s]
       accel_noise_m_s2: 0.05        # measurement noise std of the horizontal acceleration [m/s^2]
       initial_std_m_s: 5.0          # initial wind uncertainty (1 sigma) [m/s]
       backend: filterpy             # filterpy (ExtendedKalmanFilter per vehicle) | vectorized (batched twin)
+      measurement: body_xy          # body_xy: IMU a_x, a_y, thrust-free (default) | ned_command: NED accel with thrust from the command (eq. 1 literally)
     dob:
       tau_s: 0.02                   # Q-filter time constant of the DOB, Q(s) = 1/(tau s + 1) [s]
     detector:
@@ -16,6 +17,8 @@
       debounce_samples: 5           # consecutive samples above threshold before a fault is declared [-]
       arm_time_s: 1.0               # detector disarmed this long after the first sample (filter start-up) [s]
     isolation:
-      smoothing_s: 0.01             # low-pass time constant of the residual used for scores/severity [s]
+      smoothing_s: 0.01             # low-pass time constant of the residual used for scores before a detection [s]
+      severity_window_s: 0.5        # after a detection, severity uses the mean residual over this window [s]
+      severity_delay_s: 0.06        # ... starting this long after the detection, once the DOB has settled (~3 dob.tau_s) [s]
     baseline:
       reference_window_s: [1.0, 3.0]   # standard-DOB baseline: window (from start) of its trim reference [s]

@@ -26,3 +26,6 @@
       ki_att: [8.0, 8.0, 4.0]       # attitude integral gain [N m/(rad s)]
       tilt_max_deg: 40.0            # tilt limit of the position loop [deg]
       att_integral_limit_n_m: 2.0   # anti-windup: limit of the attitude integral torque [N m]
+      accel_filter_tau_s: 0.05      # low-pass on the position loop's acceleration demand (keeps sensor noise out of the attitude setpoint) [s]
+      dob_feedforward: true         # subtract the controller's own DOB estimate from the torque command (DOB-based control)
+      dob_tau_s: 0.02               # Q-filter time constant of the controller's DOB [s]

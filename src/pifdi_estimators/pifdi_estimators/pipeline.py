@@ -27,7 +27,7 @@ from .frames import quat_to_rotmat
 from .isolation import isolate, isolation_scores, severity
 from .params import ParameterError, get_choice, get_float, get_int, get_vector
 from .rotor import RotorLag
-from .wind_ekf import BACKENDS, WindEKF
+from .wind_ekf import BACKENDS, MEASUREMENTS, WindEKF
 from .wind_moment import wind_moment
 
 
@@ -36,15 +36,18 @@ class FdiConfig:
     """Estimator settings (config/fdi.yaml). Units in the names."""
 
     rate_hz: float = 500.0                 # nominal estimator (IMU) rate
-    ekf_bandwidth_rad_s: float = 15.0
+    ekf_bandwidth_rad_s: float = 50.0
     ekf_accel_noise_m_s2: float = 0.05
     ekf_initial_std_m_s: float = 5.0
     ekf_backend: str = "filterpy"
+    ekf_measurement: str = "body_xy"
     dob_tau_s: float = 0.02
     threshold_n_m: float = 0.08
     debounce_samples: int = 5
     arm_time_s: float = 1.0
     smoothing_s: float = 0.01
+    severity_window_s: float = 0.5
+    severity_delay_s: float = 0.06
     baseline_window_s: tuple[float, float] = (1.0, 3.0)
 
     @classmethod
@@ -61,11 +64,14 @@ class FdiConfig:
             ekf_accel_noise_m_s2=get_float(p, "wind_ekf.accel_noise_m_s2", d.ekf_accel_noise_m_s2, strictly_positive=True),
             ekf_initial_std_m_s=get_float(p, "wind_ekf.initial_std_m_s", d.ekf_initial_std_m_s, strictly_positive=True),
             ekf_backend=get_choice(p, "wind_ekf.backend", BACKENDS, d.ekf_backend),
+            ekf_measurement=get_choice(p, "wind_ekf.measurement", MEASUREMENTS, d.ekf_measurement),
             dob_tau_s=get_float(p, "dob.tau_s", d.dob_tau_s, strictly_positive=True),
             threshold_n_m=get_float(p, "detector.threshold_n_m", d.threshold_n_m, strictly_positive=True),
             debounce_samples=get_int(p, "detector.debounce_samples", d.debounce_samples, min_value=1),
             arm_time_s=get_float(p, "detector.arm_time_s", d.arm_time_s, min_value=0.0),
             smoothing_s=get_float(p, "isolation.smoothing_s", d.smoothing_s, min_value=0.0),
+            severity_window_s=get_float(p, "isolation.severity_window_s", d.severity_window_s, min_value=0.0),
+            severity_delay_s=get_float(p, "isolation.severity_delay_s", d.severity_delay_s, min_value=0.0),
             baseline_window_s=(float(win[0]), float(win[1])),
         )
 
@@ -118,13 +124,23 @@ class WindStage:
         dt = self.clock.tick(t_s)
         wrench = self.lag.step(dt, wrench_cmd)
         R = quat_to_rotmat(q)
-        a_meas = np.einsum("bij,bj->bi", R, f_b)[:, :2]
-        a_thrust = R[:, :2, 2] * (-wrench[:, 0:1] / self.af.mass_kg)
+        k = self.ekf.H_gain
+        if self.cfg.ekf_measurement == "body_xy":
+            # z = f_b,xy = k [R^T (w - v)]_xy with w = [x, 0]: thrust-free
+            RT = np.swapaxes(R, 1, 2)
+            z = f_b[:, :2]
+            H = k * RT[:, :2, :2]
+            off = -k * (RT[:, :2, :] @ v[:, :, None])[:, :, 0]
+        else:
+            z = (R @ f_b[:, :, None])[:, :2, 0]
+            a_thrust = R[:, :2, 2] * (-wrench[:, 0:1] / self.af.mass_kg)
+            H = np.broadcast_to(k * np.eye(2), (B, 2, 2))
+            off = a_thrust - k * v[:, :2]
         if not self._initialised:
-            # invert eq. (1) on the first sample so the filter starts near the truth
-            self.ekf.set_state(v[:, :2] + (a_meas - a_thrust) / self.ekf.H_gain)
+            # invert the measurement on the first sample so the filter starts near the truth
+            self.ekf.set_state(np.linalg.solve(H, (z - off)[:, :, None])[:, :, 0])
             self._initialised = True
-        x = self.ekf.step(dt, a_meas, a_thrust, v[:, :2])
+        x = self.ekf.step(dt, z, off, H)
         wind = np.concatenate([x, np.zeros((B, 1))], axis=1)
         d_wind = wind_moment(self.af.wind_moment_law, self.af.c_moment_n_s, wind - v, R)
         return wind, d_wind
@@ -167,7 +183,14 @@ class IsolatorOutput:
 
 
 class IsolatorStage:
-    """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector."""
+    """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector.
+
+    Before a detection, scores and severity use the residual low-passed with
+    ``smoothing_s``. From the detection on, the motor is latched; once the DOB has settled
+    (``severity_delay_s`` after the detection) the severity uses the mean residual since
+    then (over at most ``severity_window_s``, then a moving exponential average with that
+    time constant), which averages turbulence out.
+    """
 
     def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
         self.af, self.cfg, self.B = airframe, cfg, int(batch_size)
@@ -180,6 +203,8 @@ class IsolatorStage:
         self.detector = ThresholdDetector(self.B, self.threshold_n_m, self.cfg.debounce_samples)
         self.latched_motor = np.zeros(self.B, dtype=int)
         self.r_smooth = None
+        self.r_sev = np.zeros((self.B, 3))
+        self.n_sev = np.zeros(self.B)
 
     def step(self, t_s: float, d_total_n_m, d_wind_n_m, f_cmd_n=None) -> IsolatorOutput:
         B = self.B
@@ -199,8 +224,16 @@ class IsolatorStage:
         armed = (float(t_s) - self.clock.t0) >= self.cfg.arm_time_s
         new = self.detector.step(float(t_s), norm, armed)
         self.latched_motor = np.where(new, best, self.latched_motor)
-        motor = np.where(self.detector.detected, self.latched_motor, best)
-        sev_n, frac = severity(self.r_smooth, self.af.mixer, motor, f_model)   # eq. (7)
+        det = self.detector.detected
+        motor = np.where(det, self.latched_motor, best)
+        # running mean of the residual since the detection (exponential once the window is full)
+        n_max = max(1.0, self.cfg.severity_window_s / dt)
+        settled = det & (float(t_s) >= self.detector.detection_time_s + self.cfg.severity_delay_s - 1e-9)
+        self.n_sev = np.where(settled, np.minimum(self.n_sev + 1, n_max), 0.0)
+        w = np.where(settled, 1.0 / np.maximum(self.n_sev, 1.0), 0.0)[:, None]
+        self.r_sev = np.where(settled[:, None], (1 - w) * self.r_sev + w * d_fault, 0.0)
+        r_for_sev = np.where(settled[:, None], self.r_sev, self.r_smooth)
+        sev_n, frac = severity(r_for_sev, self.af.mixer, motor, f_model)   # eq. (7)
         return IsolatorOutput(float(t_s), d_fault, norm, scores, motor, sev_n, frac, armed,
                               self.detector.detected.copy(), new, self.detector.detection_time_s.copy())
 

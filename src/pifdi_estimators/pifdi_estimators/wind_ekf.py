@@ -1,13 +1,29 @@
 r"""Wind-velocity EKF of eq. (1), built on filterpy, with a batched twin for Monte Carlo.
 
-State and model (NED, horizontal)::
+State (NED, horizontal) and process::
 
     x = [v_w,x, v_w,y]^T                         wind velocity [m/s]
     x_k = x_{k-1} + w_k,  w_k ~ N(0, Q),  Q = q_c dt I      (random walk)
-    z_k = a_xy = (R_nb f_b)_xy                    measured horizontal acceleration [m/s^2]
-    h(x) = a_thrust,xy + (C_drag / m) (x - v_xy)  eq. (1), a_thrust = R_nb [0, 0, -T/m]
-    H = dh/dx = (C_drag / m) I
-    R = sigma_a^2 I
+
+Measurement: eq. (1), ``a = a_thrust + (C_drag/m)(v_w - v)``, in one of two forms
+(``measurement`` parameter; both assume v_w,z = 0 as the paper does):
+
+``body_xy`` (default): the IMU's own a_x, a_y (body FRD). Thrust acts along -z_b only,
+so ``a_thrust`` has no body x/y component and the wind estimate does not depend on
+the thrust model -- a thrust fault does not leak into the wind estimate::
+
+    z = f_b,xy                                     accelerometer x, y [m/s^2]
+    h(x) = (C_drag/m) [R_nb^T ([x; 0] - v_n)]_xy
+    H = (C_drag/m) (R_nb^T)[0:2, 0:2]              (depends on the attitude: an EKF)
+
+``ned_command`` (eq. 1 with the thrust taken from the command): NED horizontal
+acceleration with ``a_thrust = R_nb [0, 0, -T/m]`` and T the commanded thrust through
+the nominal rotor lag. A thrust loss then looks like wind (about 1 m/s of wind
+error for a 20 % loss at 25 deg of tilt)::
+
+    z = (R_nb f_b)_xy,   h(x) = a_thrust,xy + (C_drag/m)(x - v_xy),   H = (C_drag/m) I
+
+Noise ``R = sigma_a^2 I``.
 
 The update is filterpy's ``ExtendedKalmanFilter.update`` (Joseph form). The vectorised
 backend repeats the same equations on a (B, 2) state so that hundreds of trials step
@@ -28,6 +44,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from ._checks import batch_array, positive_dt
 
 BACKENDS = ("filterpy", "vectorized")
+MEASUREMENTS = ("body_xy", "ned_command")
 
 
 def process_noise_for_bandwidth(bandwidth_rad_s: float, dt_s: float, accel_noise_m_s2: float,
@@ -62,7 +79,6 @@ class WindEKF:
         self.mass_kg = mass_kg
         self.q_c = process_noise_for_bandwidth(bandwidth_rad_s, dt_nominal_s, accel_noise_m_s2, self.H_gain)
         self.R = np.eye(2) * accel_noise_m_s2 ** 2
-        self.H = np.eye(2) * self.H_gain
         self.initial_std_m_s = initial_std_m_s
         self.reset()
 
@@ -105,37 +121,33 @@ class WindEKF:
         return self._P
 
     # ------------------------------------------------------------------ step
-    def step(self, dt_s: float, a_xy_meas: np.ndarray, a_thrust_xy: np.ndarray, v_xy: np.ndarray) -> np.ndarray:
-        """Predict over ``dt_s`` and update with one sample; return x (B, 2) [m/s].
+    def step(self, dt_s: float, z: np.ndarray, h_offset: np.ndarray, H: np.ndarray) -> np.ndarray:
+        """Predict over ``dt_s`` and update with one linear-in-state measurement.
 
-        ``a_xy_meas`` (B, 2) measured horizontal acceleration NED [m/s^2];
-        ``a_thrust_xy`` (B, 2) thrust acceleration NED [m/s^2]; ``v_xy`` (B, 2) ground
-        velocity NED [m/s].
+        ``z`` (B, 2) measurement [m/s^2]; the model is ``h(x) = h_offset + H x`` with
+        ``h_offset`` (B, 2) [m/s^2] and Jacobian ``H`` (B, 2, 2) [1/s]. Returns x (B, 2) [m/s].
         """
         dt = positive_dt(dt_s)
         B = self.batch_size
-        z = batch_array(a_xy_meas, "a_xy_meas", B, (2,))
-        a_t = batch_array(a_thrust_xy, "a_thrust_xy", B, (2,))
-        v = batch_array(v_xy, "v_xy", B, (2,))
+        z = batch_array(z, "z", B, (2,))
+        off = batch_array(h_offset, "h_offset", B, (2,))
+        H = batch_array(H, "H", B, (2, 2))
         Q = np.eye(2) * (self.q_c * dt)
-        k = self.H_gain
         if self.backend == "filterpy":
-            H = self.H
             for i, kf in enumerate(self._kf):
                 kf.Q = Q
                 kf.predict()
-                hx_off = (a_t[i] - k * v[i]).reshape(2, 1)
-                kf.update(z[i].reshape(2, 1), lambda x: H, lambda x, off=hx_off: off + k * x)
+                Hi, oi = H[i], off[i].reshape(2, 1)
+                kf.update(z[i].reshape(2, 1), lambda x, Hi=Hi: Hi, lambda x, Hi=Hi, oi=oi: oi + Hi @ x)
             return self.x
         # vectorised twin of filterpy's predict() + update() (Joseph form)
         P = self._P + Q
-        hx = a_t + k * (self._x - v)
-        S = k * k * P + self.R                         # H P H^T + R with H = k I
-        SI = np.linalg.inv(S)
-        K = k * np.einsum("bij,bjk->bik", P, SI)       # P H^T S^-1
-        y = z - hx
-        self._x = self._x + np.einsum("bij,bj->bi", K, y)
-        I_KH = np.eye(2) - k * K
-        self._P = (np.einsum("bij,bjk,blk->bil", I_KH, P, I_KH)
-                   + np.einsum("bij,jk,blk->bil", K, self.R, K))
+        HT = np.swapaxes(H, 1, 2)
+        PHT = P @ HT
+        S = H @ PHT + self.R
+        K = PHT @ np.linalg.inv(S)
+        y = z - (off + (H @ self._x[:, :, None])[:, :, 0])
+        self._x = self._x + (K @ y[:, :, None])[:, :, 0]
+        I_KH = np.eye(2) - K @ H
+        self._P = I_KH @ P @ np.swapaxes(I_KH, 1, 2) + K @ self.R @ np.swapaxes(K, 1, 2)
         return self._x

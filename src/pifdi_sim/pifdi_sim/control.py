@@ -3,12 +3,18 @@ r"""Flight controller: position hold -> thrust vector -> attitude (SO(3)) -> all
 Position loop (NED)::
 
     a_des = K_p e_p + K_d (v_ref - v) + K_i \int e_p,     |a_des,xy| <= g tan(tilt_max)
+    a_des <- LPF(a_des, accel_filter_tau_s)   keeps velocity noise out of the attitude setpoint
     F_des = m (a_des - g e_z),   T = -F_des . z_b,   z_b,des = -F_des / ||F_des||
 
 Attitude loop (geometric, on the measured attitude R and gyro omega)::
 
     e_R = 1/2 vee(R_des^T R - R^T R_des)
     tau = -K_R e_R - K_w omega - K_I \int e_R + omega x J_n omega
+
+With ``controller.dob_feedforward`` the controller runs its own disturbance observer
+(the same :class:`~pifdi_estimators.dob.DisturbanceObserver` as the FDI, eq. 3) on the
+gyro and the torque its clipped commands produce through the rotor lag, and subtracts
+the estimate: ``tau <- tau - d_hat`` (DOB-based disturbance rejection).
 
 Allocation within thrust limits, giving up yaw first::
 
@@ -26,7 +32,8 @@ import numpy as np
 
 from pifdi_estimators.airframe import Airframe
 from pifdi_estimators.frames import cross, quat_to_rotmat
-from pifdi_estimators.params import get_float, get_vector
+from pifdi_estimators.dob import DisturbanceObserver
+from pifdi_estimators.params import get_bool, get_float, get_vector
 
 
 @dataclass(frozen=True)
@@ -39,6 +46,9 @@ class ControllerGains:
     ki_att: np.ndarray = field(default_factory=lambda: np.array([8.0, 8.0, 4.0]))       # [N m/(rad s)]
     tilt_max_rad: float = np.deg2rad(40.0)
     att_integral_limit_n_m: float = 2.0
+    dob_feedforward: bool = True
+    accel_filter_tau_s: float = 0.05
+    dob_tau_s: float = 0.02
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> "ControllerGains":
@@ -52,6 +62,9 @@ class ControllerGains:
             ki_att=get_vector(p, "controller.ki_att", 3, d.ki_att, nonnegative=True),
             tilt_max_rad=np.deg2rad(get_float(p, "controller.tilt_max_deg", 40.0, min_value=1.0, max_value=80.0)),
             att_integral_limit_n_m=get_float(p, "controller.att_integral_limit_n_m", 2.0, min_value=0.0),
+            accel_filter_tau_s=get_float(p, "controller.accel_filter_tau_s", d.accel_filter_tau_s, min_value=0.0),
+            dob_feedforward=get_bool(p, "controller.dob_feedforward", d.dob_feedforward),
+            dob_tau_s=get_float(p, "controller.dob_tau_s", d.dob_tau_s, strictly_positive=True),
         )
 
 
@@ -80,6 +93,11 @@ class FlightController:
         self.i_pos = np.zeros((self.B, 3))
         self.i_att = np.zeros((self.B, 3))
         self.R_des = np.broadcast_to(np.eye(3), (self.B, 3, 3)).copy()
+        self.dob = (DisturbanceObserver(self.B, self.af.inertia_kg_m2, self.k.dob_tau_s)
+                    if self.k.dob_feedforward else None)
+        self.f_model = None      # thrust produced by the last commands (nominal rotor lag) [N]
+        self.f_cmd_prev = None
+        self.a_des_f = None
 
     def update(self, dt_s: float, p_ref_n_m, yaw_ref_rad, p_n_m, v_n_m_s, q_nb, omega_b_rad_s):
         """Returns (f_cmd_n (B,N) clipped thrust commands, wrench_cmd (B,4) requested)."""
@@ -91,6 +109,13 @@ class FlightController:
         a_xy = np.linalg.norm(a_des[:, :2], axis=1, keepdims=True)
         a_lim = g * np.tan(k.tilt_max_rad)
         a_des[:, :2] *= np.minimum(1.0, a_lim / np.maximum(a_xy, 1e-9))
+        if k.accel_filter_tau_s > 0:          # smooth the sensor noise out of the attitude setpoint
+            if self.a_des_f is None:
+                self.a_des_f = a_des
+            else:
+                a = np.exp(-dt_s / k.accel_filter_tau_s)
+                self.a_des_f = a * self.a_des_f + (1 - a) * a_des
+            a_des = self.a_des_f
         F = af.mass_kg * (a_des - np.array([0.0, 0.0, g]))
         R = quat_to_rotmat(q_nb)
         T = np.maximum(0.0, -np.einsum("bi,bi->b", F, R[:, :, 2]))
@@ -109,5 +134,14 @@ class FlightController:
         w = omega_b_rad_s
         tau = (-k.kr_att * e_R - k.kw_att * w - k.ki_att * self.i_att
                + cross(w, w @ af.inertia_kg_m2.T))
+        if self.dob is not None:
+            if self.f_model is None:
+                self.f_model = np.full((self.B, af.n_motors), af.hover_thrust_n)
+            else:
+                a = np.exp(-dt_s / af.rotor_tau_s)
+                self.f_model = a * self.f_model + (1 - a) * self.f_cmd_prev
+            tau = tau - self.dob.step(dt_s, w, self.f_model @ af.mixer.T)
         wrench = np.concatenate([T[:, None], tau], axis=1)
-        return allocate_yaw_last(af, wrench), wrench
+        f_cmd = allocate_yaw_last(af, wrench)
+        self.f_cmd_prev = f_cmd
+        return f_cmd, wrench

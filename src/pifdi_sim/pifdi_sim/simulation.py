@@ -135,6 +135,10 @@ class Simulation:
         nom = self.af_nominal
         tau_w_nom = wind_moment(af.wind_moment_law, af.c_moment_n_s, v_w, R)
         self.controller.i_att = tau_w_nom / np.maximum(k.ki_att, 1e-9)
+        if self.controller.dob is not None:   # the DOB carries the steady wind moment instead
+            self.controller.i_att[:] = 0.0
+            self.controller.f_model = st.f_n.copy()
+            self.controller.f_cmd_prev = st.f_n.copy()
         self.f_cmd = st.f_n.copy()
         del nom
 

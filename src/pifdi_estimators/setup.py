@@ -1,0 +1,30 @@
+"""ament_python package pifdi_estimators: the PI-FDI core and its ROS 2 nodes."""
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = "pifdi_estimators"
+here = os.path.dirname(os.path.abspath(__file__))
+config = [os.path.relpath(p, here) for p in glob(os.path.join(here, "..", "..", "config", "*.yaml"))]
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", config),
+    ],
+    install_requires=["setuptools", "numpy", "filterpy", "PyYAML"],
+    zip_safe=True,
+    maintainer="pifdi developers",
+    maintainer_email="pifdi@example.org",
+    description="PI-FDI core (wind EKF, DOB, isolation, detection) and its ROS 2 nodes",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+        ],
+    },
+)

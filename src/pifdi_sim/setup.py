@@ -1,0 +1,32 @@
+"""ament_python package pifdi_sim: simulator, Case 1 runner, calibration, orchestrator."""
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = "pifdi_sim"
+here = os.path.dirname(os.path.abspath(__file__))
+scenarios = [os.path.relpath(p, here) for p in glob(os.path.join(here, "..", "..", "config", "scenarios", "*.yaml"))]
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/pifdi_estimators/config/scenarios", scenarios),
+    ],
+    install_requires=["setuptools", "numpy", "PyYAML", "matplotlib", "pifdi_estimators"],
+    zip_safe=True,
+    maintainer="pifdi developers",
+    maintainer_email="pifdi@example.org",
+    description="6-DOF multirotor simulator, Case 1 runner and node-graph orchestrator for pifdi",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "pifdi-case1 = pifdi_sim.case1:main",
+            "pifdi-calibrate = pifdi_sim.calibrate:main",
+        ],
+    },
+)
