@@ -92,6 +92,13 @@ def quat_to_euler(q: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
+def rotmat_to_euler(R: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation body->world -> ZYX Euler angles [roll, pitch, yaw] in rad."""
+    return np.stack([np.arctan2(R[..., 2, 1], R[..., 2, 2]),
+                     -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0)),
+                     np.arctan2(R[..., 1, 0], R[..., 0, 0])], axis=-1)
+
+
 def rotmat_to_quat(R: np.ndarray) -> np.ndarray:
     """(B, 3, 3) rotation matrices -> (B, 4) quaternions with w >= 0 (Shepperd)."""
     R = np.asarray(R, dtype=float)

@@ -98,6 +98,10 @@ class FlightController:
         self.f_model = None      # thrust produced by the last commands (nominal rotor lag) [N]
         self.f_cmd_prev = None
         self.a_des_f = None
+        self._alpha_cache: dict = {}
+        self._a_lim = self.af.gravity_m_s2 * np.tan(self.k.tilt_max_rad)
+        self._g_vec = np.array([0.0, 0.0, self.af.gravity_m_s2])
+        self._i_att_lim = self.k.att_integral_limit_n_m / np.maximum(self.k.ki_att, 1e-9)
 
     def update(self, dt_s: float, p_ref_n_m, yaw_ref_rad, p_n_m, v_n_m_s, q_nb, omega_b_rad_s):
         """Returns (f_cmd_n (B,N) clipped thrust commands, wrench_cmd (B,4) requested)."""
@@ -106,31 +110,34 @@ class FlightController:
         e_p = p_ref_n_m - p_n_m
         self.i_pos = np.clip(self.i_pos + e_p * dt_s, -20.0, 20.0)
         a_des = k.kp_pos * e_p - k.kd_pos * v_n_m_s + k.ki_pos * self.i_pos
-        a_xy = np.linalg.norm(a_des[:, :2], axis=1, keepdims=True)
-        a_lim = g * np.tan(k.tilt_max_rad)
-        a_des[:, :2] *= np.minimum(1.0, a_lim / np.maximum(a_xy, 1e-9))
+        a_xy = np.sqrt(a_des[:, 0] ** 2 + a_des[:, 1] ** 2)
+        if np.any(a_xy > self._a_lim):
+            a_des[:, :2] *= np.minimum(1.0, self._a_lim / np.maximum(a_xy, 1e-9))[:, None]
         if k.accel_filter_tau_s > 0:          # smooth the sensor noise out of the attitude setpoint
             if self.a_des_f is None:
                 self.a_des_f = a_des
             else:
-                a = np.exp(-dt_s / k.accel_filter_tau_s)
+                a = self._alpha(dt_s, k.accel_filter_tau_s)
                 self.a_des_f = a * self.a_des_f + (1 - a) * a_des
             a_des = self.a_des_f
-        F = af.mass_kg * (a_des - np.array([0.0, 0.0, g]))
+        F = af.mass_kg * (a_des - self._g_vec)
         R = quat_to_rotmat(q_nb)
-        T = np.maximum(0.0, -np.einsum("bi,bi->b", F, R[:, :, 2]))
-        zb = -F / np.linalg.norm(F, axis=1, keepdims=True)
+        T = np.maximum(0.0, -(F * R[:, :, 2]).sum(axis=1))
+        zb = F * (-1.0 / np.sqrt((F * F).sum(axis=1)))[:, None]
         yaw = np.broadcast_to(np.asarray(yaw_ref_rad, float), (self.B,))
-        xc = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1)
+        xc = np.zeros((self.B, 3))
+        xc[:, 0], xc[:, 1] = np.cos(yaw), np.sin(yaw)
         yb = cross(zb, xc)
-        yb /= np.linalg.norm(yb, axis=1, keepdims=True)
+        yb *= (1.0 / np.sqrt((yb * yb).sum(axis=1)))[:, None]
         xb = cross(yb, zb)
-        Rd = np.stack([xb, yb, zb], axis=2)
+        Rd = np.empty((self.B, 3, 3))
+        Rd[:, :, 0], Rd[:, :, 1], Rd[:, :, 2] = xb, yb, zb
         self.R_des = Rd
-        E = np.einsum("bji,bjk->bik", Rd, R) - np.einsum("bji,bjk->bik", R, Rd)
-        e_R = 0.5 * np.stack([E[:, 2, 1], E[:, 0, 2], E[:, 1, 0]], axis=1)
-        lim = k.att_integral_limit_n_m / np.maximum(k.ki_att, 1e-9)
-        self.i_att = np.clip(self.i_att + e_R * dt_s, -lim, lim)
+        RdT_R = np.swapaxes(Rd, 1, 2) @ R
+        # vee(Rd^T R - R^T Rd) / 2: R^T Rd is the transpose of Rd^T R
+        e_R = 0.5 * np.stack([RdT_R[:, 2, 1] - RdT_R[:, 1, 2], RdT_R[:, 0, 2] - RdT_R[:, 2, 0],
+                              RdT_R[:, 1, 0] - RdT_R[:, 0, 1]], axis=1)
+        self.i_att = np.clip(self.i_att + e_R * dt_s, -self._i_att_lim, self._i_att_lim)
         w = omega_b_rad_s
         tau = (-k.kr_att * e_R - k.kw_att * w - k.ki_att * self.i_att
                + cross(w, w @ af.inertia_kg_m2.T))
@@ -138,10 +145,18 @@ class FlightController:
             if self.f_model is None:
                 self.f_model = np.full((self.B, af.n_motors), af.hover_thrust_n)
             else:
-                a = np.exp(-dt_s / af.rotor_tau_s)
+                a = self._alpha(dt_s, af.rotor_tau_s)
                 self.f_model = a * self.f_model + (1 - a) * self.f_cmd_prev
             tau = tau - self.dob.step(dt_s, w, self.f_model @ af.mixer.T)
-        wrench = np.concatenate([T[:, None], tau], axis=1)
+        wrench = np.empty((self.B, 4))
+        wrench[:, 0], wrench[:, 1:] = T, tau
         f_cmd = allocate_yaw_last(af, wrench)
         self.f_cmd_prev = f_cmd
         return f_cmd, wrench
+
+    def _alpha(self, dt_s: float, tau_s: float) -> float:
+        key = (dt_s, tau_s)
+        a = self._alpha_cache.get(key)
+        if a is None:
+            a = self._alpha_cache[key] = float(np.exp(-dt_s / tau_s))
+        return a

@@ -58,7 +58,16 @@ class MultirotorPlant:
         self.J_inv = np.linalg.inv(self.J)
         self.g = np.array([0.0, 0.0, airframe.gravity_m_s2])
         self.state = self.hover_state()
-        self.last_wind_moment_n_m = np.zeros((self.B, 3))
+        # constants of the hot path
+        from pifdi_estimators.frames import _KC, _KQ, _KR
+        self._KR = _KR
+        self._KZ = _KR.reshape(16, 3, 3)[:, :, 2].copy()
+        self._KQW = 0.5 * _KQ.reshape(4, 4, 4)[:, 1:, :].reshape(12, 4)
+        self._KC = _KC
+        self._thrust_moment = np.vstack([np.ones(airframe.n_motors), airframe.mixer]).T   # (N, 4)
+        self._m_inv_neg = -1.0 / airframe.mass_kg
+        self._cd_over_m = airframe.c_drag_n_s_m / airframe.mass_kg
+        self._inv_tau = 1.0 / airframe.rotor_tau_s
 
     def hover_state(self, p_n_m=None) -> PlantState:
         B, N = self.B, self.af.n_motors
@@ -75,22 +84,32 @@ class MultirotorPlant:
         return np.maximum(0.0, f_n * loss_scale + bias_n)
 
     def derivatives(self, x: np.ndarray, f_cmd_n, v_wind_n_m_s, loss_scale, bias_n) -> np.ndarray:
-        """dx/dt (B, 13 + N) of the packed state."""
+        """dx/dt (B, 13 + N) of the packed state (the equations of the module docstring).
+
+        Written with precomputed bilinear tensors (see ``frames``) so a small batch costs
+        a few dozen numpy calls: this function is the simulator's hot path.
+        """
         af = self.af
         v, q, w, f = x[:, 3:6], x[:, 6:10], x[:, 10:13], x[:, 13:]
         f_eff = np.maximum(0.0, f * loss_scale + bias_n)
-        R = quat_to_rotmat(q)
         v_rel = v_wind_n_m_s - v
+        qq = (q[:, :, None] * q[:, None, :]).reshape(-1, 16)
         dx = np.empty_like(x)
         dx[:, 0:3] = v
-        dx[:, 3:6] = (R[:, :, 2] * (-f_eff.sum(axis=1, keepdims=True)) + af.c_drag_n_s_m * v_rel) / af.mass_kg + self.g
-        tau_w = wind_moment(af.wind_moment_law, af.c_moment_n_s, v_rel, R)
-        tau = f_eff @ af.mixer.T + tau_w - cross(w, w @ self.J.T)
-        dx[:, 10:13] = tau @ self.J_inv.T
-        dx[:, 6] = 0.0
-        dx[:, 7:10] = w
-        dx[:, 6:10] = 0.5 * quat_mul(q, dx[:, 6:10])
-        dx[:, 13:] = (f_cmd_n - f) / af.rotor_tau_s
+        tq = f_eff @ self._thrust_moment                      # (B, 4): [T, tau_x, tau_y, tau_z]
+        if af.wind_moment_law == "paper_eq2":
+            z_b = qq @ self._KZ                                  # third column of R(q)
+            tau_w = v_rel * af.c_moment_n_s
+        else:
+            R = (qq @ self._KR).reshape(-1, 3, 3)
+            z_b = R[:, :, 2]
+            tau_w = wind_moment(af.wind_moment_law, af.c_moment_n_s, v_rel, R)
+        dx[:, 3:6] = z_b * (tq[:, 0:1] * self._m_inv_neg) + v_rel * self._cd_over_m + self.g
+        Jw = w @ self.J.T
+        gyro = ((w[:, :, None] * Jw[:, None, :]).reshape(-1, 9)) @ self._KC
+        dx[:, 10:13] = (tq[:, 1:4] + tau_w - gyro) @ self.J_inv.T
+        dx[:, 6:10] = ((q[:, :, None] * w[:, None, :]).reshape(-1, 12)) @ self._KQW
+        dx[:, 13:] = (f_cmd_n - f) * self._inv_tau
         return dx
 
     def step(self, dt_s: float, f_cmd_n, v_wind_n_m_s, loss_scale=1.0, bias_n=0.0) -> PlantState:

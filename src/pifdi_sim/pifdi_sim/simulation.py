@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from pifdi_estimators.airframe import Airframe, build_airframe
-from pifdi_estimators.frames import quat_to_euler, quat_to_rotmat, rotmat_to_quat
+from pifdi_estimators.frames import quat_to_euler, quat_to_rotmat, rotmat_to_euler, rotmat_to_quat
 from pifdi_estimators.params import get_float, load_params, default_param_files
 from pifdi_estimators.pipeline import FdiConfig, FdiPipeline, FdiSample
 from pifdi_estimators.wind_moment import wind_moment
@@ -165,7 +165,7 @@ class Simulation:
             wrench_cmd=f_cmd @ self.af_nominal.allocation.T,
             p_n_m=st.p_n_m.copy(), v_n_m_s=st.v_n_m_s.copy(), q_nb=st.q_nb.copy(),
             omega_b_rad_s=st.omega_b_rad_s.copy(),
-            euler_des_rad=quat_to_euler(rotmat_to_quat(self.controller.R_des)),
+            euler_des_rad=rotmat_to_euler(self.controller.R_des),
             wind_n_m_s=wind.copy(), wind_moment_n_m=w_mom, fault_moment_n_m=(f_eff - st.f_n) @ af.mixer.T,
             fault_active=self.faults.active(t), f_n=st.f_n.copy())
         # integrate: the first sub-step uses the wind just drawn, later ones draw their own

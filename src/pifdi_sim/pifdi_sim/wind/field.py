@@ -116,6 +116,7 @@ class WindField:
             if g.batch_size not in (1, B):
                 raise ValueError(f"gusts[{i}] batch_size {g.batch_size} is neither 1 nor {B}")
         self.gusts = gusts
+        self._zeros = np.zeros((B, 3))
         self._last: Optional[WindComponents] = None
 
     @classmethod
@@ -143,6 +144,12 @@ class WindField:
         Returns a ``WindComponents`` of (B,3) NED arrays [m/s]:
         mean, turbulence (zeros if none), gust (sum of all gusts), total.
         """
+        if isinstance(t_s, float) and math.isfinite(t_s):   # hot path
+            mean = self.mean_ned_m_s.copy()
+            turb = self.turbulence.step() if self.turbulence is not None else self._zeros
+            gust = self._gust_sum(t_s)
+            self._last = WindComponents(mean, turb, gust, mean + turb + gust)
+            return self._last
         t = np.asarray(t_s, dtype=float)
         if not np.all(np.isfinite(t)):
             raise ValueError(f"t_s must be finite, got {t_s!r}")

@@ -1,0 +1,12 @@
+"""ROS 2 nodes of pifdi_estimators: thin adapters around the pipeline stages.
+
+One node class per module, one console script per node:
+
+    pifdi-wind-ekf        wind_ekf_node.WindEkfNode       (WindStage)
+    pifdi-dob             dob_node.DobNode                (DobStage)
+    pifdi-fault-isolator  fault_isolator_node.FaultIsolatorNode (IsolatorStage)
+
+:mod:`._common` holds what every node shares: parameter declaration from the project's
+params files, exact-stamp pairing of input topics, message <-> array conversions, QoS
+and the main() wrapper. See docs/ros_graph.md.
+"""

@@ -1,0 +1,114 @@
+"""``pifdi-calibrate``: set the detector threshold from fault-free runs.
+
+Runs the scenario with its fault removed for a batch of calibration seeds (distinct
+from the evaluation seeds: the scenarios use seeds below 1000, calibration uses 1000 and
+up), takes the largest residual norm ``||d_fault||`` seen after the detector's arm time
+in any run, and proposes ``threshold = margin x max``. With ``--write`` the value
+replaces ``detector.threshold_n_m`` in config/fdi.yaml (comments kept).
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pifdi_estimators.params import ParameterError, config_dir
+from pifdi_estimators.pipeline import FdiConfig
+
+from .cli_common import Progress, add_params_args, parse_overrides, setup_logging
+from .report import write_json
+from .scenario import load_scenario
+from .simulation import merged_params, run_in_process
+
+log = logging.getLogger("pifdi.calibrate")
+CALIBRATION_SEED_BASE = 1000
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'1000-1019' or '1000,1003,1005'."""
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if "-" in part:
+            a, b = part.split("-", 1)
+            out.extend(range(int(a), int(b) + 1))
+        elif part:
+            out.append(int(part))
+    return out
+
+
+def calibrate(params, scenario, seeds, margin: float, progress=None) -> dict:
+    cfg = FdiConfig.from_params(params)
+    sc = scenario.without_fault()
+    p = dict(params)
+    p["wind_ekf.backend"] = "vectorized"      # same equations as filterpy, batched (tested to 1e-9)
+    data = run_in_process(p, sc, seeds, threshold_n_m=1e9, progress=progress)
+    t = data["t_s"]
+    m = t >= t[0] + cfg.arm_time_s
+    per_trial = data["residual_norm_n_m"][m].max(axis=0)
+    worst = float(per_trial.max())
+    return {"scenario": sc.name, "seeds": [int(s) for s in seeds], "margin": margin,
+            "max_residual_per_trial_n_m": [float(x) for x in per_trial],
+            "max_residual_n_m": worst, "p95_of_trial_max_n_m": float(np.percentile(per_trial, 95)),
+            "threshold_n_m": worst * margin}
+
+
+def write_threshold(path: Path, value: float) -> None:
+    text = path.read_text()
+    new, n = re.subn(r"(^\s*threshold_n_m:\s*)([0-9.eE+-]+)", lambda mm: f"{mm.group(1)}{value:.4f}", text,
+                     count=1, flags=re.M)
+    if n != 1:
+        raise ValueError(f"no 'threshold_n_m:' line found in {path}")
+    path.write_text(new)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="pifdi-calibrate", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default="case1", help="scenario whose fault-free variant is run (default: case1)")
+    ap.add_argument("--seeds", default=f"{CALIBRATION_SEED_BASE}-{CALIBRATION_SEED_BASE + 19}",
+                    help="calibration seeds, e.g. 1000-1019 or 1000,1001 (must be >= 1000)")
+    ap.add_argument("--margin", type=float, default=1.5, help="threshold = margin x max fault-free residual (default 1.5)")
+    ap.add_argument("--write", action="store_true", help="write the threshold into config/fdi.yaml")
+    add_params_args(ap)
+    ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    setup_logging(args.quiet)
+    seeds = parse_seeds(args.seeds)
+    if not seeds or min(seeds) < CALIBRATION_SEED_BASE:
+        log.error("calibration seeds must be >= %d (evaluation seeds are below)", CALIBRATION_SEED_BASE)
+        return 2
+    if not np.isfinite(args.margin) or args.margin < 1.0:
+        log.error("--margin must be >= 1, got %s", args.margin)
+        return 2
+    try:
+        params = merged_params(args.params, parse_overrides(args.set))
+        scenario = load_scenario(args.scenario)
+        prog = Progress(f"calibration ({len(seeds)} fault-free runs)", not args.quiet)
+        t0 = time.perf_counter()
+        res = calibrate(params, scenario, seeds, args.margin, prog)
+        prog.done()
+    except (ParameterError, ValueError, FileNotFoundError) as exc:
+        log.error("%s", exc)
+        return 2
+    res["wall_time_s"] = time.perf_counter() - t0
+    print(f"fault-free {scenario.name}: {len(seeds)} runs (seeds {seeds[0]}..{seeds[-1]}), "
+          f"max ||d_fault|| = {res['max_residual_n_m']:.4f} N m (p95 of per-run maxima "
+          f"{res['p95_of_trial_max_n_m']:.4f}); threshold = {args.margin} x max = {res['threshold_n_m']:.4f} N m")
+    if args.write:
+        path = config_dir() / "fdi.yaml"
+        write_threshold(path, res["threshold_n_m"])
+        print(f"wrote detector.threshold_n_m = {res['threshold_n_m']:.4f} into {path}")
+    if args.json:
+        write_json(args.json, res)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
