@@ -13,12 +13,12 @@
     dob:
       tau_s: 0.02                   # Q-filter time constant of the DOB, Q(s) = 1/(tau s + 1) [s]
     detector:
-      threshold_n_m: 0.08           # residual-norm threshold [N m]; set by pifdi-calibrate
+      threshold_n_m: 0.2327           # residual-norm threshold [N m]; set by pifdi-calibrate
       debounce_samples: 5           # consecutive samples above threshold before a fault is declared [-]
       arm_time_s: 1.0               # detector disarmed this long after the first sample (filter start-up) [s]
     isolation:
       smoothing_s: 0.01             # low-pass time constant of the residual used for scores before a detection [s]
-      severity_window_s: 0.5        # after a detection, severity uses the mean residual over this window [s]
+      severity_window_s: 1.0        # after a detection, severity uses the mean residual over this window [s]
       severity_delay_s: 0.06        # ... starting this long after the detection, once the DOB has settled (~3 dob.tau_s) [s]
     baseline:
       reference_window_s: [1.0, 3.0]   # standard-DOB baseline: window (from start) of its trim reference [s]

@@ -46,7 +46,7 @@ class FdiConfig:
     debounce_samples: int = 5
     arm_time_s: float = 1.0
     smoothing_s: float = 0.01
-    severity_window_s: float = 0.5
+    severity_window_s: float = 1.0
     severity_delay_s: float = 0.06
     baseline_window_s: tuple[float, float] = (1.0, 3.0)
 

@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="case1", help="scenario whose fault-free variant is run (default: case1)")
     ap.add_argument("--seeds", default=f"{CALIBRATION_SEED_BASE}-{CALIBRATION_SEED_BASE + 19}",
                     help="calibration seeds, e.g. 1000-1019 or 1000,1001 (must be >= 1000)")
-    ap.add_argument("--margin", type=float, default=1.5, help="threshold = margin x max fault-free residual (default 1.5)")
+    ap.add_argument("--margin", type=float, default=1.25, help="threshold = margin x max fault-free residual (default 1.25)")
     ap.add_argument("--write", action="store_true", help="write the threshold into config/fdi.yaml")
     add_params_args(ap)
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")

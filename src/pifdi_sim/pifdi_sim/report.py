@@ -33,11 +33,21 @@ PAPER_CASE1 = {
     "baseline": "false alarm in P2",
 }
 
-SETTLE_S = 0.5   # severity is reported this long after the detection
+SETTLE_S = 1.0   # default: severity is reported this long after the detection
 
 
 def _phase_mask(t, a, b):
     return (t >= a) & (t < b)
+
+
+def _debounced_any(mask: np.ndarray, n: int) -> bool:
+    """True when ``mask`` holds for ``n`` consecutive samples somewhere."""
+    run = 0
+    for v in mask:
+        run = run + 1 if v else 0
+        if run >= n:
+            return True
+    return False
 
 
 def _fmt(v, nd=3):
@@ -50,7 +60,7 @@ def _fmt(v, nd=3):
 
 def case1_metrics(rec: Mapping[str, Any], *, phases: Mapping[str, tuple], fault_t_s: float,
                   fault_motor: int, fault_fraction: float, threshold_n_m: float,
-                  arm_time_s: float = 1.0) -> dict[str, Any]:
+                  arm_time_s: float = 1.0, debounce: int = 5, settle_s: float = SETTLE_S) -> dict[str, Any]:
     """All Case 1 figures as a JSON-friendly dict (see module docstring for ``rec``)."""
     t = np.asarray(rec["t_s"], dtype=float)
     res = np.asarray(rec["residual_norm_n_m"], dtype=float)
@@ -81,7 +91,8 @@ def case1_metrics(rec: Mapping[str, Any], *, phases: Mapping[str, tuple], fault_
         i = int(np.searchsorted(t, t_det - 1e-9))
         out["scores_at_detection"] = [float(x) for x in np.asarray(rec["scores"])[i]]
         out["severity_fraction_at_detection"] = float(np.asarray(rec["severity_fraction"])[i])
-        j = min(int(np.searchsorted(t, t_det + SETTLE_S - 1e-9)), t.size - 1)
+        j = min(int(np.searchsorted(t, t_det + settle_s - 1e-9)), t.size - 1)
+        out["severity_reported_after_s"] = float(settle_s)
         out["severity_fraction"] = float(np.asarray(rec["severity_fraction"])[j])
         out["severity_n"] = float(np.asarray(rec["severity_n"])[j])
         out["scores_settled"] = [float(x) for x in np.asarray(rec["scores"])[j]]
@@ -93,8 +104,13 @@ def case1_metrics(rec: Mapping[str, Any], *, phases: Mapping[str, tuple], fault_
 
     t_bd = float(rec["baseline_detection_time_s"])
     out["baseline_detection_time_s"] = t_bd
-    out["baseline_false_alarm_in_p2"] = bool(math.isfinite(t_bd) and p2[0] <= t_bd < p2[1])
     out["baseline_false_alarm"] = bool(math.isfinite(t_bd) and t_bd < fault_t_s)
+    # the baseline's alarm condition phase by phase (debounced, not latched), so a first alarm
+    # in P1 does not hide whether the gust alone (P2) also trips it
+    above = base > threshold_n_m
+    out["baseline_alarm_phases"] = [name for name, (a, b) in phases.items()
+                                    if _debounced_any(above & _phase_mask(t, a, b), debounce)]
+    out["baseline_false_alarm_in_p2"] = "P2" in out["baseline_alarm_phases"]
 
     if "euler_rad" in rec and rec["euler_rad"] is not None:
         eu = np.asarray(rec["euler_rad"], float)
@@ -145,7 +161,7 @@ def results_table(m: Mapping[str, Any], title: str = "Case 1") -> str:
         row("detection latency [s]", _fmt(m["latency_s"]), PAPER_CASE1["latency_s"]),
         row("isolated motor (true)", f"{m['isolated_motor']} ({m['true_motor']})", PAPER_CASE1["isolated_motor"]),
         row("scores at detection", " ".join(f"{s:+.2f}" for s in (m.get("scores_at_detection") or [])) or "-", "S_1 ~ 1"),
-        row(f"severity {SETTLE_S:.1f} s after detection [-]",
+        row(f"severity {m.get('severity_reported_after_s', SETTLE_S):.2f} s after detection [-]",
             f"{_fmt(m['severity_fraction'])} ({_fmt(m['severity_n'], 3)} N)", PAPER_CASE1["severity_fraction"]),
         row("severity error [percentage points]", _fmt(m["severity_error_pp"], 2), "-"),
     ]
@@ -160,6 +176,7 @@ def results_table(m: Mapping[str, Any], title: str = "Case 1") -> str:
     bl = ("false alarm at %.3f s" % m["baseline_detection_time_s"]) if m["baseline_false_alarm"] else \
         ("detects at %s s" % _fmt(m["baseline_detection_time_s"]))
     lines.append(row("standard DOB baseline (same detector)", bl, PAPER_CASE1["baseline"]))
+    lines.append(row("  phases where the baseline alarm holds", ",".join(m["baseline_alarm_phases"]) or "none", "P2"))
     return "\n".join(lines)
 
 

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Set up the project (scripts/setup.sh) and run the paper's Case 1, printing the results
+# table beside the paper's figures and writing out/case1/*.png and out/case1/case1.json.
+# Extra arguments go to the Case 1 command (see --help).
+set -euo pipefail
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="${VENV:-$repo/.venv}"
+bash "$repo/scripts/setup.sh"
+cd "$repo"
+export AMENT_PREFIX_PATH="$venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+export MPLBACKEND=Agg
+mkdir -p out/case1
+exec "$venv/bin/pifdi-case1" --figures out/case1 --json out/case1/case1.json "$@"

@@ -1,0 +1,58 @@
+"""Case 1 of the paper, in-process (the acceptance test of the core issue)."""
+import json
+
+import numpy as np
+import pytest
+
+from pifdi_sim import case1
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("case1")
+    rc = case1.main(["--json", str(out / "case1.json"), "--figures", str(out / "fig"), "--quiet"])
+    assert rc == 0
+    return json.loads((out / "case1.json").read_text()), out
+
+
+def test_no_alarm_before_the_fault(result):
+    m, _ = result
+    assert m["false_alarm"] is False
+    assert m["detection_time_s"] >= 10.0
+    assert m["p1_max_residual_n_m"] < m["threshold_n_m"]
+    assert m["p2_max_residual_n_m"] < m["threshold_n_m"]
+
+
+def test_detection_latency_beats_the_paper(result):
+    m, _ = result
+    assert 0.0 < m["latency_s"] <= 0.10          # paper: 0.18 s
+
+
+def test_motor_1_isolated_and_severity_within_2_points(result):
+    m, _ = result
+    assert m["isolated_motor"] == 1
+    assert int(np.argmax(m["scores_at_detection"])) == 0
+    assert abs(m["severity_fraction"] - 0.20) <= 0.02
+    assert m["severity_n"] > 0
+
+
+def test_standard_dob_baseline_false_alarms_in_p2(result):
+    m, _ = result
+    assert m["baseline_false_alarm"] is True
+    assert m["baseline_false_alarm_in_p2"] is True
+    assert m["p2_raw_dob_max_n_m"] > 3 * m["threshold_n_m"]   # the gust alone, lumped with everything
+
+
+def test_flight_stays_controlled(result):
+    m, _ = result
+    assert m["attitude_error_max_prefault_deg"] < 1.5
+    assert m["altitude_loss_after_fault_m"] < 1.0
+    assert m["recovery_s"] < 1.0
+
+
+def test_figures_are_written_as_png(result):
+    m, out = result
+    names = sorted(p.name for p in (out / "fig").glob("*.png"))
+    assert names == ["fig3_decoupling.png", "fig4_flight.png", "fig5_trajectory.png"]
+    for p in (out / "fig").glob("*.png"):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000
