@@ -25,6 +25,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "pifdi-wind-ekf = pifdi_estimators.nodes.wind_ekf_node:main",
+            "pifdi-dob = pifdi_estimators.nodes.dob_node:main",
+            "pifdi-fault-isolator = pifdi_estimators.nodes.fault_isolator_node:main",
         ],
     },
 )

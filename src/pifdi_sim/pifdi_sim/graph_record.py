@@ -1,0 +1,175 @@
+"""Record the pifdi graph's topics and turn them into Case 1 records.
+
+:class:`GraphRecorder` is the orchestrator's own rclpy node. It subscribes to the
+estimators' outputs (``fault_status``, ``fault_residual``, ``disturbance``,
+``wind_moment``, ``wind_velocity``) and to the simulator's truth topics, keeps the
+serialized messages (raw subscriptions: the callbacks stay cheap at 500 Hz) and
+decodes them at the end. :func:`build_record` aligns everything by header stamp into the
+per-trial dict that :func:`pifdi_sim.report.case1_metrics` and
+:func:`pifdi_sim.figures.write_case1_figures` take, with the standard-DOB baseline
+computed from the recorded ``disturbance`` (as the in-process run computes it from the
+DOB's output).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+
+from pifdi_estimators.frames import quat_to_euler, quat_to_rotmat
+from pifdi_estimators.nodes._common import data_qos, stamp_ns, stamp_s
+from pifdi_estimators.pipeline import FdiConfig, StandardDobDetector
+
+
+def _types():
+    from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
+    from nav_msgs.msg import Odometry
+    from pifdi_msgs.msg import FaultStatus, FaultTruth
+    return {
+        "fault_status": FaultStatus, "fault_residual": WrenchStamped, "disturbance": WrenchStamped,
+        "wind_moment": WrenchStamped, "wind_velocity": Vector3Stamped,
+        "truth/odometry": Odometry, "attitude_setpoint": QuaternionStamped, "truth/wind": Vector3Stamped,
+        "truth/wind_moment": WrenchStamped, "truth/fault_moment": WrenchStamped, "truth/fault": FaultTruth,
+    }
+
+
+RECORDED_TOPICS = (
+    "fault_status", "fault_residual", "disturbance", "wind_moment", "wind_velocity", "truth/odometry",
+    "attitude_setpoint", "truth/wind", "truth/wind_moment", "truth/fault_moment", "truth/fault")
+
+
+class GraphRecorder(Node):
+    """Raw subscriptions on RECORDED_TOPICS; ``raw[topic]`` is the list of CDR payloads."""
+
+    def __init__(self, name: str = "pifdi_orchestrator", topics=RECORDED_TOPICS):
+        super().__init__(name)
+        self.msg_types = _types()
+        self.raw: dict[str, list[bytes]] = {t: [] for t in topics}
+        self.subs = {}
+        qos = data_qos(1000)
+        for t in topics:
+            lst = self.raw[t]
+            self.subs[t] = self.create_subscription(self.msg_types[t], t, lst.append, qos, raw=True)
+
+    def count(self, topic: str) -> int:
+        return len(self.raw[topic])
+
+    def unmatched(self) -> list[str]:
+        """Recorded topics without a matched publisher yet."""
+        return [t for t, s in self.subs.items() if s.get_publisher_count() < 1]
+
+    def decode(self) -> dict[str, dict[int, Any]]:
+        """{topic: {stamp_ns: message}} (the last message wins on a repeated stamp)."""
+        from rclpy.serialization import deserialize_message
+        out = {}
+        for t, lst in self.raw.items():
+            typ = self.msg_types[t]
+            d = {}
+            for b in lst:
+                m = deserialize_message(b, typ)
+                d[stamp_ns(m.header.stamp)] = m
+            out[t] = d
+        return out
+
+
+def build_record(msgs: dict[str, dict[int, Any]], cfg: FdiConfig) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Align the decoded topics on the fault_status stamps.
+
+    Returns ``(rec, info)``: ``rec`` has the fields of :func:`case1_metrics` and the figures
+    (arrays (K, ...)); ``info`` has counts per topic, ``missing`` (stamps of fault_status
+    absent from another topic) and the injected fault from ``truth/fault``."""
+    status = msgs["fault_status"]
+    keys = sorted(status)
+    if not keys:
+        raise RuntimeError("no fault_status message was recorded")
+    missing = {t: sum(1 for k in keys if k not in d) for t, d in msgs.items()}
+    info: dict[str, Any] = {"samples": len(keys), "counts": {t: len(d) for t, d in msgs.items()},
+                            "missing": {t: n for t, n in missing.items() if n}}
+
+    def col(topic, fn, width):
+        d = msgs.get(topic, {})
+        out = np.full((len(keys), width), np.nan)
+        for i, k in enumerate(keys):
+            m = d.get(k)
+            if m is not None:
+                out[i] = fn(m)
+        return out
+
+    def torque(m):
+        w = m.wrench.torque
+        return (w.x, w.y, w.z)
+
+    def vec(m):
+        v = m.vector
+        return (v.x, v.y, v.z)
+
+    def q_of(q):
+        return (q.w, q.x, q.y, q.z)
+
+    t = np.array([k * 1e-9 for k in keys])
+    S = [status[k] for k in keys]
+    rec: dict[str, Any] = {"t_s": t}
+    rec["residual_norm_n_m"] = np.array([s.residual_norm_n_m for s in S])
+    rec["scores"] = np.array([list(s.isolation_scores) for s in S])
+    rec["severity_fraction"] = np.array([s.severity_fraction for s in S])
+    rec["severity_n"] = np.array([s.severity_n for s in S])
+    rec["detected"] = np.array([s.detected for s in S])
+    rec["motor_idx"] = np.array([s.faulty_motor - 1 for s in S])
+    rec["d_fault_n_m"] = col("fault_residual", torque, 3)
+    rec["d_total_n_m"] = col("disturbance", torque, 3)
+    rec["d_wind_n_m"] = col("wind_moment", torque, 3)
+    rec["wind_est_n_m_s"] = col("wind_velocity", vec, 3)
+    last = S[-1]
+    rec["detection_time_s"] = stamp_s(last.detection_time) if last.detected else float("inf")
+    rec["detected_motor"] = int(last.faulty_motor) if last.detected else 0
+    rec["threshold_n_m"] = float(last.threshold_n_m)
+    # the Table 2 baseline on the recorded DOB output
+    base = StandardDobDetector(cfg, 1, rec["threshold_n_m"])
+    br = np.zeros((len(keys), 3))
+    d_tot = np.nan_to_num(rec["d_total_n_m"])
+    for i in range(len(keys)):
+        r, _ = base.step(float(t[i]), d_tot[i][None])
+        br[i] = r[0]
+    rec["baseline_residual_n_m"] = br
+    rec["baseline_detection_time_s"] = float(base.detector.detection_time_s[0])
+    # truth
+    if msgs.get("truth/odometry"):
+        q = col("truth/odometry", lambda m: q_of(m.pose.pose.orientation), 4)
+        ok = np.all(np.isfinite(q), axis=1)
+        q[~ok] = (1.0, 0.0, 0.0, 0.0)
+        rec["euler_rad"] = quat_to_euler(q)
+        rec["omega_b_rad_s"] = col("truth/odometry", lambda m: (m.twist.twist.angular.x, m.twist.twist.angular.y,
+                                                               m.twist.twist.angular.z), 3)
+        p = col("truth/odometry", lambda m: (m.pose.pose.position.x, m.pose.pose.position.y,
+                                                      m.pose.pose.position.z), 3)
+        rec["p_n_m"] = p
+        v_b = col("truth/odometry", lambda m: (m.twist.twist.linear.x, m.twist.twist.linear.y,
+                                               m.twist.twist.linear.z), 3)
+        rec["v_n_m_s"] = (quat_to_rotmat(q) @ v_b[:, :, None])[:, :, 0]
+    if msgs.get("attitude_setpoint"):
+        qd = col("attitude_setpoint", lambda m: q_of(m.quaternion), 4)
+        qd[~np.all(np.isfinite(qd), axis=1)] = (1.0, 0.0, 0.0, 0.0)
+        rec["euler_des_rad"] = quat_to_euler(qd)
+    if msgs.get("truth/wind"):
+        rec["wind_n_m_s"] = col("truth/wind", vec, 3)
+    if msgs.get("truth/wind_moment"):
+        rec["wind_moment_n_m"] = col("truth/wind_moment", torque, 3)
+        rec["fault_moment_n_m"] = (col("truth/fault_moment", torque, 3) if msgs.get("truth/fault_moment")
+                                   else np.zeros((len(keys), 3)))
+    ft = msgs.get("truth/fault") or {}
+    if ft:
+        f = ft[max(ft)]
+        rec["fault_active"] = col("truth/fault", lambda m: (float(m.active),), 1)[:, 0] > 0.5
+        info["fault_t_s"] = stamp_s(f.start_time) if f.mode else float("inf")
+        info["fault_motor"] = int(f.motor)
+        info["fault_fraction"] = float(f.loss_fraction)
+        info["fault_mode"] = int(f.mode)
+    else:
+        info.update(fault_t_s=float("inf"), fault_motor=0, fault_fraction=0.0, fault_mode=0)
+    return rec, info
+
+
+def finite_or_none(x):
+    return x if isinstance(x, (int, float)) and math.isfinite(x) else None

@@ -1,0 +1,302 @@
+"""``pifdi-simulator``: one trial of a scenario, published as ROS 2 topics.
+
+Wraps :class:`pifdi_sim.simulation.Simulation` (plant, wind, faults, sensors, controller)
+for one seed. Every IMU sample k is published with header stamp = its simulation time:
+``/clock`` first, then ``imu``, ``odom``, ``cmd_wrench``, ``motor_commands`` (estimator
+inputs) and ``truth/wind``, ``truth/wind_moment``, ``truth/fault_moment``,
+``truth/fault``, ``truth/odometry``, ``attitude_setpoint`` (evaluation only).
+
+Pacing (parameter ``pacing``):
+
+* ``lockstep``: sample k+1 is published only after ``fault_status`` with the stamp of
+  sample k arrived (the end of the chain, so every estimator consumed it); nothing is
+  dropped and results do not depend on the graph's speed. No status within
+  ``lockstep_timeout_s`` -> error log, exit code 1.
+* ``realtime``: samples are published on the wall clock at ``realtime_factor`` x real
+  time; statuses that never come back are counted and reported at the end.
+
+The run begins on a call of the ``~/start`` service (std_srvs/Trigger) or at once when
+``autostart`` is true. When the scenario ends the node logs a summary and exits 0.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+from rclpy.node import Node
+
+from pifdi_estimators.frames import euler_to_quat, quat_to_rotmat
+from pifdi_estimators.nodes import _common as c
+from pifdi_estimators.params import ParameterError
+
+from ..scenario import load_scenario
+from ..simulation import Simulation
+
+NODE_NAME = "simulator"
+
+
+class SimulatorNode(Node):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        params = c.declare_model_parameters(self, ("airframe", "truth", "sim", "sensors", "controller"))
+        scen = c.declare(self, "scenario", "case1", "scenario name in config/scenarios or path to a scenario YAML")
+        seed = c.declare(self, "seed", -1, "trial seed; -1 = the scenario's own seed")
+        dur = c.declare(self, "duration_s", -1.0, "stop after this much simulated time [s]; <= 0 = the scenario's")
+        self.pacing = c.declare(self, "pacing", "lockstep", "lockstep | realtime")
+        self.factor = c.declare(self, "realtime_factor", 1.0, "realtime pacing: simulated seconds per wall second [-]")
+        self.timeout_s = c.declare(self, "lockstep_timeout_s", 10.0,
+                                   "lockstep: give up (exit 1) when fault_status of a sample does not arrive within this [s]")
+        self.autostart = c.declare(self, "autostart", False, "start at once instead of waiting for ~/start")
+        self.precompute = c.declare(self, "precompute", False,
+                                    "simulate the whole trial before starting (the plant does not depend on the "
+                                    "estimators), so publication is not limited by the plant's cost")
+        if self.pacing not in ("lockstep", "realtime"):
+            raise ParameterError("pacing", f"must be 'lockstep' or 'realtime', got {self.pacing!r}")
+        if not (isinstance(self.factor, (int, float)) and self.factor > 0 and math.isfinite(self.factor)):
+            raise ParameterError("realtime_factor", f"must be > 0, got {self.factor!r}")
+        if not (isinstance(self.timeout_s, (int, float)) and self.timeout_s > 0):
+            raise ParameterError("lockstep_timeout_s", f"must be > 0, got {self.timeout_s!r}")
+        if not isinstance(seed, int):
+            raise ParameterError("seed", f"expected an integer, got {seed!r}")
+        self.scenario = load_scenario(str(scen))
+        seeds = None if seed < 0 else [seed]
+        self.sim = Simulation(params, self.scenario.trials(seeds))
+        duration = float(dur) if isinstance(dur, (int, float)) and dur > 0 else self.scenario.duration_s
+        self.n_steps = int(round(duration / self.sim.dt_imu_s)) + 1
+        self._make_messages()
+        self.started = bool(self.autostart)
+        self.status_ns = -1           # newest fault_status stamp seen
+        self.n_status = 0
+        from pifdi_msgs.msg import FaultStatus
+        from std_srvs.srv import Trigger
+        self.create_subscription(FaultStatus, "fault_status", self._on_status, c.data_qos())
+        self.samples = None
+        if self.precompute:
+            t0 = time.perf_counter()
+            self.samples = [self.sim.step() for _ in range(self.n_steps)]
+            self.get_logger().info(f"precomputed {self.n_steps} samples in {time.perf_counter() - t0:.1f} s")
+        self.create_service(Trigger, "~/start", self._on_start)
+        self.get_logger().info(
+            f"scenario '{self.scenario.name}' seed {self.sim.trials[0].seed}: {self.n_steps} samples at "
+            f"{1 / self.sim.dt_imu_s:.0f} Hz, pacing {self.pacing}"
+            + (f" x{self.factor:g}" if self.pacing == "realtime" else "")
+            + ("" if self.started else "; waiting for ~/start"))
+
+    # -------------------------------------------------------------- messages
+    def _make_messages(self) -> None:
+        from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
+        from nav_msgs.msg import Odometry
+        from pifdi_msgs.msg import FaultTruth, MotorCommands
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import Imu
+        qos = c.data_qos()
+        P = self.create_publisher
+        self.pub = {
+            "clock": P(Clock, "/clock", 10),
+            "imu": P(Imu, "imu", qos), "odom": P(Odometry, "odom", qos),
+            "cmd_wrench": P(WrenchStamped, "cmd_wrench", qos), "motor_commands": P(MotorCommands, "motor_commands", qos),
+            "truth/wind": P(Vector3Stamped, "truth/wind", qos), "truth/wind_moment": P(WrenchStamped, "truth/wind_moment", qos),
+            "truth/fault_moment": P(WrenchStamped, "truth/fault_moment", qos),
+            "truth/fault": P(FaultTruth, "truth/fault", qos), "truth/odometry": P(Odometry, "truth/odometry", qos),
+            "attitude_setpoint": P(QuaternionStamped, "attitude_setpoint", qos),
+        }
+        sc = self.sim.sensor_cfg
+        self.m_clock = Clock()
+        self.m_imu = Imu()
+        self.m_imu.header.frame_id = c.FRAME_BODY
+        self.m_imu.orientation_covariance = list(np.eye(3).ravel() * sc.attitude_noise_rad ** 2)
+        self.m_imu.angular_velocity_covariance = list(np.eye(3).ravel() * sc.gyro_noise_rad_s ** 2)
+        self.m_imu.linear_acceleration_covariance = list(np.eye(3).ravel() * sc.accel_noise_m_s2 ** 2)
+        self.m_odom = Odometry()
+        self.m_odom.header.frame_id, self.m_odom.child_frame_id = c.FRAME_WORLD, c.FRAME_BODY
+        pc = np.zeros((6, 6))
+        pc[3:, 3:] = np.eye(3) * sc.attitude_noise_rad ** 2      # position: truth (no position sensor modelled)
+        tc = np.zeros((6, 6))
+        tc[:3, :3] = np.eye(3) * sc.velocity_noise_m_s ** 2
+        tc[3:, 3:] = np.eye(3) * sc.gyro_noise_rad_s ** 2
+        self.m_odom.pose.covariance, self.m_odom.twist.covariance = list(pc.ravel()), list(tc.ravel())
+        self.m_truth = Odometry()
+        self.m_truth.header.frame_id, self.m_truth.child_frame_id = c.FRAME_WORLD, c.FRAME_BODY
+        self.m_cmd = WrenchStamped()
+        self.m_cmd.header.frame_id = c.FRAME_BODY
+        self.m_motors = MotorCommands()
+        self.m_motors.header.frame_id = c.FRAME_BODY
+        self.m_wind = Vector3Stamped()
+        self.m_wind.header.frame_id = c.FRAME_WORLD
+        self.m_wmom = WrenchStamped()
+        self.m_wmom.header.frame_id = c.FRAME_BODY
+        self.m_fmom = WrenchStamped()
+        self.m_fmom.header.frame_id = c.FRAME_BODY
+        self.m_att = QuaternionStamped()
+        self.m_att.header.frame_id = c.FRAME_WORLD
+        f = self.sim.faults
+        self.m_fault = FaultTruth(mode=int(f.mode[0]), motor=int(f.motor[0]), loss_fraction=float(f.fraction[0]),
+                                  bias_n=float(f.bias_n[0]))
+        if math.isfinite(float(f.t_start_s[0])) and f.mode[0] > 0:
+            self.m_fault.start_time = c.to_stamp(float(f.t_start_s[0]))
+        self.f_max_n = float(self.sim.af_nominal.f_max_n)
+
+    def publish_sample(self, s) -> None:
+        stamp = c.to_stamp(s.t_s)
+        self.m_clock.clock = stamp
+        self.pub["clock"].publish(self.m_clock)
+        fdi = s.fdi
+        q = fdi.q_nb[0]
+        R = quat_to_rotmat(fdi.q_nb)[0]
+        m = self.m_imu
+        m.header.stamp = stamp
+        c.quat_to_msg(q, m.orientation)
+        c.vec_to_msg(fdi.omega_b_rad_s[0], m.angular_velocity)
+        c.vec_to_msg(fdi.f_b_m_s2[0], m.linear_acceleration)
+        self.pub["imu"].publish(m)
+        o = self.m_odom
+        o.header.stamp = stamp
+        c.vec_to_msg(s.p_n_m[0], o.pose.pose.position)
+        c.quat_to_msg(q, o.pose.pose.orientation)
+        c.vec_to_msg(R.T @ fdi.v_n_m_s[0], o.twist.twist.linear)        # body frame (child_frame_id)
+        c.vec_to_msg(fdi.omega_b_rad_s[0], o.twist.twist.angular)
+        self.pub["odom"].publish(o)
+        w = self.m_cmd
+        w.header.stamp = stamp
+        T = float(s.wrench_cmd[0, 0])
+        c.vec_to_msg((0.0, 0.0, -T), w.wrench.force)
+        c.vec_to_msg(s.wrench_cmd[0, 1:4], w.wrench.torque)
+        self.pub["cmd_wrench"].publish(w)
+        mc = self.m_motors
+        mc.header.stamp = stamp
+        f_cmd = np.asarray(fdi.f_cmd_n[0], dtype=float)
+        mc.thrust_n = [float(x) for x in f_cmd]
+        mc.normalized = [float(x) for x in f_cmd / self.f_max_n]
+        self.pub["motor_commands"].publish(mc)
+        # ---- truth
+        tw = self.m_wind
+        tw.header.stamp = stamp
+        c.vec_to_msg(s.wind_n_m_s[0], tw.vector)
+        self.pub["truth/wind"].publish(tw)
+        self.m_wmom.header.stamp = stamp
+        c.vec_to_msg(s.wind_moment_n_m[0], self.m_wmom.wrench.torque)
+        self.pub["truth/wind_moment"].publish(self.m_wmom)
+        self.m_fmom.header.stamp = stamp
+        c.vec_to_msg(s.fault_moment_n_m[0], self.m_fmom.wrench.torque)
+        self.pub["truth/fault_moment"].publish(self.m_fmom)
+        self.m_fault.header.stamp = stamp
+        self.m_fault.active = bool(s.fault_active[0])
+        self.pub["truth/fault"].publish(self.m_fault)
+        to = self.m_truth
+        to.header.stamp = stamp
+        c.vec_to_msg(s.p_n_m[0], to.pose.pose.position)
+        c.quat_to_msg(s.q_nb[0], to.pose.pose.orientation)
+        c.vec_to_msg(quat_to_rotmat(s.q_nb)[0].T @ s.v_n_m_s[0], to.twist.twist.linear)
+        c.vec_to_msg(s.omega_b_rad_s[0], to.twist.twist.angular)
+        self.pub["truth/odometry"].publish(to)
+        a = self.m_att
+        a.header.stamp = stamp
+        e = s.euler_des_rad[0]
+        c.quat_to_msg(euler_to_quat(e[0], e[1], e[2]), a.quaternion)
+        self.pub["attitude_setpoint"].publish(a)
+
+    # -------------------------------------------------------------- callbacks
+    def _on_status(self, msg) -> None:
+        self.n_status += 1
+        self.status_ns = max(self.status_ns, c.stamp_ns(msg.header.stamp))
+
+    def _on_start(self, request, response):
+        if self.started:
+            response.success, response.message = False, "already started"
+        else:
+            self.started = True
+            response.success, response.message = True, f"started: {self.n_steps} samples, pacing {self.pacing}"
+        return response
+
+    # -------------------------------------------------------------- run
+    def _wait_for_chain(self, executor) -> None:
+        """Before the first sample: every estimator input has a matched subscriber and
+        fault_status a matched publisher (reliable, volatile topics drop what is published
+        before matching), then a short settling time for the estimators' own matching."""
+        log = self.get_logger()
+        t_end = time.monotonic() + 30.0
+        ins = ("imu", "odom", "cmd_wrench", "motor_commands")
+        sub = next(s for s in self.subscriptions if s.topic_name.endswith("fault_status"))
+        while time.monotonic() < t_end:
+            if all(self.pub[k].get_subscription_count() > 0 for k in ins) and sub.get_publisher_count() > 0:
+                break
+            executor.spin_once(timeout_sec=0.05)
+        else:
+            log.warn("estimator chain not (fully) connected after 30 s; starting anyway")
+        t_settle = time.monotonic() + 0.5
+        while time.monotonic() < t_settle:
+            executor.spin_once(timeout_sec=0.05)
+
+    def run(self, executor) -> int:
+        log = self.get_logger()
+        while not self.started:
+            executor.spin_once(timeout_sec=0.1)
+        self._wait_for_chain(executor)
+        log.info("run started")
+        dt = self.sim.dt_imu_s
+        wall0 = time.monotonic()
+        next_report = 0
+        lockstep = self.pacing == "lockstep"
+        late = 0
+        nxt = self.samples[0] if self.samples is not None else self.sim.step()
+        for k in range(self.n_steps):
+            s = nxt
+            if not lockstep:
+                target = wall0 + s.t_s / self.factor
+                while True:
+                    now = time.monotonic()
+                    if now >= target:
+                        break
+                    executor.spin_once(timeout_sec=target - now)
+                if time.monotonic() - target > dt / self.factor:
+                    late += 1
+            self.publish_sample(s)
+            # the plant does not depend on the estimators: step it while they work
+            if k + 1 < self.n_steps:
+                nxt = self.samples[k + 1] if self.samples is not None else self.sim.step()
+            if lockstep:
+                want = c.stamp_ns(c.to_stamp(s.t_s))
+                deadline = time.monotonic() + self.timeout_s
+                while self.status_ns < want:
+                    if time.monotonic() > deadline:
+                        log.error(f"lockstep: no fault_status for t={s.t_s:.4f} s within {self.timeout_s:g} s "
+                                  f"(sample {k + 1}/{self.n_steps}); is the estimator chain running?")
+                        return c.EXIT_ERROR
+                    executor.spin_once(timeout_sec=0.05)
+            if k >= next_report:
+                log.info(f"t = {s.t_s:6.2f} s ({100 * k / self.n_steps:3.0f} %)")
+                next_report += max(1, self.n_steps // 10)
+        # let the last statuses come back
+        want = c.stamp_ns(c.to_stamp((self.n_steps - 1) * dt))
+        deadline = time.monotonic() + 2.0
+        while self.status_ns < want and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        wall = time.monotonic() - wall0
+        sim_t = (self.n_steps - 1) * dt
+        lost = self.n_steps - self.n_status
+        log.info(f"scenario finished: {self.n_steps} samples, {sim_t:.2f} s simulated in {wall:.2f} s wall "
+                 f"({sim_t / wall:.2f}x real time), fault_status received {self.n_status}/{self.n_steps}"
+                 + (f", late samples {late}" if not lockstep else ""))
+        if lost and not lockstep:
+            log.warn(f"{lost} fault_status messages never arrived")
+        return c.EXIT_OK
+
+
+def _spin(node: SimulatorNode) -> int:
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        return node.run(ex)
+    finally:
+        ex.remove_node(node)
+
+
+def main(args=None) -> int:
+    return c.run_node(NODE_NAME, SimulatorNode, args, spin=_spin)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,458 @@
+"""``pifdi-orchestrator``: run a scenario through the pifdi ROS 2 node graph.
+
+Starts each node as its own process (pifdi-simulator, pifdi-wind-ekf, pifdi-dob,
+pifdi-fault-isolator) with the project's params files, on a private DDS domain
+(ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless told otherwise), records
+the estimators' outputs and the truth topics with its own node, waits until the graph is
+connected, starts the simulator (its ~/start service), shows progress and at the end
+prints the Case 1 results table built from what the graph published, writes the figures
+and, on request, JSON.
+
+If a node dies, the orchestrator names it and its exit reason, stops the others and
+exits non-zero (2 when the node rejected its parameters, else 1). Ctrl-C stops
+everything (exit 130). Every child runs in its own process group, which is killed
+on the way out; children also get SIGTERM if the orchestrator itself dies.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import ctypes
+import logging
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+log = logging.getLogger("pifdi.orchestrator")
+
+NODES = (  # (node name, console script, uses sim time)
+    ("simulator", "pifdi-simulator", False),
+    ("wind_ekf", "pifdi-wind-ekf", True),
+    ("dob", "pifdi-dob", True),
+    ("fault_isolator", "pifdi-fault-isolator", True),
+)
+
+# (topic, min publishers, min subscribers) the graph needs before the run can start
+CONNECTIONS = (
+    ("/imu", 1, 2), ("/odom", 1, 1), ("/cmd_wrench", 1, 2), ("/motor_commands", 1, 1),
+    ("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2),
+)
+
+EXIT_NODE_FAILED = 1
+EXIT_CONFIG = 2
+EXIT_INTERRUPTED = 130
+
+
+class NodeFailed(RuntimeError):
+    def __init__(self, child: "Child", reason: str):
+        self.child, self.reason = child, reason
+        super().__init__(f"node '{child.name}' ({child.script}, pid {child.pid}) {reason}")
+
+
+def _describe_exit(code: int) -> str:
+    if code < 0:
+        try:
+            return f"was killed by signal {signal.Signals(-code).name}"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    return f"exited with code {code}"
+
+
+def _pdeathsig():
+    """In the child before exec: own session, SIGTERM when the orchestrator dies."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
+    except Exception:
+        pass
+
+
+class Child:
+    """One node process; its output is collected (last lines kept) and forwarded."""
+
+    def __init__(self, name: str, script: str, cmd: list[str], env: dict, echo: str):
+        self.name, self.script = name, script
+        self.lines: collections.deque[str] = collections.deque(maxlen=40)
+        self.echo = echo   # 'all' | 'warn' | 'none'
+        self.proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=_pdeathsig,
+                                     text=True, errors="replace", bufsize=1)
+        self.pid = self.proc.pid
+        self.stopping = False
+        self._reader = threading.Thread(target=self._read, name=f"out-{name}", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            line = line.rstrip("\n")
+            self.lines.append(line)
+            if self.echo == "all" or (self.echo == "warn" and any(
+                    k in line for k in ("[WARN]", "[ERROR]", "[FATAL]", "Traceback", "Error"))):
+                sys.stderr.write(f"[{self.name}] {line}\n")
+                sys.stderr.flush()
+
+    def poll(self):
+        return self.proc.poll()
+
+    def signal_group(self, sig) -> None:
+        try:
+            os.killpg(self.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+    def tail(self, n: int = 15) -> str:
+        self._reader.join(timeout=1.0)
+        return "\n".join(f"    [{self.name}] {x}" for x in list(self.lines)[-n:])
+
+
+def stop_children(children: list[Child], grace_s: float = 5.0) -> None:
+    """SIGINT every process group, then SIGTERM, then SIGKILL; reap everything."""
+    for ch in children:
+        ch.stopping = True
+    for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+        alive = [ch for ch in children if ch.poll() is None]
+        for ch in alive:
+            ch.signal_group(sig)
+        t_end = time.monotonic() + wait
+        while alive and time.monotonic() < t_end:
+            alive = [ch for ch in alive if ch.poll() is None]
+            time.sleep(0.02)
+    for ch in children:
+        # the group may still hold grandchildren (none expected): make sure it is gone
+        ch.signal_group(signal.SIGKILL)
+        try:
+            ch.proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+def default_domain_id() -> int:
+    """A domain id for this run: 1..100 from the pid (Fast DDS ports stay valid below 101)."""
+    return 1 + os.getpid() % 100
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="pifdi-orchestrator", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=__doc__,
+        epilog="examples:\n"
+               "  pifdi-orchestrator                         # Case 1, lockstep, table + figures in out/case1_graph\n"
+               "  pifdi-orchestrator --pacing realtime --realtime-factor 0.5 --json out/graph.json\n"
+               "  pifdi-orchestrator --scenario my.yaml --seed 7 --no-figures --set detector.threshold_n_m=0.1\n")
+    ap.add_argument("--scenario", default="case1", help="scenario name in config/scenarios or a YAML path (default: case1)")
+    ap.add_argument("--seed", type=int, default=None, help="trial seed (default: the scenario's)")
+    ap.add_argument("--duration", type=float, default=None, metavar="S",
+                    help="simulate only the first S seconds (default: the scenario's duration)")
+    ap.add_argument("--pacing", choices=("lockstep", "realtime"), default="lockstep",
+                    help="lockstep: the next sample waits for the isolator's status of the last one (default); "
+                         "realtime: the simulator publishes on the wall clock")
+    ap.add_argument("--realtime-factor", type=float, default=1.0, metavar="X",
+                    help="realtime pacing: simulated seconds per wall second (default 1.0)")
+    ap.add_argument("--params", action="append", default=[], metavar="FILE",
+                    help="extra ROS 2 params file given to every node after config/{airframe,sim,fdi}.yaml (repeatable)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override one parameter in every node, e.g. --set detector.threshold_n_m=0.1 (repeatable)")
+    ap.add_argument("--figures", metavar="DIR", default="out/case1_graph", help="directory for the PNG figures (default: out/case1_graph)")
+    ap.add_argument("--no-figures", action="store_true", help="do not write figures")
+    ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    ap.add_argument("--domain-id", type=int, default=None, metavar="N",
+                    help="ROS_DOMAIN_ID of the run (default: derived from the pid, 1..100)")
+    ap.add_argument("--discovery-range", default="LOCALHOST", choices=("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT"),
+                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of the run (default: LOCALHOST)")
+    ap.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
+                    help="give up when the graph is not connected after S seconds (default 60)")
+    ap.add_argument("--lockstep-timeout", type=float, default=10.0, metavar="S",
+                    help="lockstep: the simulator gives up when a sample's fault_status takes longer (default 10)")
+    ap.add_argument("--precompute", action="store_true",
+                    help="simulate the whole trial before starting, so publishing is not limited by the plant's cost")
+    ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn",
+                    help="which lines of the nodes' output to show (default: warnings and errors)")
+    ap.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    return ap
+
+
+def node_command(script: str, name: str, sim_time: bool, param_files: list[str], sets: list[str],
+                 extra: list[str]) -> list[str]:
+    exe = str(Path(sys.executable).parent / script)
+    cmd = [exe, "--ros-args", "-r", f"__node:={name}"]
+    for f in param_files:
+        cmd += ["--params-file", f]
+    if sim_time:
+        cmd += ["-p", "use_sim_time:=true"]
+    for s in sets:
+        k, v = s.split("=", 1)
+        cmd += ["-p", f"{k.strip()}:={v.strip()}"]
+    return cmd + extra
+
+
+class Orchestrator:
+    def __init__(self, args):
+        self.args = args
+        self.children: list[Child] = []
+        self.node = None
+
+    # ------------------------------------------------------------ set-up
+    def param_files(self) -> list[str]:
+        from pifdi_estimators.params import default_param_files
+        files = [str(p) for p in default_param_files()] + [str(Path(p).resolve()) for p in self.args.params]
+        for f in files:
+            if not Path(f).is_file():
+                raise FileNotFoundError(f"params file not found: {f}")
+        return files
+
+    def start_nodes(self, env: dict, files: list[str]) -> None:
+        a = self.args
+        for name, script, sim_time in NODES:
+            extra = []
+            if name == "simulator":
+                extra = ["-p", f"scenario:={self.scenario_path}", "-p", f"pacing:={a.pacing}",
+                         "-p", f"realtime_factor:={float(a.realtime_factor)!r}",
+                         "-p", f"lockstep_timeout_s:={float(a.lockstep_timeout)!r}"]
+                if a.seed is not None:
+                    extra += ["-p", f"seed:={int(a.seed)}"]
+                if a.duration is not None:
+                    extra += ["-p", f"duration_s:={float(a.duration)!r}"]
+                if a.precompute:
+                    extra += ["-p", "precompute:=true"]
+            cmd = node_command(script, name, sim_time, files, a.set, extra)
+            self.children.append(Child(name, script, cmd, env, a.node_output))
+            log.debug("started %s (pid %d): %s", name, self.children[-1].pid, " ".join(cmd))
+
+    def check_children(self, finished_ok=("simulator",)) -> Child | None:
+        """Raise NodeFailed for a child that died; return the simulator when it exited 0."""
+        done = None
+        for ch in self.children:
+            code = ch.poll()
+            if code is None or ch.stopping:
+                continue
+            if code == 0 and ch.name in finished_ok:
+                done = ch
+                continue
+            raise NodeFailed(ch, _describe_exit(code))
+        return done
+
+    def spin(self, t: float = 0.05) -> None:
+        import rclpy
+        rclpy.spin_once(self.node, timeout_sec=t)
+
+    def wait_connected(self, client) -> None:
+        t_end = time.monotonic() + self.args.connect_timeout
+        last_report = time.monotonic()
+        while True:
+            self.check_children()
+            missing = []
+            for topic, n_pub, n_sub in CONNECTIONS:
+                p, s = self.node.count_publishers(topic), self.node.count_subscribers(topic)
+                if p < n_pub or s < n_sub:
+                    missing.append(f"{topic} ({p}/{n_pub} pub, {s}/{n_sub} sub)")
+            missing += [f"{t} (not matched)" for t in self.node.unmatched()]
+            if not client.service_is_ready():
+                missing.append("/simulator/start service")
+            if not missing:
+                return
+            if time.monotonic() > t_end:
+                raise TimeoutError("graph not connected after %.0f s: %s" % (self.args.connect_timeout,
+                                                                           ", ".join(missing)))
+            if time.monotonic() - last_report > 10.0:
+                log.info("waiting for: %s", ", ".join(missing))
+                last_report = time.monotonic()
+            self.spin(0.05)
+
+    def call_start(self, client) -> None:
+        from std_srvs.srv import Trigger
+        fut = client.call_async(Trigger.Request())
+        t_end = time.monotonic() + 10.0
+        while not fut.done():
+            self.check_children()
+            if time.monotonic() > t_end:
+                raise TimeoutError("the simulator did not answer ~/start within 10 s")
+            self.spin(0.05)
+        res = fut.result()
+        if not res.success:
+            raise RuntimeError(f"the simulator refused to start: {res.message}")
+        log.info("%s", res.message)
+
+    # ------------------------------------------------------------ run
+    def run(self) -> int:
+        a = self.args
+        from .scenario import load_scenario, resolve_scenario_path
+        from .cli_common import Progress
+        try:
+            self.scenario_path = str(resolve_scenario_path(a.scenario).resolve())
+            scenario = load_scenario(self.scenario_path)
+            files = self.param_files()
+        except (FileNotFoundError, ValueError) as exc:
+            log.error("%s", exc)
+            return EXIT_CONFIG
+        domain = default_domain_id() if a.domain_id is None else a.domain_id
+        env = dict(os.environ)
+        env.update(ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0",
+                   RCUTILS_LOGGING_BUFFERED_STREAM="0")
+        if a.discovery_range == "SYSTEM_DEFAULT":
+            env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = a.discovery_range
+        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID",)})
+        if "ROS_AUTOMATIC_DISCOVERY_RANGE" in env:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        else:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        log.info("scenario %s, pacing %s, ROS_DOMAIN_ID=%d, discovery %s", scenario.name, a.pacing, domain,
+                 a.discovery_range)
+
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from std_srvs.srv import Trigger
+        from .graph_record import GraphRecorder
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        t_wall0 = time.monotonic()
+        try:
+            self.node = GraphRecorder()
+            client = self.node.create_client(Trigger, "/simulator/start")
+            self.start_nodes(env, files)
+            self.wait_connected(client)
+            log.info("graph connected after %.1f s; starting the simulator", time.monotonic() - t_wall0)
+            self.call_start(client)
+            t_run0 = time.monotonic()
+            duration = a.duration if a.duration is not None else scenario.duration_s
+            # the simulator's sample count (same arithmetic)
+            dt = None
+            prog = Progress(f"{scenario.name} graph ({a.pacing})", not a.quiet)
+            sim_done = None
+            while sim_done is None:
+                sim_done = self.check_children()
+                self.spin(0.05)
+                n = self.node.count("fault_status")
+                if dt is None and n > 1:
+                    dt = 1.0 / self._imu_rate(files)
+                if dt:
+                    prog(n, int(round(duration / dt)) + 1)
+            wall_run = time.monotonic() - t_run0
+            # drain what is still queued for the recorder
+            n_expected = self._expected_samples(files, duration)
+            t_end = time.monotonic() + 10.0
+            while time.monotonic() < t_end:
+                self.check_children()
+                if all(self.node.count(t) >= n_expected for t in self.node.raw):
+                    break
+                self.spin(0.05)
+            prog.done()
+        except NodeFailed as exc:
+            ch = exc.child
+            log.error("%s; stopping the other nodes", exc)
+            sys.stderr.write(f"last output of '{ch.name}':\n{ch.tail()}\n")
+            code = ch.poll()
+            stop_children(self.children)
+            return EXIT_CONFIG if code == 2 else EXIT_NODE_FAILED
+        except (TimeoutError, RuntimeError) as exc:
+            log.error("%s", exc)
+            stop_children(self.children)
+            return EXIT_NODE_FAILED
+        except KeyboardInterrupt:
+            log.warning("interrupted; stopping the nodes")
+            stop_children(self.children)
+            return EXIT_INTERRUPTED
+        finally:
+            if any(ch.poll() is None for ch in self.children):
+                stop_children(self.children)
+        try:
+            return self.report(scenario, files, wall_run)
+        finally:
+            if self.node is not None:
+                self.node.destroy_node()
+            rclpy.try_shutdown()
+
+    def _params(self, files):
+        from pifdi_estimators.params import load_params
+        import yaml
+        p = load_params(files)
+        for s in self.args.set:
+            k, v = s.split("=", 1)
+            p[k.strip()] = yaml.safe_load(v)
+        return p
+
+    def _imu_rate(self, files) -> float:
+        from .sensors import SensorConfig
+        return SensorConfig.from_params(self._params(files)).imu_rate_hz
+
+    def _expected_samples(self, files, duration) -> int:
+        return int(round(duration * self._imu_rate(files))) + 1
+
+    # ------------------------------------------------------------ results
+    def report(self, scenario, files, wall_run: float) -> int:
+        from pifdi_estimators.params import ParameterError
+        from pifdi_estimators.pipeline import FdiConfig
+        from .graph_record import build_record
+        from .report import case1_metrics, results_table, write_json
+        import numpy as np
+        a = self.args
+        try:
+            cfg = FdiConfig.from_params(self._params(files))
+        except ParameterError as exc:
+            log.error("%s", exc)
+            return EXIT_CONFIG
+        msgs = self.node.decode()
+        rec, info = build_record(msgs, cfg)
+        duration = a.duration if a.duration is not None else scenario.duration_s
+        n_expected = self._expected_samples(files, duration)
+        lost = {t: n_expected - c for t, c in info["counts"].items() if c < n_expected}
+        if lost:
+            log.warning("messages missing from the recording (expected %d each): %s", n_expected,
+                        ", ".join(f"{t}: {n}" for t, n in lost.items()))
+        try:
+            m = case1_metrics(rec, phases=scenario.phases, fault_t_s=info["fault_t_s"],
+                              fault_motor=info["fault_motor"], fault_fraction=info["fault_fraction"],
+                              threshold_n_m=rec["threshold_n_m"], arm_time_s=cfg.arm_time_s)
+        except (ValueError, IndexError) as exc:
+            # e.g. a run cut before (or too soon after) the fault: no Case 1 table
+            log.warning("no Case 1 table for this run (%s); summary only", exc)
+            t_det = rec["detection_time_s"]
+            det = (f"{t_det:.3f} s, motor {rec['detected_motor']}" if math.isfinite(t_det) else "none")
+            print(f"{scenario.name} (ROS 2 graph, {a.pacing}): {info['samples']}/{n_expected} samples, "
+                  f"max residual {float(np.nanmax(rec['residual_norm_n_m'])):.3f} N m, detection {det}")
+            return 0
+        sim_t = float(rec["t_s"][-1] - rec["t_s"][0])
+        m.update(mode=f"graph-{a.pacing}", wall_time_s=wall_run, samples=info["samples"],
+                 samples_expected=n_expected, messages_missing=lost, simulated_s=sim_t)
+        seed = a.seed if a.seed is not None else scenario.seed
+        print(results_table(m, f"{scenario.name} (ROS 2 graph, {a.pacing}, seed {seed})"))
+        print(f"\nsimulated {sim_t:.1f} s in {wall_run:.1f} s wall ({sim_t / max(wall_run, 1e-9):.2f}x real time); "
+              f"{info['samples']}/{n_expected} fault_status samples recorded")
+        if not a.no_figures and math.isfinite(info["fault_t_s"]):
+            from .figures import write_case1_figures
+            paths = write_case1_figures(rec, scenario.phases, info["fault_t_s"], m["threshold_n_m"], a.figures,
+                                        m["detection_time_s"])
+            m["figures"] = paths
+            print("figures: " + ", ".join(paths))
+        if a.json:
+            Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+            write_json(a.json, m)
+            print(f"results: {a.json}")
+        return 0
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    for s in args.set:
+        if "=" not in s:
+            raise SystemExit(f"--set expects NAME=VALUE, got {s!r}")
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, stream=sys.stderr,
+                        format="[%(levelname)s] [orchestrator]: %(message)s")
+    orch = Orchestrator(args)
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, on_term)
+    try:
+        return orch.run()
+    except KeyboardInterrupt:
+        stop_children(orch.children)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())
