@@ -147,10 +147,10 @@ def case1_metrics(rec: Mapping[str, Any], *, phases: Mapping[str, tuple], fault_
 def results_table(m: Mapping[str, Any], title: str = "Case 1") -> str:
     """The results table beside the paper's figures, as text."""
     def row(name, ours, paper):
-        return f"| {name:<44} | {ours:<26} | {paper:<24} |"
+        return f"| {name:<44} | {ours:<36} | {paper:<24} |"
 
     lines = [f"{title}: PI-FDI results (threshold {m['threshold_n_m']:.3f} N m)", "",
-             row("metric", "pifdi", "paper"), row("-" * 44, "-" * 26, "-" * 24)]
+             row("metric", "pifdi", "paper"), row("-" * 44, "-" * 36, "-" * 24)]
     fa = " (FALSE ALARM)" if m.get("false_alarm") else ""
     lines += [
         row("P1 max residual ||d_fault|| [N m]", _fmt(m["p1_max_residual_n_m"]), PAPER_CASE1["p1_max_residual_n_m"]),
