@@ -48,6 +48,7 @@ def test_flight_stays_controlled(result):
     assert m["attitude_error_max_prefault_deg"] < 1.5
     assert m["altitude_loss_after_fault_m"] < 1.0
     assert m["recovery_s"] < 1.0
+    assert m["max_position_error_m"] < 2.0        # position hold through the gust and the loss
 
 
 def test_figures_are_written_as_png(result):
@@ -56,3 +57,25 @@ def test_figures_are_written_as_png(result):
     assert names == ["fig3_decoupling.png", "fig4_flight.png", "fig5_trajectory.png"]
     for p in (out / "fig").glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000
+
+
+@pytest.mark.parametrize("truth_law, est_law", [("flapping", "flapping")])
+def test_the_flapping_law_works_when_estimator_and_plant_match(truth_law, est_law, tmp_path):
+    """The notes: either law works if the estimator's law matches the plant's."""
+    out = tmp_path / "flap.json"
+    rc = case1.main(["--no-figures", "--quiet", "--json", str(out), "--duration", "12",
+                     "--set", f"truth.wind_moment_law={truth_law}", "--set", f"airframe.wind_moment_law={est_law}"])
+    assert rc == 0
+    m = json.loads(out.read_text())
+    assert m["false_alarm"] is False and m["isolated_motor"] == 1 and m["latency_s"] <= 0.10
+
+
+def test_a_mismatched_wind_law_wrecks_the_residual(tmp_path):
+    """paper_eq2 plant, flapping estimator: residual of order sqrt(2) C_m |v_w| (> 1 N m) before the fault."""
+    out = tmp_path / "mismatch.json"
+    rc = case1.main(["--no-figures", "--quiet", "--json", str(out), "--duration", "6",
+                     "--set", "truth.wind_moment_law=paper_eq2", "--set", "airframe.wind_moment_law=flapping"])
+    assert rc == 0
+    m = json.loads(out.read_text())
+    assert m["p1_max_residual_n_m"] > 1.0
+    assert np.isfinite(m["detection_time_s"]) and m["detection_time_s"] < 2.0   # alarm at once

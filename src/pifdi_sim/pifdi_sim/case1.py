@@ -50,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="case1", help="scenario name in config/scenarios or a YAML path (default: case1)")
     ap.add_argument("--seed", type=int, default=None, help="trial seed (default: the scenario's)")
+    ap.add_argument("--duration", type=float, default=None, help="override the scenario duration [s]")
     add_params_args(ap)
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     ap.add_argument("--figures", metavar="DIR", default="out/case1", help="directory for the PNG figures (default: out/case1)")
@@ -64,6 +65,10 @@ def main(argv=None) -> int:
     try:
         params = merged_params(args.params, parse_overrides(args.set))
         scenario = load_scenario(args.scenario)
+        if args.duration is not None:
+            if not args.duration > 0:
+                raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+            scenario.duration_s = args.duration
         seeds = [args.seed] if args.seed is not None else None
         prog = Progress(f"{scenario.name} in-process", not args.quiet)
         t0 = time.perf_counter()

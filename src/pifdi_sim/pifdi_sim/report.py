@@ -124,23 +124,26 @@ def case1_metrics(rec: Mapping[str, Any], *, phases: Mapping[str, tuple], fault_
         wn = np.linalg.norm(w[:, :2], axis=1)
         post = (t >= fault_t_s) & (t < fault_t_s + 2.0)
         before = (t >= fault_t_s - 2.0) & (t < fault_t_s)
-        out["rate_spike_deg_s"] = float(np.abs(w[post, 0]).max())
-        out["rate_spike_pitch_deg_s"] = float(np.abs(w[post, 1]).max())
-        level = float(wn[before].max())
-        out["prefault_rate_level_deg_s"] = level
-        k_peak = np.nonzero(post)[0][np.argmax(wn[post])]
-        rec_t = float("nan")
-        hold = 0.2
-        for k in range(k_peak, t.size):
-            if wn[k] <= level:
-                win = (t >= t[k]) & (t < t[k] + hold)
-                if np.all(wn[win] <= level):
-                    rec_t = float(t[k] - fault_t_s)
-                    break
-        out["recovery_s"] = rec_t
         p = np.asarray(rec["p_n_m"], float)
-        alt = -p[:, 2]
-        out["altitude_loss_after_fault_m"] = float(alt[t < fault_t_s][-1] - alt[t >= fault_t_s].min())
+        nan = float("nan")
+        out.update(rate_spike_deg_s=nan, rate_spike_pitch_deg_s=nan, prefault_rate_level_deg_s=nan,
+                   recovery_s=nan, altitude_loss_after_fault_m=nan)
+        if post.any() and before.any():        # the run reaches past the fault
+            out["rate_spike_deg_s"] = float(np.abs(w[post, 0]).max())
+            out["rate_spike_pitch_deg_s"] = float(np.abs(w[post, 1]).max())
+            level = float(wn[before].max())
+            out["prefault_rate_level_deg_s"] = level
+            k_peak = np.nonzero(post)[0][np.argmax(wn[post])]
+            for k in range(k_peak, t.size):
+                if wn[k] <= level:
+                    win = (t >= t[k]) & (t < t[k] + 0.2)
+                    if np.all(wn[win] <= level):
+                        out["recovery_s"] = float(t[k] - fault_t_s)
+                        break
+            alt = -p[:, 2]
+            out["altitude_loss_after_fault_m"] = float(alt[t < fault_t_s][-1] - alt[t >= fault_t_s].min())
+        hold = p[0]
+        out["max_position_error_m"] = float(np.linalg.norm(p[t >= t_start] - hold, axis=1).max())
     return out
 
 
@@ -172,6 +175,7 @@ def results_table(m: Mapping[str, Any], title: str = "Case 1") -> str:
             row("roll-rate spike after fault [deg/s]", _fmt(m["rate_spike_deg_s"], 2), PAPER_CASE1["rate_spike_deg_s"]),
             row("rates back to pre-fault level after [s]", _fmt(m["recovery_s"], 3), PAPER_CASE1["recovery_s"]),
             row("altitude loss after fault [m]", _fmt(m["altitude_loss_after_fault_m"], 3), "no critical loss"),
+            row("max distance from the hold point [m]", _fmt(m["max_position_error_m"], 3), "-"),
         ]
     bl = ("false alarm at %.3f s" % m["baseline_detection_time_s"]) if m["baseline_false_alarm"] else \
         ("detects at %s s" % _fmt(m["baseline_detection_time_s"]))
