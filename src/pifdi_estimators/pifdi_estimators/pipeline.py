@@ -186,10 +186,11 @@ class IsolatorStage:
     """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector.
 
     Before a detection, scores and severity use the residual low-passed with
-    ``smoothing_s``. From the detection on, the motor is latched; once the DOB has settled
+    ``smoothing_s``. At the detection the motor is latched (argmax of eq. 6); once the DOB has settled
     (``severity_delay_s`` after the detection) the severity uses the mean residual since
     then (over at most ``severity_window_s``, then a moving exponential average with that
-    time constant), which averages turbulence out.
+    time constant), which averages turbulence out, and the isolation is re-evaluated on
+    that mean residual.
     """
 
     def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
@@ -233,6 +234,10 @@ class IsolatorStage:
         w = np.where(settled, 1.0 / np.maximum(self.n_sev, 1.0), 0.0)[:, None]
         self.r_sev = np.where(settled[:, None], (1 - w) * self.r_sev + w * d_fault, 0.0)
         r_for_sev = np.where(settled[:, None], self.r_sev, self.r_smooth)
+        # once settled, the isolation is refined on the mean residual (more evidence, same rule)
+        refined = isolate(isolation_scores(self.r_sev, self.af.mixer))
+        self.latched_motor = np.where(settled, refined, self.latched_motor)
+        motor = np.where(det, self.latched_motor, best)
         sev_n, frac = severity(r_for_sev, self.af.mixer, motor, f_model)   # eq. (7)
         return IsolatorOutput(float(t_s), d_fault, norm, scores, motor, sev_n, frac, armed,
                               self.detector.detected.copy(), new, self.detector.detection_time_s.copy())

@@ -144,3 +144,101 @@ def write_case1_figures(rec, phases, fault_t, threshold, out_dir, t_det=None) ->
         fig5_trajectory(rec, fault_t, p, t_det)
         paths.append(str(p))
     return paths
+
+
+# ------------------------------------------------------------------ Monte Carlo figures
+def mc_figures(faulty, metrics, mixer, out_dir) -> list[str]:
+    """Fig. 6 (residuals on the roll-pitch plane with the -m_i directions), the confusion
+    matrices, latency against severity, detection rate against wind speed."""
+    plt = _plt()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    N = mixer.shape[1]
+    paths = []
+    colours = plt.cm.tab10(np.arange(N) % 10)
+    true = faulty["fault_motor"].astype(int)
+    fig, axs = plt.subplots(1, 2, figsize=(13, 6))
+    for ax, pre, title in ((axs[0], "", "PI-FDI decoupled residual"), (axs[1], "base_", "standard DOB (raw change)")):
+        x, y = faulty[pre + "res_roll"], faulty[pre + "res_pitch"]
+        lim = np.nanpercentile(np.abs(np.concatenate([x, y])), 99) if np.isfinite(x).any() else 1.0
+        lim = max(lim, 0.1) * 1.15
+        for i in range(N):
+            sel = (true == i + 1) & np.isfinite(x)
+            ax.scatter(x[sel], y[sel], s=10, color=colours[i], label=f"motor {i + 1}")
+            d = -mixer[:2, i] / np.linalg.norm(mixer[:2, i]) * lim * 0.95
+            ax.plot([0, d[0]], [0, d[1]], color=colours[i], lw=1.5, ls="--")
+            ax.text(d[0] * 1.02, d[1] * 1.02, f"-m{i + 1}", color=colours[i], fontsize=8)
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_aspect("equal")
+        ax.axhline(0, color="k", lw=0.5)
+        ax.axvline(0, color="k", lw=0.5)
+        ax.set_xlabel("roll moment [N m]")
+        ax.set_ylabel("pitch moment [N m]")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=7, loc="lower right")
+    fig.suptitle("Fig. 6 (pifdi): settled residuals of detected faults, coloured by the true motor")
+    fig.tight_layout()
+    p = out / "fig6_residual_clusters.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(str(p))
+
+    fig, axs = plt.subplots(1, 2, figsize=(12, 5))
+    for ax, key, title in ((axs[0], "pifdi", "PI-FDI"), (axs[1], "standard_dob", "standard DOB")):
+        c = np.array(metrics[key]["confusion"])
+        ax.imshow(c, cmap="Blues")
+        for (r, k), v in np.ndenumerate(c):
+            ax.text(k, r, str(v), ha="center", va="center", fontsize=8,
+                    color="white" if v > c.max() / 2 else "black")
+        ax.set_xticks(range(N + 1), [str(i + 1) for i in range(N)] + ["missed"])
+        ax.set_yticks(range(N), [str(i + 1) for i in range(N)])
+        ax.set_xlabel("isolated motor")
+        ax.set_ylabel("true motor")
+        ax.set_title(f"{title}: isolation of detected faults")
+    fig.tight_layout()
+    p = out / "confusion_matrix.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(str(p))
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for pre, lab, mk in (("", "PI-FDI", "o"), ("base_", "standard DOB", "x")):
+        det = faulty[pre + "det_t"]
+        ok = np.isfinite(det) & (det >= faulty["fault_t"])
+        ax.scatter(100 * faulty["fault_fraction"][ok], det[ok] - faulty["fault_t"][ok], s=12, marker=mk, label=lab)
+    ax.set_xlabel("injected loss [% of the motor's thrust]")
+    ax.set_ylabel("detection latency [s]")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    ax.set_title("Detection latency against severity")
+    fig.tight_layout()
+    p = out / "latency_vs_severity.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(str(p))
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    edges = np.arange(0, 16.0, 2.5)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    for pre, lab in (("", "PI-FDI"), ("base_", "standard DOB")):
+        det = faulty[pre + "det_t"]
+        ok = np.isfinite(det) & (det >= faulty["fault_t"])
+        rate = [ok[(faulty["mean_speed_m_s"] >= a) & (faulty["mean_speed_m_s"] < b)].mean()
+                if ((faulty["mean_speed_m_s"] >= a) & (faulty["mean_speed_m_s"] < b)).any() else np.nan
+                for a, b in zip(edges[:-1], edges[1:])]
+        ax.plot(centres, 100 * np.array(rate), marker="o", label=lab)
+    ax.set_xlabel("mean wind speed [m/s]")
+    ax.set_ylabel("detection rate [%]")
+    ax.set_ylim(-2, 102)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Detection rate against wind speed (5-40 % losses)")
+    fig.tight_layout()
+    p = out / "detection_vs_wind.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(str(p))
+    return paths

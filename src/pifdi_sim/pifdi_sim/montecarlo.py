@@ -1,0 +1,471 @@
+"""Monte Carlo engine (Case 2): N trials stepping together on the batch axis, over cores.
+
+Every trial draws its wind, gust and fault from its own random stream
+(``SeedSequence([master_seed, kind, index])``) and its sensor/turbulence noise from
+streams keyed by its own seed, and trials are always grouped into chunks of a fixed size
+whatever the number of worker processes. So the same master seed gives the same numbers
+per trial on one core or on many, and a trial run alone through the single-vehicle path
+gives the same result as inside a batch (to floating-point rounding of batched products).
+
+Per trial only a summary is kept (no time series): detection time, isolated motor,
+severity, the settled mean residual (Fig. 6), the largest pre-fault residual, and the same
+for the standard-DOB baseline.
+"""
+from __future__ import annotations
+
+import copy
+import multiprocessing as mp
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import yaml
+
+from pifdi_estimators.isolation import isolate, isolation_scores, severity
+from pifdi_estimators.pipeline import FdiConfig, FdiPipeline
+
+from .scenario import GustSpec, TrialSpec, resolve_scenario_path
+from .simulation import Simulation
+
+KIND_FAULTY, KIND_FREE = 1, 0
+SEED_STRIDE = 1_000_000
+FREE_OFFSET = 500_000
+
+
+@dataclass
+class McScenario:
+    name: str
+    seed: int
+    calibration_seed: int
+    n_trials: int
+    fault_free_trials: int
+    duration_s: float
+    altitude_m: float
+    ranges: dict
+    severity_bands: list
+    wind_bands_m_s: list
+    threshold_n_m: float | None = None
+    path: str = ""
+
+    @classmethod
+    def load(cls, name_or_path: str = "case2") -> "McScenario":
+        path = resolve_scenario_path(name_or_path)
+        d = yaml.safe_load(path.read_text())
+        if "ranges" not in d:
+            raise ValueError(f"{path.name}: not a Monte Carlo scenario (no 'ranges')")
+        sc = cls(str(d.get("name", path.stem)), int(d["seed"]), int(d.get("calibration_seed", d["seed"] + 7)),
+                 int(d.get("n_trials", 300)), int(d.get("fault_free_trials", d.get("n_trials", 300))),
+                 float(d["duration_s"]), float(d.get("altitude_m", 10.0)), dict(d["ranges"]),
+                 list(d.get("severity_bands", [0.05, 0.1, 0.2, 0.3, 0.4])),
+                 list(d.get("wind_bands_m_s", [0, 5, 10, 15])),
+                 d.get("threshold_n_m"), str(path))
+        if sc.seed == sc.calibration_seed:
+            raise ValueError(f"{path.name}: calibration_seed must differ from seed")
+        return sc
+
+
+def _u(rng, lo_hi):
+    lo, hi = float(lo_hi[0]), float(lo_hi[1])
+    return float(lo + (hi - lo) * rng.random())
+
+
+def make_trials(sc: McScenario, master_seed: int, n: int, faulty: bool, n_motors: int,
+                start: int = 0) -> list[TrialSpec]:
+    """Trials ``start .. start+n-1`` of a kind; each draws from its own stream."""
+    r = sc.ranges
+    out = []
+    for idx in range(start, start + n):
+        rng = np.random.default_rng(np.random.SeedSequence([master_seed, KIND_FAULTY if faulty else KIND_FREE, idx]))
+        speed = _u(rng, r["mean_speed_m_s"])
+        direc = np.deg2rad(_u(rng, r["mean_direction_deg"]))
+        t_fault = _u(rng, r["fault_time_s"])
+        motor = int(rng.integers(1, n_motors + 1))
+        frac = _u(rng, r["fault_fraction"])
+        g_mag = _u(rng, r["gust_magnitude_m_s"])
+        g_dir = np.deg2rad(_u(rng, r["gust_direction_deg"]))
+        g_dur = _u(rng, r["gust_duration_s"])
+        at_fault = rng.random() < float(r.get("gust_peak_at_fault_fraction", 0.0))
+        peak = t_fault if at_fault else _u(rng, r["gust_peak_s"])
+        w20 = r.get("turbulence_w20", "mean_wind")
+        w20 = speed if w20 == "mean_wind" else float(w20)
+        seed = master_seed * SEED_STRIDE + (0 if faulty else FREE_OFFSET) + idx
+        fault = ({"mode": r.get("fault_mode", "partial_loss"), "motor": motor, "fraction": frac, "t_start_s": t_fault}
+                 if faulty else {"mode": "none"})
+        out.append(TrialSpec(seed=seed, mean_speed_m_s=speed, mean_dir_rad=direc, turbulence=True, w20_m_s=w20,
+                             altitude_m=sc.altitude_m,
+                             gusts=[GustSpec(max(0.0, peak - g_dur / 2), g_dur, g_mag, g_dir)],
+                             fault=fault))
+    return out
+
+
+# --------------------------------------------------------------------------- running
+SUMMARY_FIELDS = ("det_t", "det_motor", "sev_frac", "sev_n", "settled", "res_roll", "res_pitch", "res_yaw",
+                  "max_prefault_res", "base_det_t", "base_det_motor", "base_sev_frac", "base_res_roll",
+                  "base_res_pitch", "base_res_yaw", "base_max_prefault_res")
+
+
+def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_s: float,
+                threshold_n_m: float, progress=None) -> dict[str, np.ndarray]:
+    """Run a batch of trials through plant + PI-FDI; return per-trial summary arrays."""
+    sim = Simulation(params, trials)
+    cfg = FdiConfig.from_params(params)
+    B = sim.B
+    fdi = FdiPipeline(sim.af_nominal, cfg, B, threshold_n_m)
+    af = sim.af_nominal
+    t_fault = sim.faults.t_start_s
+    settle = cfg.severity_delay_s + cfg.severity_window_s
+    n_steps = int(round(duration_s / sim.dt_imu_s)) + 1
+    out = {k: np.full(B, np.nan) for k in SUMMARY_FIELDS}
+    out["det_motor"][:] = 0
+    out["base_det_motor"][:] = 0
+    out["settled"][:] = 0
+    out["max_prefault_res"][:] = 0
+    out["base_max_prefault_res"][:] = 0
+    captured = np.zeros(B, dtype=bool)
+    base_sum = np.zeros((B, 3))
+    base_n = np.zeros(B)
+    last_f_model = None
+    for k in range(n_steps):
+        s = sim.step()
+        o = fdi.step(s.fdi)
+        iso = o["iso"]
+        t = s.t_s
+        pre = t < t_fault
+        if iso.armed:
+            out["max_prefault_res"] = np.where(pre, np.maximum(out["max_prefault_res"], iso.residual_norm_n_m),
+                                               out["max_prefault_res"])
+        base_r = o["baseline_residual_n_m"]
+        if fdi.baseline.reference is not None:
+            bn = np.linalg.norm(base_r, axis=1)
+            out["base_max_prefault_res"] = np.where(pre, np.maximum(out["base_max_prefault_res"], bn),
+                                                    out["base_max_prefault_res"])
+        # PI-FDI: capture the reported diagnosis `settle` seconds after the detection
+        det_t = iso.detection_time_s
+        cap = iso.detected & ~captured & (t >= det_t + settle - 1e-9)
+        if cap.any() or k == n_steps - 1:
+            if k == n_steps - 1:
+                cap = iso.detected & ~captured
+            r = np.where(iso.detected[:, None], fdi.isolator.r_sev, iso.d_fault_n_m)
+            out["sev_frac"] = np.where(cap, iso.severity_fraction, out["sev_frac"])
+            out["sev_n"] = np.where(cap, iso.severity_n, out["sev_n"])
+            out["det_motor"] = np.where(cap, iso.motor_idx + 1, out["det_motor"])
+            out["settled"] = np.where(cap, (t >= det_t + settle - 1e-9).astype(float), out["settled"])
+            for j, name in enumerate(("res_roll", "res_pitch", "res_yaw")):
+                out[name] = np.where(cap, r[:, j], out[name])
+            captured |= cap
+        # baseline: same detector on the raw DOB change; diagnosis from its mean residual
+        bdet = fdi.baseline.detector
+        bt = bdet.detection_time_s
+        in_win = bdet.detected & (t >= bt + cfg.severity_delay_s - 1e-9) & (t < bt + settle - 1e-9)
+        base_sum += np.where(in_win[:, None], base_r, 0.0)
+        base_n += in_win
+        last_f_model = fdi.isolator.lag.value
+        if progress is not None and k % 250 == 0:
+            progress(k, n_steps)
+    out["det_t"] = fdi.isolator.detector.detection_time_s.copy()
+    out["base_det_t"] = fdi.baseline.detector.detection_time_s.copy()
+    has = base_n > 0
+    r_base = np.where(has[:, None], base_sum / np.maximum(base_n, 1)[:, None], 0.0)
+    bm = isolate(isolation_scores(r_base, af.mixer))
+    sev_n, frac = severity(r_base, af.mixer, bm, last_f_model)
+    out["base_det_motor"] = np.where(has, bm + 1, 0).astype(float)
+    out["base_sev_frac"] = np.where(has, frac, np.nan)
+    for j, name in enumerate(("base_res_roll", "base_res_pitch", "base_res_yaw")):
+        out[name] = np.where(has, r_base[:, j], np.nan)
+    # the truth of each trial
+    out["fault_t"] = t_fault.copy()
+    out["fault_motor"] = sim.faults.motor.astype(float)
+    out["fault_fraction"] = sim.faults.fraction.copy()
+    out["mean_speed_m_s"] = np.array([tr.mean_speed_m_s for tr in trials])
+    out["gust_m_s"] = np.array([tr.gusts[0].magnitude_m_s if tr.gusts else 0.0 for tr in trials])
+    out["gust_peak_s"] = np.array([tr.gusts[0].t_start_s + tr.gusts[0].duration_s / 2 if tr.gusts else np.nan
+                                   for tr in trials])
+    out["seed"] = np.array([tr.seed for tr in trials], dtype=float)
+    return out
+
+
+def _worker(args):
+    params, trials, duration, thr = args
+    return run_summary(params, trials, duration, thr)
+
+
+def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_s: float, threshold_n_m: float,
+               *, workers: int | None = None, chunk_size: int = 100, progress=None) -> dict[str, np.ndarray]:
+    """Run trials in fixed-size chunks on ``workers`` processes; concatenate in trial order."""
+    p = dict(params)
+    p["wind_ekf.backend"] = "vectorized"   # the batched twin of filterpy's EKF (tested equal to 1e-9)
+    chunks = [list(trials[i:i + chunk_size]) for i in range(0, len(trials), chunk_size)]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(chunks)))
+    jobs = [(p, c, duration_s, threshold_n_m) for c in chunks]
+    results = []
+    if workers == 1:
+        for i, j in enumerate(jobs):
+            results.append(_worker(j))
+            if progress:
+                progress(i + 1, len(jobs))
+    else:
+        ctx = mp.get_context("fork")
+        with ctx.Pool(workers) as pool:
+            for i, r in enumerate(pool.imap(_worker, jobs)):
+                results.append(r)
+                if progress:
+                    progress(i + 1, len(jobs))
+    return {k: np.concatenate([r[k] for r in results]) for k in results[0]}
+
+
+# --------------------------------------------------------------------------- metrics
+METHODS = (("pifdi", ""), ("standard_dob", "base_"))
+
+
+def _band_labels(edges, fmt):
+    return [fmt(a, b) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def _stats(x):
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {"n": 0, "median": None, "p95": None, "max": None}
+    return {"n": int(x.size), "median": float(np.median(x)), "p95": float(np.percentile(x, 95)),
+            "max": float(x.max())}
+
+
+def mc_metrics(faulty: Mapping[str, np.ndarray], free: Mapping[str, np.ndarray], sc: McScenario,
+               n_motors: int, threshold_n_m: float) -> dict[str, Any]:
+    """Detection, false alarms, isolation, latency and severity, for PI-FDI and the baseline."""
+    sev_edges, wind_edges = sc.severity_bands, sc.wind_bands_m_s
+    frac, speed, fault_t = faulty["fault_fraction"], faulty["mean_speed_m_s"], faulty["fault_t"]
+    true_motor = faulty["fault_motor"].astype(int)
+    sev_bin = np.clip(np.digitize(frac, sev_edges[1:-1]), 0, len(sev_edges) - 2)
+    wind_bin = np.clip(np.digitize(speed, wind_edges[1:-1]), 0, len(wind_edges) - 2)
+    sev_labels = _band_labels(sev_edges, lambda a, b: f"{100 * a:.0f}-{100 * b:.0f} %")
+    wind_labels = _band_labels(wind_edges, lambda a, b: f"{a:.0f}-{b:.0f} m/s")
+    res: dict[str, Any] = {"threshold_n_m": float(threshold_n_m), "n_faulty": int(frac.size),
+                           "n_fault_free": int(free["det_t"].size), "severity_bands": sev_labels,
+                           "wind_bands": wind_labels}
+    for name, pre in METHODS:
+        det_t = faulty[pre + "det_t"]
+        motor = faulty[pre + "det_motor"].astype(int)
+        pre_alarm = np.isfinite(det_t) & (det_t < fault_t)
+        detected = np.isfinite(det_t) & (det_t >= fault_t)
+        correct = detected & (motor == true_motor)
+        m: dict[str, Any] = {}
+        m["detection_rate"] = float(detected.mean())
+        m["detection_rate_by_severity"] = [float(detected[sev_bin == b].mean()) if (sev_bin == b).any() else None
+                                           for b in range(len(sev_labels))]
+        m["detection_rate_by_wind"] = [float(detected[wind_bin == b].mean()) if (wind_bin == b).any() else None
+                                       for b in range(len(wind_labels))]
+        m["false_alarms_fault_free"] = int(np.isfinite(free[pre + "det_t"]).sum())
+        m["false_alarms_prefault"] = int(pre_alarm.sum())
+        m["isolation_accuracy_detected"] = float(correct.sum() / detected.sum()) if detected.any() else None
+        m["isolation_accuracy_overall"] = float(correct.mean())
+        conf = np.zeros((n_motors, n_motors + 1), dtype=int)      # last column: not detected
+        for tm, dm, d in zip(true_motor, motor, detected):
+            conf[tm - 1, (dm - 1) if d and dm > 0 else n_motors] += 1
+        m["confusion"] = conf.tolist()
+        lat = np.where(detected, det_t - fault_t, np.nan)
+        m["latency_s"] = _stats(lat)
+        m["latency_s_by_severity"] = [_stats(lat[sev_bin == b]) for b in range(len(sev_labels))]
+        near20 = (frac >= 0.15) & (frac < 0.25)
+        m["latency_s_20pct"] = _stats(lat[near20])
+        err = np.where(correct, 100.0 * (faulty[pre + "sev_frac"] - frac), np.nan)
+        e = err[np.isfinite(err)]
+        m["severity_error_pp"] = ({"mean_abs": float(np.mean(np.abs(e))), "p95_abs": float(np.percentile(np.abs(e), 95)),
+                                   "mean_signed": float(np.mean(e)), "n": int(e.size)} if e.size else None)
+        key = "max_prefault_res" if pre == "" else "base_max_prefault_res"
+        m["max_residual_fault_free_n_m"] = float(np.nanmax(free[key])) if free[key].size else None
+        res[name] = m
+    return res
+
+
+def _fmt_pct(x):
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def metrics_table(m: Mapping[str, Any]) -> str:
+    a, b = m["pifdi"], m["standard_dob"]
+
+    def row(name, x, y):
+        return f"| {name:<42} | {x:<20} | {y:<20} |"
+
+    def lat(s):
+        return "-" if not s or s["n"] == 0 else f"{s['median']:.3f} / {s['p95']:.3f} / {s['max']:.3f}"
+
+    lines = [f"Monte Carlo: {m['n_faulty']} faulty + {m['n_fault_free']} fault-free trials, "
+             f"threshold {m['threshold_n_m']:.3f} N m (same detector for both)", "",
+             row("metric", "PI-FDI", "standard DOB"), row("-" * 42, "-" * 20, "-" * 20),
+             row("detection rate (all faults)", _fmt_pct(a["detection_rate"]), _fmt_pct(b["detection_rate"]))]
+    for i, lab in enumerate(m["severity_bands"]):
+        lines.append(row(f"  severity {lab}", _fmt_pct(a["detection_rate_by_severity"][i]),
+                         _fmt_pct(b["detection_rate_by_severity"][i])))
+    for i, lab in enumerate(m["wind_bands"]):
+        lines.append(row(f"  mean wind {lab}", _fmt_pct(a["detection_rate_by_wind"][i]),
+                         _fmt_pct(b["detection_rate_by_wind"][i])))
+    lines += [
+        row("false alarms, fault-free trials", f"{a['false_alarms_fault_free']} / {m['n_fault_free']}",
+            f"{b['false_alarms_fault_free']} / {m['n_fault_free']}"),
+        row("false alarms, pre-fault windows", f"{a['false_alarms_prefault']} / {m['n_faulty']}",
+            f"{b['false_alarms_prefault']} / {m['n_faulty']}"),
+        row("isolation accuracy, detected faults", _fmt_pct(a["isolation_accuracy_detected"]),
+            _fmt_pct(b["isolation_accuracy_detected"])),
+        row("isolation accuracy, all faults", _fmt_pct(a["isolation_accuracy_overall"]),
+            _fmt_pct(b["isolation_accuracy_overall"])),
+        row("latency median / p95 / max [s]", lat(a["latency_s"]), lat(b["latency_s"])),
+    ]
+    for i, lab in enumerate(m["severity_bands"]):
+        lines.append(row(f"  latency, severity {lab}", lat(a["latency_s_by_severity"][i]),
+                         lat(b["latency_s_by_severity"][i])))
+
+    def sev(s):
+        return "-" if not s else f"{s['mean_abs']:.2f} / {s['p95_abs']:.2f}"
+    lines.append(row("severity error mean / p95 [pp]", sev(a["severity_error_pp"]), sev(b["severity_error_pp"])))
+    lines.append(row("max residual, fault-free trials [N m]", f"{a['max_residual_fault_free_n_m']:.3f}",
+                     f"{b['max_residual_fault_free_n_m']:.3f}"))
+    return "\n".join(lines)
+
+
+def table2(m: Mapping[str, Any], case1: Mapping[str, Any] | None = None) -> str:
+    """The paper's Table 2, regenerated from these runs (Case 1 figures when given)."""
+    a, b = m["pifdi"], m["standard_dob"]
+
+    def row(name, x, y, px, py):
+        return f"| {name:<36} | {x:<22} | {y:<22} | {px:<18} | {py:<14} |"
+    lat_b = "N/A (false alarm)" if case1 and case1.get("baseline_false_alarm") else "-"
+    lines = ["Table 2 (regenerated)", "",
+             row("metric", "standard DOB (ours)", "PI-FDI (ours)", "standard DOB (paper)", "PI-FDI (paper)"),
+             row("-" * 36, "-" * 22, "-" * 22, "-" * 18, "-" * 14)]
+    if case1:
+        lines.append(row("max residual, wind only (Case 1 P2)", f"{case1['p2_raw_dob_max_n_m']:.2f} N m",
+                         f"{case1['p2_max_residual_n_m']:.2f} N m", "0.8 N m", "0.2 N m"))
+        lines.append(row("detection latency (Case 1, 20 %)", lat_b, f"{case1['latency_s']:.3f} s", "N/A (false alarm)", "0.18 s"))
+    lines.append(row("max residual, fault-free MC trials", f"{b['max_residual_fault_free_n_m']:.2f} N m",
+                     f"{a['max_residual_fault_free_n_m']:.2f} N m", "-", "-"))
+    s20a, s20b = a["latency_s_20pct"], b["latency_s_20pct"]
+    lines.append(row("MC latency, 15-25 % faults (median)", "-" if not s20b["n"] else f"{s20b['median']:.3f} s",
+                     "-" if not s20a["n"] else f"{s20a['median']:.3f} s", "-", "-"))
+    lines.append(row(f"isolation accuracy ({m['n_faulty']} trials)",
+                     f"{_fmt_pct(b['isolation_accuracy_detected'])} of detected",
+                     f"{_fmt_pct(a['isolation_accuracy_detected'])} of detected", "Low (ambiguity)", ">99 %"))
+    lines.append(row("false alarms (fault-free trials)", f"{b['false_alarms_fault_free']} / {m['n_fault_free']}",
+                     f"{a['false_alarms_fault_free']} / {m['n_fault_free']}", "-", "near zero"))
+    return "\n".join(lines)
+
+
+def write_csv(path, faulty, free) -> None:
+    keys = list(faulty.keys())
+    with open(path, "w") as fh:
+        fh.write("kind,index," + ",".join(keys) + "\n")
+        for kind, d in (("faulty", faulty), ("fault_free", free)):
+            n = d[keys[0]].size
+            for i in range(n):
+                vals = []
+                for k in keys:
+                    v = d[k][i]
+                    vals.append("" if not np.isfinite(v) else repr(float(v)))
+                fh.write(f"{kind},{i}," + ",".join(vals) + "\n")
+
+
+# --------------------------------------------------------------------------- command
+def build_parser():
+    import argparse
+    ap = argparse.ArgumentParser(prog="pifdi-montecarlo", description=(
+        "Case 2: the Monte Carlo of the paper. Runs N faulty and N fault-free randomised trials "
+        "(config/scenarios/case2.yaml) on the batch axis over the machine's cores, prints the "
+        "metrics for PI-FDI and the standard-DOB baseline side by side and Table 2, writes a "
+        "per-trial CSV, a JSON summary and PNG figures."))
+    ap.add_argument("--scenario", default="case2", help="Monte Carlo scenario (default: case2)")
+    ap.add_argument("--trials", type=int, default=None, help="number of faulty trials (default: the scenario's)")
+    ap.add_argument("--fault-free", type=int, default=None, help="number of fault-free trials (default: the scenario's)")
+    ap.add_argument("--seed", type=int, default=None, help="master seed (default: the scenario's evaluation seed)")
+    ap.add_argument("--threshold", type=float, default=None,
+                    help="detector threshold [N m] (default: the scenario's calibrated threshold_n_m)")
+    ap.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    ap.add_argument("--chunk-size", type=int, default=100, help="trials per batch (fixed, so results do not depend on --workers)")
+    ap.add_argument("--out", default="out/case2", help="directory for CSV, JSON and figures (default: out/case2)")
+    ap.add_argument("--json", metavar="PATH", help="JSON summary path (default: OUT/case2.json)")
+    ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--quiet", action="store_true")
+    from .cli_common import add_params_args
+    add_params_args(ap)
+    return ap
+
+
+def run_case2(params, sc: McScenario, *, n_faulty, n_free, seed, threshold, workers, chunk_size, progress=None):
+    from pifdi_estimators.airframe import build_airframe
+    n_motors = build_airframe(params).n_motors
+    faulty_trials = make_trials(sc, seed, n_faulty, True, n_motors)
+    free_trials = make_trials(sc, seed, n_free, False, n_motors)
+    allt = faulty_trials + free_trials
+    res = run_trials(params, allt, sc.duration_s, threshold, workers=workers, chunk_size=chunk_size, progress=progress)
+    faulty = {k: v[:n_faulty] for k, v in res.items()}
+    free = {k: v[n_faulty:] for k, v in res.items()}
+    return faulty, free
+
+
+def main(argv=None) -> int:
+    import logging
+    import sys
+    import time
+
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.params import ParameterError
+
+    from .cli_common import Progress, parse_overrides, setup_logging
+    from .report import write_json
+    from .simulation import merged_params
+
+    args = build_parser().parse_args(argv)
+    setup_logging(args.quiet)
+    log = logging.getLogger("pifdi.montecarlo")
+    try:
+        params = merged_params(args.params, parse_overrides(args.set))
+        sc = McScenario.load(args.scenario)
+        thr = args.threshold if args.threshold is not None else sc.threshold_n_m
+        if thr is None or not np.isfinite(thr) or thr <= 0:
+            raise ValueError(f"no valid threshold: run `pifdi-calibrate --scenario {sc.name} --write` or pass --threshold")
+        n_faulty = sc.n_trials if args.trials is None else args.trials
+        n_free = sc.fault_free_trials if args.fault_free is None else args.fault_free
+        if n_faulty < 1 or n_free < 0:
+            raise ValueError("--trials must be >= 1 and --fault-free >= 0")
+        seed = sc.seed if args.seed is None else args.seed
+        if seed == sc.calibration_seed:
+            raise ValueError("the evaluation seed must differ from the calibration seed")
+        prog = Progress(f"{sc.name}: {n_faulty + n_free} trials", not args.quiet)
+        t0 = time.perf_counter()
+        faulty, free = run_case2(params, sc, n_faulty=n_faulty, n_free=n_free, seed=seed, threshold=thr,
+                                 workers=args.workers, chunk_size=args.chunk_size, progress=prog)
+        prog.done()
+        wall = time.perf_counter() - t0
+    except (ParameterError, ValueError, FileNotFoundError) as exc:
+        log.error("%s", exc)
+        return 2
+    af = build_airframe(params)
+    m = mc_metrics(faulty, free, sc, af.n_motors, thr)
+    m.update(wall_time_s=wall, seed=seed, workers=args.workers, chunk_size=args.chunk_size,
+             trials_per_s=(n_faulty + n_free) / wall)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(metrics_table(m))
+    case1_json = Path("out/case1/case1.json")
+    c1 = None
+    if case1_json.is_file():
+        import json
+        c1 = json.loads(case1_json.read_text())
+    print()
+    print(table2(m, c1))
+    print(f"\n{n_faulty + n_free} trials in {wall:.1f} s wall ({m['trials_per_s']:.1f} trials/s)")
+    write_csv(out / "trials.csv", faulty, free)
+    if not args.no_figures:
+        from .figures import mc_figures
+        m["figures"] = mc_figures(faulty, m, af.mixer, out)
+    jpath = args.json or str(out / "case2.json")
+    write_json(jpath, m)
+    print(f"per-trial results: {out / 'trials.csv'}; summary: {jpath}")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())
