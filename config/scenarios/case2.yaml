@@ -26,3 +26,4 @@ ranges:
   fault_mode: partial_loss
 severity_bands: [0.05, 0.10, 0.20, 0.30, 0.40]   # band edges for the metrics
 wind_bands_m_s: [0.0, 5.0, 10.0, 15.0]           # band edges for the metrics [m/s]
+threshold_n_m: 0.3996            # detector threshold for this envelope [N m]; set by `pifdi-calibrate --scenario case2 --write`

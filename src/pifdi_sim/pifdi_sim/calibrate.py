@@ -58,6 +58,21 @@ def calibrate(params, scenario, seeds, margin: float, progress=None) -> dict:
             "threshold_n_m": worst * margin}
 
 
+def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None, progress=None) -> dict:
+    """Fault-free Monte Carlo trials drawn with the scenario's *calibration* seed."""
+    from pifdi_estimators.airframe import build_airframe
+
+    from .montecarlo import make_trials, run_trials
+    trials = make_trials(mc, mc.calibration_seed, n_trials, False, build_airframe(params).n_motors)
+    res = run_trials(params, trials, mc.duration_s, 1e9, workers=workers, progress=progress)
+    per_trial = res["max_prefault_res"]
+    worst = float(per_trial.max())
+    return {"scenario": mc.name, "calibration_seed": mc.calibration_seed, "n_trials": n_trials, "margin": margin,
+            "max_residual_n_m": worst, "p95_of_trial_max_n_m": float(np.percentile(per_trial, 95)),
+            "threshold_n_m": worst * margin,
+            "max_residual_per_trial_n_m": [float(x) for x in per_trial]}
+
+
 def write_threshold(path: Path, value: float) -> None:
     text = path.read_text()
     new, n = re.subn(r"(^\s*threshold_n_m:\s*)([0-9.eE+-]+)", lambda mm: f"{mm.group(1)}{value:.4f}", text,
@@ -74,7 +89,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default=f"{CALIBRATION_SEED_BASE}-{CALIBRATION_SEED_BASE + 19}",
                     help="calibration seeds, e.g. 1000-1019 or 1000,1001 (must be >= 1000)")
     ap.add_argument("--margin", type=float, default=1.25, help="threshold = margin x max fault-free residual (default 1.25)")
-    ap.add_argument("--write", action="store_true", help="write the threshold into config/fdi.yaml")
+    ap.add_argument("--write", action="store_true",
+                    help="write the threshold into config/fdi.yaml (Case 1) or into the Monte Carlo scenario file")
+    ap.add_argument("--trials", type=int, default=None,
+                    help="Monte Carlo scenarios: number of fault-free calibration trials (default: the scenario's fault_free_trials)")
+    ap.add_argument("--workers", type=int, default=None, help="Monte Carlo scenarios: worker processes (default: all cores)")
     add_params_args(ap)
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     ap.add_argument("--quiet", action="store_true")
@@ -89,6 +108,28 @@ def main(argv=None) -> int:
         return 2
     try:
         params = merged_params(args.params, parse_overrides(args.set))
+        from .montecarlo import McScenario
+        try:
+            mc = McScenario.load(args.scenario)
+        except ValueError:
+            mc = None
+        if mc is not None:
+            n = args.trials or mc.fault_free_trials
+            prog = Progress(f"calibration ({n} fault-free Monte Carlo trials, seed {mc.calibration_seed})", not args.quiet)
+            t0 = time.perf_counter()
+            res = calibrate_montecarlo(params, mc, n, args.margin, args.workers, prog)
+            prog.done()
+            res["wall_time_s"] = time.perf_counter() - t0
+            print(f"fault-free {mc.name}: {n} trials (calibration seed {mc.calibration_seed}), max ||d_fault|| = "
+                  f"{res['max_residual_n_m']:.4f} N m (p95 of per-trial maxima {res['p95_of_trial_max_n_m']:.4f}); "
+                  f"threshold = {args.margin} x max = {res['threshold_n_m']:.4f} N m")
+            if args.write:
+                path = Path(mc.path)
+                write_threshold(path, res["threshold_n_m"])
+                print(f"wrote threshold_n_m = {res['threshold_n_m']:.4f} into {path}")
+            if args.json:
+                write_json(args.json, res)
+            return 0
         scenario = load_scenario(args.scenario)
         prog = Progress(f"calibration ({len(seeds)} fault-free runs)", not args.quiet)
         t0 = time.perf_counter()
