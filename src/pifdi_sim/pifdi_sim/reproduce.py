@@ -1,0 +1,132 @@
+"""``pifdi-report``: run Case 1 and Case 2 and write one Markdown report with the figures,
+every number beside the paper's claim.
+
+    pifdi-report [--out out/report] [--trials 300] [--fault-free 300]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pifdi_estimators.airframe import build_airframe
+from pifdi_estimators.params import ParameterError
+
+from .case1 import metrics_for, trial_record
+from .cli_common import Progress, add_params_args, parse_overrides, setup_logging
+from .figures import mc_figures, write_case1_figures
+from .montecarlo import McScenario, mc_metrics, metrics_table, run_case2, table2, write_csv
+from .report import results_table, write_json
+from .scenario import load_scenario
+from .simulation import merged_params, run_in_process
+
+log = logging.getLogger("pifdi.report")
+
+
+def _pct(x):
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def verdicts(c1: dict, mc: dict) -> list[str]:
+    """Plain sentences: where pifdi does better or worse than the paper, and why."""
+    a, b = mc["pifdi"], mc["standard_dob"]
+    out = []
+    lat = c1["latency_s"]
+    out.append(f"**Case 1 latency: {lat:.3f} s against the paper's 0.18 s ({'better' if lat < 0.18 else 'worse'}).** "
+               "The wind EKF runs at the DOB's bandwidth (50 rad/s), so the residual floor stays far below the "
+               "fault and a 5-sample debounce is enough.")
+    out.append(f"**Case 1 gust phase: max residual {c1['p2_max_residual_n_m']:.3f} N m (paper < 0.2), raw DOB change "
+               f"{c1['p2_raw_dob_max_n_m']:.2f} N m (paper ~0.8); the standard DOB false-alarms at "
+               f"{c1['baseline_detection_time_s']:.2f} s**, as the paper says it does.")
+    out.append(f"**Severity in Case 1: {100 * c1['severity_fraction']:.1f} % for 20 % injected.** Across the Monte Carlo "
+               f"the severity error of correctly isolated faults is {a['severity_error_pp']['mean_abs']:.2f} pp on average "
+               f"(p95 {a['severity_error_pp']['p95_abs']:.2f} pp)." if a["severity_error_pp"] else
+               "No severity error could be computed (no correct isolation).")
+    iso = a["isolation_accuracy_detected"]
+    out.append(f"**Isolation accuracy of detected faults: {_pct(iso)} (paper > 99 %)"
+               f"{' - met' if iso is not None and iso >= 0.99 else ' - NOT met'}.** "
+               f"Over all faults, detected or not, it is {_pct(a['isolation_accuracy_overall'])}.")
+    out.append(f"**False alarms: {a['false_alarms_fault_free']} in {mc['n_fault_free']} fault-free trials and "
+               f"{a['false_alarms_prefault']} in {mc['n_faulty']} pre-fault windows** with the threshold calibrated "
+               f"on distinct seeds ({mc['threshold_n_m']:.3f} N m); the standard DOB with the same detector: "
+               f"{b['false_alarms_fault_free']} and {b['false_alarms_prefault']}.")
+    rates = ", ".join(f"{lab}: {_pct(r)}" for lab, r in zip(mc["severity_bands"], a["detection_rate_by_severity"]))
+    wr = ", ".join(f"{lab}: {_pct(r)}" for lab, r in zip(mc["wind_bands"], a["detection_rate_by_wind"]))
+    out.append(f"**Detection rate: {_pct(a['detection_rate'])} overall - worse than the paper implies for small "
+               f"faults.** By severity: {rates}. By mean wind: {wr}. The paper gives no detection rate. With one "
+               "fixed threshold that must stay silent over the whole 0-15 m/s envelope, the residual floor is set "
+               "by the windiest trials: vertical turbulence (which the 2-state EKF cannot see, v_w,z = 0 in eq. 2) "
+               "enters the yaw moment through C_moment,z and the horizontal estimate through the tilt, and grows "
+               "with the wind speed. Small losses at high wind stay under it.")
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="pifdi-report", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="out/report", help="report directory (default: out/report)")
+    ap.add_argument("--trials", type=int, default=None, help="Monte Carlo faulty trials (default: the scenario's 300)")
+    ap.add_argument("--fault-free", type=int, default=None, help="Monte Carlo fault-free trials (default: 300)")
+    ap.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    ap.add_argument("--quiet", action="store_true")
+    add_params_args(ap)
+    args = ap.parse_args(argv)
+    setup_logging(args.quiet)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        params = merged_params(args.params, parse_overrides(args.set))
+        sc1 = load_scenario("case1")
+        t0 = time.perf_counter()
+        prog = Progress("Case 1", not args.quiet)
+        data = run_in_process(params, sc1, progress=prog)
+        prog.done()
+        c1 = metrics_for(data, sc1, params)
+        c1_wall = time.perf_counter() - t0
+        figs1 = write_case1_figures(trial_record(data, 0), sc1.phases, float(data["fault_t_start_s"][0]),
+                                    c1["threshold_n_m"], out, c1["detection_time_s"])
+        mc = McScenario.load("case2")
+        if mc.threshold_n_m is None or mc.threshold_n_m <= 0:
+            raise ValueError("case2 has no calibrated threshold: run `pifdi-calibrate --scenario case2 --write`")
+        n_f = mc.n_trials if args.trials is None else args.trials
+        n_0 = mc.fault_free_trials if args.fault_free is None else args.fault_free
+        t0 = time.perf_counter()
+        prog = Progress(f"Case 2 ({n_f + n_0} trials)", not args.quiet)
+        faulty, free = run_case2(params, mc, n_faulty=n_f, n_free=n_0, seed=mc.seed, threshold=mc.threshold_n_m,
+                                 workers=args.workers, chunk_size=100, progress=prog)
+        prog.done()
+        mc_wall = time.perf_counter() - t0
+    except (ParameterError, ValueError, FileNotFoundError) as exc:
+        log.error("%s", exc)
+        return 2
+    af = build_airframe(params)
+    m2 = mc_metrics(faulty, free, mc, af.n_motors, mc.threshold_n_m)
+    figs2 = mc_figures(faulty, m2, af.mixer, out)
+    write_csv(out / "case2_trials.csv", faulty, free)
+    write_json(out / "case1.json", c1)
+    write_json(out / "case2.json", m2)
+    lines = ["# pifdi reproduction report", "",
+             f"Generated by `pifdi-report` on {time.strftime('%Y-%m-%d %H:%M:%S')}. Case 1 ran in {c1_wall:.0f} s, "
+             f"Case 2 ({n_f} faulty + {n_0} fault-free trials) in {mc_wall:.0f} s.", "",
+             "## Verdict", ""] + [f"- {v}" for v in verdicts(c1, m2)] + [
+             "", "## Case 1 (seed 1, in-process)", "", "```", results_table(c1), "```", ""]
+    lines += [f"![{Path(p).stem}]({Path(p).name})" for p in figs1]
+    lines += ["", f"## Case 2: Monte Carlo (seed {mc.seed}; threshold calibrated on seed {mc.calibration_seed})", "",
+              "```", metrics_table(m2), "```", "", "## Table 2", "", "```", table2(m2, c1), "```", ""]
+    lines += [f"![{Path(p).stem}]({Path(p).name})" for p in figs2]
+    lines += ["", "Isolation is evaluated under the loss-only hypothesis of eq. (6): on a Hexa-X, motors 1/2, "
+              "3/4 and 5/6 are mirror images, so a gain on one would read as a loss on the other.",
+              "", "Per-trial results: `case2_trials.csv`; summaries: `case1.json`, `case2.json`."]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines[:20]))
+    print(f"\nreport: {out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

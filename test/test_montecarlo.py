@@ -1,0 +1,97 @@
+"""Monte Carlo engine: reproducibility across core counts, batch = single-vehicle path,
+and the paper's statistical claims on the full 300 + 300 trials."""
+import copy
+
+import numpy as np
+import pytest
+
+from pifdi_sim.montecarlo import McScenario, make_trials, mc_metrics, run_case2, run_trials
+from pifdi_sim.scenario import Scenario
+from pifdi_sim.simulation import merged_params, run_in_process
+
+
+@pytest.fixture(scope="module")
+def params():
+    return merged_params()
+
+
+@pytest.fixture(scope="module")
+def short_mc():
+    """case2 cut to 5 s trials with the fault at 2.5-3.5 s (enough for detection + settling)."""
+    sc = McScenario.load("case2")
+    sc = copy.deepcopy(sc)
+    sc.duration_s = 5.0
+    sc.ranges["fault_time_s"] = [2.5, 3.5]
+    sc.ranges["fault_fraction"] = [0.25, 0.40]
+    sc.ranges["gust_peak_s"] = [1.5, 4.5]
+    return sc
+
+
+@pytest.fixture(scope="module")
+def small_runs(params, short_mc):
+    trials = make_trials(short_mc, short_mc.seed, 6, True, 6)
+    one = run_trials(params, trials, short_mc.duration_s, short_mc.threshold_n_m, workers=1, chunk_size=3)
+    two = run_trials(params, trials, short_mc.duration_s, short_mc.threshold_n_m, workers=2, chunk_size=3)
+    return trials, one, two
+
+
+def test_trials_are_drawn_from_their_own_streams(short_mc):
+    a = make_trials(short_mc, 5, 10, True, 6)
+    b = make_trials(short_mc, 5, 4, True, 6, start=6)          # trials 6..9 drawn on their own
+    assert [t.seed for t in a[6:]] == [t.seed for t in b]
+    assert [t.fault for t in a[6:]] == [t.fault for t in b]
+    assert len({t.seed for t in a}) == 10
+    free = make_trials(short_mc, 5, 10, False, 6)
+    assert not {t.seed for t in a} & {t.seed for t in free}
+    assert all(t.fault["mode"] == "none" for t in free)
+    assert all(0.25 <= t.fault["fraction"] <= 0.40 for t in a)
+
+
+def test_same_seed_same_results_on_one_core_and_two(small_runs):
+    _, one, two = small_runs
+    assert one.keys() == two.keys()
+    for k in one:
+        np.testing.assert_array_equal(one[k], two[k], err_msg=k)
+    assert np.isfinite(one["det_t"]).sum() >= 4          # the comparison covers real detections
+
+
+def test_a_trial_alone_matches_the_same_trial_in_a_batch(params, short_mc, small_runs):
+    trials, one, _ = small_runs
+    i = int(np.nanargmin(np.where(np.isfinite(one["det_t"]), one["det_t"], np.nan)))   # a detected trial
+    sc = Scenario("alone", short_mc.duration_s, trials[i].seed, trials[i], {})
+    data = run_in_process(params, sc, threshold_n_m=short_mc.threshold_n_m)   # filterpy EKF, B = 1
+    assert data["detection_time_s"][0] == pytest.approx(one["det_t"][i], abs=1e-9)
+    assert data["detected_motor"][0] == one["det_motor"][i]
+    k = int(np.searchsorted(data["t_s"], one["det_t"][i] + 1.06 - 1e-9))
+    assert data["severity_fraction"][k, 0] == pytest.approx(one["sev_frac"][i], abs=1e-6)
+
+
+@pytest.fixture(scope="module")
+def full_mc(params):
+    sc = McScenario.load("case2")
+    assert sc.n_trials == 300 and sc.fault_free_trials == 300
+    faulty, free = run_case2(params, sc, n_faulty=300, n_free=300, seed=sc.seed, threshold=sc.threshold_n_m,
+                             workers=None, chunk_size=100)
+    return sc, faulty, free, mc_metrics(faulty, free, sc, 6, sc.threshold_n_m)
+
+
+def test_monte_carlo_isolation_accuracy_of_detected_faults_at_least_99_percent(full_mc):
+    _, _, _, m = full_mc
+    assert m["pifdi"]["isolation_accuracy_detected"] >= 0.99
+    assert m["pifdi"]["detection_rate"] > 0.3          # a claim about many detections, not a handful
+
+
+def test_monte_carlo_zero_false_alarms_with_the_calibrated_threshold(full_mc):
+    sc, _, free, m = full_mc
+    assert sc.seed != sc.calibration_seed
+    assert m["pifdi"]["false_alarms_fault_free"] == 0
+    assert m["pifdi"]["false_alarms_prefault"] == 0
+    assert np.all(free["max_prefault_res"] < sc.threshold_n_m)
+
+
+def test_monte_carlo_reports_detection_by_severity_band_and_beats_the_baseline(full_mc):
+    _, _, _, m = full_mc
+    rates = m["pifdi"]["detection_rate_by_severity"]
+    assert len(rates) == 4 and all(r is not None for r in rates)
+    assert rates[-1] >= rates[0]                       # larger losses are easier
+    assert m["standard_dob"]["false_alarms_fault_free"] > m["pifdi"]["false_alarms_fault_free"]
