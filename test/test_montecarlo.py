@@ -10,6 +10,9 @@ from pifdi_sim.scenario import Scenario
 from pifdi_sim.simulation import merged_params, run_in_process
 
 
+SMALL_THR = 0.25
+
+
 @pytest.fixture(scope="module")
 def params():
     return merged_params()
@@ -30,8 +33,10 @@ def short_mc():
 @pytest.fixture(scope="module")
 def small_runs(params, short_mc):
     trials = make_trials(short_mc, short_mc.seed, 6, True, 6)
-    one = run_trials(params, trials, short_mc.duration_s, short_mc.threshold_n_m, workers=1, chunk_size=3)
-    two = run_trials(params, trials, short_mc.duration_s, short_mc.threshold_n_m, workers=2, chunk_size=3)
+    # a lower threshold than the calibrated one: these tests are about reproducibility, and
+    # more detections make the comparison cover more of the diagnosis
+    one = run_trials(params, trials, short_mc.duration_s, SMALL_THR, workers=1, chunk_size=3)
+    two = run_trials(params, trials, short_mc.duration_s, SMALL_THR, workers=2, chunk_size=3)
     return trials, one, two
 
 
@@ -59,7 +64,7 @@ def test_a_trial_alone_matches_the_same_trial_in_a_batch(params, short_mc, small
     trials, one, _ = small_runs
     i = int(np.nanargmin(np.where(np.isfinite(one["det_t"]), one["det_t"], np.nan)))   # a detected trial
     sc = Scenario("alone", short_mc.duration_s, trials[i].seed, trials[i], {})
-    data = run_in_process(params, sc, threshold_n_m=short_mc.threshold_n_m)   # filterpy EKF, B = 1
+    data = run_in_process(params, sc, threshold_n_m=SMALL_THR)   # filterpy EKF, B = 1
     assert data["detection_time_s"][0] == pytest.approx(one["det_t"][i], abs=1e-9)
     assert data["detected_motor"][0] == one["det_motor"][i]
     k = int(np.searchsorted(data["t_s"], one["det_t"][i] + 1.06 - 1e-9))
