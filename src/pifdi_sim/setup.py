@@ -27,6 +27,8 @@ setup(
         "console_scripts": [
             "pifdi-case1 = pifdi_sim.case1:main",
             "pifdi-calibrate = pifdi_sim.calibrate:main",
+            "pifdi-montecarlo = pifdi_sim.montecarlo:main",
+            "pifdi-report = pifdi_sim.reproduce:main",
             "pifdi-simulator = pifdi_sim.nodes.simulator_node:main",
             "pifdi-orchestrator = pifdi_sim.orchestrator:main",
         ],
