@@ -76,7 +76,7 @@ def full_mc(params):
     sc = McScenario.load("case2")
     assert sc.n_trials == 300 and sc.fault_free_trials == 300
     faulty, free = run_case2(params, sc, n_faulty=300, n_free=300, seed=sc.seed, threshold=sc.threshold_n_m,
-                             workers=None, chunk_size=100)
+                             workers=None, chunk_size=150)
     return sc, faulty, free, mc_metrics(faulty, free, sc, 6, sc.threshold_n_m)
 
 

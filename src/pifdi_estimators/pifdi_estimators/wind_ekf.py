@@ -140,14 +140,49 @@ class WindEKF:
                 Hi, oi = H[i], off[i].reshape(2, 1)
                 kf.update(z[i].reshape(2, 1), lambda x, Hi=Hi: Hi, lambda x, Hi=Hi, oi=oi: oi + Hi @ x)
             return self.x
-        # vectorised twin of filterpy's predict() + update() (Joseph form)
+        # vectorised twin of filterpy's predict() + update() (Joseph form), with the 2x2
+        # products written out element by element (much cheaper than stacked matmuls)
         P = self._P + Q
-        HT = np.swapaxes(H, 1, 2)
-        PHT = P @ HT
-        S = H @ PHT + self.R
-        K = PHT @ np.linalg.inv(S)
-        y = z - (off + (H @ self._x[:, :, None])[:, :, 0])
-        self._x = self._x + (K @ y[:, :, None])[:, :, 0]
-        I_KH = np.eye(2) - K @ H
-        self._P = I_KH @ P @ np.swapaxes(I_KH, 1, 2) + K @ self.R @ np.swapaxes(K, 1, 2)
+        h00, h01, h10, h11 = H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1]
+        p00, p01, p10, p11 = P[:, 0, 0], P[:, 0, 1], P[:, 1, 0], P[:, 1, 1]
+        # PHT = P H^T
+        a00 = p00 * h00 + p01 * h01
+        a01 = p00 * h10 + p01 * h11
+        a10 = p10 * h00 + p11 * h01
+        a11 = p10 * h10 + p11 * h11
+        r = self.R[0, 0]
+        # S = H PHT + R, and its inverse
+        s00 = h00 * a00 + h01 * a10 + r
+        s01 = h00 * a01 + h01 * a11
+        s10 = h10 * a00 + h11 * a10
+        s11 = h10 * a01 + h11 * a11 + r
+        det = s00 * s11 - s01 * s10
+        i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+        # K = PHT S^-1
+        k00 = a00 * i00 + a01 * i10
+        k01 = a00 * i01 + a01 * i11
+        k10 = a10 * i00 + a11 * i10
+        k11 = a10 * i01 + a11 * i11
+        x0, x1 = self._x[:, 0], self._x[:, 1]
+        y0 = z[:, 0] - (off[:, 0] + h00 * x0 + h01 * x1)
+        y1 = z[:, 1] - (off[:, 1] + h10 * x0 + h11 * x1)
+        xn = np.empty_like(self._x)
+        xn[:, 0] = x0 + k00 * y0 + k01 * y1
+        xn[:, 1] = x1 + k10 * y0 + k11 * y1
+        self._x = xn
+        # Joseph form: (I - K H) P (I - K H)^T + K R K^T
+        m00 = 1.0 - (k00 * h00 + k01 * h10)
+        m01 = -(k00 * h01 + k01 * h11)
+        m10 = -(k10 * h00 + k11 * h10)
+        m11 = 1.0 - (k10 * h01 + k11 * h11)
+        b00 = m00 * p00 + m01 * p10
+        b01 = m00 * p01 + m01 * p11
+        b10 = m10 * p00 + m11 * p10
+        b11 = m10 * p01 + m11 * p11
+        Pn = np.empty_like(P)
+        Pn[:, 0, 0] = b00 * m00 + b01 * m01 + r * (k00 * k00 + k01 * k01)
+        Pn[:, 0, 1] = b00 * m10 + b01 * m11 + r * (k00 * k10 + k01 * k11)
+        Pn[:, 1, 0] = b10 * m00 + b11 * m01 + r * (k10 * k00 + k11 * k01)
+        Pn[:, 1, 1] = b10 * m10 + b11 * m11 + r * (k10 * k10 + k11 * k11)
+        self._P = Pn
         return self._x

@@ -192,7 +192,7 @@ def _worker(args):
 
 
 def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_s: float, threshold_n_m: float,
-               *, workers: int | None = None, chunk_size: int = 100, progress=None) -> dict[str, np.ndarray]:
+               *, workers: int | None = None, chunk_size: int = 150, progress=None) -> dict[str, np.ndarray]:
     """Run trials in fixed-size chunks on ``workers`` processes; concatenate in trial order."""
     p = dict(params)
     p["wind_ekf.backend"] = "vectorized"   # the batched twin of filterpy's EKF (tested equal to 1e-9)
@@ -382,7 +382,7 @@ def build_parser():
     ap.add_argument("--threshold", type=float, default=None,
                     help="detector threshold [N m] (default: the scenario's calibrated threshold_n_m)")
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
-    ap.add_argument("--chunk-size", type=int, default=100, help="trials per batch (fixed, so results do not depend on --workers)")
+    ap.add_argument("--chunk-size", type=int, default=150, help="trials per batch (fixed, so results do not depend on --workers)")
     ap.add_argument("--out", default="out/case2", help="directory for CSV, JSON and figures (default: out/case2)")
     ap.add_argument("--json", metavar="PATH", help="JSON summary path (default: OUT/case2.json)")
     ap.add_argument("--no-figures", action="store_true")

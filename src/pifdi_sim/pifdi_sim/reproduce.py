@@ -98,7 +98,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         prog = Progress(f"Case 2 ({n_f + n_0} trials)", not args.quiet)
         faulty, free = run_case2(params, mc, n_faulty=n_f, n_free=n_0, seed=mc.seed, threshold=mc.threshold_n_m,
-                                 workers=args.workers, chunk_size=100, progress=prog)
+                                 workers=args.workers, chunk_size=150, progress=prog)
         prog.done()
         mc_wall = time.perf_counter() - t0
     except (ParameterError, ValueError, FileNotFoundError) as exc:
