@@ -236,8 +236,7 @@ class Orchestrator:
         return done
 
     def spin(self, t: float = 0.05) -> None:
-        import rclpy
-        rclpy.spin_once(self.node, timeout_sec=t)
+        self.executor.spin_once(timeout_sec=t)
 
     def wait_connected(self, client) -> None:
         t_end = time.monotonic() + self.args.connect_timeout
@@ -311,7 +310,10 @@ class Orchestrator:
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         t_wall0 = time.monotonic()
         try:
+            from pifdi_estimators.nodes._common import make_executor
             self.node = GraphRecorder()
+            self.executor = make_executor()
+            self.executor.add_node(self.node)
             client = self.node.create_client(Trigger, "/simulator/start")
             self.start_nodes(env, files)
             self.wait_connected(client)
@@ -341,6 +343,9 @@ class Orchestrator:
                     break
                 self.spin(0.05)
             prog.done()
+            t_stop = time.monotonic()
+            stop_children(self.children)
+            log.info("run %.1f s, nodes stopped in %.1f s", wall_run, time.monotonic() - t_stop)
         except NodeFailed as exc:
             ch = exc.child
             log.error("%s; stopping the other nodes", exc)

@@ -205,13 +205,28 @@ class StampSync:
 
 
 # ------------------------------------------------------------------ main()
+def make_executor():
+    """The executor of every pifdi node: rclpy's C++ EventsExecutor (several times less
+    overhead per message than the Python SingleThreadedExecutor, which matters at 500 Hz),
+    or the SingleThreadedExecutor with ``PIFDI_EXECUTOR=single``."""
+    import os
+    if os.environ.get("PIFDI_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except ImportError:   # older rclpy
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
 def run_node(node_name: str, factory: Callable[[], Any], args=None,
              spin: Callable[[Any], int | None] | None = None) -> int:
     """rclpy.init, build the node, spin until shutdown, clean up; returns the exit code.
 
     ``factory()`` builds the node; a ParameterError (or InputError/ValueError while
     building) is logged FATAL as "parameter 'x': reason" and gives exit code 2.
-    ``spin(node)`` replaces ``rclpy.spin(node)`` and may return an exit code. A node
+    ``spin(node, executor)`` replaces ``executor.spin()`` and may return an exit code. A node
     may also set ``node.exit_code`` and call ``rclpy.shutdown()`` (or raise SystemExit).
     """
     import rclpy
@@ -238,11 +253,15 @@ def run_node(node_name: str, factory: Callable[[], Any], args=None,
         except (ValueError, FileNotFoundError, TypeError) as exc:
             log.fatal(f"invalid configuration: {exc}")
             return EXIT_PARAMETER
+        executor = make_executor()
+        executor.add_node(node)
         if spin is not None:
-            r = spin(node)
+            r = spin(node, executor)
             code = r if r is not None else getattr(node, "exit_code", EXIT_OK)
         else:
-            rclpy.spin(node)
+            # spin_once in a loop: EventsExecutor.spin() of rclpy 7.1 does not dispatch here
+            while rclpy.ok(context=node.context):
+                executor.spin_once(timeout_sec=0.5)
             code = getattr(node, "exit_code", EXIT_OK)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = getattr(node, "exit_code", EXIT_OK) if node is not None else EXIT_OK

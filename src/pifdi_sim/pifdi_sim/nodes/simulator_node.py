@@ -284,14 +284,8 @@ class SimulatorNode(Node):
         return c.EXIT_OK
 
 
-def _spin(node: SimulatorNode) -> int:
-    from rclpy.executors import SingleThreadedExecutor
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    try:
-        return node.run(ex)
-    finally:
-        ex.remove_node(node)
+def _spin(node: SimulatorNode, executor) -> int:
+    return node.run(executor)
 
 
 def main(args=None) -> int:
