@@ -31,10 +31,15 @@ class ThresholdDetector:
         self.detected = np.zeros(B, dtype=bool)
         self.detection_time_s = np.full(B, np.nan)
 
-    def step(self, t_s: float, residual_norm_n_m: np.ndarray, enabled: np.ndarray | bool = True) -> np.ndarray:
-        """Feed one sample; returns (B,) bool "declared at this sample"."""
+    def step(self, t_s: float, residual_norm_n_m: np.ndarray, enabled: np.ndarray | bool = True,
+             threshold_n_m: np.ndarray | None = None) -> np.ndarray:
+        """Feed one sample; returns (B,) bool "declared at this sample".
+
+        ``threshold_n_m`` (B,) overrides the configured threshold for this sample (a
+        scheduled threshold)."""
         r = np.asarray(residual_norm_n_m, dtype=float)
-        above = (r > self.threshold_n_m) & enabled
+        thr = self.threshold_n_m if threshold_n_m is None else threshold_n_m
+        above = (r > thr) & enabled
         self.count = np.where(above, self.count + 1, 0)
         new = (~self.detected) & (self.count >= self.debounce_samples)
         self.detected |= new

@@ -49,6 +49,10 @@ class FdiConfig:
     severity_window_s: float = 1.0
     severity_delay_s: float = 0.06
     baseline_window_s: tuple[float, float] = (1.0, 3.0)
+    axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    threshold_mode: str = "fixed"
+    schedule_airspeed_m_s: tuple = (0.0,)
+    schedule_threshold_n_m: tuple = (0.08,)
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> "FdiConfig":
@@ -58,7 +62,24 @@ class FdiConfig:
         win = get_vector(p, "baseline.reference_window_s", 2, d.baseline_window_s, nonnegative=True)
         if win[1] <= win[0]:
             raise ParameterError("baseline.reference_window_s", "end must be after start")
+        weights = get_vector(p, "detector.axis_weights", 3, d.axis_weights, nonnegative=True)
+        if not weights.any():
+            raise ParameterError("detector.axis_weights", "at least one weight must be > 0")
+        mode = get_choice(p, "detector.threshold_mode", ("fixed", "airspeed_schedule"), d.threshold_mode)
+        sx = np.asarray(p.get("detector.schedule_airspeed_m_s", d.schedule_airspeed_m_s), dtype=float).reshape(-1)
+        sy = np.asarray(p.get("detector.schedule_threshold_n_m", d.schedule_threshold_n_m), dtype=float).reshape(-1)
+        if mode == "airspeed_schedule":
+            if sx.size != sy.size or sx.size < 1:
+                raise ParameterError("detector.schedule_threshold_n_m", "needs one value per schedule_airspeed_m_s entry")
+            if np.any(np.diff(sx) <= 0) or not np.all(np.isfinite(sx)):
+                raise ParameterError("detector.schedule_airspeed_m_s", "must be finite and strictly increasing")
+            if not np.all(np.isfinite(sy)) or np.any(sy <= 0):
+                raise ParameterError("detector.schedule_threshold_n_m", "must be finite and > 0")
         return cls(
+            axis_weights=tuple(float(x) for x in weights),
+            threshold_mode=mode,
+            schedule_airspeed_m_s=tuple(float(x) for x in sx),
+            schedule_threshold_n_m=tuple(float(x) for x in sy),
             rate_hz=get_float(p, "fdi.rate_hz", d.rate_hz, strictly_positive=True),
             ekf_bandwidth_rad_s=get_float(p, "wind_ekf.bandwidth_rad_s", d.ekf_bandwidth_rad_s, strictly_positive=True),
             ekf_accel_noise_m_s2=get_float(p, "wind_ekf.accel_noise_m_s2", d.ekf_accel_noise_m_s2, strictly_positive=True),
@@ -142,7 +163,9 @@ class WindStage:
             self._initialised = True
         x = self.ekf.step(dt, z, off, H)
         wind = np.concatenate([x, np.zeros((B, 1))], axis=1)
-        d_wind = wind_moment(self.af.wind_moment_law, self.af.c_moment_n_s, wind - v, R)
+        v_rel = wind - v
+        self.airspeed_m_s = np.sqrt(v_rel[:, 0] ** 2 + v_rel[:, 1] ** 2)   # estimated horizontal airspeed
+        d_wind = wind_moment(self.af.wind_moment_law, self.af.c_moment_n_s, v_rel, R)
         return wind, d_wind
 
 
@@ -180,6 +203,8 @@ class IsolatorOutput:
     detected: np.ndarray
     new_detection: np.ndarray
     detection_time_s: np.ndarray
+    statistic_n_m: np.ndarray | None = None      # what the detector compares: ||W d_fault||
+    threshold_n_m: np.ndarray | None = None      # the threshold in force at this sample
 
 
 class IsolatorStage:
@@ -191,11 +216,19 @@ class IsolatorStage:
     then (over at most ``severity_window_s``, then a moving exponential average with that
     time constant), which averages turbulence out, and the isolation is re-evaluated on
     that mean residual.
+
+    The detector compares ``||W d_fault||`` (``detector.axis_weights`` W, default identity:
+    the paper's norm) with the threshold: fixed (``detector.threshold_n_m``) or, with
+    ``detector.threshold_mode: airspeed_schedule``, interpolated in a table of the estimated
+    horizontal airspeed (``schedule_airspeed_m_s`` -> ``schedule_threshold_n_m``), since the
+    residual floor grows with the wind.
     """
 
     def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
         self.af, self.cfg, self.B = airframe, cfg, int(batch_size)
         self.threshold_n_m = cfg.threshold_n_m if threshold_n_m is None else threshold_n_m
+        w = np.asarray(cfg.axis_weights, dtype=float)
+        self._weights = None if np.all(w == 1.0) else w
         self.reset()
 
     def reset(self) -> None:
@@ -207,7 +240,13 @@ class IsolatorStage:
         self.r_sev = np.zeros((self.B, 3))
         self.n_sev = np.zeros(self.B)
 
-    def step(self, t_s: float, d_total_n_m, d_wind_n_m, f_cmd_n=None) -> IsolatorOutput:
+    def threshold_for(self, airspeed_m_s=None) -> np.ndarray:
+        """Threshold in force (B,) [N m] for the estimated horizontal airspeed (B,) [m/s]."""
+        if self.cfg.threshold_mode == "fixed" or airspeed_m_s is None:
+            return np.broadcast_to(np.asarray(self.threshold_n_m, float), (self.B,))
+        return np.interp(airspeed_m_s, self.cfg.schedule_airspeed_m_s, self.cfg.schedule_threshold_n_m)
+
+    def step(self, t_s: float, d_total_n_m, d_wind_n_m, f_cmd_n=None, airspeed_m_s=None) -> IsolatorOutput:
         B = self.B
         d_total = batch_array(d_total_n_m, "d_total_n_m", B, (3,))
         d_wind = batch_array(d_wind_n_m, "d_wind_n_m", B, (3,))
@@ -223,7 +262,10 @@ class IsolatorStage:
         scores = isolation_scores(self.r_smooth, self.af.mixer)      # eq. (6)
         best = isolate(scores)
         armed = (float(t_s) - self.clock.t0) >= self.cfg.arm_time_s
-        new = self.detector.step(float(t_s), norm, armed)
+        w_ax = self._weights
+        stat = norm if w_ax is None else np.linalg.norm(d_fault * w_ax, axis=1)
+        thr = self.threshold_for(airspeed_m_s)
+        new = self.detector.step(float(t_s), stat, armed, threshold_n_m=thr)
         self.latched_motor = np.where(new, best, self.latched_motor)
         det = self.detector.detected
         motor = np.where(det, self.latched_motor, best)
@@ -240,7 +282,8 @@ class IsolatorStage:
         motor = np.where(det, self.latched_motor, best)
         sev_n, frac = severity(r_for_sev, self.af.mixer, motor, f_model)   # eq. (7)
         return IsolatorOutput(float(t_s), d_fault, norm, scores, motor, sev_n, frac, armed,
-                              self.detector.detected.copy(), new, self.detector.detection_time_s.copy())
+                              self.detector.detected.copy(), new, self.detector.detection_time_s.copy(),
+                              stat, thr)
 
 
 class StandardDobDetector:
@@ -306,7 +349,7 @@ class FdiPipeline:
         wrench_cmd = f_cmd @ self.af.allocation.T
         wind, d_wind = self.wind.step(s.t_s, s.f_b_m_s2, s.q_nb, s.v_n_m_s, wrench_cmd)
         d_total = self.dob.step(s.t_s, s.omega_b_rad_s, wrench_cmd)
-        iso = self.isolator.step(s.t_s, d_total, d_wind, f_cmd)
+        iso = self.isolator.step(s.t_s, d_total, d_wind, f_cmd, airspeed_m_s=self.wind.airspeed_m_s)
         base_r, base_new = self.baseline.step(s.t_s, d_total)
         return {"wind_n_m_s": wind, "d_wind_n_m": d_wind, "d_total_n_m": d_total, "iso": iso,
                 "baseline_residual_n_m": base_r, "baseline_new": base_new}

@@ -67,10 +67,36 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     res = run_trials(params, trials, mc.duration_s, 1e9, workers=workers, progress=progress)
     per_trial = res["max_prefault_res"]
     worst = float(per_trial.max())
-    return {"scenario": mc.name, "calibration_seed": mc.calibration_seed, "n_trials": n_trials, "margin": margin,
+    from .montecarlo import AIRSPEED_BIN_EDGES_M_S
+    env = np.maximum.accumulate(res["stat_bin_max"].max(axis=0))     # upper envelope, non-decreasing
+    seen = res["stat_bin_max"].max(axis=0) > 0
+    last = int(np.nonzero(seen)[0].max()) + 1 if seen.any() else 1
+    schedule = {"airspeed_m_s": [float(x) for x in AIRSPEED_BIN_EDGES_M_S[:last]],
+                "threshold_n_m": [float(max(x, 1e-3) * margin) for x in env[:last]]}
+    return {"schedule": schedule, "scenario": mc.name, "calibration_seed": mc.calibration_seed, "n_trials": n_trials, "margin": margin,
             "max_residual_n_m": worst, "p95_of_trial_max_n_m": float(np.percentile(per_trial, 95)),
             "threshold_n_m": worst * margin,
             "max_residual_per_trial_n_m": [float(x) for x in per_trial]}
+
+
+def write_schedule_preset(path: Path, schedule: dict, weights) -> None:
+    """Write an airspeed-scheduled detector preset (a ROS 2 params file)."""
+    xs = ", ".join(f"{x:.1f}" for x in schedule["airspeed_m_s"])
+    ys = ", ".join(f"{y:.4f}" for y in schedule["threshold_n_m"])
+    ws = ", ".join(f"{w:.2f}" for w in weights)
+    path.write_text(f"""# Robust detector preset (ROS 2 params file), merged after config/fdi.yaml:
+#   pifdi-montecarlo --params {path}
+# Written by `pifdi-calibrate --scenario case2 --params {path} --write-preset {path}` from fault-free
+# Monte Carlo trials on the calibration seed: the threshold is margin x the largest detector
+# statistic seen at each estimated airspeed (upper envelope, non-decreasing).
+/**:
+  ros__parameters:
+    detector:
+      threshold_mode: airspeed_schedule   # fixed | airspeed_schedule
+      axis_weights: [{ws}]   # weights of roll, pitch, yaw in the detector's residual norm [-]
+      schedule_airspeed_m_s: [{xs}]   # estimated horizontal airspeed breakpoints [m/s]
+      schedule_threshold_n_m: [{ys}]   # threshold at each breakpoint, linear in between [N m]
+""")
 
 
 def write_threshold(path: Path, value: float) -> None:
@@ -94,6 +120,8 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=None,
                     help="Monte Carlo scenarios: number of fault-free calibration trials (default: the scenario's fault_free_trials)")
     ap.add_argument("--workers", type=int, default=None, help="Monte Carlo scenarios: worker processes (default: all cores)")
+    ap.add_argument("--write-preset", metavar="FILE", default=None,
+                    help="Monte Carlo scenarios: write an airspeed-scheduled threshold preset (params file) to FILE")
     add_params_args(ap)
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     ap.add_argument("--quiet", action="store_true")
@@ -123,6 +151,11 @@ def main(argv=None) -> int:
             print(f"fault-free {mc.name}: {n} trials (calibration seed {mc.calibration_seed}), max ||d_fault|| = "
                   f"{res['max_residual_n_m']:.4f} N m (p95 of per-trial maxima {res['p95_of_trial_max_n_m']:.4f}); "
                   f"threshold = {args.margin} x max = {res['threshold_n_m']:.4f} N m")
+            if args.write_preset:
+                from pifdi_estimators.pipeline import FdiConfig
+                w = FdiConfig.from_params(params).axis_weights
+                write_schedule_preset(Path(args.write_preset), res["schedule"], w)
+                print(f"wrote the airspeed schedule {res['schedule']} into {args.write_preset}")
             if args.write:
                 path = Path(mc.path)
                 write_threshold(path, res["threshold_n_m"])

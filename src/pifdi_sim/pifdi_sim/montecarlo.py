@@ -101,6 +101,7 @@ def make_trials(sc: McScenario, master_seed: int, n: int, faulty: bool, n_motors
 
 
 # --------------------------------------------------------------------------- running
+AIRSPEED_BIN_EDGES_M_S = np.arange(0.0, 32.5, 2.5)     # for calibrating an airspeed-scheduled threshold
 SUMMARY_FIELDS = ("det_t", "det_motor", "sev_frac", "sev_n", "settled", "res_roll", "res_pitch", "res_yaw",
                   "max_prefault_res", "base_det_t", "base_det_motor", "base_sev_frac", "base_res_roll",
                   "base_res_pitch", "base_res_yaw", "base_max_prefault_res")
@@ -124,6 +125,9 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     out["max_prefault_res"][:] = 0
     out["base_max_prefault_res"][:] = 0
     captured = np.zeros(B, dtype=bool)
+    nb = AIRSPEED_BIN_EDGES_M_S.size
+    bin_max = np.zeros((B, nb))          # max detector statistic per estimated-airspeed bin, pre-fault
+    rows = np.arange(B)
     base_sum = np.zeros((B, 3))
     base_n = np.zeros(B)
     last_f_model = None
@@ -136,6 +140,9 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
         if iso.armed:
             out["max_prefault_res"] = np.where(pre, np.maximum(out["max_prefault_res"], iso.residual_norm_n_m),
                                                out["max_prefault_res"])
+            b = np.clip(np.searchsorted(AIRSPEED_BIN_EDGES_M_S, fdi.wind.airspeed_m_s, side="right") - 1, 0, nb - 1)
+            cur = bin_max[rows, b]
+            bin_max[rows, b] = np.where(pre, np.maximum(cur, iso.statistic_n_m), cur)
         base_r = o["baseline_residual_n_m"]
         if fdi.baseline.reference is not None:
             bn = np.linalg.norm(base_r, axis=1)
@@ -183,6 +190,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     out["gust_peak_s"] = np.array([tr.gusts[0].t_start_s + tr.gusts[0].duration_s / 2 if tr.gusts else np.nan
                                    for tr in trials])
     out["seed"] = np.array([tr.seed for tr in trials], dtype=float)
+    out["stat_bin_max"] = bin_max
     return out
 
 
@@ -293,8 +301,10 @@ def metrics_table(m: Mapping[str, Any]) -> str:
     def lat(s):
         return "-" if not s or s["n"] == 0 else f"{s['median']:.3f} / {s['p95']:.3f} / {s['max']:.3f}"
 
-    lines = [f"Monte Carlo: {m['n_faulty']} faulty + {m['n_fault_free']} fault-free trials, "
-             f"threshold {m['threshold_n_m']:.3f} N m (same detector for both)", "",
+    thr = (f"PI-FDI threshold scheduled on airspeed ({m['schedule']}), standard DOB fixed "
+           f"{m['threshold_n_m']:.3f} N m" if m.get("schedule") else
+           f"threshold {m['threshold_n_m']:.3f} N m (same detector for both)")
+    lines = [f"Monte Carlo: {m['n_faulty']} faulty + {m['n_fault_free']} fault-free trials, {thr}", "",
              row("metric", "PI-FDI", "standard DOB"), row("-" * 42, "-" * 20, "-" * 20),
              row("detection rate (all faults)", _fmt_pct(a["detection_rate"]), _fmt_pct(b["detection_rate"]))]
     for i, lab in enumerate(m["severity_bands"]):
@@ -354,7 +364,7 @@ def table2(m: Mapping[str, Any], case1: Mapping[str, Any] | None = None) -> str:
 
 
 def write_csv(path, faulty, free) -> None:
-    keys = list(faulty.keys())
+    keys = [k for k in faulty.keys() if np.asarray(faulty[k]).ndim == 1]
     with open(path, "w") as fh:
         fh.write("kind,index," + ",".join(keys) + "\n")
         for kind, d in (("faulty", faulty), ("fault_free", free)):
@@ -443,6 +453,11 @@ def main(argv=None) -> int:
         return 2
     af = build_airframe(params)
     m = mc_metrics(faulty, free, sc, af.n_motors, thr)
+    from pifdi_estimators.pipeline import FdiConfig
+    fc = FdiConfig.from_params(params)
+    if fc.threshold_mode == "airspeed_schedule":
+        m["schedule"] = {"airspeed_m_s": list(fc.schedule_airspeed_m_s), "threshold_n_m": list(fc.schedule_threshold_n_m),
+                         "axis_weights": list(fc.axis_weights)}
     m.update(wall_time_s=wall, seed=seed, workers=args.workers, chunk_size=args.chunk_size,
              trials_per_s=(n_faulty + n_free) / wall)
     out = Path(args.out)
