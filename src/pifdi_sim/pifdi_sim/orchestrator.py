@@ -43,6 +43,15 @@ CONNECTIONS = (
     ("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2),
 )
 
+# every topic of the graph with the number of subscribers the graph itself has on it
+# (orchestrator included); --extra-subscribers N waits for N more on each
+OWN_SUBSCRIBERS = {
+    "/clock": 3, "/imu": 2, "/odom": 1, "/cmd_wrench": 2, "/motor_commands": 1, "/truth/wind": 1,
+    "/truth/wind_moment": 1, "/truth/fault_moment": 1, "/truth/fault": 1, "/truth/odometry": 1,
+    "/attitude_setpoint": 1, "/wind_velocity": 1, "/wind_moment": 2, "/disturbance": 2, "/fault_residual": 1,
+    "/fault_status": 2, "/diagnostics": 0,
+}
+
 EXIT_NODE_FAILED = 1
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
@@ -167,6 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="give up when the graph is not connected after S seconds (default 60)")
     ap.add_argument("--lockstep-timeout", type=float, default=10.0, metavar="S",
                     help="lockstep: the simulator gives up when a sample's fault_status takes longer (default 10)")
+    ap.add_argument("--extra-subscribers", type=int, default=0, metavar="N",
+                    help="start only when every topic also has N subscribers outside the graph "
+                         "(an external recorder or monitor), so they miss nothing (default 0)")
     ap.add_argument("--precompute", action="store_true",
                     help="simulate the whole trial before starting, so publishing is not limited by the plant's cost")
     ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn",
@@ -249,9 +261,19 @@ class Orchestrator:
                 if p < n_pub or s < n_sub:
                     missing.append(f"{topic} ({p}/{n_pub} pub, {s}/{n_sub} sub)")
             missing += [f"{t} (not matched)" for t in self.node.unmatched()]
+            if self.args.extra_subscribers:
+                for topic, own in OWN_SUBSCRIBERS.items():
+                    s = self.node.count_subscribers(topic)
+                    if s < own + self.args.extra_subscribers:
+                        missing.append(f"{topic} ({s}/{own + self.args.extra_subscribers} sub)")
             if not client.service_is_ready():
                 missing.append("/simulator/start service")
             if not missing:
+                if self.args.extra_subscribers:
+                    # the graph sees them; give every publisher time to match them too
+                    t_settle = time.monotonic() + 2.0
+                    while time.monotonic() < t_settle:
+                        self.spin(0.05)
                 return
             if time.monotonic() > t_end:
                 raise TimeoutError("graph not connected after %.0f s: %s" % (self.args.connect_timeout,

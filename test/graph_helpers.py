@@ -1,0 +1,170 @@
+"""Helpers for the node-graph tests (test/test_graph*.py): private DDS domains, the
+orchestrator as a subprocess, processes left behind (/proc), temporary scenarios, and a
+listener that runs as its own process (``python test/graph_helpers.py listen ...``)."""
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+_counter = itertools.count()
+
+# every topic the graph publishes: (name, type, per IMU sample?)
+TOPICS = (
+    ("/clock", "rosgraph_msgs/msg/Clock", True),
+    ("/imu", "sensor_msgs/msg/Imu", True),
+    ("/odom", "nav_msgs/msg/Odometry", True),
+    ("/cmd_wrench", "geometry_msgs/msg/WrenchStamped", True),
+    ("/motor_commands", "pifdi_msgs/msg/MotorCommands", True),
+    ("/truth/wind", "geometry_msgs/msg/Vector3Stamped", True),
+    ("/truth/wind_moment", "geometry_msgs/msg/WrenchStamped", True),
+    ("/truth/fault_moment", "geometry_msgs/msg/WrenchStamped", True),
+    ("/truth/fault", "pifdi_msgs/msg/FaultTruth", True),
+    ("/truth/odometry", "nav_msgs/msg/Odometry", True),
+    ("/attitude_setpoint", "geometry_msgs/msg/QuaternionStamped", True),
+    ("/wind_velocity", "geometry_msgs/msg/Vector3Stamped", True),
+    ("/wind_moment", "geometry_msgs/msg/WrenchStamped", True),
+    ("/disturbance", "geometry_msgs/msg/WrenchStamped", True),
+    ("/fault_residual", "geometry_msgs/msg/WrenchStamped", True),
+    ("/fault_status", "pifdi_msgs/msg/FaultStatus", True),
+    ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", False),
+)
+
+
+def new_domain_id() -> int:
+    """A domain id for one test: 1..100, spread by pid and a counter."""
+    return 1 + (os.getpid() * 13 + next(_counter) * 37) % 100
+
+
+def graph_env(domain: int, tag: str | None = None) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
+               PIFDI_TEST_TAG=tag or uuid.uuid4().hex)
+    return env
+
+
+def orchestrator_cmd(*args: str, domain: int) -> list[str]:
+    return [str(BIN / "pifdi-orchestrator"), "--domain-id", str(domain), *args]
+
+
+def run_orchestrator(*args: str, domain: int, tag: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
+    return subprocess.run(orchestrator_cmd(*args, domain=domain), cwd=REPO, env=graph_env(domain, tag),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def tagged_pids(tag: str) -> list[int]:
+    """Live processes (not zombies) whose environment carries PIFDI_TEST_TAG=tag."""
+    want = f"PIFDI_TEST_TAG={tag}".encode()
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / "environ").read_bytes()
+            state = (d / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue
+        if want in env.split(b"\0") and state != "Z":
+            out.append(int(d.name))
+    return out
+
+
+def cmdline(pid: int) -> str:
+    try:
+        return (Path("/proc") / str(pid) / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+def wait_gone(tag: str, timeout: float = 10.0) -> list[int]:
+    t_end = time.monotonic() + timeout
+    while True:
+        left = tagged_pids(tag)
+        if not left or time.monotonic() > t_end:
+            return left
+        time.sleep(0.2)
+
+
+def write_scenario(path: Path, **changes) -> Path:
+    """config/scenarios/case1.yaml with top-level keys replaced (dicts merged one level)."""
+    import yaml
+    data = yaml.safe_load((REPO / "config" / "scenarios" / "case1.yaml").read_text())
+    for k, v in changes.items():
+        if isinstance(v, dict) and isinstance(data.get(k), dict):
+            data[k] = {**data[k], **v}
+        else:
+            data[k] = v
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+# ---------------------------------------------------------------- listener process
+def listen(out_path: str, duration_s: float) -> None:
+    """Subscribe to every topic of TOPICS (with its documented type) for ``duration_s``
+    and write counts, receive-time spans, fault_status and diagnostics transitions as JSON."""
+    import importlib
+
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    rclpy.init()
+    node = Node("graph_test_listener")
+    stats = {t: {"type": typ, "count": 0, "first": None, "last": None} for t, typ, _ in TOPICS}
+    status_seq: list = []      # (stamp_s, state, detected, motor)
+    diag_seq: list = []        # (level, message, {key: value})
+
+    def counter(topic):
+        st = stats[topic]
+
+        def cb(msg):
+            now = time.monotonic()
+            st["count"] += 1
+            if st["first"] is None:
+                st["first"] = now
+            st["last"] = now
+            if topic == "/fault_status":
+                m = msg
+                s = (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, int(m.state), bool(m.detected),
+                     int(m.faulty_motor))
+                if not status_seq or status_seq[-1][1:] != s[1:]:
+                    status_seq.append(s)
+            elif topic == "/diagnostics":
+                for d in msg.status:
+                    diag_seq.append((int.from_bytes(d.level, "little") if isinstance(d.level, bytes) else int(d.level),
+                                     d.name, d.hardware_id, d.message, {kv.key: kv.value for kv in d.values}))
+        return cb
+
+    for topic, typ, _ in TOPICS:
+        pkg, _msg, cls = typ.split("/")
+        T = getattr(importlib.import_module(f"{pkg}.msg"), cls)
+        raw = topic not in ("/fault_status", "/diagnostics")
+        qos = QoSProfile(depth=1000) if topic != "/clock" else QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        node.create_subscription(T, topic, counter(topic), qos, raw=raw)
+    ex = EventsExecutor()
+    ex.add_node(node)
+    t_end = time.monotonic() + duration_s
+    try:
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.1)
+            if os.path.exists(out_path + ".stop"):
+                break
+    finally:
+        Path(out_path).write_text(json.dumps({"topics": stats, "status": status_seq, "diagnostics": diag_seq}))
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    if len(sys.argv) >= 4 and sys.argv[1] == "listen":
+        listen(sys.argv[2], float(sys.argv[3]))
+    else:
+        sys.exit("usage: graph_helpers.py listen OUT.json DURATION_S")

@@ -1,0 +1,205 @@
+"""The pifdi node graph as real processes over DDS (each test on its own ROS_DOMAIN_ID,
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
+
+1. Case 1 (cut at 11.5 s: it still contains the gust, the fault at 10 s, the detection
+   and the severity read 1 s later) through the graph in lockstep gives the detection
+   time, the motor and the severity of the in-process run of the same scenario and seed.
+2. A separate subscriber process receives every topic with its documented type and rate;
+   fault_status and /diagnostics go from OK to ERROR at the detection, naming the motor.
+3. Killing a node mid-run makes the orchestrator exit non-zero naming it, with nothing
+   left behind; Ctrl-C stops everything; an invalid parameter is rejected by name.
+"""
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import graph_helpers as gh  # noqa: E402
+
+
+CUT_S = 11.5
+DUR_S, FAULT_S = 4.0, 2.5
+
+
+def _fail_msg(proc) -> str:
+    return f"rc={proc.returncode}\n--- stdout\n{proc.stdout[-4000:]}\n--- stderr\n{proc.stderr[-6000:]}"
+
+
+# ---------------------------------------------------------------- 1. equivalence
+def test_case1_graph_matches_in_process(tmp_path):
+    from pifdi_sim.case1 import metrics_for
+    from pifdi_sim.scenario import load_scenario
+    from pifdi_sim.simulation import merged_params, run_in_process
+
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+    out = tmp_path / "graph.json"
+    t0 = time.monotonic()
+    proc = gh.run_orchestrator("--scenario", "case1", "--duration", str(CUT_S), "--pacing", "lockstep",
+                               "--no-figures", "--json", str(out), "-q", domain=domain, tag=tag)
+    wall_graph = time.monotonic() - t0
+    assert proc.returncode == 0, _fail_msg(proc)
+    assert "PI-FDI results" in proc.stdout
+    g = json.loads(out.read_text())
+
+    sc = load_scenario("case1")
+    sc.duration_s = CUT_S
+    params = merged_params()
+    t0 = time.monotonic()
+    data = run_in_process(params, sc)
+    wall_ip = time.monotonic() - t0
+    m = metrics_for(data, sc, params)
+    print(f"graph: t_det {g['detection_time_s']} motor {g['isolated_motor']} severity {g['severity_fraction']} "
+          f"({wall_graph:.1f} s wall); in-process: t_det {m['detection_time_s']} motor {m['isolated_motor']} "
+          f"severity {m['severity_fraction']} ({wall_ip:.1f} s wall)")
+
+    assert g["samples"] == g["samples_expected"] == int(round(CUT_S * 500)) + 1
+    assert not g["messages_missing"]
+    assert math.isfinite(m["detection_time_s"]) and g["detection_time_s"] is not None
+    assert abs(g["detection_time_s"] - m["detection_time_s"]) <= 0.002 + 1e-9
+    assert g["isolated_motor"] == m["isolated_motor"] == 1
+    assert abs(g["severity_fraction"] - m["severity_fraction"]) * 100 <= 0.5
+    # the rest of the table agrees too (same inputs, same core)
+    assert g["p2_max_residual_n_m"] == pytest.approx(m["p2_max_residual_n_m"], abs=1e-3)
+    assert g["baseline_false_alarm"] == m["baseline_false_alarm"]
+
+
+# ---------------------------------------------------------------- 2. topics, types, rates, diagnostics
+def test_external_subscriber_sees_every_topic_and_the_fault(tmp_path):
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+    # a short variant: no gust, fault at 2.5 s, 4 s long; real-time pacing at a quarter of
+    # real time, which the 2-core test machine sustains with this extra subscriber
+    scen = gh.write_scenario(tmp_path / "short.yaml", name="short_fault", duration_s=DUR_S,
+                             wind={"gusts": []}, fault={"t_start_s": FAULT_S},
+                             phases={"P1": [0.0, FAULT_S], "P3": [FAULT_S, DUR_S]})
+    factor = 0.25
+    listen_out = tmp_path / "listen.json"
+    env = gh.graph_env(domain, tag)
+    listener = subprocess.Popen([sys.executable, str(Path(gh.__file__)), "listen", str(listen_out), "90"],
+                                cwd=gh.REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(2.0)
+        proc = subprocess.run(gh.orchestrator_cmd("--scenario", str(scen), "--pacing", "realtime",
+                                                  "--realtime-factor", str(factor), "--no-figures", "-q",
+                                                  "--extra-subscribers", "1",
+                                                  domain=domain),
+                              cwd=gh.REPO, env=env, capture_output=True, text=True, timeout=150)
+        assert proc.returncode == 0, _fail_msg(proc)
+        Path(str(listen_out) + ".stop").write_text("")
+        listener.wait(timeout=20)
+    finally:
+        if listener.poll() is None:
+            listener.kill()
+    res = json.loads(listen_out.read_text())
+    n_samples = int(round(DUR_S * 500)) + 1
+    rate = 500 * factor
+    print(proc.stdout[-300:], res["status"][:3])
+    print({t: (st["count"], round(st["count"] / max(st["last"] - st["first"], 1e-9), 1))
+           for t, st in res["topics"].items() if st["count"]})
+    for topic, typ, per_sample in gh.TOPICS:
+        st = res["topics"][topic]
+        assert st["count"] > 0, f"{topic} ({typ}) never received"
+        span = st["last"] - st["first"]
+        if topic == "/clock":   # best effort (as rclpy's time source subscribes): losses allowed
+            assert st["count"] >= 0.5 * n_samples, f"{topic}: {st['count']} of {n_samples}"
+        elif per_sample:
+            assert st["count"] >= 0.97 * n_samples, f"{topic}: {st['count']} of {n_samples}"
+            assert st["count"] / span == pytest.approx(rate, rel=0.25), f"{topic}: {st['count'] / span:.0f} Hz"
+        else:   # /diagnostics: ~1 Hz of wall time, plus one per state change
+            assert 0.5 <= st["count"] / max(span, 1.0) <= 4.0, f"{topic}: {st['count']} in {span:.1f} s"
+    # fault_status: NO_DATA (arming) -> OK -> FAULT on motor 1 after the injection
+    states = [(s[1], s[3]) for s in res["status"]]
+    assert states[0][0] in (0, 1) and (1, 0) in states, states
+    fault = [s for s in res["status"] if s[1] == 2]
+    assert fault and fault[0][3] == 1 and FAULT_S <= fault[0][0] < FAULT_S + 0.5, res["status"]
+    i_ok = states.index((1, 0))
+    assert states.index((2, 1)) > i_ok
+    # diagnostics: OK before, ERROR naming the motor after
+    diags = [d for d in res["diagnostics"] if d[1] == "fault_isolator: fault isolation"]
+    assert diags and all(d[2] for d in diags)
+    levels = [d[0] for d in diags]
+    assert 0 in levels and 2 in levels, levels
+    first_err = levels.index(2)
+    assert levels.index(0) < first_err
+    err = diags[first_err]
+    assert err[4]["motor"] == "1" and "motor 1" in err[3], err
+    assert {"motor", "severity", "residual", "threshold"} <= set(err[4])
+
+
+# ---------------------------------------------------------------- 3. failures
+def _start_orchestrator(tmp_path, domain, tag, *args):
+    scen = gh.write_scenario(tmp_path / "long.yaml", name="long", duration_s=60.0)
+    log = open(tmp_path / "orch.log", "w+")
+    p = subprocess.Popen(gh.orchestrator_cmd("--scenario", str(scen), "--no-figures", *args, domain=domain),
+                         cwd=gh.REPO, env=gh.graph_env(domain, tag), stdout=log, stderr=subprocess.STDOUT, text=True)
+    t_end = time.monotonic() + 90
+    while time.monotonic() < t_end:
+        log.seek(0)
+        text = log.read()
+        if "started:" in text:
+            break
+        assert p.poll() is None, text
+        time.sleep(0.2)
+    else:
+        p.kill()
+        pytest.fail("the run did not start:\n" + text)
+    time.sleep(2.0)      # mid-run
+    return p, log
+
+
+def _node_pid(tag, script):
+    pids = [pid for pid in gh.tagged_pids(tag) if script in gh.cmdline(pid)]
+    assert len(pids) == 1, (script, [(p, gh.cmdline(p)) for p in gh.tagged_pids(tag)])
+    return pids[0]
+
+
+def test_killed_node_is_named_and_nothing_is_left(tmp_path):
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+    p, log = _start_orchestrator(tmp_path, domain, tag)
+    try:
+        import os
+        os.kill(_node_pid(tag, "pifdi-dob"), signal.SIGKILL)
+        rc = p.wait(timeout=40)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    log.seek(0)
+    text = log.read()
+    assert rc != 0, text
+    assert "node 'dob'" in text and "SIGKILL" in text, text
+    assert gh.wait_gone(tag, 10.0) == [], [gh.cmdline(x) for x in gh.tagged_pids(tag)]
+
+
+def test_ctrl_c_stops_everything(tmp_path):
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+    p, log = _start_orchestrator(tmp_path, domain, tag)
+    try:
+        p.send_signal(signal.SIGINT)
+        rc = p.wait(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    log.seek(0)
+    assert rc == 130, log.read()
+    assert gh.wait_gone(tag, 10.0) == []
+
+
+def test_invalid_parameter_is_rejected_by_name(tmp_path):
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    dob:\n      tau_s: -1\n")
+    t0 = time.monotonic()
+    proc = gh.run_orchestrator("--params", str(bad), "--no-figures", domain=domain, tag=tag, timeout=90)
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 2, _fail_msg(proc)
+    assert "node 'dob'" in text and "parameter 'dob.tau_s'" in text and "must be > 0" in text, text
+    assert time.monotonic() - t0 < 60
+    assert gh.wait_gone(tag, 10.0) == []
