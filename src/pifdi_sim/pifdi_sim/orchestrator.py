@@ -430,6 +430,9 @@ class Orchestrator:
         if lost:
             log.warning("messages missing from the recording (expected %d each): %s", n_expected,
                         ", ".join(f"{t}: {n}" for t, n in lost.items()))
+        sim_t = float(rec["t_s"][-1] - rec["t_s"][0])
+        run_info = dict(mode=f"graph-{a.pacing}", wall_time_s=wall_run, samples=info["samples"],
+                        samples_expected=n_expected, messages_missing=lost, simulated_s=sim_t)
         try:
             m = case1_metrics(rec, phases=scenario.phases, fault_t_s=info["fault_t_s"],
                               fault_motor=info["fault_motor"], fault_fraction=info["fault_fraction"],
@@ -441,10 +444,12 @@ class Orchestrator:
             det = (f"{t_det:.3f} s, motor {rec['detected_motor']}" if math.isfinite(t_det) else "none")
             print(f"{scenario.name} (ROS 2 graph, {a.pacing}): {info['samples']}/{n_expected} samples, "
                   f"max residual {float(np.nanmax(rec['residual_norm_n_m'])):.3f} N m, detection {det}")
+            if a.json:
+                Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+                write_json(a.json, dict(run_info, detection_time_s=float(t_det),
+                                        isolated_motor=int(rec["detected_motor"])))
             return 0
-        sim_t = float(rec["t_s"][-1] - rec["t_s"][0])
-        m.update(mode=f"graph-{a.pacing}", wall_time_s=wall_run, samples=info["samples"],
-                 samples_expected=n_expected, messages_missing=lost, simulated_s=sim_t)
+        m.update(run_info)
         seed = a.seed if a.seed is not None else scenario.seed
         print(results_table(m, f"{scenario.name} (ROS 2 graph, {a.pacing}, seed {seed})"))
         print(f"\nsimulated {sim_t:.1f} s in {wall_run:.1f} s wall ({sim_t / max(wall_run, 1e-9):.2f}x real time); "

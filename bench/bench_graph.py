@@ -1,0 +1,194 @@
+"""Benchmark of the pifdi ROS 2 node graph (real processes over DDS, private domain).
+
+Prints:
+1. the highest IMU rate (of 250 / 500 / 1000 Hz) the graph sustains in real time with no
+   message lost: short real-time runs (``--precompute``: the plant is simulated before the
+   run, so the publication schedule is not limited by the Python plant), lossless = every
+   recorded topic has every sample and the run kept up with the wall clock;
+2. the end-to-end latency IMU publication -> fault_status of the same sample at 500 Hz
+   (median, p99), measured by a separate subscriber process from the receive times of
+   /imu and /fault_status with the same stamp;
+3. Case 1 wall time in lockstep next to the in-process run's.
+
+Usage: .venv/bin/python bench/bench_graph.py [--quick] [--rates 250,500,1000] [--repeat N]
+(--quick skips the Case 1 comparison). A few minutes on 2 cores.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+def _domain(i: int) -> int:
+    return 1 + (os.getpid() * 7 + 31 * i) % 100
+
+
+def _env(domain: int) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    return env
+
+
+def _orchestrate(domain: int, *args: str, timeout: float = 600) -> tuple[dict, float, subprocess.CompletedProcess]:
+    with tempfile.TemporaryDirectory() as td:
+        out = Path(td) / "r.json"
+        t0 = time.monotonic()
+        p = subprocess.run([str(BIN / "pifdi-orchestrator"), "--domain-id", str(domain), "--no-figures", "-q",
+                            "--json", str(out), *args], cwd=REPO, env=_env(domain), capture_output=True, text=True,
+                           timeout=timeout)
+        wall = time.monotonic() - t0
+        if p.returncode != 0 or not out.exists():
+            raise RuntimeError(f"orchestrator failed (rc {p.returncode}):\n{p.stderr[-3000:]}")
+        return json.loads(out.read_text()), wall, p
+
+
+# ------------------------------------------------------------------ 1. sustained rate
+def rate_run(rate: int, duration: float, domain: int) -> dict:
+    r, _, p = _orchestrate(domain, "--pacing", "realtime", "--realtime-factor", "1.0", "--precompute",
+                           "--node-output", "all", "--duration", str(duration), "--set", f"sensors.imu_rate_hz={float(rate)}",
+                           "--set", f"fdi.rate_hz={float(rate)}")
+    lost = sum(r["messages_missing"].values()) if r["messages_missing"] else 0
+    # the simulator's own account: publication speed and samples published late
+    m = re.search(r"\(([\d.]+)x real time\).*?late samples (\d+)", p.stderr)
+    speed = float(m.group(1)) if m else r["simulated_s"] / r["wall_time_s"]
+    late = int(m.group(2)) if m else -1
+    return {"rate_hz": rate, "samples": r["samples"], "expected": r["samples_expected"], "lost": lost,
+            "speed": speed, "late": late,
+            "ok": lost == 0 and r["samples"] == r["samples_expected"] and speed >= 0.98}
+
+
+# ------------------------------------------------------------------ 2. latency
+def _listen(out_path: str, duration_s: float) -> None:
+    """Separate process: receive times (monotonic) of /imu and /fault_status per stamp."""
+    import rclpy
+    from pifdi_msgs.msg import FaultStatus
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import Imu
+
+    rclpy.init()
+    node = Node("bench_listener")
+    t_imu: dict[int, float] = {}
+    t_st: dict[int, float] = {}
+
+    def rec(store):
+        def cb(raw: bytes):
+            sec, nsec = struct.unpack_from("<iI", raw, 4)   # CDR: 4-byte encapsulation, then header.stamp
+            store[sec * 1_000_000_000 + nsec] = time.monotonic()
+        return cb
+    node.create_subscription(Imu, "/imu", rec(t_imu), QoSProfile(depth=1000), raw=True)
+    node.create_subscription(FaultStatus, "/fault_status", rec(t_st), QoSProfile(depth=1000), raw=True)
+    ex = EventsExecutor()
+    ex.add_node(node)
+    t_end = time.monotonic() + duration_s
+    while time.monotonic() < t_end and not os.path.exists(out_path + ".stop"):
+        ex.spin_once(timeout_sec=0.1)
+    lat = [t_st[k] - t_imu[k] for k in t_imu if k in t_st]
+    Path(out_path).write_text(json.dumps({"latency_s": lat, "imu": len(t_imu), "status": len(t_st)}))
+    rclpy.try_shutdown()
+
+
+def latency_run(rate: int, duration: float, domain: int) -> dict:
+    with tempfile.TemporaryDirectory() as td:
+        out = str(Path(td) / "lat.json")
+        lst = subprocess.Popen([sys.executable, __file__, "_listen", out, "300"], env=_env(domain), cwd=REPO)
+        try:
+            time.sleep(1.5)
+            r, _, _ = _orchestrate(domain, "--pacing", "realtime", "--realtime-factor", "1.0", "--precompute",
+                                   "--extra-subscribers", "1", "--duration", str(duration),
+                                   "--set", f"sensors.imu_rate_hz={float(rate)}", "--set", f"fdi.rate_hz={float(rate)}")
+            Path(out + ".stop").write_text("")
+            lst.wait(timeout=30)
+        finally:
+            if lst.poll() is None:
+                lst.kill()
+        d = json.loads(Path(out).read_text())
+    lat = sorted(d["latency_s"])
+    if not lat:
+        return {"rate_hz": rate, "n": 0}
+    p99 = lat[min(len(lat) - 1, int(round(0.99 * (len(lat) - 1))))]
+    return {"rate_hz": rate, "n": len(lat), "median_ms": 1e3 * statistics.median(lat), "p99_ms": 1e3 * p99,
+            "max_ms": 1e3 * lat[-1], "speed": r["simulated_s"] / r["wall_time_s"]}
+
+
+# ------------------------------------------------------------------ 3. Case 1 wall time
+def case1_run(domain: int) -> dict:
+    r, wall_total, _ = _orchestrate(domain, "--pacing", "lockstep")
+    t0 = time.monotonic()
+    p = subprocess.run([str(BIN / "pifdi-case1"), "--no-figures", "--quiet"], cwd=REPO, capture_output=True, text=True)
+    wall_ip = time.monotonic() - t0
+    if p.returncode != 0:
+        raise RuntimeError(p.stderr[-2000:])
+    return {"graph_run_s": r["wall_time_s"], "graph_total_s": wall_total, "in_process_s": wall_ip,
+            "graph_t_det": r["detection_time_s"], "graph_motor": r["isolated_motor"],
+            "graph_severity": r["severity_fraction"]}
+
+
+def main(argv=None) -> int:
+    if argv is None and len(sys.argv) > 1 and sys.argv[1] == "_listen":
+        _listen(sys.argv[2], float(sys.argv[3]))
+        return 0
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rates", default="250,500,1000", help="IMU rates to try [Hz] (default 250,500,1000)")
+    ap.add_argument("--duration", type=float, default=4.0, help="simulated seconds per rate run (default 4)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per measurement; medians are printed (default 1)")
+    ap.add_argument("--quick", action="store_true", help="skip the Case 1 lockstep vs in-process comparison")
+    a = ap.parse_args(argv)
+    med = statistics.median
+    i = 0
+    print("== 1. real-time IMU rate without loss (precomputed plant, realtime factor 1)")
+    best = None
+    for rate in (int(x) for x in a.rates.split(",")):
+        runs = []
+        for _ in range(a.repeat):
+            i += 1
+            runs.append(rate_run(rate, a.duration, _domain(i)))
+        ok = all(r["ok"] for r in runs)
+        print(f"  {rate:5d} Hz: speed {med([r['speed'] for r in runs]):.2f}x real time, lost "
+              f"{med([r['lost'] for r in runs]):.0f} messages, {med([r['late'] for r in runs]):.0f} samples published "
+              f">1 period late (fault_status recorded {runs[0]['samples']}/{runs[0]['expected']}) "
+              f"-> {'sustained' if ok else 'NOT sustained'}")
+        if ok:
+            best = rate
+    print(f"  highest sustained IMU rate: {best or 'none'}{' Hz' if best else ''}")
+    print("== 2. end-to-end latency, IMU publication -> fault_status (500 Hz, real time)")
+    lats = []
+    for _ in range(a.repeat):
+        i += 1
+        lats.append(latency_run(500, a.duration, _domain(i)))
+    if lats[0].get("n"):
+        print(f"  median {med([x['median_ms'] for x in lats]):.2f} ms, p99 {med([x['p99_ms'] for x in lats]):.2f} ms, "
+              f"max {med([x['max_ms'] for x in lats]):.2f} ms over {lats[0]['n']} samples "
+              f"(run at {lats[0]['speed']:.2f}x real time)")
+    else:
+        print("  no sample received")
+    if not a.quick:
+        print("== 3. Case 1 (20 s) wall time")
+        cs = []
+        for _ in range(a.repeat):
+            i += 1
+            cs.append(case1_run(_domain(i)))
+        print(f"  graph, lockstep: {med([c['graph_run_s'] for c in cs]):.1f} s run "
+              f"({med([c['graph_total_s'] for c in cs]):.1f} s incl. start-up, recording decode and report); "
+              f"in-process: {med([c['in_process_s'] for c in cs]):.1f} s")
+        c = cs[0]
+        print(f"  graph result: detection {c['graph_t_det']:.3f} s, motor {c['graph_motor']}, "
+              f"severity {c['graph_severity']:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
