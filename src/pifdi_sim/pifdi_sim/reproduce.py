@@ -73,6 +73,9 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=None, help="Monte Carlo faulty trials (default: the scenario's 300)")
     ap.add_argument("--fault-free", type=int, default=None, help="Monte Carlo fault-free trials (default: 300)")
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    ap.add_argument("--robust", default="config/presets/robust.yaml", metavar="PRESET",
+                    help="params preset compared with the paper-faithful default on the same trials "
+                         "(default: config/presets/robust.yaml; 'none' to skip)")
     ap.add_argument("--quiet", action="store_true")
     add_params_args(ap)
     args = ap.parse_args(argv)
@@ -101,6 +104,14 @@ def main(argv=None) -> int:
                                  workers=args.workers, chunk_size=150, progress=prog)
         prog.done()
         mc_wall = time.perf_counter() - t0
+        robust = None
+        if args.robust and args.robust != "none":
+            params_r = merged_params([*args.params, args.robust], parse_overrides(args.set))
+            prog = Progress(f"Case 2, robust preset ({n_f + n_0} trials)", not args.quiet)
+            rf, r0 = run_case2(params_r, mc, n_faulty=n_f, n_free=n_0, seed=mc.seed, threshold=mc.threshold_n_m,
+                               workers=args.workers, chunk_size=150, progress=prog)
+            prog.done()
+            robust = (params_r, rf, r0)
     except (ParameterError, ValueError, FileNotFoundError) as exc:
         log.error("%s", exc)
         return 2
@@ -119,6 +130,36 @@ def main(argv=None) -> int:
     lines += ["", f"## Case 2: Monte Carlo (seed {mc.seed}; threshold calibrated on seed {mc.calibration_seed})", "",
               "```", metrics_table(m2), "```", "", "## Table 2", "", "```", table2(m2, c1), "```", ""]
     lines += [f"![{Path(p).stem}]({Path(p).name})" for p in figs2]
+    if robust is not None:
+        params_r, rf, r0 = robust
+        from pifdi_estimators.pipeline import FdiConfig
+        fc = FdiConfig.from_params(params_r)
+        mr = mc_metrics(rf, r0, mc, af.n_motors, mc.threshold_n_m)
+        write_json(out / "case2_robust.json", mr)
+        a, r = m2["pifdi"], mr["pifdi"]
+
+        def row(name, x, y):
+            return f"| {name} | {x} | {y} |"
+        lat = lambda s: "-" if not s["n"] else f"{s['median']:.3f} / {s['p95']:.3f} s"
+        sev = lambda s: "-" if not s else f"{s['mean_abs']:.2f} / {s['p95_abs']:.2f} pp"
+        lines += ["", f"## Paper-faithful against the robust preset (`{args.robust}`), same {n_f} + {n_0} trials", "",
+                  f"Robust preset: detector threshold scheduled on the estimated airspeed "
+                  f"({', '.join(f'{x:.1f} m/s: {y:.3f}' for x, y in zip(fc.schedule_airspeed_m_s, fc.schedule_threshold_n_m))} N m), "
+                  f"residual axis weights {list(fc.axis_weights)}; everything else identical.", "",
+                  "| metric | paper-faithful | robust |", "| --- | --- | --- |",
+                  row("detection rate", _pct(a["detection_rate"]), _pct(r["detection_rate"]))]
+        for i, lab in enumerate(m2["severity_bands"]):
+            lines.append(row(f"detection, severity {lab}", _pct(a["detection_rate_by_severity"][i]),
+                             _pct(r["detection_rate_by_severity"][i])))
+        for i, lab in enumerate(m2["wind_bands"]):
+            lines.append(row(f"detection, wind {lab}", _pct(a["detection_rate_by_wind"][i]), _pct(r["detection_rate_by_wind"][i])))
+        lines += [row("false alarms (fault-free / pre-fault)", f"{a['false_alarms_fault_free']} / {a['false_alarms_prefault']}",
+                      f"{r['false_alarms_fault_free']} / {r['false_alarms_prefault']}"),
+                  row("isolation accuracy of detected", _pct(a["isolation_accuracy_detected"]), _pct(r["isolation_accuracy_detected"])),
+                  row("latency median / p95, 15-25 % faults", lat(a["latency_s_20pct"]), lat(r["latency_s_20pct"])),
+                  row("severity error mean / p95", sev(a["severity_error_pp"]), sev(r["severity_error_pp"]))]
+        lines += ["", "The robust preset is calibrated on the same calibration seed as the fixed threshold "
+                  "(`pifdi-calibrate --scenario case2 --params config/presets/robust.yaml --write-preset ...`)."]
     lines += ["", "Isolation is evaluated under the loss-only hypothesis of eq. (6): on a Hexa-X, motors 1/2, "
               "3/4 and 5/6 are mirror images, so a gain on one would read as a loss on the other.",
               "", "Per-trial results: `case2_trials.csv`; summaries: `case1.json`, `case2.json`."]
