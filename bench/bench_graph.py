@@ -106,9 +106,9 @@ def latency_run(rate: int, duration: float, domain: int) -> dict:
         out = str(Path(td) / "lat.json")
         lst = subprocess.Popen([sys.executable, __file__, "_listen", out, "300"], env=_env(domain), cwd=REPO)
         try:
-            time.sleep(1.5)
+            time.sleep(3.0)   # the listener is discovered while the graph starts (~5 s)
             r, _, _ = _orchestrate(domain, "--pacing", "realtime", "--realtime-factor", "1.0", "--precompute",
-                                   "--extra-subscribers", "1", "--duration", str(duration),
+                                   "--duration", str(duration),
                                    "--set", f"sensors.imu_rate_hz={float(rate)}", "--set", f"fdi.rate_hz={float(rate)}")
             Path(out + ".stop").write_text("")
             lst.wait(timeout=30)
