@@ -132,7 +132,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     base_n = np.zeros(B)
     last_f_model = None
     for k in range(n_steps):
-        s = sim.step()
+        s = sim.step(truth=False)
         o = fdi.step(s.fdi)
         iso = o["iso"]
         t = s.t_s

@@ -143,31 +143,36 @@ class Simulation:
         del nom
 
     # ------------------------------------------------------------ stepping
-    def step(self) -> SimSample:
-        """Sense and control at the current sample, then integrate one IMU period."""
+    def step(self, truth: bool = True) -> SimSample:
+        """Sense and control at the current sample, then integrate one IMU period.
+
+        With ``truth=False`` the truth fields of the sample are left as None (the Monte
+        Carlo engine needs only the estimator inputs; this saves work on its hot path).
+        """
         t = self.t_s
         st = self.plant.state
-        comps = self.wind.step_components(t)
-        wind = comps.total
+        wind = self.wind.step_components(t).total
         scale, bias = self.faults.apply(t, self.af_truth.n_motors)
         f_b = self.plant.specific_force_b(st, wind, scale, bias)
         meas = self.sensors.measure(st.omega_b_rad_s, f_b, st.v_n_m_s, st.q_nb)
         f_cmd, _ = self.controller.update(self.dt_imu_s, self.p_ref_n_m, self.yaw_ref_rad,
                                           st.p_n_m + 0.0, meas["v_n_m_s"], meas["q_nb"], meas["omega_b_rad_s"])
         self.f_cmd = f_cmd
-        R = quat_to_rotmat(st.q_nb)
         af = self.af_truth
-        w_mom = wind_moment(af.wind_moment_law, af.c_moment_n_s, wind - st.v_n_m_s, R)
-        f_eff = self.plant.effective_thrust(st.f_n, scale, bias)
-        sample = SimSample(
-            t_s=t,
-            fdi=FdiSample(t, meas["omega_b_rad_s"], meas["f_b_m_s2"], meas["q_nb"], meas["v_n_m_s"], f_cmd),
-            wrench_cmd=f_cmd @ self.af_nominal.allocation.T,
-            p_n_m=st.p_n_m.copy(), v_n_m_s=st.v_n_m_s.copy(), q_nb=st.q_nb.copy(),
-            omega_b_rad_s=st.omega_b_rad_s.copy(),
-            euler_des_rad=rotmat_to_euler(self.controller.R_des),
-            wind_n_m_s=wind.copy(), wind_moment_n_m=w_mom, fault_moment_n_m=(f_eff - st.f_n) @ af.mixer.T,
-            fault_active=self.faults.active(t), f_n=st.f_n.copy())
+        fdi = FdiSample(t, meas["omega_b_rad_s"], meas["f_b_m_s2"], meas["q_nb"], meas["v_n_m_s"], f_cmd)
+        if truth:
+            R = quat_to_rotmat(st.q_nb)
+            w_mom = wind_moment(af.wind_moment_law, af.c_moment_n_s, wind - st.v_n_m_s, R)
+            f_eff = self.plant.effective_thrust(st.f_n, scale, bias)
+            sample = SimSample(
+                t_s=t, fdi=fdi, wrench_cmd=f_cmd @ self.af_nominal.allocation.T,
+                p_n_m=st.p_n_m.copy(), v_n_m_s=st.v_n_m_s.copy(), q_nb=st.q_nb.copy(),
+                omega_b_rad_s=st.omega_b_rad_s.copy(),
+                euler_des_rad=rotmat_to_euler(self.controller.R_des),
+                wind_n_m_s=wind.copy(), wind_moment_n_m=w_mom, fault_moment_n_m=(f_eff - st.f_n) @ af.mixer.T,
+                fault_active=self.faults.active(t), f_n=st.f_n.copy())
+        else:
+            sample = SimSample(t, fdi, *([None] * 11))
         # integrate: the first sub-step uses the wind just drawn, later ones draw their own
         for j in range(self.substeps):
             if j > 0:
