@@ -16,7 +16,10 @@ if [ ! -x "$venv/bin/python" ]; then
   "$py" -m venv "$venv"
   "$venv/bin/python" -m pip install -q --upgrade pip
 fi
-pip() { "$venv/bin/python" -m pip "$@"; }
+log="$venv/.pifdi_setup.log"
+# pip's output goes to a log, shown only when a step fails
+pip() { if ! "$venv/bin/python" -m pip "$@" >>"$log" 2>&1; then tail -n 40 "$log" >&2; say "pip failed (full log: $log)"; exit 1; fi; }
+: > "$log"
 
 say "installing pinned dependencies"
 pip install -q -r "$repo/requirements-test.txt"
