@@ -33,7 +33,7 @@ PAPER_CASE1 = {
     "baseline": "false alarm in P2",
 }
 
-SETTLE_S = 1.0   # default: severity is reported this long after the detection
+SETTLE_S = 1.06  # default read-out time after the detection = isolation.severity_delay_s + severity_window_s (0.06 + 1.0 s)
 
 
 def _phase_mask(t, a, b):
