@@ -61,17 +61,21 @@ class GraphRecorder(Node):
         return [t for t, s in self.subs.items() if s.get_publisher_count() < 1]
 
     def decode(self) -> dict[str, dict[int, Any]]:
-        """{topic: {stamp_ns: message}} (the last message wins on a repeated stamp)."""
+        """{topic: {stamp_ns: message}} (see :func:`index_by_stamp`)."""
         from rclpy.serialization import deserialize_message
-        out = {}
-        for t, lst in self.raw.items():
-            typ = self.msg_types[t]
-            d = {}
-            for b in lst:
-                m = deserialize_message(b, typ)
-                d[stamp_ns(m.header.stamp)] = m
-            out[t] = d
-        return out
+        return {t: index_by_stamp(t, (deserialize_message(b, self.msg_types[t]) for b in lst))
+                for t, lst in self.raw.items()}
+
+
+def index_by_stamp(topic: str, messages) -> dict[int, Any]:
+    """{stamp_ns: message}; the first message wins on a repeated stamp, and the isolator's
+    "no data" statuses (published while an input is silent, not per sample) are left out."""
+    d: dict[int, Any] = {}
+    for m in messages:
+        if topic.endswith("fault_status") and m.state == 0 and m.message.startswith("no data"):
+            continue
+        d.setdefault(stamp_ns(m.header.stamp), m)
+    return d
 
 
 def build_record(msgs: dict[str, dict[int, Any]], cfg: FdiConfig) -> tuple[dict[str, Any], dict[str, Any]]:

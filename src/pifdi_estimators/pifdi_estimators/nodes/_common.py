@@ -13,6 +13,7 @@
 """
 from __future__ import annotations
 
+import math
 import re
 import sys
 from collections import OrderedDict
@@ -162,25 +163,28 @@ def declare(node, name: str, default: Any, description: str, read_only: bool = T
 
 # ------------------------------------------------------------------ stamp pairing
 class StampSync:
-    """Pair messages of several inputs by exact header stamp (an exact-time synchronizer).
+    """Pair the inputs of several topics by exact header stamp (an exact-time synchronizer).
 
-    ``add(key, msg)`` stores the message under its stamp; once every key has a message
-    with that stamp, ``callback(stamp, {key: msg})`` runs, and every older incomplete set
-    is discarded (counted in ``dropped``). At most ``max_pending`` stamps are buffered.
-    Messages with a stamp older than the last completed one are discarded too.
+    ``add(key, ns, value)`` stores ``value`` (the arrays extracted from a message) under
+    stamp ``ns``; once every key has a value with that stamp, ``callback(ns, {key: value})``
+    runs, and every older incomplete set is discarded (counted in ``dropped``). At most
+    ``max_pending`` stamps are buffered. Values older than the last completed set are
+    discarded too.
     """
 
-    def __init__(self, keys: Iterable[str], callback: Callable[[Any, dict], None], max_pending: int = 50):
+    def __init__(self, keys: Iterable[str], callback: Callable[[int, dict], None], max_pending: int = 50):
         self.keys = tuple(keys)
         self.callback = callback
         self.max_pending = int(max_pending)
-        self.pending: "OrderedDict[int, dict]" = OrderedDict()
-        self.last_ns: int | None = None
+        self.reset()
         self.dropped = 0
         self.completed = 0
 
-    def add(self, key: str, msg) -> None:
-        ns = stamp_ns(msg.header.stamp)
+    def reset(self) -> None:
+        self.pending: "OrderedDict[int, dict]" = OrderedDict()
+        self.last_ns: int | None = None
+
+    def add(self, key: str, ns: int, value) -> None:
         if self.last_ns is not None and ns <= self.last_ns:
             self.dropped += 1
             return
@@ -192,7 +196,7 @@ class StampSync:
             while len(self.pending) > self.max_pending:
                 self.pending.popitem(last=False)
                 self.dropped += 1
-        slot[key] = msg
+        slot[key] = value
         if len(slot) == len(self.keys):
             while self.pending:
                 k, s = self.pending.popitem(last=False)
@@ -201,7 +205,424 @@ class StampSync:
                 self.dropped += 1
             self.last_ns = ns
             self.completed += 1
-            self.callback(msg.header.stamp, slot)
+            self.callback(ns, slot)
+
+
+# ------------------------------------------------------------------ autopilot inputs at the edge
+FRAMES = ("frd_ned", "flu_enu")
+QOS_KINDS = ("reliable", "best_effort")
+COMMAND_SOURCES = ("wrench", "motors")
+MOTOR_UNITS = ("newton", "normalized")
+OK, WARN, ERROR, STALE = 0, 1, 2, 3      # diagnostic_msgs/DiagnosticStatus levels
+LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
+
+
+def input_qos(kind: str, depth: int = 100):
+    """QoS of one input subscription: ``reliable`` (the pifdi graph's data QoS) or
+    ``best_effort`` (sensor-data QoS as PX4's uXRCE-DDS bridge and MAVROS publish; it
+    also matches reliable publishers). Keep-last ``depth``, volatile."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    if kind == "reliable":
+        return data_qos(depth)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def imu_from_msg(m, frame: str = "frd_ned"):
+    """sensor_msgs/Imu -> (gyro (1,3) FRD [rad/s], specific force (1,3) FRD [m/s^2],
+    attitude (1,4) body FRD -> NED). ``frame='flu_enu'``: the message is REP-103."""
+    from pifdi_estimators.frames import flu_enu_to_frd_ned_quat, flu_to_frd
+    w, f, q = vec_from_msg(m.angular_velocity), vec_from_msg(m.linear_acceleration), quat_from_msg(m.orientation)
+    if frame == "flu_enu":
+        w, f, q = flu_to_frd(w), flu_to_frd(f), flu_enu_to_frd_ned_quat(q)
+    return w, f, q
+
+
+def velocity_ned_from_odom(m, frame: str = "frd_ned"):
+    """nav_msgs/Odometry (twist in the child = body frame) -> velocity (1,3) NED [m/s],
+    rotated with the odometry's own orientation."""
+    from pifdi_estimators.frames import flu_enu_to_frd_ned_quat, flu_to_frd, quat_to_rotmat
+    q = quat_from_msg(m.pose.pose.orientation)
+    v_b = vec_from_msg(m.twist.twist.linear)
+    if frame == "flu_enu":
+        q, v_b = flu_enu_to_frd_ned_quat(q), flu_to_frd(v_b)
+    return (quat_to_rotmat(q)[0] @ v_b[0])[None]
+
+
+def wrench_cmd_from_msg_frame(w, frame: str = "frd_ned") -> np.ndarray:
+    """Command wrench (geometry_msgs/Wrench, body frame) -> core wrench (1,4) [T N, tau FRD N m].
+    FRD: force = [0, 0, -T]; FLU: force = [0, 0, +T], torque FLU."""
+    if frame == "flu_enu":
+        return np.array([[w.force.z, w.torque.x, -w.torque.y, -w.torque.z]], dtype=float)
+    return wrench_cmd_from_msg(w)
+
+
+class ThrustCurve:
+    """Normalised motor output u in [0, 1] -> thrust f = f_max (a u + (1 - a) u^2) [N]
+    (a = ``thrust_curve.linear_fraction``; PX4: a = 1 - THR_MDL_FAC)."""
+
+    def __init__(self, f_max_n: float, linear_fraction: float):
+        self.f_max_n, self.a = float(f_max_n), float(linear_fraction)
+
+    def __call__(self, u):
+        u = np.asarray(u, dtype=float)
+        return self.f_max_n * (self.a * u + (1.0 - self.a) * u * u)
+
+
+def motor_thrusts_from_msg(m, units: str, curve: ThrustCurve, n_motors: int) -> np.ndarray:
+    """pifdi_msgs/MotorCommands -> per-motor thrust (1,N) [N] from ``thrust_n`` (units
+    ``newton``) or from ``normalized`` through the thrust curve (units ``normalized``)."""
+    raw = np.asarray(m.thrust_n if units == "newton" else m.normalized, dtype=float)
+    if raw.size != n_motors:
+        raise ValueError(f"{raw.size} motor values, the airframe has {n_motors} motors")
+    return (raw if units == "newton" else curve(raw))[None]
+
+
+# node-specific parameters of the estimator nodes: name -> (default, description)
+EDGE_PARAMS: dict[str, tuple[Any, str]] = {
+    "sync_queue_size": (50, "stamps buffered while pairing the inputs by exact stamp [-]"),
+    "input_frame": ("frd_ned", "frame of the incoming imu/odom/cmd_wrench: frd_ned (body FRD, world NED: paper, "
+                               "PX4) or flu_enu (REP-103 body FLU, world ENU: MAVROS); converted at the edge, "
+                               "outputs stay FRD/NED"),
+    "command_source": ("wrench", "where the command comes from: wrench (cmd_wrench, WrenchStamped) or motors "
+                                 "(motor_commands through the allocation matrix)"),
+    "motor_command_units": ("newton", "motor_commands field used: newton (thrust_n [N]) or normalized "
+                                      "(normalized [0..1] through the thrust curve)"),
+    "thrust_curve.max_thrust_n": (0.0, "thrust curve: per-motor thrust at u = 1 [N]; <= 0 = the airframe's "
+                                       "(thrust_to_weight * m g / N)"),
+    "thrust_curve.linear_fraction": (1.0, "thrust curve f = f_max (a u + (1 - a) u^2): a in [0, 1] [-] "
+                                          "(PX4: 1 - THR_MDL_FAC)"),
+    "stamp_reset_jump_s": (1.0, "a stamp jumping back by more than this resets the estimators (bag loop, sim "
+                                "restart); smaller steps back are dropped as out of order [s]"),
+    "stale_timeout_s": (2.0, "an input without messages for this long is STALE in /diagnostics, wall time [s]"),
+    "diagnostic_period_s": (1.0, "period of /diagnostics publication, wall time [s]"),
+    "rate_tolerance": (0.25, "an input whose stamp rate differs from fdi.rate_hz by more than this fraction is "
+                             "WARN in /diagnostics [-]"),
+    "hardware_id": ("pifdi_multirotor", "hardware_id of the diagnostic statuses (the vehicle)"),
+}
+
+
+def qos_param(key: str) -> str:
+    return f"input_qos.{key}"
+
+
+def declare_edge_parameters(node, names: Sequence[str], input_topics: Sequence[str]) -> dict[str, Any]:
+    """Declare the node-specific parameters ``names`` (from EDGE_PARAMS) and
+    ``input_qos.<topic>`` for each input; return them as a flat dict."""
+    out = {}
+    for n in names:
+        default, desc = EDGE_PARAMS[n]
+        out[n] = declare(node, n, default, desc)
+    for t in input_topics:
+        out[qos_param(t)] = declare(node, qos_param(t), "reliable",
+                                    f"QoS of the '{t}' subscription: reliable, or best_effort (sensor-data QoS, "
+                                    f"as PX4's uXRCE-DDS bridge and MAVROS publish)")
+    return out
+
+
+def edge_defaults(input_topics: Sequence[str] = ()) -> dict[str, Any]:
+    d = {n: v for n, (v, _) in EDGE_PARAMS.items()}
+    d.update({qos_param(t): "reliable" for t in input_topics})
+    return d
+
+
+def check_edge_options(opts: Mapping[str, Any]) -> None:
+    """Refuse invalid node-specific values with the parameter's name (ParameterError)."""
+    from pifdi_estimators.params import ParameterError
+
+    def choice(name, allowed):
+        if name in opts and opts[name] not in allowed:
+            raise ParameterError(name, f"must be one of {', '.join(allowed)}, got {opts[name]!r}")
+
+    def number(name, lo, lo_ok=False, hi=None):
+        if name not in opts:
+            return
+        v = opts[name]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ParameterError(name, f"must be a finite number, got {v!r}")
+        if (v < lo) if lo_ok else (v <= lo):
+            raise ParameterError(name, f"must be {'>=' if lo_ok else '>'} {lo}, got {v!r}")
+        if hi is not None and v > hi:
+            raise ParameterError(name, f"must be <= {hi}, got {v!r}")
+
+    choice("input_frame", FRAMES)
+    choice("command_source", COMMAND_SOURCES)
+    choice("motor_command_units", MOTOR_UNITS)
+    for k in opts:
+        if k.startswith("input_qos."):
+            choice(k, QOS_KINDS)
+    number("sync_queue_size", 1, lo_ok=True)
+    number("stamp_reset_jump_s", 0.0)
+    number("stale_timeout_s", 0.0)
+    number("diagnostic_period_s", 0.0)
+    number("rate_tolerance", 0.0)
+    number("thrust_curve.linear_fraction", 0.0, lo_ok=True, hi=1.0)
+    if "thrust_curve.max_thrust_n" in opts:
+        number("thrust_curve.max_thrust_n", -math.inf)
+
+
+def thrust_curve_from(opts: Mapping[str, Any], airframe) -> ThrustCurve:
+    f_max = float(opts.get("thrust_curve.max_thrust_n", 0.0))
+    return ThrustCurve(f_max if f_max > 0 else airframe.f_max_n, float(opts.get("thrust_curve.linear_fraction", 1.0)))
+
+
+class ThrottledLog:
+    """Warnings at most once per ``period_s`` per key (rclpy or logging logger)."""
+
+    def __init__(self, logger, period_s: float = 1.0):
+        self.logger, self.period_s, self._last = logger, period_s, {}
+
+    def warn(self, key: str, text: str) -> None:
+        import time
+        now = time.monotonic()
+        if now - self._last.get(key, -math.inf) >= self.period_s:
+            self._last[key] = now
+            self.logger.warning(text)
+
+    def info(self, text: str) -> None:
+        self.logger.info(text)
+
+    def error(self, text: str) -> None:
+        self.logger.error(text)
+
+
+class _InputStats:
+    def __init__(self, topic: str):
+        self.topic = topic
+        self.received = 0
+        self.accepted = 0
+        self.rejected_nonfinite = 0
+        self.dropped_order = 0
+        self.last_ns: int | None = None
+        self.last_wall: float | None = None
+        self.win_n = 0                      # accepted in the current diagnostic window
+        self.win_first_ns: int | None = None
+        self.win_last_ns: int | None = None
+        self.win_problems = 0               # rejected / dropped in the window
+        self.rate_hz: float | None = None
+
+
+class InputFrontEnd:
+    """Every input of one estimator node, at the edge, before the core:
+
+    * stamps: a duplicate or out-of-order stamp (per input) is dropped and counted; a jump
+      back by more than ``stamp_reset_jump_s`` calls ``on_reset`` (the node resets its
+      stages) and starts afresh;
+    * values: ``extract(msg)`` turns a message into arrays (frame conversion included); a
+      sample with a NaN / infinite value (or a malformed message) is rejected and counted,
+      with a throttled warning; it never reaches the core;
+    * pairing by exact stamp (:class:`StampSync`), then ``on_set(ns, {key: arrays})``;
+    * health per input for /diagnostics: STALE after ``stale_timeout_s`` without a message
+      (wall time), WARN when the stamp rate is off ``rate_hz`` by more than
+      ``rate_tolerance`` or samples were rejected / dropped in the last period.
+    """
+
+    def __init__(self, inputs: Mapping[str, tuple[str, Callable]], on_set: Callable[[int, dict], None],
+                 on_reset: Callable[[], None], opts: Mapping[str, Any], rate_hz: float, log: ThrottledLog):
+        self.inputs = dict(inputs)             # key -> (topic, extract)
+        self.stats = {k: _InputStats(t) for k, (t, _) in self.inputs.items()}
+        self.sync = StampSync(self.inputs, on_set, int(opts.get("sync_queue_size", 50)))
+        self.on_reset = on_reset
+        self.jump_ns = int(float(opts.get("stamp_reset_jump_s", 1.0)) * 1e9)
+        self.stale_s = float(opts.get("stale_timeout_s", 2.0))
+        self.rate_hz = float(rate_hz)
+        self.rate_tol = float(opts.get("rate_tolerance", 0.25))
+        self.resets = 0
+        self.log = log
+
+    def set_topic(self, key: str, topic: str) -> None:
+        self.stats[key].topic = topic
+
+    def push(self, key: str, msg, now: float | None = None) -> None:
+        import time
+        st = self.stats[key]
+        st.received += 1
+        st.last_wall = time.monotonic() if now is None else now
+        try:
+            ns = stamp_ns(msg.header.stamp)
+        except AttributeError:
+            ns = None
+        if ns is not None and st.last_ns is not None and ns <= st.last_ns:
+            back = st.last_ns - ns
+            if back > self.jump_ns:
+                self.reset(f"stamp of '{st.topic}' jumped back by {back * 1e-9:.3f} s "
+                           f"({st.last_ns * 1e-9:.3f} -> {ns * 1e-9:.3f} s)")
+            else:
+                st.dropped_order += 1
+                st.win_problems += 1
+                what = "duplicate" if back == 0 else "out-of-order"
+                self.log.warn(f"order-{key}", f"'{st.topic}': {what} stamp {ns * 1e-9:.4f} s dropped "
+                                              f"(last {st.last_ns * 1e-9:.4f} s; {st.dropped_order} so far)")
+                return
+        try:
+            value = self.inputs[key][1](msg)
+            arrays = value if isinstance(value, tuple) else (value,)
+            finite = all(np.all(np.isfinite(a)) for a in arrays)
+            reason = "NaN or infinite value"
+        except (ValueError, TypeError, AttributeError, IndexError) as exc:
+            finite, reason = False, str(exc)
+        if ns is None or not finite:
+            st.rejected_nonfinite += 1
+            st.win_problems += 1
+            self.log.warn(f"bad-{key}", f"'{st.topic}': sample rejected ({reason if ns is not None else 'no stamp'})"
+                                        f"{f' at {ns * 1e-9:.4f} s' if ns is not None else ''}; "
+                                        f"{st.rejected_nonfinite} rejected so far")
+            if ns is not None:
+                st.last_ns = ns
+            return
+        st.last_ns = ns
+        st.accepted += 1
+        st.win_n += 1
+        if st.win_first_ns is None:
+            st.win_first_ns = ns
+        st.win_last_ns = ns
+        self.sync.add(key, ns, value)
+
+    def reset(self, why: str) -> None:
+        self.resets += 1
+        self.log.warn("reset", f"{why}: estimators reset (reset {self.resets})")
+        for st in self.stats.values():
+            st.last_ns = None
+            st.win_n, st.win_first_ns, st.win_last_ns = 0, None, None
+        self.sync.reset()
+        self.on_reset()
+
+    def is_stale(self, key: str, now: float) -> bool:
+        st = self.stats[key]
+        return st.last_wall is None or now - st.last_wall > self.stale_s
+
+    def stale_inputs(self, now: float) -> list[str]:
+        return [st.topic for k, st in self.stats.items() if self.is_stale(k, now)]
+
+    def ever_received(self) -> bool:
+        return any(st.received for st in self.stats.values())
+
+    def input_levels(self, now: float, roll_window: bool = True) -> list[tuple[int, str, str, list]]:
+        """One (level, topic, message, [(key, value)]) per input; closes the rate window."""
+        out = []
+        for k, st in self.stats.items():
+            if st.win_n >= 2 and st.win_last_ns > st.win_first_ns:
+                st.rate_hz = (st.win_n - 1) / ((st.win_last_ns - st.win_first_ns) * 1e-9)
+            problems = []
+            if st.last_wall is None:
+                level, problems = STALE, ["no message yet"]
+            elif now - st.last_wall > self.stale_s:
+                level, problems = STALE, [f"no message for {now - st.last_wall:.1f} s"]
+            else:
+                level = OK
+                if st.rate_hz is not None and abs(st.rate_hz / self.rate_hz - 1.0) > self.rate_tol:
+                    level = WARN
+                    problems.append(f"rate {st.rate_hz:.1f} Hz, expected {self.rate_hz:.1f} Hz")
+                if st.win_problems:
+                    level = WARN
+                    problems.append(f"{st.win_problems} samples rejected or dropped")
+            msg = "; ".join(problems) if problems else "ok"
+            kv = [("topic", st.topic), ("rate_hz", f"{st.rate_hz:.2f}" if st.rate_hz is not None else "none"),
+                  ("expected_rate_hz", f"{self.rate_hz:.2f}"), ("received", str(st.received)),
+                  ("rejected_nonfinite", str(st.rejected_nonfinite)), ("dropped_out_of_order", str(st.dropped_order)),
+                  ("resets", str(self.resets)),
+                  ("last_stamp", f"{st.last_ns * 1e-9:.4f}" if st.last_ns is not None else "none")]
+            out.append((level, st.topic, msg, kv))
+            if roll_window:
+                st.win_problems = 0
+                if st.win_last_ns is not None:
+                    st.win_n, st.win_first_ns = 1, st.win_last_ns
+        return out
+
+
+def diagnostic_status(level: int, name: str, message: str, kv, hardware_id: str):
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    st = DiagnosticStatus(level=bytes([level]), name=name, message=message, hardware_id=str(hardware_id))
+    st.values = [KeyValue(key=k, value=str(v)) for k, v in kv]
+    return st
+
+
+class EstimatorNodeBase:
+    """Mixin for the three estimator nodes: declares the edge parameters, subscribes every
+    input of ``self.est`` (an estimator object with ``inputs``, ``outputs``, ``front`` and
+    ``timer_messages``) with its QoS, publishes its outputs and /diagnostics."""
+
+    def setup_edge(self, est, opts) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.clock import Clock, ClockType
+        self.est = est
+        self.DiagnosticArray = DiagnosticArray
+        self.pubs = {name: self.create_publisher(typ, topic, data_qos()) for name, (topic, typ) in est.outputs.items()}
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        est.emit = lambda name, msg: self.pubs[name].publish(msg)
+        for key, (topic, typ) in est.input_types.items():
+            sub = self.create_subscription(typ, topic, est.handler(key), input_qos(opts[qos_param(topic)]))
+            est.front.set_topic(key, sub.topic_name)
+        self.create_timer(float(opts["diagnostic_period_s"]), self.publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def publish_diagnostics(self) -> None:
+        import time
+        now = time.monotonic()
+        for name, msg in self.est.timer_messages(now):
+            self.pubs[name].publish(msg)
+        arr = self.DiagnosticArray(status=self.est.diagnostics(now))
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
+
+
+class Estimator:
+    """An estimator node's logic without rclpy's Node: the edge (:class:`InputFrontEnd`),
+    one core stage and its output messages. The node wraps it (:class:`EstimatorNodeBase`);
+    the in-process bag analysis (pifdi_sim.replay) chains the three directly.
+
+    Subclasses set ``input_types`` {key: (topic, msg type)}, ``outputs`` {name: (topic,
+    type)}, ``extractors`` {key: msg -> arrays} and implement ``step(ns, values)``."""
+
+    node_name = "estimator"
+
+    def __init__(self, opts: Mapping[str, Any], log, rate_hz: float, node_name: str | None = None):
+        self.node_name = node_name or self.node_name
+        self.opts = dict(opts)
+        self.log = log if isinstance(log, ThrottledLog) else ThrottledLog(log)
+        self.hardware_id = str(self.opts.get("hardware_id", "pifdi_multirotor"))
+        self.emit: Callable[[str, Any], None] = lambda name, msg: None
+        self.front = InputFrontEnd({k: (t, self.extractors[k]) for k, (t, _) in self.input_types.items()},
+                                   self._on_set, self.reset, self.opts, rate_hz, self.log)
+
+    def handler(self, key: str):
+        push = self.front.push
+        return lambda msg: push(key, msg)
+
+    def _on_set(self, ns: int, values: dict) -> None:
+        from pifdi_estimators._checks import InputError
+        try:
+            self.step(ns, values)
+        except InputError as exc:
+            self.log.warn("core", f"input rejected by the core at t={ns * 1e-9:.4f} s: {exc}")
+
+    def reset(self) -> None:
+        raise NotImplementedError
+
+    def step(self, ns: int, values: dict) -> None:
+        raise NotImplementedError
+
+    def timer_messages(self, now: float) -> list:
+        return []
+
+    def diagnostics(self, now: float) -> list:
+        return [diagnostic_status(level, f"{self.node_name}: input {topic}", msg, kv, self.hardware_id)
+                for level, topic, msg, kv in self.front.input_levels(now)]
+
+
+def stamp_from_ns(ns: int):
+    from builtin_interfaces.msg import Time
+    return Time(sec=int(ns) // 1_000_000_000, nanosec=int(ns) % 1_000_000_000)
+
+
+def node_options(node, names: Sequence[str], topics_for: Callable[[Mapping[str, Any]], Sequence[str]]) -> dict:
+    """Declare the edge parameters (then ``input_qos.<topic>`` for the topics the options
+    select) and validate them; a bad value raises ParameterError naming it."""
+    opts = declare_edge_parameters(node, names, ())
+    check_edge_options(opts)
+    opts.update(declare_edge_parameters(node, (), topics_for(opts)))
+    check_edge_options(opts)
+    return opts
 
 
 # ------------------------------------------------------------------ main()

@@ -1,8 +1,10 @@
 """``pifdi-dob``: the disturbance observer (eq. 3) as a ROS 2 node.
 
-Subscribes ``imu`` (sensor_msgs/Imu, gyro) and ``cmd_wrench`` (WrenchStamped), pairs
-them by exact stamp, calls :class:`pifdi_estimators.pipeline.DobStage` and publishes
-``disturbance`` (geometry_msgs/WrenchStamped, torque = d_total FRD, N m).
+Subscribes ``imu`` (sensor_msgs/Imu, gyro) and ``cmd_wrench`` (WrenchStamped) — or, with
+``command_source: motors``, ``motor_commands`` through the allocation matrix — pairs them
+by exact stamp, calls :class:`pifdi_estimators.pipeline.DobStage` and publishes
+``disturbance`` (geometry_msgs/WrenchStamped, torque = d_total FRD, N m). Edge handling
+(frames, QoS, bad samples, /diagnostics per input) as in the wind EKF node.
 """
 from __future__ import annotations
 
@@ -10,38 +12,59 @@ import sys
 
 from rclpy.node import Node
 
-from pifdi_estimators._checks import InputError
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import DobStage, FdiConfig
 
 from . import _common as c
+from .wind_ekf_node import EDGE, input_topics as _wind_topics
 
 NODE_NAME = "dob"
 
 
-class DobNode(Node):
+def input_topics(opts) -> tuple[str, ...]:
+    return tuple(t for t in _wind_topics(opts) if t != "odom")
+
+
+class DobEstimator(c.Estimator):
+    node_name = NODE_NAME
+
+    def __init__(self, params, opts, log, node_name=None):
+        from geometry_msgs.msg import WrenchStamped
+        from pifdi_msgs.msg import MotorCommands
+        from sensor_msgs.msg import Imu
+        self.af = build_airframe(params)
+        cfg = FdiConfig.from_params(params)
+        self.stage = DobStage(self.af, cfg, 1)
+        frame = opts.get("input_frame", "frd_ned")
+        self.input_types = {"imu": ("imu", Imu)}
+        self.extractors = {"imu": lambda m: c.imu_from_msg(m, frame)[0]}
+        if opts.get("command_source", "wrench") == "wrench":
+            self.input_types["cmd"] = ("cmd_wrench", WrenchStamped)
+            self.extractors["cmd"] = lambda m: c.wrench_cmd_from_msg_frame(m.wrench, frame)
+        else:
+            curve, units, A = c.thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"), self.af.allocation
+            self.input_types["cmd"] = ("motor_commands", MotorCommands)
+            self.extractors["cmd"] = lambda m: c.motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
+        self.outputs = {"disturbance": ("disturbance", WrenchStamped)}
+        super().__init__(opts, log, cfg.rate_hz, node_name)
+
+    def reset(self) -> None:
+        self.stage.reset()
+
+    def step(self, ns, v) -> None:
+        d = self.stage.step(ns * 1e-9, v["imu"], v["cmd"])
+        self.emit("disturbance", c.wrench_stamped(c.header(c.stamp_from_ns(ns), c.FRAME_BODY), d[0]))
+
+
+class DobNode(Node, c.EstimatorNodeBase):
     def __init__(self):
         super().__init__(NODE_NAME)
         params = c.declare_model_parameters(self, ("airframe", "fdi", "dob"))
-        depth = c.declare(self, "sync_queue_size", 50, "stamps buffered while pairing imu/cmd_wrench [-]")
-        self.stage = DobStage(build_airframe(params), FdiConfig.from_params(params), 1)
-        from geometry_msgs.msg import WrenchStamped
-        from sensor_msgs.msg import Imu
-        qos = c.data_qos()
-        self.pub = self.create_publisher(WrenchStamped, "disturbance", qos)
-        self.sync = c.StampSync(("imu", "cmd"), self._on_set, int(depth))
-        self.create_subscription(Imu, "imu", lambda m: self.sync.add("imu", m), qos)
-        self.create_subscription(WrenchStamped, "cmd_wrench", lambda m: self.sync.add("cmd", m), qos)
-        self.get_logger().info(f"DOB ready (tau {self.stage.cfg.dob_tau_s} s)")
-
-    def _on_set(self, stamp, msgs) -> None:
-        try:
-            d = self.stage.step(c.stamp_s(stamp), c.vec_from_msg(msgs["imu"].angular_velocity),
-                                c.wrench_cmd_from_msg(msgs["cmd"].wrench))
-        except InputError as exc:
-            self.get_logger().error(f"input rejected at t={c.stamp_s(stamp):.4f} s: {exc}", throttle_duration_sec=1.0)
-            return
-        self.pub.publish(c.wrench_stamped(c.header(stamp, c.FRAME_BODY), d[0]))
+        opts = c.node_options(self, EDGE, input_topics)
+        est = DobEstimator(params, opts, self.get_logger(), self.get_name())
+        self.setup_edge(est, opts)
+        self.get_logger().info(f"DOB ready (tau {est.stage.cfg.dob_tau_s} s; inputs {opts['input_frame']}, "
+                               f"command from {opts['command_source']})")
 
 
 def main(args=None) -> int:

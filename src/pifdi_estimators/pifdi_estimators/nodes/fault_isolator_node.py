@@ -2,95 +2,78 @@
 threshold detector as a ROS 2 node.
 
 Subscribes ``disturbance`` (WrenchStamped, torque = d_total), ``wind_moment``
-(WrenchStamped, torque = d_wind) and ``motor_commands`` (pifdi_msgs/MotorCommands),
-pairs them by exact stamp, calls :class:`pifdi_estimators.pipeline.IsolatorStage` and
-publishes, with the input stamp:
+(WrenchStamped, torque = d_wind) and ``motor_commands`` (pifdi_msgs/MotorCommands,
+``thrust_n`` or, with ``motor_command_units: normalized``, ``normalized`` through the
+thrust curve), pairs them by exact stamp, calls
+:class:`pifdi_estimators.pipeline.IsolatorStage` and publishes, with the input stamp:
 
 * ``fault_residual`` (WrenchStamped, torque = d_fault FRD, N m),
-* ``fault_status`` (pifdi_msgs/FaultStatus), one per estimator step,
+* ``fault_status`` (pifdi_msgs/FaultStatus), one per estimator step; while an input is
+  silent (``stale_timeout_s``) one STATE_NO_DATA status ("no data: ...") per
+  ``diagnostic_period_s`` instead, and no fault can be declared;
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) the way diagnostic_updater does it:
-  one status named "<node name>: fault isolation", every ``diagnostic_period_s`` of wall
-  time and immediately when the level changes. Levels: OK (no fault; also while the
-  detector arms), WARN (residual above threshold, not yet declared; or inputs dropped),
-  ERROR (fault declared, motor named), STALE (no input yet, or none for
-  ``stale_timeout_s``).
+  the status "<node name>: fault isolation" plus one "<node name>: input <topic>" per input,
+  every ``diagnostic_period_s`` of wall time and immediately when the fault level changes.
+  Fault levels: OK (no fault; also while the detector arms), WARN (residual above
+  threshold, not yet declared; or input sets dropped), ERROR (fault declared, motor
+  named), STALE (no input yet, or an input silent for ``stale_timeout_s``).
 """
 from __future__ import annotations
 
 import sys
 import time
 
-import numpy as np
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from pifdi_estimators._checks import InputError
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
 
 from . import _common as c
+from ._common import ERROR, OK, STALE, WARN
 
 NODE_NAME = "fault_isolator"
+EDGE = ("sync_queue_size", "motor_command_units", "thrust_curve.max_thrust_n", "thrust_curve.linear_fraction",
+        "stamp_reset_jump_s", "stale_timeout_s", "diagnostic_period_s", "rate_tolerance", "hardware_id")
 
-OK, WARN, ERROR, STALE = 0, 1, 2, 3      # diagnostic_msgs/DiagnosticStatus levels
+
+def input_topics(opts) -> tuple[str, ...]:
+    return ("disturbance", "wind_moment", "motor_commands")
 
 
-class FaultIsolatorNode(Node):
-    def __init__(self):
-        super().__init__(NODE_NAME)
-        params = c.declare_model_parameters(self, ("airframe", "fdi", "detector", "isolation"))
-        depth = c.declare(self, "sync_queue_size", 50,
-                          "stamps buffered while pairing disturbance/wind_moment/motor_commands [-]")
-        self.hardware_id = c.declare(self, "hardware_id", "pifdi_multirotor",
-                                     "hardware_id of the diagnostic status (the vehicle)")
-        period = c.declare(self, "diagnostic_period_s", 1.0, "period of /diagnostics publication, wall time [s]")
-        self.stale_s = c.declare(self, "stale_timeout_s", 2.0,
-                                 "diagnostics go STALE after this long without input, wall time [s]")
-        if not (isinstance(period, (int, float)) and period > 0):
-            from pifdi_estimators.params import ParameterError
-            raise ParameterError("diagnostic_period_s", f"must be > 0, got {period!r}")
+class IsolatorEstimator(c.Estimator):
+    node_name = NODE_NAME
+
+    def __init__(self, params, opts, log, node_name=None):
+        from geometry_msgs.msg import WrenchStamped
+        from pifdi_msgs.msg import FaultStatus, MotorCommands
         self.af = build_airframe(params)
         self.cfg = FdiConfig.from_params(params)
         self.stage = IsolatorStage(self.af, self.cfg, 1)
-        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-        from geometry_msgs.msg import WrenchStamped
-        from pifdi_msgs.msg import FaultStatus, MotorCommands
-        self.M = (DiagnosticArray, DiagnosticStatus, KeyValue, FaultStatus)
-        qos = c.data_qos()
-        self.pub_residual = self.create_publisher(WrenchStamped, "fault_residual", qos)
-        self.pub_status = self.create_publisher(FaultStatus, "fault_status", qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.sync = c.StampSync(("dist", "wind", "motors"), self._on_set, int(depth))
-        self.create_subscription(WrenchStamped, "disturbance", lambda m: self.sync.add("dist", m), qos)
-        self.create_subscription(WrenchStamped, "wind_moment", lambda m: self.sync.add("wind", m), qos)
-        self.create_subscription(MotorCommands, "motor_commands", lambda m: self.sync.add("motors", m), qos)
-        self.last: object | None = None          # last FaultStatus
-        self.last_input_wall = None
+        self.FaultStatus = FaultStatus
+        curve, units = c.thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton")
+        self.input_types = {"dist": ("disturbance", WrenchStamped), "wind": ("wind_moment", WrenchStamped),
+                            "motors": ("motor_commands", MotorCommands)}
+        self.extractors = {"dist": lambda m: c.vec_from_msg(m.wrench.torque),
+                           "wind": lambda m: c.vec_from_msg(m.wrench.torque),
+                           "motors": lambda m: c.motor_thrusts_from_msg(m, units, curve, self.af.n_motors)}
+        self.outputs = {"fault_residual": ("fault_residual", WrenchStamped), "fault_status": ("fault_status", FaultStatus)}
+        self.on_level_change = lambda: None
+        super().__init__(opts, log, self.cfg.rate_hz, node_name)
+        self.last = None              # last FaultStatus from data
         self.samples = 0
         self.dropped_reported = 0
         self.level = None
-        self.create_timer(float(period), self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"fault isolator ready ({self.af.n_motors} motors, threshold "
-                               f"{self.stage.threshold_n_m:.3f} N m)")
 
-    # -------------------------------------------------------------- estimator step
-    def _on_set(self, stamp, msgs) -> None:
-        t = c.stamp_s(stamp)
-        f_cmd = np.asarray(msgs["motors"].thrust_n, dtype=float)
-        if f_cmd.size != self.af.n_motors:
-            self.get_logger().error(f"motor_commands has {f_cmd.size} thrusts, the airframe {self.af.n_motors}",
-                                    throttle_duration_sec=1.0)
-            return
-        try:
-            iso = self.stage.step(t, c.vec_from_msg(msgs["dist"].wrench.torque),
-                                  c.vec_from_msg(msgs["wind"].wrench.torque), f_cmd[None])
-        except InputError as exc:
-            self.get_logger().error(f"input rejected at t={t:.4f} s: {exc}", throttle_duration_sec=1.0)
-            return
+    def reset(self) -> None:
+        self.stage.reset()
+        self.last = None
+
+    def step(self, ns, v) -> None:
+        t = ns * 1e-9
+        iso = self.stage.step(t, v["dist"], v["wind"], v["motors"])
         self.samples += 1
-        self.last_input_wall = time.monotonic()
-        FaultStatus = self.M[3]
-        s = FaultStatus(header=c.header(stamp, c.FRAME_BODY))
+        FaultStatus = self.FaultStatus
+        s = FaultStatus(header=c.header(c.stamp_from_ns(ns), c.FRAME_BODY))
         detected = bool(iso.detected[0])
         s.detected = detected
         s.state = FaultStatus.STATE_FAULT if detected else (FaultStatus.STATE_OK if iso.armed
@@ -111,42 +94,57 @@ class FaultIsolatorNode(Node):
         else:
             s.message = "no fault"
         if bool(iso.new_detection[0]):
-            self.get_logger().error(s.message)
-        self.pub_residual.publish(c.wrench_stamped(s.header, iso.d_fault_n_m[0]))
-        self.pub_status.publish(s)
+            self.log.error(s.message)
+        self.emit("fault_residual", c.wrench_stamped(s.header, iso.d_fault_n_m[0]))
+        self.emit("fault_status", s)
         self.last = s
-        if self._level() != self.level:
-            self._publish_diagnostics()
+        if self.fault_level(time.monotonic()) != self.level:
+            self.on_level_change()
 
-    # -------------------------------------------------------------- diagnostics
-    def _level(self) -> int:
+    # -------------------------------------------------------------- no data, diagnostics
+    def timer_messages(self, now: float) -> list:
+        stale = self.front.stale_inputs(now)
+        if not stale or not self.front.ever_received():
+            return []
+        FaultStatus = self.FaultStatus
+        s = FaultStatus(header=c.header(c.stamp_from_ns(max(st.last_ns or 0 for st in self.front.stats.values())),
+                                        c.FRAME_BODY))
+        s.state = FaultStatus.STATE_NO_DATA
+        s.detected = False
+        s.threshold_n_m = float(self.stage.threshold_n_m)
+        s.residual_norm_n_m = float("nan")
+        prev = f" (last fault: {self.last.message})" if self.last is not None and self.last.detected else ""
+        s.message = f"no data: {', '.join(stale)} silent for > {self.front.stale_s:g} s{prev}"
+        return [("fault_status", s)]
+
+    def fault_level(self, now: float) -> int:
         s = self.last
-        if s is None or self.last_input_wall is None or time.monotonic() - self.last_input_wall > self.stale_s:
+        if s is None or self.front.stale_inputs(now):
             return STALE
         if s.detected:
             return ERROR
-        if (s.state == s.STATE_OK and s.residual_norm_n_m > s.threshold_n_m) or self.sync.dropped > self.dropped_reported:
+        if (s.state == s.STATE_OK and s.residual_norm_n_m > s.threshold_n_m) or \
+                self.front.sync.dropped > self.dropped_reported:
             return WARN
         return OK
 
-    def _publish_diagnostics(self) -> None:
-        DiagnosticArray, DiagnosticStatus, KeyValue, _ = self.M
-        level = self._level()
+    def diagnostics(self, now: float) -> list:
+        level = self.fault_level(now)
         s = self.last
-        st = DiagnosticStatus(level=bytes([level]), name=f"{self.get_name()}: fault isolation",
-                              hardware_id=str(self.hardware_id))
-        if s is None:
-            st.message = "no input yet"
+        stale = self.front.stale_inputs(now)
+        if not self.front.ever_received():
+            msg = "no input yet"
         elif level == STALE:
-            st.message = f"no input for {time.monotonic() - self.last_input_wall:.1f} s"
+            msg = f"no data: {', '.join(stale)} silent" if stale else "no data"
         elif level == ERROR:
-            st.message = s.message
+            msg = s.message
         elif level == WARN:
-            st.message = ("residual above threshold" if s.residual_norm_n_m > s.threshold_n_m
-                          else f"{self.sync.dropped - self.dropped_reported} input sets dropped")
+            msg = ("residual above threshold" if s.residual_norm_n_m > s.threshold_n_m
+                   else f"{self.front.sync.dropped - self.dropped_reported} input sets dropped")
         else:
-            st.message = s.message
-        kv = [("state", {0: "NO_DATA", 1: "OK", 2: "FAULT"}.get(s.state, "?") if s else "NO_DATA"),
+            msg = s.message
+        state = "NO_DATA" if (s is None or stale) else {0: "NO_DATA", 1: "OK", 2: "FAULT"}.get(s.state, "?")
+        kv = [("state", state),
               ("motor", str(s.faulty_motor) if s else "0"),
               ("severity", f"{s.severity_fraction:.4f}" if s else "0"),
               ("severity_n", f"{s.severity_n:.4f}" if s else "0"),
@@ -156,13 +154,24 @@ class FaultIsolatorNode(Node):
               ("scores", " ".join(f"{x:+.3f}" for x in s.isolation_scores) if s else ""),
               ("last_stamp", f"{c.stamp_s(s.header.stamp):.4f}" if s else "none"),
               ("samples", str(self.samples)),
-              ("dropped_input_sets", str(self.sync.dropped))]
-        st.values = [KeyValue(key=k, value=v) for k, v in kv]
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(arr)
+              ("dropped_input_sets", str(self.front.sync.dropped)),
+              ("resets", str(self.front.resets))]
         self.level = level
-        self.dropped_reported = self.sync.dropped
+        self.dropped_reported = self.front.sync.dropped
+        return [c.diagnostic_status(level, f"{self.node_name}: fault isolation", msg, kv, self.hardware_id)] + \
+            super().diagnostics(now)
+
+
+class FaultIsolatorNode(Node, c.EstimatorNodeBase):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        params = c.declare_model_parameters(self, ("airframe", "fdi", "detector", "isolation"))
+        opts = c.node_options(self, EDGE, input_topics)
+        est = IsolatorEstimator(params, opts, self.get_logger(), self.get_name())
+        self.setup_edge(est, opts)
+        est.on_level_change = self.publish_diagnostics
+        self.get_logger().info(f"fault isolator ready ({est.af.n_motors} motors, threshold "
+                               f"{est.stage.threshold_n_m:.3f} N m, motor commands in {opts['motor_command_units']})")
 
 
 def main(args=None) -> int:

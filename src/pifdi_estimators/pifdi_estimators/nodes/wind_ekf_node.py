@@ -1,10 +1,14 @@
 """``pifdi-wind-ekf``: the wind EKF (eq. 1) and wind moment (eq. 2) as a ROS 2 node.
 
 Subscribes ``imu`` (sensor_msgs/Imu), ``odom`` (nav_msgs/Odometry, twist in the body
-frame) and ``cmd_wrench`` (geometry_msgs/WrenchStamped), pairs them by exact stamp,
-calls :class:`pifdi_estimators.pipeline.WindStage` and publishes ``wind_velocity``
+frame) and ``cmd_wrench`` (geometry_msgs/WrenchStamped) — or, with
+``command_source: motors``, ``motor_commands`` (pifdi_msgs/MotorCommands) through the
+allocation matrix — pairs them by exact stamp, calls
+:class:`pifdi_estimators.pipeline.WindStage` and publishes ``wind_velocity``
 (geometry_msgs/Vector3Stamped, NED, m/s) and ``wind_moment`` (WrenchStamped, torque =
-d_wind FRD, N m), both with the input stamp.
+d_wind FRD, N m), both with the input stamp. ``input_frame: flu_enu`` converts REP-103
+inputs at the edge; bad samples are rejected before the core (see _common.InputFrontEnd);
+/diagnostics has one status per input.
 """
 from __future__ import annotations
 
@@ -12,52 +16,69 @@ import sys
 
 from rclpy.node import Node
 
-from pifdi_estimators._checks import InputError
 from pifdi_estimators.airframe import build_airframe
-from pifdi_estimators.frames import quat_to_rotmat
 from pifdi_estimators.pipeline import FdiConfig, WindStage
 
 from . import _common as c
 
 NODE_NAME = "wind_ekf"
+EDGE = ("sync_queue_size", "input_frame", "command_source", "motor_command_units", "thrust_curve.max_thrust_n",
+        "thrust_curve.linear_fraction", "stamp_reset_jump_s", "stale_timeout_s", "diagnostic_period_s",
+        "rate_tolerance", "hardware_id")
 
 
-class WindEkfNode(Node):
+def input_topics(opts) -> tuple[str, ...]:
+    return ("imu", "odom", "cmd_wrench" if opts.get("command_source", "wrench") == "wrench" else "motor_commands")
+
+
+class WindEstimator(c.Estimator):
+    node_name = NODE_NAME
+
+    def __init__(self, params, opts, log, node_name=None):
+        from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+        from nav_msgs.msg import Odometry
+        from pifdi_msgs.msg import MotorCommands
+        from sensor_msgs.msg import Imu
+        self.af = build_airframe(params)
+        cfg = FdiConfig.from_params(params)
+        self.stage = WindStage(self.af, cfg, 1)
+        frame = opts.get("input_frame", "frd_ned")
+        self.Vector3Stamped = Vector3Stamped
+        self.input_types = {"imu": ("imu", Imu), "odom": ("odom", Odometry)}
+        self.extractors = {"imu": lambda m: c.imu_from_msg(m, frame)[1:],
+                           "odom": lambda m: c.velocity_ned_from_odom(m, frame)}
+        if opts.get("command_source", "wrench") == "wrench":
+            self.input_types["cmd"] = ("cmd_wrench", WrenchStamped)
+            self.extractors["cmd"] = lambda m: c.wrench_cmd_from_msg_frame(m.wrench, frame)
+        else:
+            curve, units, A = c.thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"), self.af.allocation
+            self.input_types["cmd"] = ("motor_commands", MotorCommands)
+            self.extractors["cmd"] = lambda m: c.motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
+        self.outputs = {"wind_velocity": ("wind_velocity", Vector3Stamped), "wind_moment": ("wind_moment", WrenchStamped)}
+        super().__init__(opts, log, cfg.rate_hz, node_name)
+
+    def reset(self) -> None:
+        self.stage.reset()
+
+    def step(self, ns, v) -> None:
+        f_b, q = v["imu"]
+        wind, d_wind = self.stage.step(ns * 1e-9, f_b, q, v["odom"], v["cmd"])
+        stamp = c.stamp_from_ns(ns)
+        m = self.Vector3Stamped(header=c.header(stamp, c.FRAME_WORLD))
+        c.vec_to_msg(wind[0], m.vector)
+        self.emit("wind_velocity", m)
+        self.emit("wind_moment", c.wrench_stamped(c.header(stamp, c.FRAME_BODY), d_wind[0]))
+
+
+class WindEkfNode(Node, c.EstimatorNodeBase):
     def __init__(self):
         super().__init__(NODE_NAME)
         params = c.declare_model_parameters(self, ("airframe", "fdi", "wind_ekf"))
-        depth = c.declare(self, "sync_queue_size", 50, "stamps buffered while pairing imu/odom/cmd_wrench [-]")
-        self.stage = WindStage(build_airframe(params), FdiConfig.from_params(params), 1)
-        from geometry_msgs.msg import Vector3Stamped, WrenchStamped
-        from nav_msgs.msg import Odometry
-        from sensor_msgs.msg import Imu
-        qos = c.data_qos()
-        self.pub_wind = self.create_publisher(Vector3Stamped, "wind_velocity", qos)
-        self.pub_moment = self.create_publisher(WrenchStamped, "wind_moment", qos)
-        self.sync = c.StampSync(("imu", "odom", "cmd"), self._on_set, int(depth))
-        self.create_subscription(Imu, "imu", lambda m: self.sync.add("imu", m), qos)
-        self.create_subscription(Odometry, "odom", lambda m: self.sync.add("odom", m), qos)
-        self.create_subscription(WrenchStamped, "cmd_wrench", lambda m: self.sync.add("cmd", m), qos)
-        self.Vector3Stamped = Vector3Stamped
-        self.get_logger().info(f"wind EKF ready ({self.stage.cfg.ekf_backend}, {self.stage.cfg.ekf_measurement})")
-
-    def _on_set(self, stamp, msgs) -> None:
-        imu, odom, cmd = msgs["imu"], msgs["odom"], msgs["cmd"]
-        q = c.quat_from_msg(imu.orientation)
-        # odometry twist is in the child (body) frame; the core wants NED: rotate with the
-        # odometry's own orientation
-        q_odom = c.quat_from_msg(odom.pose.pose.orientation)
-        v_n = (quat_to_rotmat(q_odom)[0] @ c.vec_from_msg(odom.twist.twist.linear)[0])[None]
-        try:
-            wind, d_wind = self.stage.step(c.stamp_s(stamp), c.vec_from_msg(imu.linear_acceleration), q, v_n,
-                                           c.wrench_cmd_from_msg(cmd.wrench))
-        except InputError as exc:
-            self.get_logger().error(f"input rejected at t={c.stamp_s(stamp):.4f} s: {exc}", throttle_duration_sec=1.0)
-            return
-        m = self.Vector3Stamped(header=c.header(stamp, c.FRAME_WORLD))
-        c.vec_to_msg(wind[0], m.vector)
-        self.pub_wind.publish(m)
-        self.pub_moment.publish(c.wrench_stamped(c.header(stamp, c.FRAME_BODY), d_wind[0]))
+        opts = c.node_options(self, EDGE, input_topics)
+        est = WindEstimator(params, opts, self.get_logger(), self.get_name())
+        self.setup_edge(est, opts)
+        self.get_logger().info(f"wind EKF ready ({est.stage.cfg.ekf_backend}, {est.stage.cfg.ekf_measurement}; "
+                               f"inputs {opts['input_frame']}, command from {opts['command_source']})")
 
 
 def main(args=None) -> int:
