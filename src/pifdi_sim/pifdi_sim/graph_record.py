@@ -26,18 +26,25 @@ from pifdi_estimators.pipeline import FdiConfig, StandardDobDetector
 def _types():
     from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
     from nav_msgs.msg import Odometry
-    from pifdi_msgs.msg import FaultStatus, FaultTruth
+    from diagnostic_msgs.msg import DiagnosticArray
+    from pifdi_msgs.msg import FaultStatus, FaultTruth, MotorCommands
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu
     return {
         "fault_status": FaultStatus, "fault_residual": WrenchStamped, "disturbance": WrenchStamped,
         "wind_moment": WrenchStamped, "wind_velocity": Vector3Stamped,
         "truth/odometry": Odometry, "attitude_setpoint": QuaternionStamped, "truth/wind": Vector3Stamped,
         "truth/wind_moment": WrenchStamped, "truth/fault_moment": WrenchStamped, "truth/fault": FaultTruth,
+        "imu": Imu, "odom": Odometry, "cmd_wrench": WrenchStamped, "motor_commands": MotorCommands,
+        "/clock": Clock, "/diagnostics": DiagnosticArray,
     }
 
 
 RECORDED_TOPICS = (
     "fault_status", "fault_residual", "disturbance", "wind_moment", "wind_velocity", "truth/odometry",
     "attitude_setpoint", "truth/wind", "truth/wind_moment", "truth/fault_moment", "truth/fault")
+# with --record: every topic of the graph
+ALL_TOPICS = RECORDED_TOPICS + ("imu", "odom", "cmd_wrench", "motor_commands", "/clock", "/diagnostics")
 
 
 class GraphRecorder(Node):
@@ -51,7 +58,8 @@ class GraphRecorder(Node):
         qos = data_qos(1000)
         for t in topics:
             lst = self.raw[t]
-            self.subs[t] = self.create_subscription(self.msg_types[t], t, lst.append, qos, raw=True)
+            self.subs[t] = self.create_subscription(self.msg_types[t], t, lst.append,
+                                                    data_qos(100) if t == "/diagnostics" else qos, raw=True)
 
     def count(self, topic: str) -> int:
         return len(self.raw[topic])
@@ -60,11 +68,23 @@ class GraphRecorder(Node):
         """Recorded topics without a matched publisher yet."""
         return [t for t, s in self.subs.items() if s.get_publisher_count() < 1]
 
+    def bag_records(self):
+        """``(topic, msgtype, t_ns, cdr)`` of everything recorded, for :func:`pifdi_sim.bag.write_bag`;
+        t_ns = the header stamp (``/clock``: its value)."""
+        from rclpy.serialization import deserialize_message
+        from .bag import message_time_ns
+        for t, lst in self.raw.items():
+            typ = self.msg_types[t]
+            name = t if t.startswith("/") else "/" + t
+            msgtype = f"{typ.__module__.split('.')[0]}/msg/{typ.__name__}"
+            for b in lst:
+                yield name, msgtype, message_time_ns(name, deserialize_message(b, typ)), b
+
     def decode(self) -> dict[str, dict[int, Any]]:
         """{topic: {stamp_ns: message}} (see :func:`index_by_stamp`)."""
         from rclpy.serialization import deserialize_message
         return {t: index_by_stamp(t, (deserialize_message(b, self.msg_types[t]) for b in lst))
-                for t, lst in self.raw.items()}
+                for t, lst in self.raw.items() if t in RECORDED_TOPICS}
 
 
 def index_by_stamp(topic: str, messages) -> dict[int, Any]:

@@ -183,6 +183,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="simulate the whole trial before starting, so publishing is not limited by the plant's cost")
     ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn",
                     help="which lines of the nodes' output to show (default: warnings and errors)")
+    ap.add_argument("--record", metavar="DIR",
+                    help="record every topic of the run into a rosbag2 bag DIR (must not exist); replay it with pifdi-replay")
+    ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                    help="storage of the --record bag (default: mcap)")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     return ap
 
@@ -263,6 +267,10 @@ class Orchestrator:
             missing += [f"{t} (not matched)" for t in self.node.unmatched()]
             if self.args.extra_subscribers:
                 for topic, own in OWN_SUBSCRIBERS.items():
+                    own += int(bool(self.args.record) and topic.lstrip("/") in self.node.raw
+                               and topic.lstrip("/") not in ("fault_status", "fault_residual", "disturbance",
+                                                             "wind_moment", "wind_velocity") and not topic.startswith("/truth")
+                               and topic != "/attitude_setpoint")
                     s = self.node.count_subscribers(topic)
                     if s < own + self.args.extra_subscribers:
                         missing.append(f"{topic} ({s}/{own + self.args.extra_subscribers} sub)")
@@ -302,6 +310,9 @@ class Orchestrator:
         a = self.args
         from .scenario import load_scenario, resolve_scenario_path
         from .cli_common import Progress
+        if a.record and Path(a.record).exists():
+            log.error("--record %s: exists already", a.record)
+            return EXIT_CONFIG
         try:
             self.scenario_path = str(resolve_scenario_path(a.scenario).resolve())
             scenario = load_scenario(self.scenario_path)
@@ -333,7 +344,8 @@ class Orchestrator:
         t_wall0 = time.monotonic()
         try:
             from pifdi_estimators.nodes._common import make_executor
-            self.node = GraphRecorder()
+            from .graph_record import ALL_TOPICS, RECORDED_TOPICS
+            self.node = GraphRecorder(topics=ALL_TOPICS if a.record else RECORDED_TOPICS)
             self.executor = make_executor()
             self.executor.add_node(self.node)
             client = self.node.create_client(Trigger, "/simulator/start")
@@ -361,7 +373,7 @@ class Orchestrator:
             t_end = time.monotonic() + 10.0
             while time.monotonic() < t_end:
                 self.check_children()
-                if all(self.node.count(t) >= n_expected for t in self.node.raw):
+                if all(self.node.count(t) >= n_expected for t in self.node.raw if t != "/diagnostics"):
                     break
                 self.spin(0.05)
             prog.done()
@@ -409,6 +421,19 @@ class Orchestrator:
     def _expected_samples(self, files, duration) -> int:
         return int(round(duration * self._imu_rate(files))) + 1
 
+    def write_bag(self, scenario, files) -> None:
+        from .bag import write_bag
+        a = self.args
+        run_info = dict(scenario=scenario.name, scenario_path=self.scenario_path,
+                        phases={k: list(v) for k, v in scenario.phases.items()},
+                        seed=a.seed if a.seed is not None else scenario.seed,
+                        duration_s=a.duration if a.duration is not None else scenario.duration_s,
+                        pacing=a.pacing, imu_rate_hz=self._imu_rate(files), params=self._params(files))
+        t0 = time.monotonic()
+        n = write_bag(a.record, self.node.bag_records(), storage=a.storage, run_info=run_info)
+        log.info("recorded %d messages into %s (%s) in %.1f s", n, a.record, a.storage, time.monotonic() - t0)
+        print(f"bag: {a.record} ({a.storage}, {n} messages)")
+
     # ------------------------------------------------------------ results
     def report(self, scenario, files, wall_run: float) -> int:
         from pifdi_estimators.params import ParameterError
@@ -423,6 +448,8 @@ class Orchestrator:
             log.error("%s", exc)
             return EXIT_CONFIG
         msgs = self.node.decode()
+        if a.record:
+            self.write_bag(scenario, files)
         rec, info = build_record(msgs, cfg)
         duration = a.duration if a.duration is not None else scenario.duration_s
         n_expected = self._expected_samples(files, duration)
