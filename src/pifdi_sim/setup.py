@@ -31,6 +31,8 @@ setup(
             "pifdi-report = pifdi_sim.reproduce:main",
             "pifdi-simulator = pifdi_sim.nodes.simulator_node:main",
             "pifdi-orchestrator = pifdi_sim.orchestrator:main",
+            "pifdi-replay = pifdi_sim.replay:main",
+            "pifdi-bag-player = pifdi_sim.nodes.bag_player_node:main",
         ],
     },
 )

@@ -1,0 +1,153 @@
+"""``pifdi-bag-player``: publish a bag's input topics, with ``/clock``, into the estimator
+nodes, without the simulator.
+
+Reads the rosbag2 bag ``bag`` (MCAP or sqlite3, with rosbags), selects ``topics`` (bag
+names; default the estimators' inputs /imu /odom /cmd_wrench /motor_commands), renames
+them with ``topic_map`` (``["/px4/imu:=/imu", ...]``) and publishes the stored CDR bytes
+as they are (no re-serialization), in bag order, with the QoS ``qos`` (reliable, or
+best_effort as PX4 / MAVROS publish). Before the first message of every new bag time it
+publishes ``/clock`` = that time (the bag's own /clock is not replayed).
+
+Pacing: ``lockstep`` (default) publishes the next ``lockstep_topic`` message only after the
+isolator's ``fault_status`` with the stamp of the previous one came back (nothing is
+dropped, as fast as the chain goes; after ``lockstep_timeout_s`` it moves on with a
+warning); ``realtime`` follows the bag times scaled by ``rate``. Starts on its ``~/start``
+service (std_srvs/Trigger) or at once with ``autostart``; exits 0 at the end of the bag.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+from rclpy.node import Node
+
+from pifdi_estimators.nodes import _common as c
+from pifdi_estimators.params import ParameterError
+
+NODE_NAME = "bag_player"
+
+
+class BagPlayerNode(Node):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        from rosgraph_msgs.msg import Clock
+        from rclpy.serialization import deserialize_message
+        from pifdi_msgs.msg import FaultStatus
+        from std_srvs.srv import Trigger
+        from ..bag import INPUT_TOPICS, bag_topics, parse_topic_map, read_bag, ros_class
+        self.bag = c.declare(self, "bag", "", "rosbag2 bag directory (or file) to play")
+        topics = list(c.declare(self, "topics", list(INPUT_TOPICS), "bag topics to publish (names in the bag)"))
+        tmap = list(c.declare(self, "topic_map", [""], "renames, FROM:=TO (bag name := published name)"))
+        self.qos_kind = c.declare(self, "qos", "reliable", "QoS of the published topics: reliable | best_effort")
+        self.pacing = c.declare(self, "pacing", "lockstep", "lockstep | realtime")
+        self.rate = c.declare(self, "rate", 1.0, "realtime pacing: bag seconds per wall second [-]")
+        self.lock_topic = c.declare(self, "lockstep_topic", "/imu",
+                                    "lockstep: the (published) topic whose stamps are waited for on fault_status")
+        self.timeout_s = c.declare(self, "lockstep_timeout_s", 2.0,
+                                   "lockstep: move on when fault_status of a sample does not come within this [s]")
+        self.autostart = c.declare(self, "autostart", False, "start at once instead of waiting for ~/start")
+        if not self.bag:
+            raise ParameterError("bag", "a bag path is required")
+        if self.qos_kind not in c.QOS_KINDS:
+            raise ParameterError("qos", f"must be one of {', '.join(c.QOS_KINDS)}, got {self.qos_kind!r}")
+        if self.pacing not in ("lockstep", "realtime"):
+            raise ParameterError("pacing", f"must be lockstep or realtime, got {self.pacing!r}")
+        if not (isinstance(self.rate, (int, float)) and self.rate > 0):
+            raise ParameterError("rate", f"must be > 0, got {self.rate!r}")
+        try:
+            mapping = parse_topic_map([t for t in tmap if t])
+            available = bag_topics(self.bag)
+        except (ValueError, FileNotFoundError) as exc:
+            raise ParameterError("topic_map" if isinstance(exc, ValueError) else "bag", str(exc))
+        missing = [t for t in topics if t not in available]
+        if missing:
+            raise ParameterError("topics", f"not in the bag: {', '.join(missing)} (it has {', '.join(sorted(available))})")
+        qos = c.input_qos(self.qos_kind, 100)
+        self.pubs = {}
+        for t in topics:
+            self.pubs[t] = self.create_publisher(ros_class(available[t]), mapping.get(t, t), qos)
+        self.out_name = {t: mapping.get(t, t) for t in topics}
+        self.pub_clock = self.create_publisher(Clock, "/clock", 10)
+        self.Clock = Clock
+        # the whole selection in memory (bag order); stamps of the lockstep topic
+        self.items = []
+        lock_cls = None
+        for topic, msgtype, t_ns, data in read_bag(self.bag, topics):
+            stamp = None
+            if self.out_name[topic] == self.lock_topic:
+                lock_cls = lock_cls or ros_class(msgtype)
+                stamp = c.stamp_ns(deserialize_message(data, lock_cls).header.stamp)
+            self.items.append((topic, t_ns, data, stamp))
+        self.status_ns = -1
+        self.n_status = 0
+        self.create_subscription(FaultStatus, "fault_status", self._on_status, c.data_qos())
+        self.started = bool(self.autostart)
+        self.create_service(Trigger, "~/start", self._on_start)
+        self.get_logger().info(f"bag {self.bag}: {len(self.items)} messages on {', '.join(self.out_name.values())}; "
+                               f"pacing {self.pacing}, QoS {self.qos_kind}")
+
+    def _on_status(self, msg) -> None:
+        if not msg.message.startswith("no data"):
+            self.n_status += 1
+            self.status_ns = max(self.status_ns, c.stamp_ns(msg.header.stamp))
+
+    def _on_start(self, request, response):
+        if self.started:
+            response.success, response.message = False, "already started"
+        else:
+            self.started = True
+            response.success, response.message = True, f"started: {len(self.items)} messages, pacing {self.pacing}"
+        return response
+
+    def run(self, executor) -> int:
+        log = self.get_logger()
+        while not self.started:
+            executor.spin_once(timeout_sec=0.1)
+        t_end = time.monotonic() + 30.0
+        while time.monotonic() < t_end and not all(p.get_subscription_count() > 0 for p in self.pubs.values()):
+            executor.spin_once(timeout_sec=0.05)
+        t_settle = time.monotonic() + 0.5
+        while time.monotonic() < t_settle:
+            executor.spin_once(timeout_sec=0.05)
+        log.info("playing")
+        lockstep = self.pacing == "lockstep"
+        wall0, t0 = time.monotonic(), (self.items[0][1] if self.items else 0)
+        last_clock, prev_lock, timeouts = None, None, 0
+        clk = self.Clock()
+        for topic, t_ns, data, stamp in self.items:
+            if stamp is not None and lockstep and prev_lock is not None:
+                deadline = time.monotonic() + self.timeout_s
+                while self.status_ns < prev_lock:
+                    if time.monotonic() > deadline:
+                        timeouts += 1
+                        log.warn(f"lockstep: no fault_status for t={prev_lock * 1e-9:.4f} s within "
+                                 f"{self.timeout_s:g} s; moving on ({timeouts} so far)", throttle_duration_sec=2.0)
+                        break
+                    executor.spin_once(timeout_sec=0.01)
+            if not lockstep:
+                target = wall0 + (t_ns - t0) * 1e-9 / self.rate
+                while (now := time.monotonic()) < target:
+                    executor.spin_once(timeout_sec=target - now)
+            if last_clock is None or t_ns > last_clock:
+                clk.clock = c.stamp_from_ns(t_ns)
+                self.pub_clock.publish(clk)
+                last_clock = t_ns
+            self.pubs[topic].publish(data)
+            if stamp is not None:
+                prev_lock = stamp
+            executor.spin_once(timeout_sec=0)
+        deadline = time.monotonic() + 2.0
+        while prev_lock is not None and self.status_ns < prev_lock and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        wall = time.monotonic() - wall0
+        log.info(f"bag finished: {len(self.items)} messages in {wall:.2f} s wall, fault_status received "
+                 f"{self.n_status}" + (f", lockstep timeouts {timeouts}" if timeouts else ""))
+        return c.EXIT_OK
+
+
+def main(args=None) -> int:
+    return c.run_node(NODE_NAME, BagPlayerNode, args, spin=lambda node, ex: node.run(ex))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,327 @@
+"""``pifdi-replay BAG``: feed a recorded bag into the estimators and print the results table.
+
+Two ways, same table (built like the live run's: :func:`graph_record.build_record` and
+:func:`report.case1_metrics`):
+
+* through the node graph (default): starts pifdi-wind-ekf, pifdi-dob,
+  pifdi-fault-isolator and pifdi-bag-player as processes on a private DDS domain
+  (lockstep: nothing is dropped), records the estimators' outputs with the
+  orchestrator's recorder; the truth topics and the run info come from the bag;
+* ``--in-process``: no DDS at all; the bag is read with rosbags and the messages go
+  through the same estimator classes the nodes wrap (pifdi_estimators.nodes.*Estimator:
+  same edge conversion, same core stages) — for fast regression tests.
+
+The parameters are the project's params files, then the ones stored in the bag (the
+recorded run's), then ``--params`` / ``--set``. ``--map FROM:=TO`` renames bag topics to
+the estimators' inputs (/imu, /odom, /cmd_wrench, /motor_commands), ``--set
+input_frame=flu_enu`` etc. set the edge parameters of the nodes.
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+log = logging.getLogger("pifdi.replay")
+
+ESTIMATORS = (("wind_ekf", "pifdi-wind-ekf"), ("dob", "pifdi-dob"), ("fault_isolator", "pifdi-fault-isolator"))
+
+
+# ------------------------------------------------------------------ parameters
+def replay_params(bag, extra_files=(), sets: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """config/ defaults, the bag's recorded params, extra files, overrides (flat dict)."""
+    from pifdi_estimators.params import default_param_files, load_params
+    from .bag import bag_run_info
+    p = load_params(default_param_files())
+    p.update(bag_run_info(bag).get("params") or {})
+    if extra_files:
+        p.update(load_params(extra_files))
+    p.update(sets or {})
+    return p
+
+
+def parse_sets(items) -> dict[str, Any]:
+    import yaml
+    out = {}
+    for s in items:
+        if "=" not in s:
+            raise SystemExit(f"--set expects NAME=VALUE, got {s!r}")
+        k, v = s.split("=", 1)
+        out[k.strip()] = yaml.safe_load(v)
+    return out
+
+
+def write_params_file(path: Path, flat: Mapping[str, Any]) -> Path:
+    """A ROS 2 params file (``/**``) with the flat dotted parameters nested."""
+    import yaml
+    root: dict = {}
+    for k, v in flat.items():
+        d = root
+        parts = k.split(".")
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+        d[parts[-1]] = list(v) if isinstance(v, tuple) else v
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": root}}))
+    return path
+
+
+# ------------------------------------------------------------------ in-process
+def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | None = None,
+                opts: Mapping[str, Any] | None = None) -> dict[str, dict[int, Any]]:
+    """Run the bag's inputs through the estimator classes in this process.
+
+    Returns {topic: {stamp_ns: message}} like GraphRecorder.decode(): the estimators'
+    outputs plus the bag's truth topics."""
+    from pifdi_estimators.nodes._common import edge_defaults, check_edge_options
+    from pifdi_estimators.nodes.dob_node import DobEstimator
+    from pifdi_estimators.nodes.fault_isolator_node import IsolatorEstimator
+    from pifdi_estimators.nodes.wind_ekf_node import WindEstimator
+    from rclpy.serialization import deserialize_message
+    from .bag import read_bag, ros_class
+    from .graph_record import RECORDED_TOPICS, index_by_stamp
+
+    o = edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands"))
+    o.update(opts or {})
+    check_edge_options(o)
+    elog = logging.getLogger("pifdi.replay.estimators")
+    wind, dob, iso = WindEstimator(params, o, elog), DobEstimator(params, o, elog), IsolatorEstimator(params, o, elog)
+    out: dict[str, list] = {t: [] for t in RECORDED_TOPICS}
+    h_iso_wind, h_iso_dist = iso.handler("wind"), iso.handler("dist")
+
+    def wind_emit(name, m):
+        out[name].append(m)
+        if name == "wind_moment":
+            h_iso_wind(m)
+
+    def dob_emit(name, m):
+        out[name].append(m)
+        h_iso_dist(m)
+
+    wind.emit, dob.emit = wind_emit, dob_emit
+    iso.emit = lambda name, m: out[name].append(m)
+    cmd_topic = "/cmd_wrench" if o["command_source"] == "wrench" else "/motor_commands"
+    route: dict[str, list] = {"/imu": [wind.handler("imu"), dob.handler("imu")], "/odom": [wind.handler("odom")],
+                              cmd_topic: [wind.handler("cmd"), dob.handler("cmd")]}
+    route.setdefault("/motor_commands", []).append(iso.handler("motors"))
+    tmap = dict(topic_map or {})
+    truth = {"/" + t for t in RECORDED_TOPICS if t.startswith("truth/") or t == "attitude_setpoint"}
+    classes: dict[str, Any] = {}
+    for topic, msgtype, _, data in read_bag(bag):
+        name = tmap.get(topic, topic)
+        if name not in route and name not in truth:
+            continue
+        cls = classes.get(msgtype) or classes.setdefault(msgtype, ros_class(msgtype))
+        m = deserialize_message(data, cls)
+        if name in truth:
+            out[name[1:]].append(m)
+        else:
+            for h in route[name]:
+                h(m)
+    return {t: index_by_stamp(t, lst) for t, lst in out.items()}
+
+
+# ------------------------------------------------------------------ table
+def results(msgs, params, run_info: Mapping[str, Any], title: str) -> tuple[dict, str]:
+    """(metrics, text): the Case 1 table when the bag has the truth and phases, else a summary."""
+    from pifdi_estimators.pipeline import FdiConfig
+    from .graph_record import build_record
+    from .report import case1_metrics, results_table
+    cfg = FdiConfig.from_params(params)
+    rec, info = build_record(msgs, cfg)
+    phases = {k: tuple(v) for k, v in (run_info.get("phases") or {}).items()}
+    base = dict(samples=info["samples"], detection_time_s=float(rec["detection_time_s"]),
+                isolated_motor=int(rec["detected_motor"]))
+    try:
+        if not phases or not math.isfinite(info["fault_t_s"]):
+            raise ValueError("no truth / phases in the bag")
+        m = case1_metrics(rec, phases=phases, fault_t_s=info["fault_t_s"], fault_motor=info["fault_motor"],
+                          fault_fraction=info["fault_fraction"], threshold_n_m=rec["threshold_n_m"],
+                          arm_time_s=cfg.arm_time_s)
+        m.update(samples=info["samples"])
+        return m, results_table(m, title)
+    except (ValueError, IndexError, KeyError) as exc:
+        t_det = rec["detection_time_s"]
+        last = rec["severity_fraction"][-1]
+        base.update(severity_fraction=float(last) if math.isfinite(t_det) else float("nan"))
+        det = f"{t_det:.3f} s, motor {rec['detected_motor']}, severity {last:.3f}" if math.isfinite(t_det) else "none"
+        return base, (f"{title}: {info['samples']} samples, max residual "
+                      f"{float(np.nanmax(rec['residual_norm_n_m'])):.3f} N m, detection {det} ({exc})")
+
+
+# ------------------------------------------------------------------ through the graph
+class GraphReplay:
+    """The estimator nodes + the bag player as processes; the orchestrator's recorder."""
+
+    def __init__(self, args, params_file: Path, player_file: Path):
+        self.args, self.params_file, self.player_file = args, params_file, player_file
+        self.children = []
+
+    def run(self, n_expected: int) -> dict[str, dict[int, Any]]:
+        from .orchestrator import Child, NodeFailed, _describe_exit, default_domain_id, node_command, stop_children
+        a = self.args
+        from pifdi_estimators.params import default_param_files
+        files = [str(p) for p in default_param_files()] + [str(self.params_file)]
+        domain = default_domain_id() if a.domain_id is None else a.domain_id
+        env = dict(os.environ)
+        env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
+                   RCUTILS_COLORIZED_OUTPUT="0", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+        os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"], ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from std_srvs.srv import Trigger
+        from pifdi_estimators.nodes._common import make_executor
+        from .graph_record import GraphRecorder
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        node = GraphRecorder("pifdi_replay", topics=("fault_status", "fault_residual", "disturbance", "wind_moment",
+                                                      "wind_velocity"))
+        ex = make_executor()
+        ex.add_node(node)
+        try:
+            for name, script in ESTIMATORS:
+                cmd = node_command(script, name, True, files, [], [])
+                self.children.append(Child(name, script, cmd, env, a.node_output))
+            cmd = node_command("pifdi-bag-player", "bag_player", False, files + [str(self.player_file)], [], [])
+            self.children.append(Child("bag_player", "pifdi-bag-player", cmd, env, a.node_output))
+            client = node.create_client(Trigger, "/bag_player/start")
+
+            def check():
+                done = False
+                for ch in self.children:
+                    code = ch.poll()
+                    if code is None:
+                        continue
+                    if code == 0 and ch.name == "bag_player":
+                        done = True
+                        continue
+                    raise NodeFailed(ch, _describe_exit(code))
+                return done
+
+            t_end = time.monotonic() + 60
+            links = (("/imu", 1, 2), ("/odom", 1, 1), ("/cmd_wrench", 1, 2), ("/motor_commands", 1, 1),
+                     ("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2))
+
+            def missing():
+                return node.unmatched() + [t for t, p, s in links
+                                           if node.count_publishers(t) < p or node.count_subscribers(t) < s]
+            while missing() or not client.service_is_ready():
+                check()
+                if time.monotonic() > t_end:
+                    raise TimeoutError(f"replay graph not connected: {missing()}")
+                ex.spin_once(timeout_sec=0.05)
+            fut = client.call_async(Trigger.Request())
+            while not fut.done():
+                check()
+                ex.spin_once(timeout_sec=0.05)
+            t0 = time.monotonic()
+            while not check():
+                ex.spin_once(timeout_sec=0.05)
+            t_end = time.monotonic() + 5.0
+            while time.monotonic() < t_end and any(node.count(t) < n_expected for t in node.raw):
+                ex.spin_once(timeout_sec=0.05)
+            self.wall_s = time.monotonic() - t0
+            stop_children(self.children)
+            return node.decode()
+        except NodeFailed as exc:
+            sys.stderr.write(f"{exc}\n{exc.child.tail()}\n")
+            raise
+        finally:
+            stop_children(self.children)
+            node.destroy_node()
+            rclpy.try_shutdown()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="pifdi-replay", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bag", help="rosbag2 bag directory (MCAP or sqlite3)")
+    ap.add_argument("--in-process", action="store_true", help="analyse the bag in this process, without DDS")
+    ap.add_argument("--map", action="append", default=[], metavar="FROM:=TO",
+                    help="rename a bag topic to an estimator input, e.g. --map /mavros/imu/data:=/imu (repeatable)")
+    ap.add_argument("--params", action="append", default=[], metavar="FILE", help="extra params file (repeatable)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="parameter of the estimators, e.g. --set input_frame=flu_enu --set input_qos.imu=best_effort")
+    ap.add_argument("--player-qos", choices=("reliable", "best_effort"), default="reliable",
+                    help="QoS the bag player publishes with (default reliable)")
+    ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    ap.add_argument("--domain-id", type=int, default=None, metavar="N", help="ROS_DOMAIN_ID (default from the pid)")
+    ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn")
+    ap.add_argument("-q", "--quiet", action="store_true")
+    return ap
+
+
+def main(argv=None) -> int:
+    from .bag import INPUT_TOPICS, bag_run_info, bag_topics, parse_topic_map
+    from .report import write_json
+    a = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if a.quiet else logging.INFO, stream=sys.stderr,
+                        format="[%(levelname)s] [replay]: %(message)s")
+    if not Path(a.bag).exists():
+        log.error("bag not found: %s", a.bag)
+        return 2
+    try:
+        tmap = parse_topic_map(a.map)
+        sets = parse_sets(a.set)
+        params = replay_params(a.bag, a.params, sets)
+    except (ValueError, FileNotFoundError) as exc:
+        log.error("%s", exc)
+        return 2
+    run_info = bag_run_info(a.bag)
+    name = run_info.get("scenario", Path(a.bag).name)
+    t0 = time.monotonic()
+    if a.in_process:
+        edge = {k: v for k, v in sets.items() if "." not in k or k.startswith(("input_qos.", "thrust_curve."))}
+        from pifdi_estimators.params import ParameterError
+        try:
+            msgs = analyse_bag(a.bag, params, tmap, edge)
+        except ParameterError as exc:
+            log.error("%s", exc)
+            return 2
+        mode = "in-process replay"
+    else:
+        available = bag_topics(a.bag)
+        inv = {v: k for k, v in tmap.items()}
+        play = [inv.get(t, t) for t in INPUT_TOPICS if inv.get(t, t) in available]
+        tmp = Path(tempfile.mkdtemp(prefix="pifdi-replay-"))
+        pf = write_params_file(tmp / "params.yaml", params)
+        import yaml
+        (tmp / "player.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": {
+            "bag": str(Path(a.bag).resolve()), "topics": play,
+            "topic_map": [f"{k}:={v}" for k, v in tmap.items()] or [""], "qos": a.player_qos}}}))
+        n_expected = sum(1 for _ in _lock_count(a.bag, inv.get("/imu", "/imu")))
+        from .orchestrator import NodeFailed
+        try:
+            msgs = GraphReplay(a, pf, tmp / "player.yaml").run(n_expected)
+        except (NodeFailed, TimeoutError) as exc:
+            log.error("%s", exc)
+            return 2 if isinstance(exc, NodeFailed) and exc.child.poll() == 2 else 1
+        from .graph_record import index_by_stamp
+        from .bag import decode_bag
+        for t, lst in decode_bag(a.bag, [t for t in available if t.startswith("/truth/") or t == "/attitude_setpoint"]).items():
+            msgs[t[1:]] = index_by_stamp(t, lst)
+        mode = "ROS 2 graph replay"
+    wall = time.monotonic() - t0
+    m, text = results(msgs, params, run_info, f"{name} ({mode} of {Path(a.bag).name})")
+    m.update(mode=mode, wall_time_s=wall, bag=str(a.bag))
+    print(text)
+    print(f"\n{mode}: {m.get('samples')} fault_status samples in {wall:.1f} s wall")
+    if a.json:
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+        write_json(a.json, m)
+    return 0
+
+
+def _lock_count(bag, topic):
+    from .bag import read_bag
+    return read_bag(bag, [topic])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
