@@ -10,6 +10,12 @@ class InputError(ValueError):
 
 def batch_array(value, name: str, batch_size: int, tail: tuple[int, ...], *, finite: bool = True) -> np.ndarray:
     """``value`` as a float array of shape (B, *tail); raise :class:`InputError` otherwise."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (batch_size,) + tail:
+        # hot path: a NaN or inf anywhere makes the sum non-finite (one reduction instead of two)
+        if finite and not np.isfinite(value.sum()):
+            if not np.all(np.isfinite(value)):
+                raise InputError(f"{name}: contains NaN or infinite values")
+        return value
     arr = np.asarray(value, dtype=float)
     if arr.shape != (batch_size,) + tail:
         if arr.shape == tail and batch_size == 1:

@@ -63,11 +63,17 @@ class FaultSet:
     def apply(self, t_s: float, n_motors: int) -> tuple[np.ndarray, np.ndarray]:
         """(loss_scale (B,N), bias (B,N)) in force at time ``t_s``."""
         B = self.mode.size
+        act = self.active(t_s)
+        cache = getattr(self, "_cache", None)
+        if cache is not None and cache[0] == n_motors and np.array_equal(cache[1], act):
+            return cache[2], cache[3]          # unchanged since the last call (read-only arrays)
         scale = np.ones((B, n_motors))
         bias = np.zeros((B, n_motors))
-        act = self.active(t_s)
         rows = np.nonzero(act)[0]
         cols = self.motor[rows] - 1
         scale[rows, cols] = 1.0 - self.fraction[rows]
         bias[rows, cols] = self.bias_n[rows]
+        scale.flags.writeable = False
+        bias.flags.writeable = False
+        self._cache = (n_motors, act, scale, bias)
         return scale, bias
