@@ -16,9 +16,15 @@
       threshold_n_m: 0.2327           # residual-norm threshold [N m]; set by pifdi-calibrate
       debounce_samples: 5           # consecutive samples above threshold before a fault is declared [-]
       arm_time_s: 1.0               # detector disarmed this long after the first sample (filter start-up) [s]
+      threshold_mode: fixed         # fixed (threshold_n_m) | airspeed_schedule (table below; see config/presets/robust.yaml)
+      axis_weights: [1.0, 1.0, 1.0] # weights of roll, pitch, yaw residual in the detector's norm (paper: 1, 1, 1) [-]
+      schedule_airspeed_m_s: [0.0]  # airspeed_schedule: estimated horizontal airspeed breakpoints [m/s]
+      schedule_threshold_n_m: [0.2327]   # airspeed_schedule: threshold at each breakpoint, linear in between [N m]
     isolation:
       smoothing_s: 0.01             # low-pass time constant of the residual used for scores before a detection [s]
       severity_window_s: 1.0        # after a detection, severity uses the mean residual over this window [s]
+      sign_test: false              # paper: loss-only hypothesis (eq. 6); true: loss vs gain decided by the thrust deficit
+      complete_failure_fraction: 0.9   # a loss of at least this fraction is reported as a complete failure [-]
       severity_delay_s: 0.06        # ... starting this long after the detection, once the DOB has settled (~3 dob.tau_s) [s]
     baseline:
       reference_window_s: [1.0, 3.0]   # standard-DOB baseline: window (from start) of its trim reference [s]

@@ -10,3 +10,6 @@
       axis_weights: [1.00, 1.00, 0.25]   # weights of roll, pitch, yaw in the detector's residual norm [-]
       schedule_airspeed_m_s: [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5, 25.0]   # estimated horizontal airspeed breakpoints [m/s]
       schedule_threshold_n_m: [0.0481, 0.0690, 0.1215, 0.1759, 0.2165, 0.2165, 0.2460, 0.2914, 0.2914, 0.2914, 0.2914]   # threshold at each breakpoint, linear in between [N m]
+    isolation:
+      sign_test: true              # loss or gain: decide mirror-pair ties with the thrust deficit (accelerometer z)
+      complete_failure_fraction: 0.9   # a loss of at least this fraction is reported as a complete failure [-]

@@ -50,6 +50,8 @@ class FdiConfig:
     severity_delay_s: float = 0.06
     baseline_window_s: tuple[float, float] = (1.0, 3.0)
     axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    sign_test: bool = False
+    complete_failure_fraction: float = 0.9
     threshold_mode: str = "fixed"
     schedule_airspeed_m_s: tuple = (0.0,)
     schedule_threshold_n_m: tuple = (0.08,)
@@ -75,7 +77,11 @@ class FdiConfig:
                 raise ParameterError("detector.schedule_airspeed_m_s", "must be finite and strictly increasing")
             if not np.all(np.isfinite(sy)) or np.any(sy <= 0):
                 raise ParameterError("detector.schedule_threshold_n_m", "must be finite and > 0")
+        from .params import get_bool
         return cls(
+            sign_test=get_bool(p, "isolation.sign_test", d.sign_test),
+            complete_failure_fraction=get_float(p, "isolation.complete_failure_fraction", d.complete_failure_fraction,
+                                                min_value=0.0, max_value=1.0),
             axis_weights=tuple(float(x) for x in weights),
             threshold_mode=mode,
             schedule_airspeed_m_s=tuple(float(x) for x in sx),
@@ -165,6 +171,10 @@ class WindStage:
         wind = np.concatenate([x, np.zeros((B, 1))], axis=1)
         v_rel = wind - v
         self.airspeed_m_s = np.sqrt(v_rel[:, 0] ** 2 + v_rel[:, 1] ** 2)   # estimated horizontal airspeed
+        # thrust deficit [N]: modelled thrust minus the thrust the accelerometer's z axis shows,
+        # f_b,z = -T/m + k [R^T v_rel]_z  ->  T_meas = -m (f_b,z - k [R^T v_rel]_z); > 0 for a loss
+        drag_z = k * np.einsum("bj,bj->b", R[:, :, 2], v_rel)
+        self.thrust_deficit_n = wrench[:, 0] + self.af.mass_kg * (f_b[:, 2] - drag_z)
         d_wind = wind_moment(self.af.wind_moment_law, self.af.c_moment_n_s, v_rel, R)
         return wind, d_wind
 
@@ -205,6 +215,7 @@ class IsolatorOutput:
     detection_time_s: np.ndarray
     statistic_n_m: np.ndarray | None = None      # what the detector compares: ||W d_fault||
     threshold_n_m: np.ndarray | None = None      # the threshold in force at this sample
+    fault_kind: np.ndarray | None = None         # 0 none, 1 thrust loss, 2 thrust gain (bias), 3 complete failure
 
 
 class IsolatorStage:
@@ -239,6 +250,8 @@ class IsolatorStage:
         self.r_smooth = None
         self.r_sev = np.zeros((self.B, 3))
         self.n_sev = np.zeros(self.B)
+        self.deficit_sev = np.zeros(self.B)
+        self.gain = np.zeros(self.B, dtype=bool)
 
     def threshold_for(self, airspeed_m_s=None) -> np.ndarray:
         """Threshold in force (B,) [N m] for the estimated horizontal airspeed (B,) [m/s]."""
@@ -246,7 +259,8 @@ class IsolatorStage:
             return np.broadcast_to(np.asarray(self.threshold_n_m, float), (self.B,))
         return np.interp(airspeed_m_s, self.cfg.schedule_airspeed_m_s, self.cfg.schedule_threshold_n_m)
 
-    def step(self, t_s: float, d_total_n_m, d_wind_n_m, f_cmd_n=None, airspeed_m_s=None) -> IsolatorOutput:
+    def step(self, t_s: float, d_total_n_m, d_wind_n_m, f_cmd_n=None, airspeed_m_s=None,
+             thrust_deficit_n=None) -> IsolatorOutput:
         B = self.B
         d_total = batch_array(d_total_n_m, "d_total_n_m", B, (3,))
         d_wind = batch_array(d_wind_n_m, "d_wind_n_m", B, (3,))
@@ -277,13 +291,30 @@ class IsolatorStage:
         self.r_sev = np.where(settled[:, None], (1 - w) * self.r_sev + w * d_fault, 0.0)
         r_for_sev = np.where(settled[:, None], self.r_sev, self.r_smooth)
         # once settled, the isolation is refined on the mean residual (more evidence, same rule)
-        refined = isolate(isolation_scores(self.r_sev, self.af.mixer))
+        sc_settled = isolation_scores(self.r_sev, self.af.mixer)
+        refined = isolate(sc_settled)
+        if self.cfg.sign_test and thrust_deficit_n is not None:
+            # loss or gain? eq. 6 assumes a loss (direction -m_i); a thrust *gain* on motor j points
+            # along +m_j, and on mirror pairs (m_j = -m_i) the two are the same moment. The mean
+            # thrust deficit (> 0 loss, < 0 gain) decides; elsewhere the better-aligned hypothesis.
+            dfc = np.asarray(thrust_deficit_n, dtype=float)
+            self.deficit_sev = np.where(settled, (1 - w[:, 0]) * self.deficit_sev + w[:, 0] * dfc, 0.0)
+            best_gain = np.argmin(sc_settled, axis=1)
+            s_loss = np.take_along_axis(sc_settled, refined[:, None], 1)[:, 0]
+            s_gain = -np.take_along_axis(sc_settled, best_gain[:, None], 1)[:, 0]
+            tie = np.abs(s_loss - s_gain) < 0.05
+            gain = np.where(tie, self.deficit_sev < 0.0, s_gain > s_loss)
+            self.gain = np.where(settled, gain, False)
+            refined = np.where(self.gain, best_gain, refined)
         self.latched_motor = np.where(settled, refined, self.latched_motor)
         motor = np.where(det, self.latched_motor, best)
         sev_n, frac = severity(r_for_sev, self.af.mixer, motor, f_model)   # eq. (7)
+        sev_n = np.where(self.gain, -sev_n, sev_n)                          # a gain is a negative loss
+        frac = np.where(self.gain, -frac, frac)
+        kind = np.where(~det, 0, np.where(self.gain, 2, np.where(frac >= self.cfg.complete_failure_fraction, 3, 1)))
         return IsolatorOutput(float(t_s), d_fault, norm, scores, motor, sev_n, frac, armed,
                               self.detector.detected.copy(), new, self.detector.detection_time_s.copy(),
-                              stat, thr)
+                              stat, thr, kind)
 
 
 class StandardDobDetector:
@@ -349,7 +380,8 @@ class FdiPipeline:
         wrench_cmd = f_cmd @ self.af.allocation.T
         wind, d_wind = self.wind.step(s.t_s, s.f_b_m_s2, s.q_nb, s.v_n_m_s, wrench_cmd)
         d_total = self.dob.step(s.t_s, s.omega_b_rad_s, wrench_cmd)
-        iso = self.isolator.step(s.t_s, d_total, d_wind, f_cmd, airspeed_m_s=self.wind.airspeed_m_s)
+        iso = self.isolator.step(s.t_s, d_total, d_wind, f_cmd, airspeed_m_s=self.wind.airspeed_m_s,
+                                 thrust_deficit_n=self.wind.thrust_deficit_n)
         base_r, base_new = self.baseline.step(s.t_s, d_total)
         return {"wind_n_m_s": wind, "d_wind_n_m": d_wind, "d_total_n_m": d_total, "iso": iso,
                 "baseline_residual_n_m": base_r, "baseline_new": base_new}

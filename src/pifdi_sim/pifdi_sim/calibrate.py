@@ -96,6 +96,9 @@ def write_schedule_preset(path: Path, schedule: dict, weights) -> None:
       axis_weights: [{ws}]   # weights of roll, pitch, yaw in the detector's residual norm [-]
       schedule_airspeed_m_s: [{xs}]   # estimated horizontal airspeed breakpoints [m/s]
       schedule_threshold_n_m: [{ys}]   # threshold at each breakpoint, linear in between [N m]
+    isolation:
+      sign_test: true              # loss or gain: decide mirror-pair ties with the thrust deficit (accelerometer z)
+      complete_failure_fraction: 0.9   # a loss of at least this fraction is reported as a complete failure [-]
 """)
 
 

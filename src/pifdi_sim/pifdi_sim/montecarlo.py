@@ -102,7 +102,7 @@ def make_trials(sc: McScenario, master_seed: int, n: int, faulty: bool, n_motors
 
 # --------------------------------------------------------------------------- running
 AIRSPEED_BIN_EDGES_M_S = np.arange(0.0, 32.5, 2.5)     # for calibrating an airspeed-scheduled threshold
-SUMMARY_FIELDS = ("det_t", "det_motor", "sev_frac", "sev_n", "settled", "res_roll", "res_pitch", "res_yaw",
+SUMMARY_FIELDS = ("det_t", "det_motor", "det_kind", "sev_frac", "sev_n", "settled", "res_roll", "res_pitch", "res_yaw",
                   "max_prefault_res", "base_det_t", "base_det_motor", "base_sev_frac", "base_res_roll",
                   "base_res_pitch", "base_res_yaw", "base_max_prefault_res")
 
@@ -120,6 +120,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     n_steps = int(round(duration_s / sim.dt_imu_s)) + 1
     out = {k: np.full(B, np.nan) for k in SUMMARY_FIELDS}
     out["det_motor"][:] = 0
+    out["det_kind"][:] = 0
     out["base_det_motor"][:] = 0
     out["settled"][:] = 0
     out["max_prefault_res"][:] = 0
@@ -158,6 +159,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
             out["sev_frac"] = np.where(cap, iso.severity_fraction, out["sev_frac"])
             out["sev_n"] = np.where(cap, iso.severity_n, out["sev_n"])
             out["det_motor"] = np.where(cap, iso.motor_idx + 1, out["det_motor"])
+            out["det_kind"] = np.where(cap, iso.fault_kind, out["det_kind"])
             out["settled"] = np.where(cap, (t >= det_t + settle - 1e-9).astype(float), out["settled"])
             for j, name in enumerate(("res_roll", "res_pitch", "res_yaw")):
                 out[name] = np.where(cap, r[:, j], out[name])
@@ -185,6 +187,8 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     out["fault_t"] = t_fault.copy()
     out["fault_motor"] = sim.faults.motor.astype(float)
     out["fault_fraction"] = sim.faults.fraction.copy()
+    out["fault_mode"] = sim.faults.mode.astype(float)
+    out["fault_bias_n"] = sim.faults.bias_n.copy()
     out["mean_speed_m_s"] = np.array([tr.mean_speed_m_s for tr in trials])
     out["gust_m_s"] = np.array([tr.gusts[0].magnitude_m_s if tr.gusts else 0.0 for tr in trials])
     out["gust_peak_s"] = np.array([tr.gusts[0].t_start_s + tr.gusts[0].duration_s / 2 if tr.gusts else np.nan
