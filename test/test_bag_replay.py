@@ -1,0 +1,160 @@
+"""Record Case 1 (cut at 11.5 s) through the graph into an MCAP bag (one per module),
+open it with rosbags and mcap, replay it into fresh estimator nodes and in-process, and
+feed an FLU/ENU, best-effort, renamed copy of it through the frame/QoS/remap parameters."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import graph_helpers as gh  # noqa: E402
+
+
+def _run_tool(script, *args, tmp_path, timeout=240.0):
+    import subprocess
+    domain = gh.new_domain_id()
+    return subprocess.run([str(gh.BIN / script), *args, "--domain-id", str(domain)], cwd=gh.REPO,
+                          env=gh.graph_env(domain, uuid.uuid4().hex), capture_output=True, text=True, timeout=timeout)
+
+
+gh.run_orchestrator_like = _run_tool
+
+CUT_S = 11.5
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bag")
+    bag, js = d / "case1_bag", d / "live.json"
+    p = gh.run_orchestrator("--duration", str(CUT_S), "--no-figures", "--json", str(js), "--record", str(bag), "-q",
+                            domain=gh.new_domain_id(), tag=uuid.uuid4().hex)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    return bag, json.loads(js.read_text())
+
+
+def test_bag_opens_with_rosbags_and_mcap(recorded):
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+    from rosbags.highlevel import AnyReader
+    from pifdi_sim.bag import GRAPH_TOPICS, ros_class
+    bag, _ = recorded
+    n = {}
+    with AnyReader([bag]) as r:
+        assert {c.topic for c in r.connections} == set(GRAPH_TOPICS)
+        for con, _, raw in r.messages():
+            m = r.deserialize(raw, con.msgtype)
+            assert type(m).__name__ == con.msgtype.replace("/", "__")
+            n[con.topic] = n.get(con.topic, 0) + 1
+    assert n["/imu"] == n["/fault_status"] == int(round(CUT_S * 500)) + 1
+    with open(next(bag.glob("*.mcap")), "rb") as f:
+        reader = make_reader(f)
+        k = 0
+        for schema, channel, message in reader.iter_messages():
+            assert schema.encoding == "ros2msg" and schema.name == GRAPH_TOPICS[channel.topic]
+            m = deserialize_message(message.data, ros_class(schema.name))
+            assert type(m).__name__ == schema.name.split("/")[-1]
+            k += 1
+    assert k == sum(n.values())
+
+
+def test_in_process_replay_matches_live(recorded):
+    from pifdi_sim.bag import bag_run_info
+    from pifdi_sim.replay import analyse_bag, replay_params, results
+    bag, live = recorded
+    params = replay_params(bag)
+    m, text = results(analyse_bag(bag, params), params, bag_run_info(bag), "in-process")
+    print(text)
+    assert m["detection_time_s"] == pytest.approx(live["detection_time_s"], abs=1e-9)
+    assert m["isolated_motor"] == live["isolated_motor"] == 1
+    assert m["severity_fraction"] == pytest.approx(live["severity_fraction"], abs=1e-9)
+
+
+def test_graph_replay_matches_live(recorded, tmp_path):
+    bag, live = recorded
+    js = tmp_path / "replay.json"
+    p = gh.run_orchestrator_like("pifdi-replay", str(bag), "--json", str(js), "-q", tmp_path=tmp_path)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    r = json.loads(js.read_text())
+    print(f"live: {live['detection_time_s']} {live['isolated_motor']} {live['severity_fraction']}; "
+          f"replay: {r['detection_time_s']} {r['isolated_motor']} {r['severity_fraction']} ({r['wall_time_s']:.1f} s)")
+    assert r["samples"] == int(round(CUT_S * 500)) + 1
+    assert r["detection_time_s"] == pytest.approx(live["detection_time_s"], abs=1e-9)
+    assert r["isolated_motor"] == live["isolated_motor"]
+    assert r["severity_fraction"] == pytest.approx(live["severity_fraction"], abs=1e-9)
+
+
+def _flu_copy(src, dst, t0_s, native_dst):
+    """REP-103 copy of the inputs from t0_s on, under MAVROS-like names, best-effort QoS;
+    and the native window for comparison."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from pifdi_estimators.frames import flu_enu_to_frd_ned_quat, frd_to_flu
+    from pifdi_sim.bag import bag_run_info, read_bag, ros_class, write_bag
+    names = {"/imu": "/mavros/imu/data", "/odom": "/mavros/local_position/odom", "/cmd_wrench": "/fc/cmd_wrench",
+             "/motor_commands": "/fc/motor_commands"}
+    keep = list(names) + ["/truth/fault", "/truth/wind", "/truth/odometry", "/attitude_setpoint",
+                          "/truth/wind_moment", "/truth/fault_moment"]
+    flu, nat = [], []
+
+    def q_set(q, arr):
+        q.w, q.x, q.y, q.z = (float(x) for x in arr)
+
+    def v_set(v, arr):
+        v.x, v.y, v.z = (float(x) for x in arr)
+
+    for topic, mt, t, data in read_bag(src, keep):
+        if t < t0_s * 1e9:
+            continue
+        nat.append((topic, mt, t, data))
+        if topic not in names:
+            flu.append((topic, mt, t, data))
+            continue
+        m = deserialize_message(data, ros_class(mt))
+        if topic == "/imu":
+            o = m.orientation
+            q_set(o, flu_enu_to_frd_ned_quat(np.array([[o.w, o.x, o.y, o.z]]))[0])
+            for v in (m.angular_velocity, m.linear_acceleration):
+                v_set(v, frd_to_flu(np.array([v.x, v.y, v.z])))
+        elif topic == "/odom":
+            o = m.pose.pose.orientation
+            q_set(o, flu_enu_to_frd_ned_quat(np.array([[o.w, o.x, o.y, o.z]]))[0])
+            v = m.twist.twist.linear
+            v_set(v, frd_to_flu(np.array([v.x, v.y, v.z])))
+        elif topic == "/cmd_wrench":
+            for v in (m.wrench.force, m.wrench.torque):
+                v_set(v, frd_to_flu(np.array([v.x, v.y, v.z])))
+        flu.append((names[topic], mt, t, serialize_message(m)))
+    info = bag_run_info(src)
+    write_bag(dst, flu, run_info=info, qos={n: "best_effort" for n in names.values()})
+    write_bag(native_dst, nat, run_info=info)
+    return names
+
+
+def test_flu_enu_best_effort_bag_gives_the_same_diagnosis(recorded, tmp_path):
+    from pifdi_sim.bag import bag_run_info
+    from pifdi_sim.replay import analyse_bag, replay_params, results
+    bag, _ = recorded
+    names = _flu_copy(bag, tmp_path / "flu_bag", 8.0, tmp_path / "native_bag")
+    params = replay_params(tmp_path / "native_bag")
+    ref, _ = results(analyse_bag(tmp_path / "native_bag", params), params, bag_run_info(bag), "native window")
+    js = tmp_path / "flu.json"
+    args = [str(tmp_path / "flu_bag"), "--json", str(js), "-q", "--player-qos", "best_effort",
+            "--set", "input_frame=flu_enu"]
+    for k, v in names.items():
+        args += ["--map", f"{v}:={k}"]
+    for t in ("imu", "odom", "cmd_wrench", "motor_commands"):
+        args += ["--set", f"input_qos.{t}=best_effort"]
+    p = gh.run_orchestrator_like("pifdi-replay", *args, tmp_path=tmp_path)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    r = json.loads(js.read_text())
+    print(f"native window: {ref['detection_time_s']} {ref['isolated_motor']} {ref['severity_fraction']}; "
+          f"FLU/ENU best effort: {r['detection_time_s']} {r['isolated_motor']} {r['severity_fraction']}")
+    assert math.isfinite(ref["detection_time_s"])
+    assert r["detection_time_s"] == pytest.approx(ref["detection_time_s"], abs=0.002 + 1e-9)
+    assert r["isolated_motor"] == ref["isolated_motor"] == 1
+    assert abs(r["severity_fraction"] - ref["severity_fraction"]) * 100 <= 0.5
