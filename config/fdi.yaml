@@ -26,5 +26,10 @@
       sign_test: false              # paper: loss-only hypothesis (eq. 6); true: loss vs gain decided by the thrust deficit
       complete_failure_fraction: 0.9   # a loss of at least this fraction is reported as a complete failure [-]
       severity_delay_s: 0.06        # ... starting this long after the detection, once the DOB has settled (~3 dob.tau_s) [s]
+    calibration:
+      online: false                 # RLS estimate of C_moment from fault-free flight (frozen while a fault is suspected)
+      forgetting: 0.999             # RLS forgetting factor per sample (time constant dt/(1-lambda) = 2 s at 500 Hz) [-]
+      warmup_s: 3.0                 # with online calibration the detector arms this much later [s]
+      freeze_fraction: 0.5          # learn only while the detector statistic is below this fraction of the threshold [-]
     baseline:
       reference_window_s: [1.0, 3.0]   # standard-DOB baseline: window (from start) of its trim reference [s]

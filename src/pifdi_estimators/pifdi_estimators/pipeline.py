@@ -51,6 +51,10 @@ class FdiConfig:
     baseline_window_s: tuple[float, float] = (1.0, 3.0)
     axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
     sign_test: bool = False
+    online_calibration: bool = False
+    calibration_forgetting: float = 0.999
+    calibration_warmup_s: float = 3.0
+    calibration_freeze_fraction: float = 0.5
     complete_failure_fraction: float = 0.9
     threshold_mode: str = "fixed"
     schedule_airspeed_m_s: tuple = (0.0,)
@@ -79,6 +83,12 @@ class FdiConfig:
                 raise ParameterError("detector.schedule_threshold_n_m", "must be finite and > 0")
         from .params import get_bool
         return cls(
+            online_calibration=get_bool(p, "calibration.online", d.online_calibration),
+            calibration_forgetting=get_float(p, "calibration.forgetting", d.calibration_forgetting,
+                                             min_value=0.9, max_value=1.0),
+            calibration_warmup_s=get_float(p, "calibration.warmup_s", d.calibration_warmup_s, min_value=0.0),
+            calibration_freeze_fraction=get_float(p, "calibration.freeze_fraction", d.calibration_freeze_fraction,
+                                                  min_value=0.0, max_value=1.0),
             sign_test=get_bool(p, "isolation.sign_test", d.sign_test),
             complete_failure_fraction=get_float(p, "isolation.complete_failure_fraction", d.complete_failure_fraction,
                                                 min_value=0.0, max_value=1.0),
@@ -252,6 +262,10 @@ class IsolatorStage:
         self.n_sev = np.zeros(self.B)
         self.deficit_sev = np.zeros(self.B)
         self.gain = np.zeros(self.B, dtype=bool)
+        self.rls = None
+        if self.cfg.online_calibration:
+            from .calibration import MomentCoefficientRLS
+            self.rls = MomentCoefficientRLS(self.B, self.af.c_moment_n_s, forgetting=self.cfg.calibration_forgetting)
 
     def threshold_for(self, airspeed_m_s=None) -> np.ndarray:
         """Threshold in force (B,) [N m] for the estimated horizontal airspeed (B,) [m/s]."""
@@ -266,6 +280,11 @@ class IsolatorStage:
         d_wind = batch_array(d_wind_n_m, "d_wind_n_m", B, (3,))
         dt = self.clock.tick(t_s)
         f_model = self.lag.step(dt, f_cmd_n) if f_cmd_n is not None else None
+        if self.rls is not None:
+            # d_wind = C_nominal (.) phi for both laws: recover phi, use the calibrated C instead
+            c_nom = self.af.c_moment_n_s
+            phi = np.where(c_nom != 0, d_wind / np.where(c_nom != 0, c_nom, 1.0), 0.0)
+            d_wind = self.rls.C * phi
         d_fault = d_total - d_wind                                   # eq. (4)
         norm = np.linalg.norm(d_fault, axis=1)
         if self.r_smooth is None or self.cfg.smoothing_s <= 0:
@@ -275,11 +294,15 @@ class IsolatorStage:
             self.r_smooth = a * self.r_smooth + (1 - a) * d_fault
         scores = isolation_scores(self.r_smooth, self.af.mixer)      # eq. (6)
         best = isolate(scores)
-        armed = (float(t_s) - self.clock.t0) >= self.cfg.arm_time_s
+        arm_time = self.cfg.arm_time_s + (self.cfg.calibration_warmup_s if self.rls is not None else 0.0)
+        armed = (float(t_s) - self.clock.t0) >= arm_time
         w_ax = self._weights
         stat = norm if w_ax is None else np.linalg.norm(d_fault * w_ax, axis=1)
         thr = self.threshold_for(airspeed_m_s)
         new = self.detector.step(float(t_s), stat, armed, threshold_n_m=thr)
+        if self.rls is not None:   # learn only while nothing is suspected
+            quiet = (~self.detector.detected) & ((stat < self.cfg.calibration_freeze_fraction * thr) | (not armed))
+            self.rls.update(phi, d_total, quiet)
         self.latched_motor = np.where(new, best, self.latched_motor)
         det = self.detector.detected
         motor = np.where(det, self.latched_motor, best)
