@@ -165,11 +165,16 @@ class IsolatorEstimator(c.Estimator):
 class FaultIsolatorNode(Node, c.EstimatorNodeBase):
     def __init__(self):
         super().__init__(NODE_NAME)
-        params = c.declare_model_parameters(self, ("airframe", "fdi", "detector", "isolation"))
+        params = c.declare_model_parameters(self, ("airframe", "fdi", "detector", "isolation", "calibration"))
         opts = c.node_options(self, EDGE, input_topics)
         est = IsolatorEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)
         est.on_level_change = self.publish_diagnostics
+        if est.cfg.threshold_mode != "fixed" or est.cfg.sign_test:
+            # these need the estimated airspeed and thrust deficit, not carried by the graph's topics yet
+            self.get_logger().warning(
+                "detector.threshold_mode=airspeed_schedule and isolation.sign_test are in-process features for "
+                "now: this node uses the fixed threshold detector.threshold_n_m and the loss-only isolation")
         self.get_logger().info(f"fault isolator ready ({est.af.n_motors} motors, threshold "
                                f"{est.stage.threshold_n_m:.3f} N m, motor commands in {opts['motor_command_units']})")
 
