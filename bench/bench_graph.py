@@ -5,7 +5,7 @@ Prints:
    message lost: short real-time runs (``--precompute``: the plant is simulated before the
    run, so the publication schedule is not limited by the Python plant), lossless = every
    recorded topic has every sample and the run kept up with the wall clock;
-2. the end-to-end latency IMU publication -> fault_status of the same sample at 500 Hz
+2. the end-to-end latency IMU publication -> fault_status of the same sample at 250 and 500 Hz
    (median, p99), measured by a separate subscriber process from the receive times of
    /imu and /fault_status with the same stamp;
 3. Case 1 wall time in lockstep next to the in-process run's.
@@ -146,6 +146,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=4.0, help="simulated seconds per rate run (default 4)")
     ap.add_argument("--repeat", type=int, default=1, help="runs per measurement; medians are printed (default 1)")
     ap.add_argument("--quick", action="store_true", help="skip the Case 1 lockstep vs in-process comparison")
+    ap.add_argument("--latency-rates", default="250,500",
+                    help="IMU rates of the latency measurement [Hz] (default 250,500: one the graph sustains, and the target)")
     a = ap.parse_args(argv)
     med = statistics.median
     i = 0
@@ -164,17 +166,18 @@ def main(argv=None) -> int:
         if ok:
             best = rate
     print(f"  highest sustained IMU rate: {best or 'none'}{' Hz' if best else ''}")
-    print("== 2. end-to-end latency, IMU publication -> fault_status (500 Hz, real time)")
-    lats = []
-    for _ in range(a.repeat):
-        i += 1
-        lats.append(latency_run(500, a.duration, _domain(i)))
-    if lats[0].get("n"):
-        print(f"  median {med([x['median_ms'] for x in lats]):.2f} ms, p99 {med([x['p99_ms'] for x in lats]):.2f} ms, "
-              f"max {med([x['max_ms'] for x in lats]):.2f} ms over {lats[0]['n']} samples "
-              f"(run at {lats[0]['speed']:.2f}x real time)")
-    else:
-        print("  no sample received")
+    for rate in [int(x) for x in a.latency_rates.split(",") if x.strip()]:
+        print(f"== 2. end-to-end latency, IMU publication -> fault_status ({rate} Hz, real time; target at 500 Hz: p99 <= 10 ms)")
+        lats = []
+        for _ in range(a.repeat):
+            i += 1
+            lats.append(latency_run(rate, a.duration, _domain(i)))
+        if lats[0].get("n"):
+            print(f"  median {med([x['median_ms'] for x in lats]):.2f} ms, p99 {med([x['p99_ms'] for x in lats]):.2f} ms, "
+                  f"max {med([x['max_ms'] for x in lats]):.2f} ms over {lats[0]['n']} samples "
+                  f"(run at {lats[0]['speed']:.2f}x real time)")
+        else:
+            print("  no sample received")
     if not a.quick:
         print("== 3. Case 1 (20 s) wall time")
         cs = []

@@ -4,6 +4,26 @@
   ros__parameters:
     fdi:
       rate_hz: 500.0                # nominal estimator rate (= IMU rate) [Hz]; dt itself comes from stamps
+    # --- edge of the estimator nodes (wind_ekf, dob, fault_isolator): inputs from other stacks ---
+    sync_mode: exact                # input pairing: exact stamps (pifdi graph, bags) | latest (autopilot topics with their own stamps)
+    sync_max_age_s: 0.05            # latest pairing: largest stamp gap accepted between an IMU sample and the held odom/commands [s]
+    input_frame: frd_ned            # wind_ekf, dob: frame of incoming imu/odom/cmd_wrench: frd_ned (paper, PX4) | flu_enu (REP-103); outputs stay FRD/NED
+    command_source: wrench          # wind_ekf, dob: command from cmd_wrench | motors (motor_commands through the allocation matrix)
+    motor_command_units: newton     # motor_commands: thrust_n in newtons | normalized (u in [0, 1] through thrust_curve.*)
+    thrust_curve:
+      max_thrust_n: 0.0             # thrust per motor at u = 1; <= 0 means the airframe's per-motor maximum [N]
+      linear_fraction: 1.0          # a in f = f_max (a u + (1 - a) u^2) [-]
+    input_qos:                      # per input: reliable | best_effort (PX4's uXRCE-DDS bridge and MAVROS publish best effort)
+      imu: reliable
+      odom: reliable
+      cmd_wrench: reliable
+      motor_commands: reliable
+      disturbance: reliable
+      wind_moment: reliable
+    stamp_reset_jump_s: 1.0         # a stamp jumping back by more than this resets the estimators (bag loop, sim restart) [s]
+    rate_tolerance: 0.25            # relative difference between the input stamp rate and fdi.rate_hz before /diagnostics WARN [-]
+    stale_timeout_s: 2.0            # an input silent this long turns its /diagnostics STALE and the status to "no data" [s, wall]
+    diagnostic_period_s: 1.0        # period of /diagnostics [s, wall]
     wind_ekf:
       bandwidth_rad_s: 50.0         # closed-loop bandwidth of the wind EKF, matched to the DOB (1/dob.tau_s); sets the random-walk noise [rad/s]
       accel_noise_m_s2: 0.05        # measurement noise std of the horizontal acceleration [m/s^2]

@@ -158,3 +158,49 @@ def test_flu_enu_best_effort_bag_gives_the_same_diagnosis(recorded, tmp_path):
     assert r["detection_time_s"] == pytest.approx(ref["detection_time_s"], abs=0.002 + 1e-9)
     assert r["isolated_motor"] == ref["isolated_motor"] == 1
     assert abs(r["severity_fraction"] - ref["severity_fraction"]) * 100 <= 0.5
+
+
+def _jittered_copy(src, dst, t0_s, native_dst, shift_ns=700_000):
+    """The inputs from t0_s on with the odometry and command stamps shifted by shift_ns, as
+    an autopilot's topics would be (each with its own stamp); and the native window."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from pifdi_sim.bag import bag_run_info, read_bag, ros_class, write_bag
+    shifted = ("/odom", "/cmd_wrench", "/motor_commands")
+    keep = ["/imu", *shifted, "/truth/fault", "/truth/wind", "/truth/odometry", "/attitude_setpoint",
+            "/truth/wind_moment", "/truth/fault_moment"]
+    out, nat = [], []
+    for topic, mt, t, data in read_bag(src, keep):
+        if t < t0_s * 1e9:
+            continue
+        nat.append((topic, mt, t, data))
+        if topic in shifted:
+            m = deserialize_message(data, ros_class(mt))
+            ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec + shift_ns
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+            data = serialize_message(m)
+        out.append((topic, mt, t, data))
+    info = bag_run_info(src)
+    write_bag(dst, out, run_info=info)
+    write_bag(native_dst, nat, run_info=info)
+
+
+def test_latest_pairing_diagnoses_inputs_with_their_own_stamps(recorded, tmp_path):
+    """Autopilot topics are not stamped together: exact pairing finds nothing, sync_mode=latest
+    (odometry and commands held, within sync_max_age_s) gives the native diagnosis."""
+    from pifdi_sim.bag import bag_run_info
+    from pifdi_sim.replay import analyse_bag, replay_params, results
+    bag, _ = recorded
+    _jittered_copy(bag, tmp_path / "jit_bag", 8.0, tmp_path / "native_bag")
+    params = replay_params(tmp_path / "native_bag")
+    info = bag_run_info(bag)
+    ref, _ = results(analyse_bag(tmp_path / "native_bag", params), params, info, "native")
+    exact = analyse_bag(tmp_path / "jit_bag", params)
+    assert len(exact["fault_status"]) == 0                      # nothing pairs by exact stamp
+    latest = analyse_bag(tmp_path / "jit_bag", params, opts={"sync_mode": "latest", "sync_max_age_s": 0.005})
+    m, _ = results(latest, params, info, "latest")
+    print(f"native: {ref['detection_time_s']} {ref['isolated_motor']} {ref['severity_fraction']}; "
+          f"latest: {m['detection_time_s']} {m['isolated_motor']} {m['severity_fraction']}")
+    assert len(latest["fault_status"]) >= 0.99 * len(analyse_bag(tmp_path / "native_bag", params)["fault_status"])
+    assert m["detection_time_s"] == pytest.approx(ref["detection_time_s"], abs=0.006)
+    assert m["isolated_motor"] == ref["isolated_motor"] == 1
+    assert abs(m["severity_fraction"] - ref["severity_fraction"]) * 100 <= 1.0

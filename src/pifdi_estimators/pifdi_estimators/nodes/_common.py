@@ -163,28 +163,56 @@ def declare(node, name: str, default: Any, description: str, read_only: bool = T
 
 # ------------------------------------------------------------------ stamp pairing
 class StampSync:
-    """Pair the inputs of several topics by exact header stamp (an exact-time synchronizer).
+    """Pair the inputs of several topics by header stamp.
 
+    ``mode="exact"`` (an exact-time synchronizer, for the pifdi graph and its bags):
     ``add(key, ns, value)`` stores ``value`` (the arrays extracted from a message) under
     stamp ``ns``; once every key has a value with that stamp, ``callback(ns, {key: value})``
     runs, and every older incomplete set is discarded (counted in ``dropped``). At most
     ``max_pending`` stamps are buffered. Values older than the last completed set are
     discarded too.
+
+    ``mode="latest"`` (for autopilot topics, which carry their own stamps): the keys in
+    ``held`` (odometry, commands) are kept as their latest value; the other keys are paired
+    exactly as above, and a completed set takes the held values if they are at most
+    ``max_age_ns`` away from its stamp (else the set is dropped and counted). The outputs
+    carry the stamp of the exactly paired inputs (the IMU's).
     """
 
-    def __init__(self, keys: Iterable[str], callback: Callable[[int, dict], None], max_pending: int = 50):
-        self.keys = tuple(keys)
-        self.callback = callback
+    HELD_KEYS = ("odom", "cmd", "motors")
+
+    def __init__(self, keys: Iterable[str], callback: Callable[[int, dict], None], max_pending: int = 50,
+                 mode: str = "exact", max_age_ns: int = 50_000_000):
+        self.all_keys = tuple(keys)
+        self.mode = mode
+        self.held = tuple(k for k in self.all_keys if mode == "latest" and k in self.HELD_KEYS)
+        self.keys = tuple(k for k in self.all_keys if k not in self.held)
+        self.user_callback = callback
+        self.callback = self._with_held if self.held else callback
+        self.max_age_ns = int(max_age_ns)
         self.max_pending = int(max_pending)
+        self.latest: dict[str, tuple[int, Any]] = {}
         self.reset()
         self.dropped = 0
         self.completed = 0
+
+    def _with_held(self, ns: int, slot: dict) -> None:
+        for k in self.held:
+            got = self.latest.get(k)
+            if got is None or abs(ns - got[0]) > self.max_age_ns:
+                self.dropped += 1
+                return
+            slot[k] = got[1]
+        self.user_callback(ns, slot)
 
     def reset(self) -> None:
         self.pending: "OrderedDict[int, dict]" = OrderedDict()
         self.last_ns: int | None = None
 
     def add(self, key: str, ns: int, value) -> None:
+        if key in self.held:
+            self.latest[key] = (ns, value)
+            return
         if self.last_ns is not None and ns <= self.last_ns:
             self.dropped += 1
             return
@@ -281,6 +309,11 @@ def motor_thrusts_from_msg(m, units: str, curve: ThrustCurve, n_motors: int) -> 
 # node-specific parameters of the estimator nodes: name -> (default, description)
 EDGE_PARAMS: dict[str, tuple[Any, str]] = {
     "sync_queue_size": (50, "stamps buffered while pairing the inputs by exact stamp [-]"),
+    "sync_mode": ("exact", "input pairing: exact (every input with the same stamp: the pifdi graph, its bags) or "
+                           "latest (autopilot topics with their own stamps: odom and commands are taken as their "
+                           "latest value within sync_max_age_s of each IMU / disturbance sample)"),
+    "sync_max_age_s": (0.05, "latest pairing: the largest stamp difference accepted between an IMU (or "
+                             "disturbance) sample and the held odometry/command values [s]"),
     "input_frame": ("frd_ned", "frame of the incoming imu/odom/cmd_wrench: frd_ned (body FRD, world NED: paper, "
                                "PX4) or flu_enu (REP-103 body FLU, world ENU: MAVROS); converted at the edge, "
                                "outputs stay FRD/NED"),
@@ -333,6 +366,11 @@ def check_edge_options(opts: Mapping[str, Any]) -> None:
     def choice(name, allowed):
         if name in opts and opts[name] not in allowed:
             raise ParameterError(name, f"must be one of {', '.join(allowed)}, got {opts[name]!r}")
+
+    choice("sync_mode", ("exact", "latest"))
+    if "sync_max_age_s" in opts and not (isinstance(opts["sync_max_age_s"], (int, float))
+                                          and 0 < float(opts["sync_max_age_s"]) < 10):
+        raise ParameterError("sync_max_age_s", f"must be a number in (0, 10) s, got {opts['sync_max_age_s']!r}")
 
     def number(name, lo, lo_ok=False, hi=None):
         if name not in opts:
@@ -421,7 +459,9 @@ class InputFrontEnd:
                  on_reset: Callable[[], None], opts: Mapping[str, Any], rate_hz: float, log: ThrottledLog):
         self.inputs = dict(inputs)             # key -> (topic, extract)
         self.stats = {k: _InputStats(t) for k, (t, _) in self.inputs.items()}
-        self.sync = StampSync(self.inputs, on_set, int(opts.get("sync_queue_size", 50)))
+        self.sync = StampSync(self.inputs, on_set, int(opts.get("sync_queue_size", 50)),
+                              mode=str(opts.get("sync_mode", "exact")),
+                              max_age_ns=int(float(opts.get("sync_max_age_s", 0.05)) * 1e9))
         self.on_reset = on_reset
         self.jump_ns = int(float(opts.get("stamp_reset_jump_s", 1.0)) * 1e9)
         self.stale_s = float(opts.get("stale_timeout_s", 2.0))

@@ -32,7 +32,7 @@ from . import _common as c
 from ._common import ERROR, OK, STALE, WARN
 
 NODE_NAME = "fault_isolator"
-EDGE = ("sync_queue_size", "motor_command_units", "thrust_curve.max_thrust_n", "thrust_curve.linear_fraction",
+EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "motor_command_units", "thrust_curve.max_thrust_n", "thrust_curve.linear_fraction",
         "stamp_reset_jump_s", "stale_timeout_s", "diagnostic_period_s", "rate_tolerance", "hardware_id")
 
 

@@ -22,7 +22,7 @@ from pifdi_estimators.pipeline import FdiConfig, WindStage
 from . import _common as c
 
 NODE_NAME = "wind_ekf"
-EDGE = ("sync_queue_size", "input_frame", "command_source", "motor_command_units", "thrust_curve.max_thrust_n",
+EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "input_frame", "command_source", "motor_command_units", "thrust_curve.max_thrust_n",
         "thrust_curve.linear_fraction", "stamp_reset_jump_s", "stale_timeout_s", "diagnostic_period_s",
         "rate_tolerance", "hardware_id")
 
