@@ -201,6 +201,22 @@ def test_latest_pairing_diagnoses_inputs_with_their_own_stamps(recorded, tmp_pat
     print(f"native: {ref['detection_time_s']} {ref['isolated_motor']} {ref['severity_fraction']}; "
           f"latest: {m['detection_time_s']} {m['isolated_motor']} {m['severity_fraction']}")
     assert len(latest["fault_status"]) >= 0.99 * len(analyse_bag(tmp_path / "native_bag", params)["fault_status"])
-    assert m["detection_time_s"] == pytest.approx(ref["detection_time_s"], abs=0.006)
+    # the held odometry/commands lag the IMU by up to one sample here (their stamps are 0.7 ms
+    # later, so the previous sample's values are used): a few samples of extra latency at most
+    assert m["detection_time_s"] == pytest.approx(ref["detection_time_s"], abs=0.010)
     assert m["isolated_motor"] == ref["isolated_motor"] == 1
     assert abs(m["severity_fraction"] - ref["severity_fraction"]) * 100 <= 1.0
+
+
+def test_per_motor_normalised_commands_give_the_same_diagnosis(recorded):
+    """command_source=motors with normalised outputs through the thrust curve (what autopilots
+    expose) instead of the torque/thrust wrench: the same diagnosis in-process."""
+    from pifdi_sim.bag import bag_run_info
+    from pifdi_sim.replay import analyse_bag, replay_params, results
+    bag, live = recorded
+    params = replay_params(bag)
+    opts = {"command_source": "motors", "motor_command_units": "normalized"}
+    m, _ = results(analyse_bag(bag, params, opts=opts), params, bag_run_info(bag), "motors")
+    assert m["detection_time_s"] == pytest.approx(live["detection_time_s"], abs=1e-9)
+    assert m["isolated_motor"] == live["isolated_motor"] == 1
+    assert m["severity_fraction"] == pytest.approx(live["severity_fraction"], abs=1e-6)
