@@ -81,6 +81,9 @@ class MultirotorPlant:
     # ------------------------------------------------------------------ model
     @staticmethod
     def effective_thrust(f_n, loss_scale, bias_n):
+        """Thrust after faults; ``loss_scale=None`` means no fault active in the batch."""
+        if loss_scale is None:
+            return f_n
         return np.maximum(0.0, f_n * loss_scale + bias_n)
 
     def derivatives(self, x: np.ndarray, f_cmd_n, v_wind_n_m_s, loss_scale, bias_n) -> np.ndarray:
@@ -91,7 +94,7 @@ class MultirotorPlant:
         """
         af = self.af
         v, q, w, f = x[:, 3:6], x[:, 6:10], x[:, 10:13], x[:, 13:]
-        f_eff = np.maximum(0.0, f * loss_scale + bias_n)
+        f_eff = f if loss_scale is None else np.maximum(0.0, f * loss_scale + bias_n)
         v_rel = v_wind_n_m_s - v
         qq = (q[:, :, None] * q[:, None, :]).reshape(-1, 16)
         dx = np.empty_like(x)

@@ -60,6 +60,13 @@ class FaultSet:
     def active(self, t_s: float) -> np.ndarray:
         return (self.mode > 0) & (t_s >= self.t_start_s)
 
+    def apply_or_none(self, t_s: float, n_motors: int):
+        """As :meth:`apply`, but (None, None) while no trial of the batch has an active fault
+        (the plant then skips the fault arithmetic: same numbers, less work)."""
+        if not np.any((self.mode > 0) & (t_s >= self.t_start_s)):
+            return None, None
+        return self.apply(t_s, n_motors)
+
     def apply(self, t_s: float, n_motors: int) -> tuple[np.ndarray, np.ndarray]:
         """(loss_scale (B,N), bias (B,N)) in force at time ``t_s``."""
         B = self.mode.size

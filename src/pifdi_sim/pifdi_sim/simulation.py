@@ -152,7 +152,7 @@ class Simulation:
         t = self.t_s
         st = self.plant.state
         wind = self.wind.step_components(t).total
-        scale, bias = self.faults.apply(t, self.af_truth.n_motors)
+        scale, bias = self.faults.apply_or_none(t, self.af_truth.n_motors)
         f_b = self.plant.specific_force_b(st, wind, scale, bias)
         meas = self.sensors.measure(st.omega_b_rad_s, f_b, st.v_n_m_s, st.q_nb)
         f_cmd, _ = self.controller.update(self.dt_imu_s, self.p_ref_n_m, self.yaw_ref_rad,
@@ -177,7 +177,7 @@ class Simulation:
         for j in range(self.substeps):
             if j > 0:
                 wind = self.wind.step(t + j * self.dt_sim_s)
-                scale, bias = self.faults.apply(t + j * self.dt_sim_s, af.n_motors)
+                scale, bias = self.faults.apply_or_none(t + j * self.dt_sim_s, af.n_motors)
             self.plant.step(self.dt_sim_s, f_cmd, wind, scale, bias)
         self.k += 1
         return sample
