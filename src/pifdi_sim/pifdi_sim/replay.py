@@ -49,14 +49,9 @@ def replay_params(bag, extra_files=(), sets: Mapping[str, Any] | None = None) ->
 
 
 def parse_sets(items) -> dict[str, Any]:
-    import yaml
-    out = {}
-    for s in items:
-        if "=" not in s:
-            raise SystemExit(f"--set expects NAME=VALUE, got {s!r}")
-        k, v = s.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
-    return out
+    """``--set NAME=VALUE`` items (values parsed as YAML), as for the other commands."""
+    from .cli_common import parse_overrides
+    return parse_overrides(items)
 
 
 def write_params_file(path: Path, flat: Mapping[str, Any]) -> Path:

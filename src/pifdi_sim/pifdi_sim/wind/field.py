@@ -12,6 +12,7 @@ from typing import NamedTuple, Optional, Sequence
 import numpy as np
 
 from .dryden import DrydenTurbulence
+from .dryden import _batch_param as _dryden_batch_param
 from .gust import DiscreteGust
 
 __all__ = ["WindComponents", "WindField", "mean_wind_ned"]
@@ -26,21 +27,8 @@ class WindComponents(NamedTuple):
 
 
 def _batch_param(name: str, value, batch_size: int, *, nonnegative: bool = False) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real scalar or an array of shape ({batch_size},)") from exc
-    if arr.ndim == 0:
-        arr = np.full(batch_size, float(arr))
-    elif arr.shape != (batch_size,):
-        raise ValueError(f"{name} must be a scalar or have shape ({batch_size},), got shape {arr.shape}")
-    else:
-        arr = arr.copy()
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite (no NaN/inf), got {value!r}")
-    if nonnegative and np.any(arr < 0.0):
-        raise ValueError(f"{name} must be >= 0, got min {arr.min()}")
-    return arr
+    """Broadcast a scalar or (B,) parameter to a validated float (B,) array (see dryden)."""
+    return _dryden_batch_param(name, value, batch_size, minimum=0.0 if nonnegative else None)
 
 
 def mean_wind_ned(speed_m_s, dir_rad, vertical_m_s=0.0) -> np.ndarray:
