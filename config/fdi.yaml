@@ -29,7 +29,8 @@
       accel_noise_m_s2: 0.05        # measurement noise std of the horizontal acceleration [m/s^2]
       initial_std_m_s: 5.0          # initial wind uncertainty (1 sigma) [m/s]
       backend: filterpy             # filterpy (ExtendedKalmanFilter per vehicle) | vectorized (batched twin)
-      measurement: body_xy          # body_xy: IMU a_x, a_y, thrust-free (default) | ned_command: NED accel with thrust from the command (eq. 1 literally)
+      measurement: body_xy          # body_xy: IMU a_x, a_y, thrust-free (default) | ned_command: NED accel with thrust from the command (eq. 1 literally) | body_3d: 3-D wind from a_x, a_y, a_z (robust preset)
+      vertical_bandwidth_rad_s: 5.0 # body_3d: bandwidth of the vertical wind channel, frozen while a fault is declared [rad/s]
     dob:
       tau_s: 0.02                   # Q-filter time constant of the DOB, Q(s) = 1/(tau s + 1) [s]
     detector:
@@ -43,6 +44,7 @@
     isolation:
       smoothing_s: 0.01             # low-pass time constant of the residual used for scores before a detection [s]
       severity_window_s: 1.0        # after a detection, severity uses the mean residual over this window [s]
+      method: paper                 # paper: eq. 6 scores, eq. 7 norm | weighted_projection: scores on the axis-weighted residual, least-squares severity
       sign_test: false              # paper: loss-only hypothesis (eq. 6); true: loss vs gain decided by the thrust deficit
       complete_failure_fraction: 0.9   # a loss of at least this fraction is reported as a complete failure [-]
       severity_delay_s: 0.06        # ... starting this long after the detection, once the DOB has settled (~3 dob.tau_s) [s]

@@ -10,6 +10,13 @@ mixer column, eq. 5), so the residual ``d_fault`` points along ``-m_i``::
 
 This is a loss-only hypothesis: on geometries with opposite motors (m_4 = -m_1 on a
 Hexa-X) a loss on one motor is indistinguishable from a gain on its opposite.
+
+``isolation.method: weighted_projection`` (robust preset) evaluates eq. 6 on the
+axis-weighted residual ``W d_fault`` and ``W m_i`` (W = ``detector.axis_weights``: the yaw
+axis carries the least-known wind moment), and replaces eq. 7's norm, which noise biases
+upwards, by the weighted least-squares size of the loss along ``-m_i``::
+
+    delta_f [N] = -(W d_fault) . (W m_i) / ||W m_i||^2
 """
 from __future__ import annotations
 
@@ -18,9 +25,10 @@ import numpy as np
 _EPS = 1e-12
 
 
-def isolation_scores(d_fault_n_m: np.ndarray, mixer: np.ndarray) -> np.ndarray:
+def isolation_scores(d_fault_n_m: np.ndarray, mixer: np.ndarray, weights=None) -> np.ndarray:
     """(B, N) scores S_i of eq. (6) for residuals (B, 3) [N m] and mixer (3, N) [m].
 
+    ``weights`` (3,) roll/pitch/yaw weights W (None: the paper's unweighted scores).
     A zero residual gives zero scores.
     """
     d = np.asarray(d_fault_n_m, dtype=float)
@@ -29,6 +37,9 @@ def isolation_scores(d_fault_n_m: np.ndarray, mixer: np.ndarray) -> np.ndarray:
     M = np.asarray(mixer, dtype=float)
     if M.ndim != 2 or M.shape[0] != 3:
         raise ValueError(f"mixer: expected shape (3, N), got {M.shape}")
+    if weights is not None:
+        w = np.asarray(weights, dtype=float).reshape(3)
+        d, M = d * w, M * w[:, None]
     norms = np.linalg.norm(d, axis=1, keepdims=True) * np.linalg.norm(M, axis=0)[None, :]
     return np.where(norms > _EPS, -(d @ M) / np.maximum(norms, _EPS), 0.0)
 
@@ -50,6 +61,23 @@ def severity(d_fault_n_m: np.ndarray, mixer: np.ndarray, motor_idx: np.ndarray,
         raise ValueError(f"motor index out of range 0..{mixer.shape[1] - 1}: {idx}")
     col_norm = np.linalg.norm(mixer, axis=0)[idx]
     sev_n = np.linalg.norm(d, axis=1) / col_norm
+    if f_cmd_n is None:
+        return sev_n, np.full_like(sev_n, np.nan)
+    f_i = np.take_along_axis(np.asarray(f_cmd_n, dtype=float), idx[:, None], axis=1)[:, 0]
+    frac = np.where(f_i > _EPS, sev_n / np.maximum(f_i, _EPS), np.nan)
+    return sev_n, frac
+
+
+def severity_projection(d_fault_n_m: np.ndarray, mixer: np.ndarray, motor_idx: np.ndarray,
+                        f_cmd_n: np.ndarray | None = None, weights=None) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted least-squares loss [N] (B,) along ``-m_i`` and its fraction (see module doc)."""
+    d = np.asarray(d_fault_n_m, dtype=float)
+    idx = np.asarray(motor_idx, dtype=int)
+    if np.any(idx < 0) or np.any(idx >= mixer.shape[1]):
+        raise ValueError(f"motor index out of range 0..{mixer.shape[1] - 1}: {idx}")
+    w = np.ones(3) if weights is None else np.asarray(weights, dtype=float).reshape(3)
+    m = np.asarray(mixer, dtype=float)[:, idx].T * w                 # (B, 3)
+    sev_n = -((d * w) * m).sum(axis=1) / np.maximum((m * m).sum(axis=1), _EPS)
     if f_cmd_n is None:
         return sev_n, np.full_like(sev_n, np.nan)
     f_i = np.take_along_axis(np.asarray(f_cmd_n, dtype=float), idx[:, None], axis=1)[:, 0]

@@ -24,11 +24,14 @@ from .airframe import Airframe
 from .detection import ThresholdDetector
 from .dob import DisturbanceObserver
 from .frames import quat_to_rotmat
-from .isolation import isolate, isolation_scores, severity
+from .isolation import isolate, isolation_scores, severity, severity_projection
 from .params import ParameterError, get_choice, get_float, get_int, get_vector
 from .rotor import RotorLag
 from .wind_ekf import BACKENDS, MEASUREMENTS, WindEKF
 from .wind_moment import wind_moment
+
+
+ISOLATION_METHODS = ("paper", "weighted_projection")
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,7 @@ class FdiConfig:
     ekf_initial_std_m_s: float = 5.0
     ekf_backend: str = "filterpy"
     ekf_measurement: str = "body_xy"
+    ekf_vertical_bandwidth_rad_s: float = 5.0
     dob_tau_s: float = 0.02
     threshold_n_m: float = 0.08
     debounce_samples: int = 5
@@ -56,6 +60,7 @@ class FdiConfig:
     calibration_warmup_s: float = 3.0
     calibration_freeze_fraction: float = 0.5
     complete_failure_fraction: float = 0.9
+    isolation_method: str = "paper"
     threshold_mode: str = "fixed"
     schedule_airspeed_m_s: tuple = (0.0,)
     schedule_threshold_n_m: tuple = (0.08,)
@@ -90,6 +95,7 @@ class FdiConfig:
             calibration_freeze_fraction=get_float(p, "calibration.freeze_fraction", d.calibration_freeze_fraction,
                                                   min_value=0.0, max_value=1.0),
             sign_test=get_bool(p, "isolation.sign_test", d.sign_test),
+            isolation_method=get_choice(p, "isolation.method", ISOLATION_METHODS, d.isolation_method),
             complete_failure_fraction=get_float(p, "isolation.complete_failure_fraction", d.complete_failure_fraction,
                                                 min_value=0.0, max_value=1.0),
             axis_weights=tuple(float(x) for x in weights),
@@ -102,6 +108,8 @@ class FdiConfig:
             ekf_initial_std_m_s=get_float(p, "wind_ekf.initial_std_m_s", d.ekf_initial_std_m_s, strictly_positive=True),
             ekf_backend=get_choice(p, "wind_ekf.backend", BACKENDS, d.ekf_backend),
             ekf_measurement=get_choice(p, "wind_ekf.measurement", MEASUREMENTS, d.ekf_measurement),
+            ekf_vertical_bandwidth_rad_s=get_float(p, "wind_ekf.vertical_bandwidth_rad_s",
+                                                   d.ekf_vertical_bandwidth_rad_s, strictly_positive=True),
             dob_tau_s=get_float(p, "dob.tau_s", d.dob_tau_s, strictly_positive=True),
             threshold_n_m=get_float(p, "detector.threshold_n_m", d.threshold_n_m, strictly_positive=True),
             debounce_samples=get_int(p, "detector.debounce_samples", d.debounce_samples, min_value=1),
@@ -134,14 +142,23 @@ class _Clock:
 
 
 class WindStage:
-    """Wind EKF (eq. 1) + wind moment (eq. 2). Outputs NED wind [m/s] and d_wind [N m]."""
+    """Wind EKF (eq. 1) + wind moment (eq. 2). Outputs NED wind [m/s] and d_wind [N m].
+
+    With ``wind_ekf.measurement: body_3d`` the wind is 3-D (see :mod:`.wind_ekf`) and the
+    wind moment uses the full air-relative velocity; ``step(..., fault_declared=...)``
+    then freezes the vertical channel of the vehicles whose fault status is set, so the
+    thrust the faulty motor lost is not taken for an updraft.
+    """
 
     def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1):
         self.af, self.cfg, self.B = airframe, cfg, int(batch_size)
+        self.three_d = cfg.ekf_measurement == "body_3d"
         self.ekf = WindEKF(self.B, c_drag_n_s_m=airframe.c_drag_n_s_m, mass_kg=airframe.mass_kg,
                            dt_nominal_s=1.0 / cfg.rate_hz, bandwidth_rad_s=cfg.ekf_bandwidth_rad_s,
                            accel_noise_m_s2=cfg.ekf_accel_noise_m_s2,
-                           initial_std_m_s=cfg.ekf_initial_std_m_s, backend=cfg.ekf_backend)
+                           initial_std_m_s=cfg.ekf_initial_std_m_s, backend=cfg.ekf_backend,
+                           dim=3 if self.three_d else 2,
+                           vertical_bandwidth_rad_s=cfg.ekf_vertical_bandwidth_rad_s)
         self.reset()
 
     def reset(self) -> None:
@@ -150,10 +167,12 @@ class WindStage:
         self.ekf.reset()
         self._initialised = False
 
-    def step(self, t_s: float, f_b_m_s2, q_nb, v_n_m_s, wrench_cmd) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, t_s: float, f_b_m_s2, q_nb, v_n_m_s, wrench_cmd,
+             fault_declared=None) -> tuple[np.ndarray, np.ndarray]:
         """IMU specific force (B,3) FRD [m/s^2], attitude quaternion (B,4) body->NED,
-        velocity (B,3) NED [m/s], command wrench [T N, tau N m] (B,4).
-        Returns (wind_n_m_s (B,3) NED with z = 0, d_wind_n_m (B,3) FRD)."""
+        velocity (B,3) NED [m/s], command wrench [T N, tau N m] (B,4); ``fault_declared``
+        (B,) bool (used by ``body_3d`` only).
+        Returns (wind_n_m_s (B,3) NED, z = 0 unless ``body_3d``; d_wind_n_m (B,3) FRD)."""
         B = self.B
         f_b = batch_array(f_b_m_s2, "f_b_m_s2", B, (3,))
         q = batch_array(q_nb, "q_nb", B, (4,))
@@ -162,7 +181,14 @@ class WindStage:
         wrench = self.lag.step(dt, wrench_cmd)
         R = quat_to_rotmat(q)
         k = self.ekf.H_gain
-        if self.cfg.ekf_measurement == "body_xy":
+        if self.three_d:
+            # z = f_b = k R^T (w - v) + [0, 0, -T/m], T the modelled thrust
+            RT = np.swapaxes(R, 1, 2)
+            z = f_b
+            H = k * RT
+            off = -k * (RT @ v[:, :, None])[:, :, 0]
+            off[:, 2] -= wrench[:, 0] / self.af.mass_kg
+        elif self.cfg.ekf_measurement == "body_xy":
             # z = f_b,xy = k [R^T (w - v)]_xy with w = [x, 0]: thrust-free
             RT = np.swapaxes(R, 1, 2)
             z = f_b[:, :2]
@@ -177,8 +203,11 @@ class WindStage:
             # invert the measurement on the first sample so the filter starts near the truth
             self.ekf.set_state(np.linalg.solve(H, (z - off)[:, :, None])[:, :, 0])
             self._initialised = True
-        x = self.ekf.step(dt, z, off, H)
-        wind = np.concatenate([x, np.zeros((B, 1))], axis=1)
+        if self.three_d:
+            wind = self.ekf.step(dt, z, off, H, freeze_vertical=fault_declared).copy()
+        else:
+            x = self.ekf.step(dt, z, off, H)
+            wind = np.concatenate([x, np.zeros((B, 1))], axis=1)
         v_rel = wind - v
         self.airspeed_m_s = np.sqrt(v_rel[:, 0] ** 2 + v_rel[:, 1] ** 2)   # estimated horizontal airspeed
         # thrust deficit [N]: modelled thrust minus the thrust the accelerometer's z axis shows,
@@ -250,6 +279,7 @@ class IsolatorStage:
         self.threshold_n_m = cfg.threshold_n_m if threshold_n_m is None else threshold_n_m
         w = np.asarray(cfg.axis_weights, dtype=float)
         self._weights = None if np.all(w == 1.0) else w
+        self._iso_weights = w if cfg.isolation_method == "weighted_projection" else None
         self.reset()
 
     def reset(self) -> None:
@@ -292,7 +322,7 @@ class IsolatorStage:
         else:
             a = np.exp(-dt / self.cfg.smoothing_s)
             self.r_smooth = a * self.r_smooth + (1 - a) * d_fault
-        scores = isolation_scores(self.r_smooth, self.af.mixer)      # eq. (6)
+        scores = isolation_scores(self.r_smooth, self.af.mixer, self._iso_weights)   # eq. (6)
         best = isolate(scores)
         arm_time = self.cfg.arm_time_s + (self.cfg.calibration_warmup_s if self.rls is not None else 0.0)
         armed = (float(t_s) - self.clock.t0) >= arm_time
@@ -314,7 +344,7 @@ class IsolatorStage:
         self.r_sev = np.where(settled[:, None], (1 - w) * self.r_sev + w * d_fault, 0.0)
         r_for_sev = np.where(settled[:, None], self.r_sev, self.r_smooth)
         # once settled, the isolation is refined on the mean residual (more evidence, same rule)
-        sc_settled = isolation_scores(self.r_sev, self.af.mixer)
+        sc_settled = isolation_scores(self.r_sev, self.af.mixer, self._iso_weights)
         refined = isolate(sc_settled)
         if self.cfg.sign_test and thrust_deficit_n is not None:
             # loss or gain? eq. 6 assumes a loss (direction -m_i); a thrust *gain* on motor j points
@@ -326,18 +356,40 @@ class IsolatorStage:
             s_loss = np.take_along_axis(sc_settled, refined[:, None], 1)[:, 0]
             s_gain = -np.take_along_axis(sc_settled, best_gain[:, None], 1)[:, 0]
             tie = np.abs(s_loss - s_gain) < 0.05
-            gain = np.where(tie, self.deficit_sev < 0.0, s_gain > s_loss)
+            gain = np.where(tie, self.deficit_corrected(refined) < 0.0, s_gain > s_loss)
             self.gain = np.where(settled, gain, False)
             refined = np.where(self.gain, best_gain, refined)
         self.latched_motor = np.where(settled, refined, self.latched_motor)
         motor = np.where(det, self.latched_motor, best)
-        sev_n, frac = severity(r_for_sev, self.af.mixer, motor, f_model)   # eq. (7)
-        sev_n = np.where(self.gain, -sev_n, sev_n)                          # a gain is a negative loss
-        frac = np.where(self.gain, -frac, frac)
+        if self._iso_weights is None:
+            sev_n, frac = severity(r_for_sev, self.af.mixer, motor, f_model)   # eq. (7), a size >= 0
+            sev_n = np.where(self.gain, -sev_n, sev_n)                          # a gain is a negative loss
+            frac = np.where(self.gain, -frac, frac)
+        else:   # signed already: a gain on the motor projects onto -m_i as a negative loss
+            sev_n, frac = severity_projection(r_for_sev, self.af.mixer, motor, f_model, self._iso_weights)
         kind = np.where(~det, 0, np.where(self.gain, 2, np.where(frac >= self.cfg.complete_failure_fraction, 3, 1)))
         return IsolatorOutput(float(t_s), d_fault, norm, scores, motor, sev_n, frac, armed,
                               self.detector.detected.copy(), new, self.detector.detection_time_s.copy(),
                               stat, thr, kind)
+
+
+    def deficit_corrected(self, motor_idx: np.ndarray) -> np.ndarray:
+        """Mean thrust deficit [N] with the vertical-wind error taken out through the yaw axis.
+
+        An error e [m/s] in the vertical air-relative wind adds ``c_drag e`` to the thrust
+        deficit (accelerometer z) and ``C_z e`` to the yaw residual; a thrust change on motor
+        i adds ``-m_i dF`` to the moments. With dF from the roll/pitch residual (the loss
+        hypothesis on ``motor_idx``; a gain on the mirror motor predicts the same yaw), the
+        yaw residual left over gives e, and the deficit is corrected by ``c_drag e``.
+        """
+        c_z = float((self.rls.C if self.rls is not None else self.af.c_moment_n_s)[..., 2].mean())
+        if c_z == 0.0:
+            return self.deficit_sev
+        m = self.af.mixer[:, motor_idx].T                           # (B, 3) moment per newton of motor i
+        mxy2 = np.maximum((m[:, :2] ** 2).sum(axis=1), 1e-12)
+        d_f = -(self.r_sev[:, :2] * m[:, :2]).sum(axis=1) / mxy2     # loss [N] seen in roll/pitch
+        e = (self.r_sev[:, 2] + m[:, 2] * d_f) / c_z                  # vertical wind error [m/s]
+        return self.deficit_sev - self.af.c_drag_n_s_m * e
 
 
 class StandardDobDetector:
@@ -401,7 +453,9 @@ class FdiPipeline:
     def step(self, s: FdiSample) -> dict[str, Any]:
         f_cmd = batch_array(s.f_cmd_n, "f_cmd_n", self.B, (self.af.n_motors,))
         wrench_cmd = f_cmd @ self.af.allocation.T
-        wind, d_wind = self.wind.step(s.t_s, s.f_b_m_s2, s.q_nb, s.v_n_m_s, wrench_cmd)
+        # the wind stage sees the fault status of the previous sample, as the node does
+        wind, d_wind = self.wind.step(s.t_s, s.f_b_m_s2, s.q_nb, s.v_n_m_s, wrench_cmd,
+                                      fault_declared=self.isolator.detector.detected)
         d_total = self.dob.step(s.t_s, s.omega_b_rad_s, wrench_cmd)
         iso = self.isolator.step(s.t_s, d_total, d_wind, f_cmd, airspeed_m_s=self.wind.airspeed_m_s,
                                  thrust_deficit_n=self.wind.thrust_deficit_n)

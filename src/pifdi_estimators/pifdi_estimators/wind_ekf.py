@@ -1,12 +1,12 @@
 r"""Wind-velocity EKF of eq. (1), built on filterpy, with a batched twin for Monte Carlo.
 
-State (NED, horizontal) and process::
+State (NED; horizontal as in the paper, or 3-D with ``body_3d``) and process::
 
-    x = [v_w,x, v_w,y]^T                         wind velocity [m/s]
-    x_k = x_{k-1} + w_k,  w_k ~ N(0, Q),  Q = q_c dt I      (random walk)
+    x = [v_w,x, v_w,y (, v_w,z)]^T               wind velocity [m/s]
+    x_k = x_{k-1} + w_k,  w_k ~ N(0, Q),  Q = dt diag(q_c, q_c (, q_c,z))   (random walk)
 
 Measurement: eq. (1), ``a = a_thrust + (C_drag/m)(v_w - v)``, in one of two forms
-(``measurement`` parameter; both assume v_w,z = 0 as the paper does):
+(``measurement`` parameter; the first two assume v_w,z = 0 as the paper does):
 
 ``body_xy`` (default): the IMU's own a_x, a_y (body FRD). Thrust acts along -z_b only,
 so ``a_thrust`` has no body x/y component and the wind estimate does not depend on
@@ -22,6 +22,18 @@ the nominal rotor lag. A thrust loss then looks like wind (about 1 m/s of wind
 error for a 20 % loss at 25 deg of tilt)::
 
     z = (R_nb f_b)_xy,   h(x) = a_thrust,xy + (C_drag/m)(x - v_xy),   H = (C_drag/m) I
+
+``body_3d`` (beyond the paper, robust preset): all three IMU axes and a 3-D wind. The
+paper's v_w,z = 0 is wrong in turbulence (the Dryden w component is about 1.3 m/s rms at
+13 m/s mean wind), and at a tilt theta it leaks into the body x/y estimate as about
+tan(theta) v_w,z. The z axis needs the thrust: ``T`` from the command through the nominal
+rotor lag, so a thrust loss looks like an updraft along z_b. The vertical channel has
+its own, lower bandwidth (``vertical_bandwidth_rad_s``) and can be frozen per vehicle
+(its accelerometer row ignored, no process noise) while a fault is declared::
+
+    z = f_b                                        accelerometer x, y, z [m/s^2]
+    h(x) = (C_drag/m) R_nb^T (x - v_n) + [0, 0, -T/m]
+    H = (C_drag/m) R_nb^T
 
 Noise ``R = sigma_a^2 I``.
 
@@ -44,7 +56,8 @@ from filterpy.kalman import ExtendedKalmanFilter
 from ._checks import batch_array, positive_dt
 
 BACKENDS = ("filterpy", "vectorized")
-MEASUREMENTS = ("body_xy", "ned_command")
+MEASUREMENTS = ("body_xy", "ned_command", "body_3d")
+FROZEN_NOISE_M_S2 = 1.0e6      # accelerometer std given to a frozen row: the update ignores it [m/s^2]
 
 
 def process_noise_for_bandwidth(bandwidth_rad_s: float, dt_s: float, accel_noise_m_s2: float,
@@ -56,55 +69,65 @@ def process_noise_for_bandwidth(bandwidth_rad_s: float, dt_s: float, accel_noise
 
 
 class WindEKF:
-    """Batched wind EKF. ``x`` (B, 2) estimate [m/s], ``P`` (B, 2, 2) covariance [(m/s)^2].
+    """Batched wind EKF. ``x`` (B, n) estimate [m/s], ``P`` (B, n, n) covariance [(m/s)^2].
 
     Parameters: ``c_drag_n_s_m`` and ``mass_kg`` (eq. 1); ``dt_nominal_s`` used to
     derive the process noise; ``bandwidth_rad_s``; ``accel_noise_m_s2`` (sigma_a);
-    ``initial_std_m_s`` (P_0 = sigma_0^2 I); ``backend`` 'filterpy' or 'vectorized'.
+    ``initial_std_m_s`` (P_0 = sigma_0^2 I); ``backend`` 'filterpy' or 'vectorized';
+    ``dim`` n = 2 (horizontal, the paper) or 3 (with ``vertical_bandwidth_rad_s`` for z).
     """
 
     def __init__(self, batch_size: int, *, c_drag_n_s_m: float, mass_kg: float, dt_nominal_s: float,
                  bandwidth_rad_s: float = 15.0, accel_noise_m_s2: float = 0.05,
-                 initial_std_m_s: float = 5.0, backend: str = "filterpy"):
+                 initial_std_m_s: float = 5.0, backend: str = "filterpy", dim: int = 2,
+                 vertical_bandwidth_rad_s: float = 5.0):
         if backend not in BACKENDS:
             raise ValueError(f"unknown EKF backend {backend!r}; known: {list(BACKENDS)}")
         for name, val in (("c_drag_n_s_m", c_drag_n_s_m), ("mass_kg", mass_kg), ("dt_nominal_s", dt_nominal_s),
                           ("bandwidth_rad_s", bandwidth_rad_s), ("accel_noise_m_s2", accel_noise_m_s2),
-                          ("initial_std_m_s", initial_std_m_s)):
+                          ("initial_std_m_s", initial_std_m_s),
+                          ("vertical_bandwidth_rad_s", vertical_bandwidth_rad_s)):
             if not np.isfinite(val) or val <= 0:
                 raise ValueError(f"wind EKF: {name} must be finite and > 0, got {val}")
+        if dim not in (2, 3):
+            raise ValueError(f"wind EKF: dim must be 2 or 3, got {dim}")
         self.batch_size = int(batch_size)
+        self.dim = int(dim)
         self.backend = backend
         self.H_gain = c_drag_n_s_m / mass_kg               # C_drag/m [1/s]
         self.mass_kg = mass_kg
         self.q_c = process_noise_for_bandwidth(bandwidth_rad_s, dt_nominal_s, accel_noise_m_s2, self.H_gain)
-        self.R = np.eye(2) * accel_noise_m_s2 ** 2
+        self.q_c_vertical = process_noise_for_bandwidth(vertical_bandwidth_rad_s, dt_nominal_s, accel_noise_m_s2,
+                                                        self.H_gain)
+        self.q_diag = np.array([self.q_c, self.q_c, self.q_c_vertical][:self.dim])
+        self.R = np.eye(self.dim) * accel_noise_m_s2 ** 2
         self.initial_std_m_s = initial_std_m_s
         self.reset()
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
-        B = self.batch_size
-        P0 = np.eye(2) * self.initial_std_m_s ** 2
+        B, n = self.batch_size, self.dim
+        P0 = np.eye(n) * self.initial_std_m_s ** 2
         if self.backend == "filterpy":
             self._kf = []
             for _ in range(B):
-                kf = ExtendedKalmanFilter(dim_x=2, dim_z=2)
-                kf.x = np.zeros((2, 1))
+                kf = ExtendedKalmanFilter(dim_x=n, dim_z=n)
+                kf.x = np.zeros((n, 1))
                 kf.P = P0.copy()
-                kf.F = np.eye(2)
+                kf.F = np.eye(n)
                 kf.R = self.R.copy()
                 self._kf.append(kf)
         else:
-            self._x = np.zeros((B, 2))
-            self._P = np.broadcast_to(P0, (B, 2, 2)).copy()
+            self._x = np.zeros((B, n))
+            self._P = np.broadcast_to(P0, (B, n, n)).copy()
 
     def set_state(self, x_n_m_s: np.ndarray) -> None:
-        """Overwrite the estimate (B, 2) [m/s], e.g. from the first measurement."""
-        x = batch_array(x_n_m_s, "x_n_m_s", self.batch_size, (2,))
+        """Overwrite the estimate (B, n) [m/s], e.g. from the first measurement."""
+        n = self.dim
+        x = batch_array(x_n_m_s, "x_n_m_s", self.batch_size, (n,))
         if self.backend == "filterpy":
             for i, kf in enumerate(self._kf):
-                kf.x = x[i].reshape(2, 1).copy()
+                kf.x = x[i].reshape(n, 1).copy()
         else:
             self._x = x.copy()
 
@@ -121,17 +144,23 @@ class WindEKF:
         return self._P
 
     # ------------------------------------------------------------------ step
-    def step(self, dt_s: float, z: np.ndarray, h_offset: np.ndarray, H: np.ndarray) -> np.ndarray:
+    def step(self, dt_s: float, z: np.ndarray, h_offset: np.ndarray, H: np.ndarray,
+             freeze_vertical: np.ndarray | None = None) -> np.ndarray:
         """Predict over ``dt_s`` and update with one linear-in-state measurement.
 
-        ``z`` (B, 2) measurement [m/s^2]; the model is ``h(x) = h_offset + H x`` with
-        ``h_offset`` (B, 2) [m/s^2] and Jacobian ``H`` (B, 2, 2) [1/s]. Returns x (B, 2) [m/s].
+        ``z`` (B, n) measurement [m/s^2]; the model is ``h(x) = h_offset + H x`` with
+        ``h_offset`` (B, n) [m/s^2] and Jacobian ``H`` (B, n, n) [1/s]. With n = 3,
+        ``freeze_vertical`` (B,) bool holds v_w,z of the flagged vehicles: no process noise
+        on z and the accelerometer z row ignored, so v_w,z moves only through its
+        correlation with the horizontal channels. Returns x (B, n) [m/s].
         """
         dt = positive_dt(dt_s)
-        B = self.batch_size
-        z = batch_array(z, "z", B, (2,))
-        off = batch_array(h_offset, "h_offset", B, (2,))
-        H = batch_array(H, "H", B, (2, 2))
+        B, n = self.batch_size, self.dim
+        z = batch_array(z, "z", B, (n,))
+        off = batch_array(h_offset, "h_offset", B, (n,))
+        H = batch_array(H, "H", B, (n, n))
+        if n == 3:
+            return self._step_3d(dt, z, off, H, freeze_vertical)
         Q = np.eye(2) * (self.q_c * dt)
         if self.backend == "filterpy":
             for i, kf in enumerate(self._kf):
@@ -185,4 +214,33 @@ class WindEKF:
         Pn[:, 1, 0] = b10 * m00 + b11 * m01 + r * (k10 * k00 + k11 * k01)
         Pn[:, 1, 1] = b10 * m10 + b11 * m11 + r * (k10 * k10 + k11 * k11)
         self._P = Pn
+        return self._x
+
+    def _step_3d(self, dt, z, off, H, freeze_vertical):
+        """3-D step: filterpy per vehicle, or the same equations on stacked (B, 3, 3) arrays."""
+        B = self.batch_size
+        frozen = np.zeros(B, dtype=bool) if freeze_vertical is None else np.asarray(freeze_vertical, bool).reshape(B)
+        q = np.broadcast_to(self.q_diag * dt, (B, 3)).copy()
+        q[frozen, 2] = 0.0
+        r = np.broadcast_to(np.diag(self.R), (B, 3)).copy()
+        r[frozen, 2] = FROZEN_NOISE_M_S2 ** 2
+        if self.backend == "filterpy":
+            for i, kf in enumerate(self._kf):
+                kf.Q = np.diag(q[i])
+                kf.R = np.diag(r[i])
+                kf.predict()
+                Hi, oi = H[i], off[i].reshape(3, 1)
+                kf.update(z[i].reshape(3, 1), lambda x, Hi=Hi: Hi, lambda x, Hi=Hi, oi=oi: oi + Hi @ x)
+            return self.x
+        eye = np.eye(3)
+        P = self._P + q[:, :, None] * eye
+        R = r[:, :, None] * eye
+        HT = np.swapaxes(H, 1, 2)
+        PHT = P @ HT
+        S = H @ PHT + R
+        K = PHT @ np.linalg.inv(S)
+        y = z - (off + (H @ self._x[:, :, None])[:, :, 0])
+        self._x = self._x + (K @ y[:, :, None])[:, :, 0]
+        M = eye - K @ H
+        self._P = M @ P @ np.swapaxes(M, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)
         return self._x

@@ -80,17 +80,33 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
 
 
 def write_schedule_preset(path: Path, schedule: dict, weights) -> None:
-    """Write an airspeed-scheduled detector preset (a ROS 2 params file)."""
+    """Write the airspeed schedule into a detector preset (a ROS 2 params file).
+
+    An existing preset keeps everything but its two schedule lines (comments kept);
+    a new one gets the robust preset's template.
+    """
     xs = ", ".join(f"{x:.1f}" for x in schedule["airspeed_m_s"])
     ys = ", ".join(f"{y:.4f}" for y in schedule["threshold_n_m"])
     ws = ", ".join(f"{w:.2f}" for w in weights)
+    if path.exists():
+        text = path.read_text()
+        for key, val in (("schedule_airspeed_m_s", xs), ("schedule_threshold_n_m", ys)):
+            text, n = re.subn(rf"(^\s*{key}:\s*)\[[^\]]*\]", lambda mm: f"{mm.group(1)}[{val}]", text,
+                              count=1, flags=re.M)
+            if n != 1:
+                raise ValueError(f"no '{key}: [...]' line found in {path}")
+        path.write_text(text)
+        return
     path.write_text(f"""# Robust detector preset (ROS 2 params file), merged after config/fdi.yaml:
 #   pifdi-montecarlo --params {path}
-# Written by `pifdi-calibrate --scenario case2 --params {path} --write-preset {path}` from fault-free
-# Monte Carlo trials on the calibration seed: the threshold is margin x the largest detector
-# statistic seen at each estimated airspeed (upper envelope, non-decreasing).
+# The schedule is written by `pifdi-calibrate --scenario case2 --params {path} --write-preset {path}`
+# from fault-free Monte Carlo trials on the calibration seed: the threshold is margin x the
+# largest detector statistic seen at each estimated airspeed (upper envelope, non-decreasing).
 /**:
   ros__parameters:
+    wind_ekf:
+      measurement: body_3d          # 3-D wind from all three accelerometer axes (thrust from the command)
+      vertical_bandwidth_rad_s: 20.0   # bandwidth of the vertical wind channel; frozen while a fault is declared [rad/s]
     detector:
       threshold_mode: airspeed_schedule   # fixed | airspeed_schedule
       axis_weights: [{ws}]   # weights of roll, pitch, yaw in the detector's residual norm [-]

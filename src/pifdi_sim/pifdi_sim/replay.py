@@ -101,7 +101,12 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
         h_iso_dist(m)
 
     wind.emit, dob.emit = wind_emit, dob_emit
-    iso.emit = lambda name, m: out[name].append(m)
+    def iso_emit(name, m):
+        out[name].append(m)
+        if name == "fault_status" and wind.needs_fault_status:
+            wind.on_fault_status(m)            # the graph's feedback edge (body_3d)
+
+    iso.emit = iso_emit
     cmd_topic = "/cmd_wrench" if o["command_source"] == "wrench" else "/motor_commands"
     route: dict[str, list] = {"/imu": [wind.handler("imu"), dob.handler("imu")], "/odom": [wind.handler("odom")],
                               cmd_topic: [wind.handler("cmd"), dob.handler("cmd")]}

@@ -9,11 +9,18 @@ allocation matrix — pairs them by exact stamp, calls
 d_wind FRD, N m), both with the input stamp. ``input_frame: flu_enu`` converts REP-103
 inputs at the edge; bad samples are rejected before the core (see _common.InputFrontEnd);
 /diagnostics has one status per input.
+
+With ``wind_ekf.measurement: body_3d`` the node also subscribes ``fault_status``
+(pifdi_msgs/FaultStatus, the isolator's output) and freezes its vertical wind channel
+while ``detected`` is true, so the thrust the faulty motor lost is not taken for an
+updraft. This is the graph's only feedback edge; it is not part of the stamp pairing
+(the last status received is used).
 """
 from __future__ import annotations
 
 import sys
 
+import numpy as np
 from rclpy.node import Node
 
 from pifdi_estimators.airframe import build_airframe
@@ -55,14 +62,23 @@ class WindEstimator(c.Estimator):
             self.input_types["cmd"] = ("motor_commands", MotorCommands)
             self.extractors["cmd"] = lambda m: c.motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
         self.outputs = {"wind_velocity": ("wind_velocity", Vector3Stamped), "wind_moment": ("wind_moment", WrenchStamped)}
+        self.fault_declared = np.zeros(1, dtype=bool)     # last fault_status.detected (body_3d feedback)
         super().__init__(opts, log, cfg.rate_hz, node_name)
+
+    @property
+    def needs_fault_status(self) -> bool:
+        return self.stage.three_d
+
+    def on_fault_status(self, msg) -> None:
+        self.fault_declared[:] = bool(msg.detected)
 
     def reset(self) -> None:
         self.stage.reset()
+        self.fault_declared[:] = False
 
     def step(self, ns, v) -> None:
         f_b, q = v["imu"]
-        wind, d_wind = self.stage.step(ns * 1e-9, f_b, q, v["odom"], v["cmd"])
+        wind, d_wind = self.stage.step(ns * 1e-9, f_b, q, v["odom"], v["cmd"], fault_declared=self.fault_declared)
         stamp = c.stamp_from_ns(ns)
         m = self.Vector3Stamped(header=c.header(stamp, c.FRAME_WORLD))
         c.vec_to_msg(wind[0], m.vector)
@@ -77,6 +93,9 @@ class WindEkfNode(Node, c.EstimatorNodeBase):
         opts = c.node_options(self, EDGE, input_topics)
         est = WindEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)
+        if est.needs_fault_status:
+            from pifdi_msgs.msg import FaultStatus
+            self.create_subscription(FaultStatus, "fault_status", est.on_fault_status, c.input_qos("reliable", 10))
         self.get_logger().info(f"wind EKF ready ({est.stage.cfg.ekf_backend}, {est.stage.cfg.ekf_measurement}; "
                                f"inputs {opts['input_frame']}, command from {opts['command_source']})")
 
