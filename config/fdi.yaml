@@ -20,6 +20,7 @@
       motor_commands: reliable
       disturbance: reliable
       wind_moment: reliable
+      air_data: reliable
     stamp_reset_jump_s: 1.0         # a stamp jumping back by more than this resets the estimators (bag loop, sim restart) [s]
     rate_tolerance: 0.25            # relative difference between the input stamp rate and fdi.rate_hz before /diagnostics WARN [-]
     stale_timeout_s: 2.0            # an input silent this long turns its /diagnostics STALE and the status to "no data" [s, wall]
@@ -30,6 +31,7 @@
       initial_std_m_s: 5.0          # initial wind uncertainty (1 sigma) [m/s]
       backend: filterpy             # filterpy (ExtendedKalmanFilter per vehicle) | vectorized (batched twin)
       measurement: body_xy          # body_xy: IMU a_x, a_y, thrust-free (default) | ned_command: NED accel with thrust from the command (eq. 1 literally) | body_3d: 3-D wind from a_x, a_y, a_z (robust preset)
+      publish_air_data: false       # publish air_data (pifdi_msgs/AirData: airspeed, thrust deficit), needed by the isolator's airspeed schedule and sign test
       vertical_bandwidth_rad_s: 5.0 # body_3d: bandwidth of the vertical wind channel, frozen while a fault is declared [rad/s]
     dob:
       tau_s: 0.02                   # Q-filter time constant of the DOB, Q(s) = 1/(tau s + 1) [s]

@@ -9,4 +9,4 @@ set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${VENV:-$repo/.venv}"
 "$venv/bin/pip" install "$@" "$repo/src/pifdi_msgs"
-"$venv/bin/python" -c "import pifdi_msgs.msg as m; m.FaultStatus(); m.MotorCommands(); m.FaultTruth(); print('pifdi_msgs OK')"
+"$venv/bin/python" -c "import pifdi_msgs.msg as m; m.FaultStatus(); m.MotorCommands(); m.FaultTruth(); m.AirData(); print('pifdi_msgs OK')"

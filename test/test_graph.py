@@ -35,16 +35,20 @@ def _fail_msg(proc) -> str:
 
 
 # ---------------------------------------------------------------- 1. equivalence
-def test_case1_graph_matches_in_process(tmp_path):
+@pytest.mark.parametrize("preset", [None, "config/presets/robust.yaml"], ids=["paper", "robust"])
+def test_case1_graph_matches_in_process(tmp_path, preset):
+    """Paper-faithful defaults, and the robust preset, whose isolator pairs the wind node's
+    air_data (airspeed schedule, sign test) and whose wind node takes fault_status back."""
     from pifdi_sim.case1 import metrics_for
     from pifdi_sim.scenario import load_scenario
     from pifdi_sim.simulation import merged_params, run_in_process
 
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     out = tmp_path / "graph.json"
+    extra = ("--params", str(gh.REPO / preset)) if preset else ()
     t0 = time.monotonic()
     proc = gh.run_orchestrator("--scenario", "case1", "--duration", str(CUT_S), "--pacing", "lockstep",
-                               "--no-figures", "--json", str(out), "-q", domain=domain, tag=tag)
+                               "--no-figures", "--json", str(out), "-q", *extra, domain=domain, tag=tag)
     wall_graph = time.monotonic() - t0
     assert proc.returncode == 0, _fail_msg(proc)
     assert "PI-FDI results" in proc.stdout
@@ -52,7 +56,7 @@ def test_case1_graph_matches_in_process(tmp_path):
 
     sc = load_scenario("case1")
     sc.duration_s = CUT_S
-    params = merged_params()
+    params = merged_params([str(gh.REPO / preset)] if preset else [])
     t0 = time.monotonic()
     data = run_in_process(params, sc)
     wall_ip = time.monotonic() - t0
@@ -70,6 +74,8 @@ def test_case1_graph_matches_in_process(tmp_path):
     # the rest of the table agrees too (same inputs, same core)
     assert g["p2_max_residual_n_m"] == pytest.approx(m["p2_max_residual_n_m"], abs=1e-3)
     assert g["baseline_false_alarm"] == m["baseline_false_alarm"]
+    if preset:   # the scheduled threshold is in force in the graph: faster than the paper's 0.05 s here
+        assert g["detection_time_s"] - 10.0 < 0.03
 
 
 # ---------------------------------------------------------------- 2. topics, types, rates, diagnostics

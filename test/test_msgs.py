@@ -8,7 +8,7 @@ The tests import the generated Python types, check their fields and
 constants, round-trip every message through rclpy's CDR serialization,
 check the ament index entry (and that the installed .msg files are the ones
 in the source tree, so a stale install is caught), and publish/subscribe all
-three types between two processes.
+four types between two processes.
 """
 
 import array
@@ -23,7 +23,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 MSG_SRC = REPO / "src" / "pifdi_msgs" / "msg"
-MSG_NAMES = ("FaultStatus", "MotorCommands", "FaultTruth")
+MSG_NAMES = ("FaultStatus", "MotorCommands", "FaultTruth", "AirData")
 
 try:
     import pifdi_msgs.msg as msg
@@ -65,11 +65,19 @@ EXPECTED_FIELDS = {
         "bias_n": "double",
         "start_time": "builtin_interfaces/Time",
     },
+    "AirData": {
+        "header": "std_msgs/Header",
+        "wind_n_m_s": "geometry_msgs/Vector3",
+        "airspeed_m_s": "double",
+        "thrust_deficit_n": "double",
+        "vertical_frozen": "boolean",
+    },
 }
 
 EXPECTED_CONSTANTS = {
     "FaultStatus": {"STATE_NO_DATA": 0, "STATE_OK": 1, "STATE_FAULT": 2},
     "MotorCommands": {},
+    "AirData": {},
     "FaultTruth": {
         "MODE_NONE": 0,
         "MODE_PARTIAL_LOSS": 1,
@@ -120,7 +128,18 @@ def make_fault_truth():
     )
 
 
+def make_air_data():
+    return msg.AirData(
+        header=_header(sec=7, nanosec=2_000_000, frame_id="map_ned"),
+        wind_n_m_s=Vector3(x=8.0, y=-3.0, z=0.5),
+        airspeed_m_s=8.6,
+        thrust_deficit_n=1.25,
+        vertical_frozen=True,
+    )
+
+
 MAKERS = {
+    "AirData": make_air_data,
     "FaultStatus": make_fault_status,
     "MotorCommands": make_motor_commands,
     "FaultTruth": make_fault_truth,

@@ -7,6 +7,7 @@
   ros__parameters:
     wind_ekf:
       measurement: body_3d          # 3-D wind from all three accelerometer axes, thrust from the command (paper: horizontal only)
+      publish_air_data: true        # the isolator node needs the airspeed and thrust deficit (air_data topic)
       vertical_bandwidth_rad_s: 10.0   # bandwidth of the vertical wind channel; frozen while a fault is declared [rad/s]
     detector:
       threshold_mode: airspeed_schedule   # fixed | airspeed_schedule

@@ -22,6 +22,7 @@ find_package(std_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FaultStatus.msg"
+  "msg/AirData.msg"
   "msg/FaultTruth.msg"
   "msg/MotorCommands.msg"
   DEPENDENCIES builtin_interfaces geometry_msgs std_msgs

@@ -45,6 +45,7 @@ class FdiConfig:
     ekf_backend: str = "filterpy"
     ekf_measurement: str = "body_xy"
     ekf_vertical_bandwidth_rad_s: float = 5.0
+    ekf_publish_air_data: bool = False
     dob_tau_s: float = 0.02
     threshold_n_m: float = 0.08
     debounce_samples: int = 5
@@ -64,6 +65,11 @@ class FdiConfig:
     threshold_mode: str = "fixed"
     schedule_airspeed_m_s: tuple = (0.0,)
     schedule_threshold_n_m: tuple = (0.08,)
+
+    @property
+    def needs_air_data(self) -> bool:
+        """The isolator needs the wind stage's airspeed and thrust deficit (air_data)."""
+        return self.threshold_mode != "fixed" or self.sign_test
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> "FdiConfig":
@@ -88,6 +94,7 @@ class FdiConfig:
                 raise ParameterError("detector.schedule_threshold_n_m", "must be finite and > 0")
         from .params import get_bool
         return cls(
+            ekf_publish_air_data=get_bool(p, "wind_ekf.publish_air_data", d.ekf_publish_air_data),
             online_calibration=get_bool(p, "calibration.online", d.online_calibration),
             calibration_forgetting=get_float(p, "calibration.forgetting", d.calibration_forgetting,
                                              min_value=0.9, max_value=1.0),

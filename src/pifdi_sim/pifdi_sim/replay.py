@@ -91,7 +91,13 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
     out: dict[str, list] = {t: [] for t in RECORDED_TOPICS}
     h_iso_wind, h_iso_dist = iso.handler("wind"), iso.handler("dist")
 
+    h_iso_air = iso.handler("air") if "air" in iso.input_types else None
+
     def wind_emit(name, m):
+        if name == "air_data":
+            if h_iso_air is not None:
+                h_iso_air(m)
+            return
         out[name].append(m)
         if name == "wind_moment":
             h_iso_wind(m)

@@ -4,7 +4,8 @@ threshold detector as a ROS 2 node.
 Subscribes ``disturbance`` (WrenchStamped, torque = d_total), ``wind_moment``
 (WrenchStamped, torque = d_wind) and ``motor_commands`` (pifdi_msgs/MotorCommands,
 ``thrust_n`` or, with ``motor_command_units: normalized``, ``normalized`` through the
-thrust curve), pairs them by exact stamp, calls
+thrust curve) — and ``air_data`` (pifdi_msgs/AirData) when the airspeed-scheduled
+threshold or the sign test is on (robust preset) — pairs them by exact stamp, calls
 :class:`pifdi_estimators.pipeline.IsolatorStage` and publishes, with the input stamp:
 
 * ``fault_residual`` (WrenchStamped, torque = d_fault FRD, N m),
@@ -23,6 +24,7 @@ from __future__ import annotations
 import sys
 import time
 
+import numpy as np
 from rclpy.node import Node
 
 from pifdi_estimators.airframe import build_airframe
@@ -37,7 +39,7 @@ EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "motor_command_units",
 
 
 def input_topics(opts) -> tuple[str, ...]:
-    return ("disturbance", "wind_moment", "motor_commands")
+    return ("disturbance", "wind_moment", "motor_commands", "air_data")
 
 
 class IsolatorEstimator(c.Estimator):
@@ -45,7 +47,7 @@ class IsolatorEstimator(c.Estimator):
 
     def __init__(self, params, opts, log, node_name=None):
         from geometry_msgs.msg import WrenchStamped
-        from pifdi_msgs.msg import FaultStatus, MotorCommands
+        from pifdi_msgs.msg import AirData, FaultStatus, MotorCommands
         self.af = build_airframe(params)
         self.cfg = FdiConfig.from_params(params)
         self.stage = IsolatorStage(self.af, self.cfg, 1)
@@ -56,6 +58,9 @@ class IsolatorEstimator(c.Estimator):
         self.extractors = {"dist": lambda m: c.vec_from_msg(m.wrench.torque),
                            "wind": lambda m: c.vec_from_msg(m.wrench.torque),
                            "motors": lambda m: c.motor_thrusts_from_msg(m, units, curve, self.af.n_motors)}
+        if self.cfg.needs_air_data:
+            self.input_types["air"] = ("air_data", AirData)
+            self.extractors["air"] = lambda m: (float(m.airspeed_m_s), float(m.thrust_deficit_n))
         self.outputs = {"fault_residual": ("fault_residual", WrenchStamped), "fault_status": ("fault_status", FaultStatus)}
         self.on_level_change = lambda: None
         super().__init__(opts, log, self.cfg.rate_hz, node_name)
@@ -70,7 +75,12 @@ class IsolatorEstimator(c.Estimator):
 
     def step(self, ns, v) -> None:
         t = ns * 1e-9
-        iso = self.stage.step(t, v["dist"], v["wind"], v["motors"])
+        air = v.get("air")
+        if air is None:
+            iso = self.stage.step(t, v["dist"], v["wind"], v["motors"])
+        else:
+            iso = self.stage.step(t, v["dist"], v["wind"], v["motors"], airspeed_m_s=np.array([air[0]]),
+                                  thrust_deficit_n=np.array([air[1]]))
         self.samples += 1
         FaultStatus = self.FaultStatus
         s = FaultStatus(header=c.header(c.stamp_from_ns(ns), c.FRAME_BODY))
@@ -81,7 +91,7 @@ class IsolatorEstimator(c.Estimator):
         s.isolation_scores = [float(x) for x in iso.scores[0]]
         c.vec_to_msg(iso.d_fault_n_m[0], s.residual_n_m)
         s.residual_norm_n_m = float(iso.residual_norm_n_m[0])
-        s.threshold_n_m = float(self.stage.threshold_n_m)
+        s.threshold_n_m = float(iso.threshold_n_m[0])          # the threshold in force (scheduled or fixed)
         if detected:
             s.faulty_motor = int(iso.motor_idx[0]) + 1
             s.severity_fraction = float(iso.severity_fraction[0])
@@ -149,7 +159,7 @@ class IsolatorEstimator(c.Estimator):
               ("severity", f"{s.severity_fraction:.4f}" if s else "0"),
               ("severity_n", f"{s.severity_n:.4f}" if s else "0"),
               ("residual", f"{s.residual_norm_n_m:.4f}" if s else "nan"),
-              ("threshold", f"{self.stage.threshold_n_m:.4f}"),
+              ("threshold", f"{s.threshold_n_m:.4f}" if s else f"{self.stage.threshold_n_m:.4f}"),
               ("detection_time", f"{c.stamp_s(s.detection_time):.4f}" if s and s.detected else "none"),
               ("scores", " ".join(f"{x:+.3f}" for x in s.isolation_scores) if s else ""),
               ("last_stamp", f"{c.stamp_s(s.header.stamp):.4f}" if s else "none"),
@@ -170,11 +180,9 @@ class FaultIsolatorNode(Node, c.EstimatorNodeBase):
         est = IsolatorEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)
         est.on_level_change = self.publish_diagnostics
-        if est.cfg.threshold_mode != "fixed" or est.cfg.sign_test:
-            # these need the estimated airspeed and thrust deficit, not carried by the graph's topics yet
-            self.get_logger().warning(
-                "detector.threshold_mode=airspeed_schedule and isolation.sign_test are in-process features for "
-                "now: this node uses the fixed threshold detector.threshold_n_m and the loss-only isolation")
+        if est.cfg.needs_air_data:
+            self.get_logger().info("airspeed-scheduled threshold / sign test on: pairing with air_data "
+                                   "(the wind_ekf node needs wind_ekf.publish_air_data: true)")
         self.get_logger().info(f"fault isolator ready ({est.af.n_motors} motors, threshold "
                                f"{est.stage.threshold_n_m:.3f} N m, motor commands in {opts['motor_command_units']})")
 

@@ -14,7 +14,9 @@ With ``wind_ekf.measurement: body_3d`` the node also subscribes ``fault_status``
 (pifdi_msgs/FaultStatus, the isolator's output) and freezes its vertical wind channel
 while ``detected`` is true, so the thrust the faulty motor lost is not taken for an
 updraft. This is the graph's only feedback edge; it is not part of the stamp pairing
-(the last status received is used).
+(the last status received is used). With ``wind_ekf.publish_air_data`` it publishes
+``air_data`` (pifdi_msgs/AirData: estimated airspeed and thrust deficit, input stamp),
+which the isolator's airspeed-scheduled threshold and sign test need.
 """
 from __future__ import annotations
 
@@ -44,7 +46,7 @@ class WindEstimator(c.Estimator):
     def __init__(self, params, opts, log, node_name=None):
         from geometry_msgs.msg import Vector3Stamped, WrenchStamped
         from nav_msgs.msg import Odometry
-        from pifdi_msgs.msg import MotorCommands
+        from pifdi_msgs.msg import AirData, MotorCommands
         from sensor_msgs.msg import Imu
         self.af = build_airframe(params)
         cfg = FdiConfig.from_params(params)
@@ -62,6 +64,9 @@ class WindEstimator(c.Estimator):
             self.input_types["cmd"] = ("motor_commands", MotorCommands)
             self.extractors["cmd"] = lambda m: c.motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
         self.outputs = {"wind_velocity": ("wind_velocity", Vector3Stamped), "wind_moment": ("wind_moment", WrenchStamped)}
+        self.AirData = AirData if cfg.ekf_publish_air_data else None
+        if self.AirData is not None:
+            self.outputs["air_data"] = ("air_data", AirData)
         self.fault_declared = np.zeros(1, dtype=bool)     # last fault_status.detected (body_3d feedback)
         super().__init__(opts, log, cfg.rate_hz, node_name)
 
@@ -84,6 +89,12 @@ class WindEstimator(c.Estimator):
         c.vec_to_msg(wind[0], m.vector)
         self.emit("wind_velocity", m)
         self.emit("wind_moment", c.wrench_stamped(c.header(stamp, c.FRAME_BODY), d_wind[0]))
+        if self.AirData is not None:
+            a = self.AirData(header=m.header, airspeed_m_s=float(self.stage.airspeed_m_s[0]),
+                             thrust_deficit_n=float(self.stage.thrust_deficit_n[0]),
+                             vertical_frozen=bool(self.stage.three_d and self.fault_declared[0]))
+            c.vec_to_msg(wind[0], a.wind_n_m_s)
+            self.emit("air_data", a)
 
 
 class WindEkfNode(Node, c.EstimatorNodeBase):
