@@ -5,6 +5,16 @@ threshold (``n = debounce_samples``); the declaration is latched. The detection 
 the stamp of that sample, so the latency is ``t_detect - t_fault`` and includes the
 debounce. The threshold [N m] comes from config (calibrated from fault-free runs by
 ``pifdi-calibrate``).
+
+Beside it (``detector.sequential: cusum``) runs a one-sided CUSUM on the statistic
+normalised by the threshold in force, ``s_k = stat_k / thr_k``::
+
+    g_k = max(0, g_{k-1} + (s_k - nu) dt_k)        nu = cusum_drift [-], g in seconds
+    declare when g_k > h                           h = cusum_limit_s [s]
+
+It accumulates evidence of a residual that sits between ``nu`` and 1 times the threshold
+for long enough (a small persistent loss), which the plain threshold never declares. The
+fault is declared by whichever test fires first.
 """
 from __future__ import annotations
 
@@ -45,3 +55,33 @@ class ThresholdDetector:
         self.detected |= new
         self.detection_time_s = np.where(new, t_s, self.detection_time_s)
         return new
+
+
+class CusumDetector(ThresholdDetector):
+    """The threshold detector plus the CUSUM of the module docstring. ``g`` (B,) [s]."""
+
+    def __init__(self, batch_size: int, threshold_n_m, debounce_samples: int = 5, *,
+                 drift: float = 0.6, limit_s: float = 0.2):
+        if not np.isfinite(drift) or drift <= 0:
+            raise ValueError(f"cusum drift must be finite and > 0, got {drift}")
+        if not np.isfinite(limit_s) or limit_s <= 0:
+            raise ValueError(f"cusum limit must be finite and > 0 s, got {limit_s}")
+        self.drift, self.limit_s = float(drift), float(limit_s)
+        super().__init__(batch_size, threshold_n_m, debounce_samples)
+
+    def reset(self) -> None:
+        super().reset()
+        self.g = np.zeros(self.batch_size)
+        self._t_prev: float | None = None
+
+    def step(self, t_s, residual_norm_n_m, enabled=True, threshold_n_m=None):
+        dt = 0.0 if self._t_prev is None else max(0.0, float(t_s) - self._t_prev)
+        self._t_prev = float(t_s)
+        thr = self.threshold_n_m if threshold_n_m is None else threshold_n_m
+        s = np.asarray(residual_norm_n_m, dtype=float) / thr
+        self.g = np.where(enabled, np.maximum(0.0, self.g + (s - self.drift) * dt), 0.0)
+        new = super().step(t_s, residual_norm_n_m, enabled, threshold_n_m)
+        seq = (~self.detected) & (self.g > self.limit_s)
+        self.detected |= seq
+        self.detection_time_s = np.where(seq, t_s, self.detection_time_s)
+        return new | seq

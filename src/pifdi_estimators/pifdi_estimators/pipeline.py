@@ -21,7 +21,7 @@ import numpy as np
 
 from ._checks import InputError, batch_array, positive_dt
 from .airframe import Airframe
-from .detection import ThresholdDetector
+from .detection import CusumDetector, ThresholdDetector
 from .dob import DisturbanceObserver
 from .frames import quat_to_rotmat
 from .isolation import isolate, isolation_scores, severity, severity_projection
@@ -63,6 +63,9 @@ class FdiConfig:
     complete_failure_fraction: float = 0.9
     isolation_method: str = "paper"
     threshold_mode: str = "fixed"
+    sequential: str = "none"
+    cusum_drift: float = 0.6
+    cusum_limit_s: float = 0.2
     schedule_airspeed_m_s: tuple = (0.0,)
     schedule_threshold_n_m: tuple = (0.08,)
 
@@ -107,6 +110,9 @@ class FdiConfig:
                                                 min_value=0.0, max_value=1.0),
             axis_weights=tuple(float(x) for x in weights),
             threshold_mode=mode,
+            sequential=get_choice(p, "detector.sequential", ("none", "cusum"), d.sequential),
+            cusum_drift=get_float(p, "detector.cusum_drift", d.cusum_drift, strictly_positive=True),
+            cusum_limit_s=get_float(p, "detector.cusum_limit_s", d.cusum_limit_s, strictly_positive=True),
             schedule_airspeed_m_s=tuple(float(x) for x in sx),
             schedule_threshold_n_m=tuple(float(x) for x in sy),
             rate_hz=get_float(p, "fdi.rate_hz", d.rate_hz, strictly_positive=True),
@@ -292,7 +298,11 @@ class IsolatorStage:
     def reset(self) -> None:
         self.clock = _Clock(1.0 / self.cfg.rate_hz)
         self.lag = RotorLag(self.B, self.af.n_motors, self.af.rotor_tau_s)
-        self.detector = ThresholdDetector(self.B, self.threshold_n_m, self.cfg.debounce_samples)
+        if self.cfg.sequential == "cusum":
+            self.detector = CusumDetector(self.B, self.threshold_n_m, self.cfg.debounce_samples,
+                                          drift=self.cfg.cusum_drift, limit_s=self.cfg.cusum_limit_s)
+        else:
+            self.detector = ThresholdDetector(self.B, self.threshold_n_m, self.cfg.debounce_samples)
         self.latched_motor = np.zeros(self.B, dtype=int)
         self.r_smooth = None
         self.r_sev = np.zeros((self.B, 3))

@@ -73,17 +73,26 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     last = int(np.nonzero(seen)[0].max()) + 1 if seen.any() else 1
     schedule = {"airspeed_m_s": [float(x) for x in AIRSPEED_BIN_EDGES_M_S[:last]],
                 "threshold_n_m": [float(max(x, 1e-3) * margin) for x in env[:last]]}
-    return {"schedule": schedule, "scenario": mc.name, "calibration_seed": mc.calibration_seed, "n_trials": n_trials, "margin": margin,
+    max_cusum = 0.0
+    from pifdi_estimators.pipeline import FdiConfig
+    if FdiConfig.from_params(params).sequential == "cusum":
+        # the CUSUM runs on stat / threshold: a second pass with the thresholds just found
+        p2 = dict(params, **{"detector.schedule_airspeed_m_s": schedule["airspeed_m_s"],
+                             "detector.schedule_threshold_n_m": schedule["threshold_n_m"]})
+        res2 = run_trials(p2, trials, mc.duration_s, worst * margin, workers=workers, progress=progress)
+        max_cusum = float(res2["max_prefault_cusum"].max())
+    return {"schedule": schedule, "max_cusum_s": max_cusum, "scenario": mc.name, "calibration_seed": mc.calibration_seed, "n_trials": n_trials, "margin": margin,
             "max_residual_n_m": worst, "p95_of_trial_max_n_m": float(np.percentile(per_trial, 95)),
             "threshold_n_m": worst * margin,
             "max_residual_per_trial_n_m": [float(x) for x in per_trial]}
 
 
-def write_schedule_preset(path: Path, schedule: dict, weights) -> None:
+def write_schedule_preset(path: Path, schedule: dict, weights, cusum_limit_s: float | None = None) -> None:
     """Write the airspeed schedule into a detector preset (a ROS 2 params file).
 
-    An existing preset keeps everything but its two schedule lines (comments kept);
-    a new one gets the robust preset's template.
+    An existing preset keeps everything but its two schedule lines and, with
+    ``cusum_limit_s``, its ``cusum_limit_s`` line (comments kept); a new one gets the
+    robust preset's template.
     """
     xs = ", ".join(f"{x:.1f}" for x in schedule["airspeed_m_s"])
     ys = ", ".join(f"{y:.4f}" for y in schedule["threshold_n_m"])
@@ -95,6 +104,11 @@ def write_schedule_preset(path: Path, schedule: dict, weights) -> None:
                               count=1, flags=re.M)
             if n != 1:
                 raise ValueError(f"no '{key}: [...]' line found in {path}")
+        if cusum_limit_s is not None:
+            text, n = re.subn(r"(^\s*cusum_limit_s:\s*)([0-9.eE+-]+)", lambda mm: f"{mm.group(1)}{cusum_limit_s:.4f}",
+                              text, count=1, flags=re.M)
+            if n != 1:
+                raise ValueError(f"no 'cusum_limit_s:' line found in {path} (detector.sequential is cusum)")
         path.write_text(text)
         return
     path.write_text(f"""# Robust detector preset (ROS 2 params file), merged after config/fdi.yaml:
@@ -172,8 +186,14 @@ def main(argv=None) -> int:
                   f"threshold = {args.margin} x max = {res['threshold_n_m']:.4f} N m")
             if args.write_preset:
                 from pifdi_estimators.pipeline import FdiConfig
-                w = FdiConfig.from_params(params).axis_weights
-                write_schedule_preset(Path(args.write_preset), res["schedule"], w)
+                fcfg = FdiConfig.from_params(params)
+                h = args.margin * res["max_cusum_s"] if fcfg.sequential == "cusum" else None
+                if h is not None and h <= 0:
+                    h = 1e-3   # the CUSUM never left 0 on fault-free data
+                write_schedule_preset(Path(args.write_preset), res["schedule"], fcfg.axis_weights, h)
+                if h is not None:
+                    print(f"wrote cusum_limit_s = {h:.4f} s (margin x largest fault-free CUSUM "
+                          f"{res['max_cusum_s']:.4f} s) into {args.write_preset}")
                 print(f"wrote the airspeed schedule {res['schedule']} into {args.write_preset}")
             if args.write:
                 path = Path(mc.path)

@@ -125,6 +125,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     out["settled"][:] = 0
     out["max_prefault_res"][:] = 0
     out["base_max_prefault_res"][:] = 0
+    out["max_prefault_cusum"] = np.zeros(B)     # largest CUSUM statistic g before the fault [s] (0 without CUSUM)
     captured = np.zeros(B, dtype=bool)
     nb = AIRSPEED_BIN_EDGES_M_S.size
     bin_max = np.zeros((B, nb))          # max detector statistic per estimated-airspeed bin, pre-fault
@@ -144,6 +145,10 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
             b = np.clip(np.searchsorted(AIRSPEED_BIN_EDGES_M_S, fdi.wind.airspeed_m_s, side="right") - 1, 0, nb - 1)
             cur = bin_max[rows, b]
             bin_max[rows, b] = np.where(pre, np.maximum(cur, iso.statistic_n_m), cur)
+            g = getattr(fdi.isolator.detector, "g", None)
+            if g is not None:
+                out["max_prefault_cusum"] = np.where(pre, np.maximum(out["max_prefault_cusum"], g),
+                                                     out["max_prefault_cusum"])
         base_r = o["baseline_residual_n_m"]
         if fdi.baseline.reference is not None:
             bn = np.linalg.norm(base_r, axis=1)

@@ -370,10 +370,21 @@ class Orchestrator:
             wall_run = time.monotonic() - t_run0
             # drain what is still queued for the recorder
             n_expected = self._expected_samples(files, duration)
+            # (until every topic is complete, or nothing new arrived for 1 s: well inside the
+            # estimators' stale_timeout_s, so their "no data" statuses do not join the recording)
             t_end = time.monotonic() + 10.0
+            last_total, t_last_new = -1, time.monotonic()
             while time.monotonic() < t_end:
                 self.check_children()
-                if all(self.node.count(t) >= n_expected for t in self.node.raw if t != "/diagnostics"):
+                counts = {t: self.node.count(t) for t in self.node.raw if t != "/diagnostics"}
+                if all(c >= n_expected for c in counts.values()):
+                    break
+                total = sum(counts.values())
+                if total != last_total:
+                    last_total, t_last_new = total, time.monotonic()
+                elif time.monotonic() - t_last_new > 1.0:
+                    short = {t: c for t, c in counts.items() if c < n_expected}
+                    log.warning("recording incomplete after the run (expected %d each): %s", n_expected, short)
                     break
                 self.spin(0.05)
             prog.done()

@@ -1,0 +1,39 @@
+"""The CUSUM beside the threshold test (detector.sequential: cusum)."""
+import numpy as np
+import pytest
+
+from pifdi_estimators.detection import CusumDetector, ThresholdDetector
+from pifdi_estimators.params import ParameterError
+from pifdi_estimators.pipeline import FdiConfig
+from pifdi_sim.simulation import merged_params
+
+DT = 0.002
+
+
+def _run(det, level, n, thr=0.1):
+    for k in range(n):
+        det.step(k * DT, np.array([level * thr, 0.3 * thr]), True, threshold_n_m=np.array([thr, thr]))
+    return det
+
+
+def test_cusum_declares_a_persistent_residual_below_the_threshold_in_the_expected_time():
+    drift, h = 0.6, 0.2
+    plain = _run(ThresholdDetector(2, 0.1, 5), 0.8, 2000)
+    assert not plain.detected.any()                      # 0.8 x threshold: the threshold test never fires
+    cus = _run(CusumDetector(2, 0.1, 5, drift=drift, limit_s=h), 0.8, 2000)
+    assert cus.detected.tolist() == [True, False]        # 0.3 x threshold (below the drift) never accumulates
+    expected = h / (0.8 - drift)                         # g grows by (s - nu) per second
+    assert cus.detection_time_s[0] == pytest.approx(expected, abs=2 * DT)
+
+
+def test_cusum_keeps_the_threshold_tests_declaration():
+    cus = _run(CusumDetector(2, 0.1, 5, drift=0.6, limit_s=10.0), 2.0, 10)
+    assert cus.detected[0] and cus.detection_time_s[0] == pytest.approx(4 * DT)    # 5th sample, as without it
+
+
+def test_cusum_parameters_are_validated():
+    p = merged_params()
+    with pytest.raises(ParameterError, match="detector.sequential"):
+        FdiConfig.from_params(dict(p, **{"detector.sequential": "glr2"}))
+    with pytest.raises(ParameterError, match="detector.cusum_limit_s"):
+        FdiConfig.from_params(dict(p, **{"detector.cusum_limit_s": -1.0}))
