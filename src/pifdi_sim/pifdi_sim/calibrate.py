@@ -47,6 +47,7 @@ def calibrate(params, scenario, seeds, margin: float, progress=None) -> dict:
     sc = scenario.without_fault()
     p = dict(params)
     p["wind_ekf.backend"] = "vectorized"      # same equations as filterpy, batched (tested to 1e-9)
+    p.update({"detector.threshold_mode": "fixed", "detector.sequential": "none"})   # nothing declared
     data = run_in_process(p, sc, seeds, threshold_n_m=1e9, progress=progress)
     t = data["t_s"]
     m = t >= t[0] + cfg.arm_time_s
@@ -64,7 +65,10 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
 
     from .montecarlo import make_trials, run_trials
     trials = make_trials(mc, mc.calibration_seed, n_trials, False, build_airframe(params).n_motors)
-    res = run_trials(params, trials, mc.duration_s, 1e9, workers=workers, progress=progress)
+    # nothing may be declared while calibrating: a declaration changes the estimators (the
+    # body_3d wind freezes its vertical channel), so the detector is disabled in this pass
+    quiet = {"detector.threshold_mode": "fixed", "detector.sequential": "none"}
+    res = run_trials(dict(params, **quiet), trials, mc.duration_s, 1e9, workers=workers, progress=progress)
     per_trial = res["max_prefault_res"]
     worst = float(per_trial.max())
     from .montecarlo import AIRSPEED_BIN_EDGES_M_S
@@ -78,7 +82,8 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     if FdiConfig.from_params(params).sequential == "cusum":
         # the CUSUM runs on stat / threshold: a second pass with the thresholds just found
         p2 = dict(params, **{"detector.schedule_airspeed_m_s": schedule["airspeed_m_s"],
-                             "detector.schedule_threshold_n_m": schedule["threshold_n_m"]})
+                             "detector.schedule_threshold_n_m": schedule["threshold_n_m"],
+                             "detector.cusum_limit_s": 1e9})     # the CUSUM itself must not declare
         res2 = run_trials(p2, trials, mc.duration_s, worst * margin, workers=workers, progress=progress)
         max_cusum = float(res2["max_prefault_cusum"].max())
     return {"schedule": schedule, "max_cusum_s": max_cusum, "scenario": mc.name, "calibration_seed": mc.calibration_seed, "n_trials": n_trials, "margin": margin,
