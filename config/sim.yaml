@@ -29,3 +29,4 @@
       accel_filter_tau_s: 0.05      # low-pass on the position loop's acceleration demand (keeps sensor noise out of the attitude setpoint) [s]
       dob_feedforward: true         # subtract the controller's own DOB estimate from the torque command (DOB-based control)
       dob_tau_s: 0.02               # Q-filter time constant of the controller's DOB [s]
+      reconfigure_on_failure: false # on a complete failure reported by the FDI, drop that motor from the allocation (yaw given up first)

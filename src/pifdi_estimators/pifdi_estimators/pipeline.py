@@ -309,6 +309,8 @@ class IsolatorStage:
         self.n_sev = np.zeros(self.B)
         self.deficit_sev = np.zeros(self.B)
         self.gain = np.zeros(self.B, dtype=bool)
+        self.complete = np.zeros(self.B, dtype=bool)        # a complete failure has been reported
+        self.complete_sev = np.zeros((self.B, 2))           # its [severity N, fraction] when reported
         self.rls = None
         if self.cfg.online_calibration:
             from .calibration import MomentCoefficientRLS
@@ -376,7 +378,7 @@ class IsolatorStage:
             gain = np.where(tie, self.deficit_corrected(refined) < 0.0, s_gain > s_loss)
             self.gain = np.where(settled, gain, False)
             refined = np.where(self.gain, best_gain, refined)
-        self.latched_motor = np.where(settled, refined, self.latched_motor)
+        self.latched_motor = np.where(settled & ~self.complete, refined, self.latched_motor)
         motor = np.where(det, self.latched_motor, best)
         if self._iso_weights is None:
             sev_n, frac = severity(r_for_sev, self.af.mixer, motor, f_model)   # eq. (7), a size >= 0
@@ -385,6 +387,19 @@ class IsolatorStage:
         else:   # signed already: a gain on the motor projects onto -m_i as a negative loss
             sev_n, frac = severity_projection(r_for_sev, self.af.mixer, motor, f_model, self._iso_weights)
         kind = np.where(~det, 0, np.where(self.gain, 2, np.where(frac >= self.cfg.complete_failure_fraction, 3, 1)))
+        # a complete failure, once reported, stays reported: fraction 1, and in newtons the thrust
+        # the motor was producing (its modelled command). The motor may then be dropped from the
+        # allocation (commanded 0), after which its residual and fraction vanish.
+        newly = (kind == 3) & ~self.complete
+        if newly.any():
+            f_i = (np.take_along_axis(f_model, motor[:, None], 1)[:, 0] if f_model is not None else sev_n)
+            lost = np.stack([np.where(np.isfinite(f_i), f_i, sev_n), np.ones(self.B)], axis=1)
+            self.complete_sev = np.where(newly[:, None], lost, self.complete_sev)
+        self.complete |= newly
+        kind = np.where(self.complete, 3, kind)
+        sev_n = np.where(self.complete, self.complete_sev[:, 0], sev_n)
+        frac = np.where(self.complete, self.complete_sev[:, 1], frac)
+        motor = np.where(self.complete, self.latched_motor, motor)
         return IsolatorOutput(float(t_s), d_fault, norm, scores, motor, sev_n, frac, armed,
                               self.detector.detected.copy(), new, self.detector.detection_time_s.copy(),
                               stat, thr, kind)

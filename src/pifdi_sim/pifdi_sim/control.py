@@ -21,6 +21,16 @@ Allocation within thrust limits, giving up yaw first::
     f_0 = A^+ [T, tau_x, tau_y, 0],  f_y = A^+ [0, 0, 0, tau_z]
     f   = clip(f_0 + s f_y, f_min, f_max) with the largest s in [0, 1] that fits
 
+After :meth:`FlightController.set_failed_motors` (``controller.reconfigure_on_failure``:
+the fault status reported a complete failure) the failed motors are dropped and the
+others solve a bounded, weighted least-squares problem (scipy's BVLS), yaw weighted last::
+
+    f = argmin || W (A_r f - [T, tau]) ||,   f_min <= f <= f_max,   W = diag(1, 10, 10, 0.1)
+
+so thrust, roll and pitch are met whenever the remaining motors can meet them, and yaw
+takes what is left (on a Hexa-X with one motor out, balancing yaw means switching the
+opposite motor off too, leaving a quad; when that does not fit, the vehicle spins).
+
 Gains are per axis and live in config/sim.yaml (``controller.*``).
 """
 from __future__ import annotations
@@ -49,6 +59,7 @@ class ControllerGains:
     dob_feedforward: bool = True
     accel_filter_tau_s: float = 0.05
     dob_tau_s: float = 0.02
+    reconfigure_on_failure: bool = False
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> "ControllerGains":
@@ -65,6 +76,7 @@ class ControllerGains:
             accel_filter_tau_s=get_float(p, "controller.accel_filter_tau_s", d.accel_filter_tau_s, min_value=0.0),
             dob_feedforward=get_bool(p, "controller.dob_feedforward", d.dob_feedforward),
             dob_tau_s=get_float(p, "controller.dob_tau_s", d.dob_tau_s, strictly_positive=True),
+            reconfigure_on_failure=get_bool(p, "controller.reconfigure_on_failure", d.reconfigure_on_failure),
         )
 
 
@@ -80,6 +92,36 @@ def allocate_yaw_last(af: Airframe, wrench: np.ndarray) -> np.ndarray:
         lim = np.where(fy > 0, (af.f_max_n - f0) / fy, np.where(fy < 0, (af.f_min_n - f0) / fy, np.inf))
     s = np.clip(np.min(lim, axis=1), 0.0, 1.0)
     return np.clip(f0 + s[:, None] * fy, af.f_min_n, af.f_max_n)
+
+
+class ReducedAllocation:
+    """Allocation without some motors (module docstring)."""
+
+    WEIGHTS = np.array([1.0, 10.0, 10.0, 0.1])     # thrust [1/N], roll, pitch, yaw [1/(N m)]
+
+    def __init__(self, af: Airframe):
+        self.af = af
+
+    def __call__(self, wrench: np.ndarray, failed: np.ndarray) -> np.ndarray:
+        """Thrusts (B, N) [N] for wrench (B, 4) with ``failed`` (B, N) bool motors left out."""
+        from scipy.optimize import lsq_linear
+        af = self.af
+        f = np.zeros((wrench.shape[0], af.n_motors))
+        WA = self.WEIGHTS[:, None] * af.allocation
+        for b in range(wrench.shape[0]):
+            keep = ~failed[b]
+            res = lsq_linear(WA[:, keep], self.WEIGHTS * wrench[b], bounds=(af.f_min_n, af.f_max_n), method="bvls")
+            f[b, keep] = res.x
+        return f
+
+    def shortfall(self, wrench: np.ndarray, failed: np.ndarray) -> float:
+        """Smallest ||[T, tau_x, tau_y] error|| the remaining motors can reach within their
+        limits, for one wrench (4,) [N, N m]: 0 when it is feasible with yaw given up."""
+        from scipy.optimize import lsq_linear
+        keep = ~np.asarray(failed, bool)
+        res = lsq_linear(self.af.allocation[:3, keep], wrench[:3], bounds=(self.af.f_min_n, self.af.f_max_n),
+                         method="bvls")
+        return float(np.linalg.norm(self.af.allocation[:3, keep] @ res.x - wrench[:3]))
 
 
 class FlightController:
@@ -102,6 +144,13 @@ class FlightController:
         self._a_lim = self.af.gravity_m_s2 * np.tan(self.k.tilt_max_rad)
         self._g_vec = np.array([0.0, 0.0, self.af.gravity_m_s2])
         self._i_att_lim = self.k.att_integral_limit_n_m / np.maximum(self.k.ki_att, 1e-9)
+        self.failed = None       # (B, N) bool motors dropped from the allocation, None = all in use
+        self._reduced = ReducedAllocation(self.af)
+
+    def set_failed_motors(self, failed: np.ndarray) -> None:
+        """Drop motors from the allocation, (B, N) bool (OR-ed with those already dropped)."""
+        failed = np.asarray(failed, dtype=bool).reshape(self.B, self.af.n_motors)
+        self.failed = failed.copy() if self.failed is None else (self.failed | failed)
 
     def update(self, dt_s: float, p_ref_n_m, yaw_ref_rad, p_n_m, v_n_m_s, q_nb, omega_b_rad_s):
         """Returns (f_cmd_n (B,N) clipped thrust commands, wrench_cmd (B,4) requested)."""
@@ -150,7 +199,12 @@ class FlightController:
             tau = tau - self.dob.step(dt_s, w, self.f_model @ af.mixer.T)
         wrench = np.empty((self.B, 4))
         wrench[:, 0], wrench[:, 1:] = T, tau
-        f_cmd = allocate_yaw_last(af, wrench)
+        if self.failed is None or not self.failed.any():
+            f_cmd = allocate_yaw_last(af, wrench)
+        else:
+            f_cmd = allocate_yaw_last(af, wrench)
+            rows = self.failed.any(axis=1)
+            f_cmd[rows] = self._reduced(wrench[rows], self.failed[rows])
         self.f_cmd_prev = f_cmd
         return f_cmd, wrench
 

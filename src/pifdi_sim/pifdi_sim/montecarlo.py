@@ -126,6 +126,8 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     out["max_prefault_res"][:] = 0
     out["base_max_prefault_res"][:] = 0
     out["max_prefault_cusum"] = np.zeros(B)     # largest CUSUM statistic g before the fault [s] (0 without CUSUM)
+    out["max_alt_dev_after_fault_m"] = np.zeros(B)   # largest |altitude - reference| after the fault [m]
+    out["reconfigured_t"] = np.full(B, np.nan)  # when the allocation dropped the reported motor [s]
     captured = np.zeros(B, dtype=bool)
     nb = AIRSPEED_BIN_EDGES_M_S.size
     bin_max = np.zeros((B, nb))          # max detector statistic per estimated-airspeed bin, pre-fault
@@ -137,7 +139,12 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
         s = sim.step(truth=False)
         o = fdi.step(s.fdi)
         iso = o["iso"]
+        new_rc = sim.apply_fault_report(iso.fault_kind, iso.motor_idx)      # closes the loop if configured
         t = s.t_s
+        out["reconfigured_t"] = np.where(new_rc, t, out["reconfigured_t"])
+        dev = np.abs(sim.plant.state.x[:, 2] - sim.p_ref_n_m[:, 2])
+        out["max_alt_dev_after_fault_m"] = np.where(t >= t_fault, np.maximum(out["max_alt_dev_after_fault_m"], dev),
+                                                    out["max_alt_dev_after_fault_m"])
         pre = t < t_fault
         if iso.armed:
             out["max_prefault_res"] = np.where(pre, np.maximum(out["max_prefault_res"], iso.residual_norm_n_m),

@@ -183,6 +183,24 @@ class Simulation:
         return sample
 
 
+    def apply_fault_report(self, fault_kind: np.ndarray, motor_idx: np.ndarray) -> np.ndarray:
+        """Closing the loop: with ``controller.reconfigure_on_failure``, the trials whose FDI
+        reports a complete failure (``fault_kind`` 3, 0-based ``motor_idx``) drop that motor
+        from the controller's allocation. Returns (B,) bool: newly reconfigured."""
+        if not self.controller.k.reconfigure_on_failure:
+            return np.zeros(self.B, dtype=bool)
+        kind = np.asarray(fault_kind).reshape(self.B)
+        idx = np.asarray(motor_idx, dtype=int).reshape(self.B)
+        failed = np.zeros((self.B, self.af_nominal.n_motors), dtype=bool)
+        rows = np.nonzero(kind == 3)[0]
+        failed[rows, idx[rows]] = True
+        before = self.controller.failed
+        new = failed.any(axis=1) if before is None else (failed & ~before).any(axis=1)
+        if new.any():
+            self.controller.set_failed_motors(failed)
+        return new
+
+
 def merged_params(extra_files: Sequence[str] = (), overrides: Mapping[str, Any] | None = None,
                   node_name: str | None = None) -> dict[str, Any]:
     """The project's params files (airframe, sim, fdi) + extra files + overrides."""
@@ -216,6 +234,7 @@ def run_in_process(params: Mapping[str, Any], scenario: Scenario, seeds=None, *,
         s = sim.step()
         out = fdi.step(s.fdi)
         iso = out["iso"]
+        sim.apply_fault_report(iso.fault_kind, iso.motor_idx)      # closes the loop if configured
         for name, val in (("t_s", s.t_s), ("p_n_m", s.p_n_m), ("v_n_m_s", s.v_n_m_s),
                           ("euler_rad", quat_to_euler(s.q_nb)), ("euler_des_rad", s.euler_des_rad),
                           ("omega_b_rad_s", s.omega_b_rad_s), ("wind_n_m_s", s.wind_n_m_s),

@@ -1,0 +1,72 @@
+"""Closing the loop: on a complete failure reported by the FDI, the controller drops the
+motor (yaw given up first) and the vehicle holds altitude -- where the remaining motors
+can hold it at all."""
+import copy
+
+import numpy as np
+import pytest
+
+from pifdi_estimators.airframe import build_airframe
+from pifdi_sim.control import ReducedAllocation
+from pifdi_sim.montecarlo import run_summary
+from pifdi_sim.scenario import load_scenario
+from pifdi_sim.simulation import merged_params
+
+MOTORS = (2, 3, 5)          # the failures the remaining five motors can hold in Case 1's wind (see below)
+
+
+def _trials():
+    base = load_scenario("case1").trial            # 10 m/s mean wind toward 45 deg, Dryden turbulence
+    out = []
+    for i, m in enumerate(MOTORS):
+        t = copy.deepcopy(base)
+        t.seed, t.gusts = 300 + i, []
+        t.fault = {"mode": "complete_failure", "motor": m, "t_start_s": 6.0}
+        out.append(t)
+    return out
+
+
+def _trim_wrench(af, speed=10.0, direction_deg=45.0):
+    v = speed * np.array([np.cos(np.radians(direction_deg)), np.sin(np.radians(direction_deg)), 0.0])
+    T = np.hypot(af.mass_kg * af.gravity_m_s2, af.c_drag_n_s_m * speed)
+    return np.array([T, *(-af.c_moment_n_s * v)])        # thrust and the torque that cancels the wind moment
+
+
+def test_which_failures_can_be_held_at_all_in_10_m_s_wind():
+    """With thrust-to-weight 2 and C_moment 0.1 N s (1 N m of wind moment at 10 m/s), losing
+    motor 4 in Case 1's wind leaves no thrust split that holds thrust, roll and pitch."""
+    af = build_airframe(merged_params())
+    ra, w = ReducedAllocation(af), _trim_wrench(af)
+    short = {m: ra.shortfall(w, np.arange(6) == m - 1) for m in range(1, 7)}
+    assert all(short[m] == pytest.approx(0.0, abs=1e-6) for m in MOTORS), short
+    assert short[4] > 0.05, short
+
+
+@pytest.fixture(scope="module")
+def runs():
+    out = {}
+    for reconf in (False, True):
+        p = merged_params(["config/presets/robust.yaml"], {"wind_ekf.backend": "vectorized",
+                                                             "controller.reconfigure_on_failure": reconf})
+        out[reconf] = run_summary(p, _trials(), 14.0, 0.2327)     # 8 s after the failure
+    return out
+
+
+def test_complete_failure_is_reported_and_the_reconfigured_vehicle_holds_altitude(runs):
+    r = runs[True]
+    assert np.all(r["det_t"] - 6.0 < 0.05)                       # detected within 50 ms
+    assert r["det_motor"].tolist() == list(MOTORS)
+    assert np.all(r["det_kind"] == 3)                            # reported as a complete failure
+    assert np.all(r["sev_frac"] == 1.0)
+    assert np.all(r["reconfigured_t"] - 6.0 < 0.2)               # and the allocation switched
+    assert np.all(r["max_alt_dev_after_fault_m"] < 1.0), r["max_alt_dev_after_fault_m"]
+
+
+def test_without_reconfiguration_the_same_failures_do_worse(runs):
+    """The DOB-feedforward controller alone keeps commanding the dead motor: measured 10.5,
+    0.63 and 2.26 m of altitude deviation in 8 s, against 0.06 m or less reconfigured."""
+    r, rc = runs[False], runs[True]
+    assert np.all(np.isnan(r["reconfigured_t"]))
+    assert np.all(r["max_alt_dev_after_fault_m"] > 5 * rc["max_alt_dev_after_fault_m"])
+    assert np.sum(r["max_alt_dev_after_fault_m"] > 1.0) >= 2
+
