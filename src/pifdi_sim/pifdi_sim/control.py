@@ -101,17 +101,36 @@ class ReducedAllocation:
 
     def __init__(self, af: Airframe):
         self.af = af
+        self._pinv: dict[tuple, np.ndarray] = {}
+
+    def _exact(self, failed_row: np.ndarray) -> np.ndarray:
+        key = tuple(bool(x) for x in failed_row)
+        P = self._pinv.get(key)
+        if P is None:
+            A = self.af.allocation.copy()
+            A[:, failed_row] = 0.0
+            P = self._pinv[key] = np.linalg.pinv(A)
+        return P
 
     def __call__(self, wrench: np.ndarray, failed: np.ndarray) -> np.ndarray:
-        """Thrusts (B, N) [N] for wrench (B, 4) with ``failed`` (B, N) bool motors left out."""
+        """Thrusts (B, N) [N] for wrench (B, 4) with ``failed`` (B, N) bool motors left out.
+
+        Where the exact four-axis solution (pseudo-inverse) fits in the limits it is the
+        least-squares optimum (zero error) and is used directly; elsewhere BVLS."""
         from scipy.optimize import lsq_linear
         af = self.af
         f = np.zeros((wrench.shape[0], af.n_motors))
         WA = self.WEIGHTS[:, None] * af.allocation
         for b in range(wrench.shape[0]):
             keep = ~failed[b]
-            res = lsq_linear(WA[:, keep], self.WEIGHTS * wrench[b], bounds=(af.f_min_n, af.f_max_n), method="bvls")
-            f[b, keep] = res.x
+            fa = self._exact(failed[b]) @ wrench[b]
+            if np.all(fa[keep] >= af.f_min_n) and np.all(fa[keep] <= af.f_max_n):
+                f[b] = fa
+            else:
+                res = lsq_linear(WA[:, keep], self.WEIGHTS * wrench[b], bounds=(af.f_min_n, af.f_max_n),
+                                 method="bvls")
+                f[b, keep] = res.x
+        f[failed] = 0.0
         return f
 
     def shortfall(self, wrench: np.ndarray, failed: np.ndarray) -> float:
