@@ -42,6 +42,7 @@ EXPECTED_FIELDS = {
         "state": "uint8",
         "detected": "boolean",
         "faulty_motor": "int32",
+        "fault_kind": "uint8",
         "severity_fraction": "double",
         "severity_n": "double",
         "isolation_scores": "sequence<double>",
@@ -75,7 +76,8 @@ EXPECTED_FIELDS = {
 }
 
 EXPECTED_CONSTANTS = {
-    "FaultStatus": {"STATE_NO_DATA": 0, "STATE_OK": 1, "STATE_FAULT": 2},
+    "FaultStatus": {"STATE_NO_DATA": 0, "STATE_OK": 1, "STATE_FAULT": 2, "KIND_NONE": 0, "KIND_LOSS": 1,
+                    "KIND_GAIN": 2, "KIND_COMPLETE_FAILURE": 3},
     "MotorCommands": {},
     "AirData": {},
     "FaultTruth": {

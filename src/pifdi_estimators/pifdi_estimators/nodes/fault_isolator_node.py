@@ -92,12 +92,15 @@ class IsolatorEstimator(c.Estimator):
         c.vec_to_msg(iso.d_fault_n_m[0], s.residual_n_m)
         s.residual_norm_n_m = float(iso.residual_norm_n_m[0])
         s.threshold_n_m = float(iso.threshold_n_m[0])          # the threshold in force (scheduled or fixed)
+        s.fault_kind = int(iso.fault_kind[0])
         if detected:
             s.faulty_motor = int(iso.motor_idx[0]) + 1
             s.severity_fraction = float(iso.severity_fraction[0])
             s.severity_n = float(iso.severity_n[0])
             s.detection_time = c.to_stamp(float(iso.detection_time_s[0]))
-            s.message = (f"thrust fault on motor {s.faulty_motor}: {100 * s.severity_fraction:.1f} % "
+            what = {FaultStatus.KIND_GAIN: "thrust gain", FaultStatus.KIND_COMPLETE_FAILURE: "complete failure"}.get(
+                s.fault_kind, "thrust fault")
+            s.message = (f"{what} on motor {s.faulty_motor}: {100 * s.severity_fraction:.1f} % "
                          f"({s.severity_n:.2f} N) lost, declared at {float(iso.detection_time_s[0]):.3f} s")
         elif not iso.armed:
             s.message = "detector arming"

@@ -73,6 +73,9 @@ class SimulatorNode(Node):
         from std_srvs.srv import Trigger
         self.create_subscription(FaultStatus, "fault_status", self._on_status, c.data_qos())
         self.samples = None
+        if self.precompute and self.sim.controller.k.reconfigure_on_failure:
+            self.get_logger().warn("precompute: the samples are computed before the run, so "
+                                   "controller.reconfigure_on_failure cannot act on the fault status")
         if self.precompute:
             t0 = time.perf_counter()
             self.samples = [self.sim.step() for _ in range(self.n_steps)]
@@ -201,6 +204,13 @@ class SimulatorNode(Node):
     def _on_status(self, msg) -> None:
         self.n_status += 1
         self.status_ns = max(self.status_ns, c.stamp_ns(msg.header.stamp))
+        if msg.fault_kind == msg.KIND_COMPLETE_FAILURE and msg.faulty_motor > 0 and self.samples is None:
+            # controller.reconfigure_on_failure: drop the reported motor (applies from the next
+            # sample the plant computes; a no-op when the parameter is off)
+            import numpy as np
+            if self.sim.apply_fault_report(np.array([3]), np.array([msg.faulty_motor - 1])).any():
+                self.get_logger().warn(f"complete failure of motor {msg.faulty_motor} reported: "
+                                       f"allocation reconfigured without it (yaw given up first)")
 
     def _on_start(self, request, response):
         if self.started:
