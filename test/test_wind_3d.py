@@ -52,14 +52,15 @@ def stage():
     return WindStage(af, cfg, 1), af
 
 
-def _run(stage, af, rng, wind, n, t0, thrust_n, frozen=False):
+def _run(stage, af, rng, wind, n, t0, thrust_n, frozen=False, lost_n=None):
     q = euler_to_quat(np.array([0.15]), np.array([-0.25]), np.array([0.4]))    # tilted, as in strong wind
     v = np.array([[0.3, -0.1, 0.05]])
     wrench = np.array([[T_N, 0.0, 0.0, 0.0]])        # commanded thrust; the truth may differ (a fault)
     out = []
     for k in range(n):
         f_b = _imu(rng, wind, v, q, thrust_n)
-        w_est, d_wind = stage.step(t0 + 0.002 * k, f_b, q, v, wrench, fault_declared=np.array([frozen]))
+        w_est, d_wind = stage.step(t0 + 0.002 * k, f_b, q, v, wrench, fault_declared=np.array([frozen]),
+                                   lost_thrust_n=None if lost_n is None else np.array([lost_n]))
         out.append(w_est[0].copy())
     return np.array(out), d_wind
 
@@ -124,3 +125,14 @@ def test_sign_test_takes_the_vertical_wind_error_out_of_the_thrust_deficit():
     assert iso.deficit_corrected(np.array([0]))[0] == pytest.approx(1.0, abs=1e-9)
     assert out.motor_idx[0] == 0 and out.fault_kind[0] == 1
     assert out.severity_n[0] == pytest.approx(1.0, abs=0.05)
+
+
+def test_with_the_isolators_loss_the_vertical_channel_keeps_tracking(stage):
+    """Declared 2 N loss, and the isolator's size of it: the thrust model is corrected, the
+    vertical channel is not frozen and follows a 1.5 m/s downdraft that starts after the fault."""
+    st, af = stage
+    rng = np.random.default_rng(3)
+    _run(st, af, rng, np.array([[5.0, 1.0, 0.0]]), 500, 0.0, T_N)
+    est, _ = _run(st, af, rng, np.array([[5.0, 1.0, 1.5]]), 500, 1.0, T_N - 2.0, frozen=True, lost_n=2.0)
+    assert np.abs(est[-100:, 2] - 1.5).max() < 0.3
+    assert np.abs(est[-100:, :2] - [5.0, 1.0]).max() < 0.2

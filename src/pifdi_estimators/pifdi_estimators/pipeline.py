@@ -158,9 +158,11 @@ class WindStage:
     """Wind EKF (eq. 1) + wind moment (eq. 2). Outputs NED wind [m/s] and d_wind [N m].
 
     With ``wind_ekf.measurement: body_3d`` the wind is 3-D (see :mod:`.wind_ekf`) and the
-    wind moment uses the full air-relative velocity; ``step(..., fault_declared=...)``
-    then freezes the vertical channel of the vehicles whose fault status is set, so the
-    thrust the faulty motor lost is not taken for an updraft.
+    wind moment uses the full air-relative velocity. Once a fault is declared, the thrust
+    the faulty motor lost must not be taken for an updraft: with ``lost_thrust_n`` (the
+    isolator's signed severity [N], NaN where unknown) the z measurement uses the thrust
+    model minus that loss and the vertical channel keeps tracking the turbulence;
+    otherwise ``fault_declared`` freezes the vertical channel of those vehicles.
     """
 
     def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1):
@@ -181,10 +183,10 @@ class WindStage:
         self._initialised = False
 
     def step(self, t_s: float, f_b_m_s2, q_nb, v_n_m_s, wrench_cmd,
-             fault_declared=None) -> tuple[np.ndarray, np.ndarray]:
+             fault_declared=None, lost_thrust_n=None) -> tuple[np.ndarray, np.ndarray]:
         """IMU specific force (B,3) FRD [m/s^2], attitude quaternion (B,4) body->NED,
         velocity (B,3) NED [m/s], command wrench [T N, tau N m] (B,4); ``fault_declared``
-        (B,) bool (used by ``body_3d`` only).
+        (B,) bool and ``lost_thrust_n`` (B,) [N] (used by ``body_3d`` only).
         Returns (wind_n_m_s (B,3) NED, z = 0 unless ``body_3d``; d_wind_n_m (B,3) FRD)."""
         B = self.B
         f_b = batch_array(f_b_m_s2, "f_b_m_s2", B, (3,))
@@ -201,6 +203,13 @@ class WindStage:
             H = k * RT
             off = -k * (RT @ v[:, :, None])[:, :, 0]
             off[:, 2] -= wrench[:, 0] / self.af.mass_kg
+            freeze = None if fault_declared is None else np.asarray(fault_declared, bool).reshape(B).copy()
+            if lost_thrust_n is not None:
+                lost = np.asarray(lost_thrust_n, dtype=float).reshape(B)
+                known = np.isfinite(lost)
+                off[:, 2] += np.where(known, lost, 0.0) / self.af.mass_kg     # T_true = T_model - lost
+                if freeze is not None:
+                    freeze &= ~known
         elif self.cfg.ekf_measurement == "body_xy":
             # z = f_b,xy = k [R^T (w - v)]_xy with w = [x, 0]: thrust-free
             RT = np.swapaxes(R, 1, 2)
@@ -217,7 +226,7 @@ class WindStage:
             self.ekf.set_state(np.linalg.solve(H, (z - off)[:, :, None])[:, :, 0])
             self._initialised = True
         if self.three_d:
-            wind = self.ekf.step(dt, z, off, H, freeze_vertical=fault_declared).copy()
+            wind = self.ekf.step(dt, z, off, H, freeze_vertical=freeze).copy()
         else:
             x = self.ekf.step(dt, z, off, H)
             wind = np.concatenate([x, np.zeros((B, 1))], axis=1)
@@ -481,19 +490,30 @@ class FdiPipeline:
         self.dob = DobStage(airframe, cfg, batch_size)
         self.isolator = IsolatorStage(airframe, cfg, batch_size, threshold_n_m)
         self.baseline = StandardDobDetector(cfg, batch_size, threshold_n_m)
+        self._lost_thrust_n = None
 
     def step(self, s: FdiSample) -> dict[str, Any]:
         f_cmd = batch_array(s.f_cmd_n, "f_cmd_n", self.B, (self.af.n_motors,))
         wrench_cmd = f_cmd @ self.af.allocation.T
         # the wind stage sees the fault status of the previous sample, as the node does
         wind, d_wind = self.wind.step(s.t_s, s.f_b_m_s2, s.q_nb, s.v_n_m_s, wrench_cmd,
-                                      fault_declared=self.isolator.detector.detected)
+                                      fault_declared=self.isolator.detector.detected,
+                                      lost_thrust_n=self._lost_thrust_n)
         d_total = self.dob.step(s.t_s, s.omega_b_rad_s, wrench_cmd)
         iso = self.isolator.step(s.t_s, d_total, d_wind, f_cmd, airspeed_m_s=self.wind.airspeed_m_s,
                                  thrust_deficit_n=self.wind.thrust_deficit_n)
+        self._lost_thrust_n = lost_thrust(iso)
         base_r, base_new = self.baseline.step(s.t_s, d_total)
         return {"wind_n_m_s": wind, "d_wind_n_m": d_wind, "d_total_n_m": d_total, "iso": iso,
                 "baseline_residual_n_m": base_r, "baseline_new": base_new}
+
+
+def lost_thrust(iso: IsolatorOutput) -> np.ndarray:
+    """The thrust [N] the isolator says is lost now (B,): its signed severity for a declared
+    loss or gain, NaN where nothing is declared or the motor failed completely (then the
+    wind stage freezes its vertical channel instead: the motor may be dropped from the
+    allocation, so the command no longer includes it)."""
+    return np.where(iso.detected & ((iso.fault_kind == 1) | (iso.fault_kind == 2)), iso.severity_n, np.nan)
 
 
 def fdi_config_from_params(params: Mapping[str, Any]) -> FdiConfig:

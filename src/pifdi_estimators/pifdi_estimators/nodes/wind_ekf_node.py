@@ -11,9 +11,10 @@ inputs at the edge; bad samples are rejected before the core (see _common.InputF
 /diagnostics has one status per input.
 
 With ``wind_ekf.measurement: body_3d`` the node also subscribes ``fault_status``
-(pifdi_msgs/FaultStatus, the isolator's output) and freezes its vertical wind channel
-while ``detected`` is true, so the thrust the faulty motor lost is not taken for an
-updraft. This is the graph's only feedback edge; it is not part of the stamp pairing
+(pifdi_msgs/FaultStatus, the isolator's output): while a loss or gain is declared it
+takes the reported ``severity_n`` off its thrust model, and after a complete failure it
+freezes its vertical wind channel, so the thrust the faulty motor lost is not taken for
+an updraft. This is the graph's only feedback edge; it is not part of the stamp pairing
 (the last status received is used). With ``wind_ekf.publish_air_data`` it publishes
 ``air_data`` (pifdi_msgs/AirData: estimated airspeed and thrust deficit, input stamp),
 which the isolator's airspeed-scheduled threshold and sign test need.
@@ -68,6 +69,7 @@ class WindEstimator(c.Estimator):
         if self.AirData is not None:
             self.outputs["air_data"] = ("air_data", AirData)
         self.fault_declared = np.zeros(1, dtype=bool)     # last fault_status.detected (body_3d feedback)
+        self.lost_thrust_n = np.full(1, np.nan)           # its severity_n for a loss or gain [N]
         super().__init__(opts, log, cfg.rate_hz, node_name)
 
     @property
@@ -76,14 +78,18 @@ class WindEstimator(c.Estimator):
 
     def on_fault_status(self, msg) -> None:
         self.fault_declared[:] = bool(msg.detected)
+        known = msg.detected and msg.fault_kind in (msg.KIND_LOSS, msg.KIND_GAIN)
+        self.lost_thrust_n[:] = float(msg.severity_n) if known else np.nan
 
     def reset(self) -> None:
         self.stage.reset()
         self.fault_declared[:] = False
+        self.lost_thrust_n[:] = np.nan
 
     def step(self, ns, v) -> None:
         f_b, q = v["imu"]
-        wind, d_wind = self.stage.step(ns * 1e-9, f_b, q, v["odom"], v["cmd"], fault_declared=self.fault_declared)
+        wind, d_wind = self.stage.step(ns * 1e-9, f_b, q, v["odom"], v["cmd"], fault_declared=self.fault_declared,
+                                       lost_thrust_n=self.lost_thrust_n)
         stamp = c.stamp_from_ns(ns)
         m = self.Vector3Stamped(header=c.header(stamp, c.FRAME_WORLD))
         c.vec_to_msg(wind[0], m.vector)
@@ -92,7 +98,8 @@ class WindEstimator(c.Estimator):
         if self.AirData is not None:
             a = self.AirData(header=m.header, airspeed_m_s=float(self.stage.airspeed_m_s[0]),
                              thrust_deficit_n=float(self.stage.thrust_deficit_n[0]),
-                             vertical_frozen=bool(self.stage.three_d and self.fault_declared[0]))
+                             vertical_frozen=bool(self.stage.three_d and self.fault_declared[0]
+                                                  and not np.isfinite(self.lost_thrust_n[0])))
             c.vec_to_msg(wind[0], a.wind_n_m_s)
             self.emit("air_data", a)
 
