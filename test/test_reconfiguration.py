@@ -57,7 +57,7 @@ def test_complete_failure_is_reported_and_the_reconfigured_vehicle_holds_altitud
     assert np.all(r["det_t"] - 6.0 < 0.05)                       # detected within 50 ms
     assert r["det_motor"].tolist() == list(MOTORS)
     assert np.all(r["det_kind"] == 3)                            # reported as a complete failure
-    assert np.all(r["sev_frac"] == 1.0)
+    assert np.all(r["sev_frac"] == 1.0)                        # held after the motor is dropped
     assert np.all(r["reconfigured_t"] - 6.0 < 0.2)               # and the allocation switched
     assert np.all(r["max_alt_dev_after_fault_m"] < 1.0), r["max_alt_dev_after_fault_m"]
 

@@ -32,6 +32,7 @@ from .wind_moment import wind_moment
 
 
 ISOLATION_METHODS = ("paper", "weighted_projection")
+COMPLETE_IDLE_FRACTION = 0.05    # a motor commanded below this fraction of hover thrust counts as dropped [-]
 
 
 @dataclass(frozen=True)
@@ -320,6 +321,8 @@ class IsolatorStage:
         self.gain = np.zeros(self.B, dtype=bool)
         self.complete = np.zeros(self.B, dtype=bool)        # a complete failure has been reported
         self.complete_sev = np.zeros((self.B, 2))           # its [severity N, fraction] when reported
+        self._prev_kind = np.zeros(self.B, dtype=int)
+        self._prev_f_i = np.zeros(self.B)                   # commanded thrust of the motor while kind 3 [N]
         self.rls = None
         if self.cfg.online_calibration:
             from .calibration import MomentCoefficientRLS
@@ -396,15 +399,18 @@ class IsolatorStage:
         else:   # signed already: a gain on the motor projects onto -m_i as a negative loss
             sev_n, frac = severity_projection(r_for_sev, self.af.mixer, motor, f_model, self._iso_weights)
         kind = np.where(~det, 0, np.where(self.gain, 2, np.where(frac >= self.cfg.complete_failure_fraction, 3, 1)))
-        # a complete failure, once reported, stays reported: fraction 1, and in newtons the thrust
-        # the motor was producing (its modelled command). The motor may then be dropped from the
-        # allocation (commanded 0), after which its residual and fraction vanish.
-        newly = (kind == 3) & ~self.complete
-        if newly.any():
-            f_i = (np.take_along_axis(f_model, motor[:, None], 1)[:, 0] if f_model is not None else sev_n)
-            lost = np.stack([np.where(np.isfinite(f_i), f_i, sev_n), np.ones(self.B)], axis=1)
-            self.complete_sev = np.where(newly[:, None], lost, self.complete_sev)
-        self.complete |= newly
+        # a complete failure stays reported once the motor is no longer commanded (dropped from
+        # the allocation): its residual and fraction vanish then, so the last complete-failure
+        # report is held, with fraction 1 and in newtons the thrust the motor was producing
+        if f_model is not None:
+            f_i = np.take_along_axis(f_model, motor[:, None], 1)[:, 0]
+            newly = (self._prev_kind == 3) & (f_i < COMPLETE_IDLE_FRACTION * self.af.hover_thrust_n) & ~self.complete
+            if newly.any():
+                self.complete_sev = np.where(newly[:, None], np.stack([self._prev_f_i, np.ones(self.B)], axis=1),
+                                             self.complete_sev)
+                self.complete |= newly
+            self._prev_f_i = np.where(kind == 3, f_i, self._prev_f_i)
+        self._prev_kind = kind
         kind = np.where(self.complete, 3, kind)
         sev_n = np.where(self.complete, self.complete_sev[:, 0], sev_n)
         frac = np.where(self.complete, self.complete_sev[:, 1], frac)
