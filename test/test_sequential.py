@@ -37,3 +37,25 @@ def test_cusum_parameters_are_validated():
         FdiConfig.from_params(dict(p, **{"detector.sequential": "glr2"}))
     with pytest.raises(ParameterError, match="detector.cusum_limit_s"):
         FdiConfig.from_params(dict(p, **{"detector.cusum_limit_s": -1.0}))
+
+
+def test_saturation_inhibit_blocks_only_when_the_saturation_came_first():
+    """detector.inhibit_on_saturation: a motor at its limit *before* the residual rose (wind
+    beyond the envelope) blocks a declaration; a residual that rose first (a fault, then the
+    controller saturating) is declared as usual."""
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.pipeline import IsolatorStage
+    p = merged_params([], {"detector.inhibit_on_saturation": True, "detector.arm_time_s": 0.0})
+    af = build_airframe(p)
+    cfg = FdiConfig.from_params(p)
+    iso = IsolatorStage(af, cfg, 2, threshold_n_m=0.05)
+    hover = np.full((2, 6), af.hover_thrust_n)
+    big = (-0.5 * af.mixer[:, 0])[None].repeat(2, axis=0)          # a clear loss on motor 1
+    sat = hover.copy()
+    sat[:, 3] = af.f_max_n                                           # motor 4 at its limit
+    for k in range(5):                                               # trial 0 saturates first
+        iso.step(DT * k, np.zeros((2, 3)), np.zeros((2, 3)), np.where([[True], [False]], sat, hover))
+    for k in range(5, 40):                                           # then both see the residual,
+        cmd = sat if k >= 7 else np.where([[True], [False]], sat, hover)   # trial 1 saturates after it
+        out = iso.step(DT * k, big, np.zeros((2, 3)), cmd)
+    assert out.detected.tolist() == [False, True]

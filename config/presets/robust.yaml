@@ -10,6 +10,7 @@
       publish_air_data: true        # the isolator node needs the airspeed and thrust deficit (air_data topic)
       vertical_bandwidth_rad_s: 10.0   # bandwidth of the vertical wind channel; frozen while a fault is declared [rad/s]
     detector:
+      inhibit_on_saturation: true   # no new declaration while a motor command is at its limit (outside the calibrated envelope)
       threshold_mode: airspeed_schedule   # fixed | airspeed_schedule
       axis_weights: [1.00, 1.00, 0.25]   # weights of roll, pitch, yaw in the detector's residual norm [-]
       schedule_airspeed_m_s: [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5, 25.0]   # estimated horizontal airspeed breakpoints [m/s]

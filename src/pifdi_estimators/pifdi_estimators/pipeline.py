@@ -63,6 +63,7 @@ class FdiConfig:
     calibration_freeze_fraction: float = 0.5
     complete_failure_fraction: float = 0.9
     isolation_method: str = "paper"
+    inhibit_on_saturation: bool = False
     threshold_mode: str = "fixed"
     sequential: str = "none"
     cusum_drift: float = 0.6
@@ -106,6 +107,7 @@ class FdiConfig:
             calibration_freeze_fraction=get_float(p, "calibration.freeze_fraction", d.calibration_freeze_fraction,
                                                   min_value=0.0, max_value=1.0),
             sign_test=get_bool(p, "isolation.sign_test", d.sign_test),
+            inhibit_on_saturation=get_bool(p, "detector.inhibit_on_saturation", d.inhibit_on_saturation),
             isolation_method=get_choice(p, "isolation.method", ISOLATION_METHODS, d.isolation_method),
             complete_failure_fraction=get_float(p, "isolation.complete_failure_fraction", d.complete_failure_fraction,
                                                 min_value=0.0, max_value=1.0),
@@ -320,6 +322,9 @@ class IsolatorStage:
         self.deficit_sev = np.zeros(self.B)
         self.gain = np.zeros(self.B, dtype=bool)
         self.complete = np.zeros(self.B, dtype=bool)        # a complete failure has been reported
+        self.saturated = np.zeros(self.B, dtype=bool)       # a motor command at its limit (inhibit_on_saturation)
+        self.sat_start_s = np.full(self.B, np.inf)          # start of the current saturation [s]
+        self.above_start_s = np.full(self.B, np.inf)        # start of the current run above threshold [s]
         self.complete_sev = np.zeros((self.B, 2))           # its [severity N, fraction] when reported
         self._prev_kind = np.zeros(self.B, dtype=int)
         self._prev_f_i = np.zeros(self.B)                   # commanded thrust of the motor while kind 3 [N]
@@ -360,7 +365,22 @@ class IsolatorStage:
         w_ax = self._weights
         stat = norm if w_ax is None else np.linalg.norm(d_fault * w_ax, axis=1)
         thr = self.threshold_for(airspeed_m_s)
-        new = self.detector.step(float(t_s), stat, armed, threshold_n_m=thr)
+        enabled = armed
+        if self.cfg.inhibit_on_saturation and f_cmd_n is not None:
+            # a motor at its limit before the residual rose: the vehicle is at the edge of its
+            # authority (wind beyond the envelope) and the residual floor calibrated in normal
+            # flight does not hold, so no new declaration meanwhile. When the residual rose
+            # first, the saturation is the controller answering a fault, and it is not inhibited.
+            fc = np.asarray(f_cmd_n, dtype=float)
+            sat = ((fc >= self.af.f_max_n * (1 - 1e-9)) | (fc <= self.af.f_min_n + 1e-9)).any(axis=1)
+            t = float(t_s)
+            self.sat_start_s = np.where(sat, np.where(self.saturated, self.sat_start_s, t), np.inf)
+            self.saturated = sat
+            above = stat > thr
+            self.above_start_s = np.where(above, np.where(np.isfinite(self.above_start_s), self.above_start_s, t), np.nan)
+            self.above_start_s = np.where(above, self.above_start_s, np.inf)
+            enabled = armed & ~(sat & (self.sat_start_s < self.above_start_s))
+        new = self.detector.step(float(t_s), stat, enabled, threshold_n_m=thr)
         if self.rls is not None:   # learn only while nothing is suspected
             quiet = (~self.detector.detected) & ((stat < self.cfg.calibration_freeze_fraction * thr) | (not armed))
             self.rls.update(phi, d_total, quiet)
