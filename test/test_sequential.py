@@ -40,8 +40,8 @@ def test_cusum_parameters_are_validated():
 
 
 def test_saturation_inhibit_blocks_only_when_the_saturation_came_first():
-    """detector.inhibit_on_saturation: a motor at its limit *before* the residual rose (wind
-    beyond the envelope) blocks a declaration; a residual that rose first (a fault, then the
+    """detector.inhibit_on_saturation: a motor at its limit since well before the residual rose
+    (wind beyond the envelope) blocks a declaration; a residual that rose first (a fault, then the
     controller saturating) is declared as usual."""
     from pifdi_estimators.airframe import build_airframe
     from pifdi_estimators.pipeline import IsolatorStage
@@ -53,9 +53,9 @@ def test_saturation_inhibit_blocks_only_when_the_saturation_came_first():
     big = (-0.5 * af.mixer[:, 0])[None].repeat(2, axis=0)          # a clear loss on motor 1
     sat = hover.copy()
     sat[:, 3] = af.f_max_n                                           # motor 4 at its limit
-    for k in range(5):                                               # trial 0 saturates first
+    for k in range(100):                                             # trial 0 saturates 0.2 s first
         iso.step(DT * k, np.zeros((2, 3)), np.zeros((2, 3)), np.where([[True], [False]], sat, hover))
-    for k in range(5, 40):                                           # then both see the residual,
-        cmd = sat if k >= 7 else np.where([[True], [False]], sat, hover)   # trial 1 saturates after it
+    for k in range(100, 140):                                        # then both see the residual,
+        cmd = sat if k >= 102 else np.where([[True], [False]], sat, hover)   # trial 1 saturates after it
         out = iso.step(DT * k, big, np.zeros((2, 3)), cmd)
     assert out.detected.tolist() == [False, True]

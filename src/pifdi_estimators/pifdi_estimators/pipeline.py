@@ -32,6 +32,7 @@ from .wind_moment import wind_moment
 
 
 ISOLATION_METHODS = ("paper", "weighted_projection")
+SATURATION_LEAD_S = 0.1         # inhibit_on_saturation: saturation must precede the residual by this much [s]
 COMPLETE_IDLE_FRACTION = 0.05    # a motor commanded below this fraction of hover thrust counts as dropped [-]
 
 
@@ -367,7 +368,7 @@ class IsolatorStage:
         thr = self.threshold_for(airspeed_m_s)
         enabled = armed
         if self.cfg.inhibit_on_saturation and f_cmd_n is not None:
-            # a motor at its limit before the residual rose: the vehicle is at the edge of its
+            # a motor at its limit since well before the residual rose (SATURATION_LEAD_S): the vehicle is at the edge of its
             # authority (wind beyond the envelope) and the residual floor calibrated in normal
             # flight does not hold, so no new declaration meanwhile. When the residual rose
             # first, the saturation is the controller answering a fault, and it is not inhibited.
@@ -379,7 +380,7 @@ class IsolatorStage:
             above = stat > thr
             self.above_start_s = np.where(above, np.where(np.isfinite(self.above_start_s), self.above_start_s, t), np.nan)
             self.above_start_s = np.where(above, self.above_start_s, np.inf)
-            enabled = armed & ~(sat & (self.sat_start_s < self.above_start_s))
+            enabled = armed & ~(sat & (self.sat_start_s < self.above_start_s - SATURATION_LEAD_S))
         new = self.detector.step(float(t_s), stat, enabled, threshold_n_m=thr)
         if self.rls is not None:   # learn only while nothing is suspected
             quiet = (~self.detector.detected) & ((stat < self.cfg.calibration_freeze_fraction * thr) | (not armed))
