@@ -57,6 +57,8 @@ EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
 
 
+QUIET_S = 4.0        # drain: give up on a missing recording after this long without news [s]
+
 class NodeFailed(RuntimeError):
     def __init__(self, child: "Child", reason: str):
         self.child, self.reason = child, reason
@@ -370,8 +372,9 @@ class Orchestrator:
             wall_run = time.monotonic() - t_run0
             # drain what is still queued for the recorder
             n_expected = self._expected_samples(files, duration)
-            # (until every topic is complete, or nothing new arrived for 1 s: well inside the
-            # estimators' stale_timeout_s, so their "no data" statuses do not join the recording)
+            # (until every topic is complete, or nothing new arrived for QUIET_S: longer than a
+            # reliable writer's repair of a lost sample, and in a complete run nothing more comes,
+            # so the estimators' "no data" statuses, due stale_timeout_s later, are not recorded)
             t_end = time.monotonic() + 10.0
             last_total, t_last_new = -1, time.monotonic()
             while time.monotonic() < t_end:
@@ -382,7 +385,7 @@ class Orchestrator:
                 total = sum(counts.values())
                 if total != last_total:
                     last_total, t_last_new = total, time.monotonic()
-                elif time.monotonic() - t_last_new > 1.0:
+                elif time.monotonic() - t_last_new > QUIET_S:
                     short = {t: c for t, c in counts.items() if c < n_expected}
                     log.warning("recording incomplete after the run (expected %d each): %s", n_expected, short)
                     break
