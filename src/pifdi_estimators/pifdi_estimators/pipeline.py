@@ -323,8 +323,7 @@ class IsolatorStage:
         self.deficit_sev = np.zeros(self.B)
         self.gain = np.zeros(self.B, dtype=bool)
         self.complete = np.zeros(self.B, dtype=bool)        # a complete failure has been reported
-        self.saturated = np.zeros(self.B, dtype=bool)       # a motor command at its limit (inhibit_on_saturation)
-        self.sat_start_s = np.full(self.B, np.inf)          # start of the current saturation [s]
+        self.sat_start_s = np.full(self.B, np.inf)          # start of the current saturation [s] (inhibit_on_saturation)
         self.above_start_s = np.full(self.B, np.inf)        # start of the current run above threshold [s]
         self.complete_sev = np.zeros((self.B, 2))           # its [severity N, fraction] when reported
         self._prev_kind = np.zeros(self.B, dtype=int)
@@ -374,12 +373,9 @@ class IsolatorStage:
             # first, the saturation is the controller answering a fault, and it is not inhibited.
             fc = np.asarray(f_cmd_n, dtype=float)
             sat = ((fc >= self.af.f_max_n * (1 - 1e-9)) | (fc <= self.af.f_min_n + 1e-9)).any(axis=1)
-            t = float(t_s)
-            self.sat_start_s = np.where(sat, np.where(self.saturated, self.sat_start_s, t), np.inf)
-            self.saturated = sat
-            above = stat > thr
-            self.above_start_s = np.where(above, np.where(np.isfinite(self.above_start_s), self.above_start_s, t), np.nan)
-            self.above_start_s = np.where(above, self.above_start_s, np.inf)
+            t = float(t_s)     # start times are inf outside a run, so min() keeps a run's first sample
+            self.sat_start_s = np.where(sat, np.minimum(self.sat_start_s, t), np.inf)
+            self.above_start_s = np.where(stat > thr, np.minimum(self.above_start_s, t), np.inf)
             enabled = armed & ~(sat & (self.sat_start_s < self.above_start_s - SATURATION_LEAD_S))
         new = self.detector.step(float(t_s), stat, enabled, threshold_n_m=thr)
         if self.rls is not None:   # learn only while nothing is suspected
@@ -450,13 +446,13 @@ class IsolatorStage:
         hypothesis on ``motor_idx``; a gain on the mirror motor predicts the same yaw), the
         yaw residual left over gives e, and the deficit is corrected by ``c_drag e``.
         """
-        c_z = float((self.rls.C if self.rls is not None else self.af.c_moment_n_s)[..., 2].mean())
-        if c_z == 0.0:
-            return self.deficit_sev
+        c_z = (self.rls.C[:, 2] if self.rls is not None
+               else np.full(self.B, float(self.af.c_moment_n_s[2])))   # per vehicle [N s]
         m = self.af.mixer[:, motor_idx].T                           # (B, 3) moment per newton of motor i
         mxy2 = np.maximum((m[:, :2] ** 2).sum(axis=1), 1e-12)
         d_f = -(self.r_sev[:, :2] * m[:, :2]).sum(axis=1) / mxy2     # loss [N] seen in roll/pitch
-        e = (self.r_sev[:, 2] + m[:, 2] * d_f) / c_z                  # vertical wind error [m/s]
+        ok = c_z != 0.0                                               # no yaw coupling: no correction
+        e = np.where(ok, (self.r_sev[:, 2] + m[:, 2] * d_f) / np.where(ok, c_z, 1.0), 0.0)   # vertical wind error [m/s]
         return self.deficit_sev - self.af.c_drag_n_s_m * e
 
 
