@@ -101,3 +101,32 @@ def test_faults_scale_and_bias_the_produced_thrust():
 def test_bad_fault_specs_raise_clear_errors(spec, msg):
     with pytest.raises(ValueError, match=msg):
         FaultSet.build([spec], 6)
+
+
+@pytest.mark.parametrize("B", [1, 3, 150])
+def test_fast_rk4_step_gives_the_numbers_of_the_generic_derivatives(airframe, B):
+    """step() runs on the component-major state; it must reproduce, bit for bit, RK4 on
+    derivatives() (the documented equations), with and without active faults."""
+    rng = np.random.default_rng(B)
+    fast, ref = MultirotorPlant(airframe, B), MultirotorPlant(airframe, B)
+    x = fast.state.x
+    x[:, 3:6], x[:, 10:13] = rng.standard_normal((B, 3)), rng.standard_normal((B, 3))
+    q = rng.standard_normal((B, 4))
+    x[:, 6:10] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    ref.state = fast.state.copy()
+    h = 0.001
+    for k in range(60):
+        f = airframe.hover_thrust_n + rng.standard_normal((B, 6))
+        wind = 5.0 * rng.standard_normal((B, 3))
+        scale, bias = ((None, None), (1 - 0.3 * rng.random((B, 6)), 0.1 * rng.standard_normal((B, 6))),
+                       (1.0, 0.0))[k % 3]
+        fast.step(h, f, wind, scale, bias)
+        x0, d = ref.state.x, ref.derivatives
+        k1 = d(x0, f, wind, scale, bias)
+        k2 = d(x0 + (h / 2) * k1, f, wind, scale, bias)
+        k3 = d(x0 + (h / 2) * k2, f, wind, scale, bias)
+        k4 = d(x0 + h * k3, f, wind, scale, bias)
+        x1 = x0 + (h / 6) * (k1 + 2 * (k2 + k3) + k4)
+        x1[:, 6:10] /= np.linalg.norm(x1[:, 6:10], axis=1, keepdims=True)
+        ref.state.x = x1
+        np.testing.assert_array_equal(fast.state.x, ref.state.x)

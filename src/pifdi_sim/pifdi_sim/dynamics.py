@@ -68,6 +68,27 @@ class MultirotorPlant:
         self._m_inv_neg = -1.0 / airframe.mass_kg
         self._cd_over_m = airframe.c_drag_n_s_m / airframe.mass_kg
         self._inv_tau = 1.0 / airframe.rotor_tau_s
+        # component-major fast path of step() (see _derivatives_t): diagonal J and J^-1 make
+        # "w @ J.T" one product per component, so they are applied as such (exact: the other
+        # terms of the matmul are exact zeros)
+        self._J_diag = self._diagonal(self.J)
+        self._J_inv_diag = self._diagonal(self.J_inv)
+        self._c_moment_col = np.asarray(airframe.c_moment_n_s, dtype=float).reshape(3, 1)
+        self._g_col = self.g.reshape(3, 1)
+        self._qq = self._qw = None                               # outer-product buffers (4, 4|3, B)
+
+    @staticmethod
+    def _rows(a, shape) -> np.ndarray:
+        """An input of shape (B, n) (or broadcastable to it) as a contiguous (n, B) array."""
+        if type(a) is not np.ndarray or a.shape != shape or a.dtype != np.float64:
+            a = np.broadcast_to(np.asarray(a, dtype=float), shape)
+        return a.T.copy()
+
+    @staticmethod
+    def _diagonal(M: np.ndarray):
+        """(3, 1) diagonal of M if its off-diagonal entries are exactly zero, else None."""
+        d = np.diag(M)
+        return d.reshape(3, 1).copy() if np.array_equal(M, np.diag(d)) else None
 
     def hover_state(self, p_n_m=None) -> PlantState:
         B, N = self.B, self.af.n_motors
@@ -115,8 +136,80 @@ class MultirotorPlant:
         dx[:, 13:] = (f_cmd_n - f) * self._inv_tau
         return dx
 
+    def _derivatives_t(self, y: np.ndarray, f_cmd_t, wind_t, scale_t, bias_t) -> np.ndarray:
+        """:meth:`derivatives` on the component-major state ``y`` = x.T (13 + N, B).
+
+        The same arithmetic as :meth:`derivatives`, value for value: every elementwise
+        operation is the same, and each contraction with a coefficient matrix is the same
+        (B, K) @ (K, n) BLAS product (its left operand handed over in Fortran order, which
+        BLAS packs identically; checked bit for bit). Rows of ``y`` are contiguous (B,)
+        vectors, so the outer products cost one call each instead of a broadcast with an
+        inner loop of length 3 or 4. Paper eq. 2 wind-moment law only.
+        """
+        v, q, w, f = y[3:6], y[6:10], y[10:13], y[13:]
+        B = y.shape[1]
+        if self._qq is None or self._qq.shape[2] != B:
+            self._qq, self._qw = np.empty((4, 4, B)), np.empty((4, 3, B))
+        f_eff = f if scale_t is None else np.maximum(0.0, f * scale_t + bias_t)
+        v_rel = wind_t - v
+        dx = np.empty_like(y)
+        dx[0:3] = v
+        tq = (f_eff.T @ self._thrust_moment).T.copy()            # (4, B): [T, tau_x, tau_y, tau_z]
+        np.multiply(q[:, None, :], q[None, :, :], out=self._qq)
+        z_b = (self._qq.reshape(16, B).T @ self._KZ).T.copy()    # third column of R(q)
+        tq[0] *= self._m_inv_neg
+        z_b *= tq[0]
+        z_b += v_rel * self._cd_over_m
+        np.add(z_b, self._g_col, out=dx[3:6])
+        Jw = w * self._J_diag if self._J_diag is not None else (w.T @ self.J.T).T.copy()
+        # omega x J omega: two non-zero terms per component, so any summation order is exact
+        m = tq[1:4]
+        m += v_rel * self._c_moment_col                          # + tau_w
+        gyro = z_b                                               # (its buffer is free again)
+        np.multiply(w[1], Jw[2], out=gyro[0])
+        gyro[0] -= w[2] * Jw[1]
+        np.multiply(w[2], Jw[0], out=gyro[1])
+        gyro[1] -= w[0] * Jw[2]
+        np.multiply(w[0], Jw[1], out=gyro[2])
+        gyro[2] -= w[1] * Jw[0]
+        m -= gyro
+        if self._J_inv_diag is not None:
+            np.multiply(m, self._J_inv_diag, out=dx[10:13])
+        else:
+            dx[10:13] = (m.T @ self.J_inv.T).T
+        np.multiply(q[:, None, :], w[None, :, :], out=self._qw)
+        dx[6:10] = (self._qw.reshape(12, B).T @ self._KQW).T
+        np.subtract(f_cmd_t, f, out=dx[13:])
+        dx[13:] *= self._inv_tau
+        return dx
+
+    def _step_t(self, h: float, f_cmd_n, v_wind_n_m_s, loss_scale, bias_n) -> PlantState:
+        """RK4 step on the component-major state (same numbers as the generic path)."""
+        B, N = self.B, self.af.n_motors
+        x0 = self.state.x.T.copy()
+        f_cmd_t = self._rows(f_cmd_n, (B, N))
+        wind_t = self._rows(v_wind_n_m_s, (B, 3))
+        if loss_scale is None:
+            scale_t = bias_t = None
+        else:
+            scale_t, bias_t = self._rows(loss_scale, (B, N)), self._rows(bias_n, (B, N))
+        d = self._derivatives_t
+        k1 = d(x0, f_cmd_t, wind_t, scale_t, bias_t)
+        k2 = d(x0 + (h / 2) * k1, f_cmd_t, wind_t, scale_t, bias_t)
+        k3 = d(x0 + (h / 2) * k2, f_cmd_t, wind_t, scale_t, bias_t)
+        k4 = d(x0 + h * k3, f_cmd_t, wind_t, scale_t, bias_t)
+        x1 = x0 + (h / 6) * (k1 + 2 * (k2 + k3) + k4)
+        q = x1[6:10]
+        # np.linalg.norm(q, axis=1) of the (B, 4) layout sums the squares in this order
+        norm = np.sqrt(((q[0] * q[0] + q[1] * q[1]) + q[2] * q[2]) + q[3] * q[3])
+        q /= norm
+        self.state = PlantState(np.ascontiguousarray(x1.T))
+        return self.state
+
     def step(self, dt_s: float, f_cmd_n, v_wind_n_m_s, loss_scale=1.0, bias_n=0.0) -> PlantState:
         """Advance the state by ``dt_s`` with RK4; inputs held over the step."""
+        if self.af.wind_moment_law == "paper_eq2":
+            return self._step_t(dt_s, f_cmd_n, v_wind_n_m_s, loss_scale, bias_n)
         x0 = self.state.x
         h = dt_s
         k1 = self.derivatives(x0, f_cmd_n, v_wind_n_m_s, loss_scale, bias_n)
