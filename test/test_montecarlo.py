@@ -101,3 +101,12 @@ def test_monte_carlo_reports_detection_by_severity_band_and_beats_the_baseline(f
     assert len(rates) == 4 and all(r is not None for r in rates)
     assert rates[-1] >= rates[0]                       # larger losses are easier
     assert m["standard_dob"]["false_alarms_fault_free"] > m["pifdi"]["false_alarms_fault_free"]
+
+
+def test_blas_thread_limit_is_restored():
+    from pifdi_sim.montecarlo import _SingleThreadedBlas, _openblas_thread_controls
+    controls = _openblas_thread_controls()
+    before = [get() for _, get in controls]
+    with _SingleThreadedBlas():
+        assert all(get() == 1 for _, get in controls)
+    assert [get() for _, get in controls] == before

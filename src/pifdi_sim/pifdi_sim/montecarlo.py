@@ -210,6 +210,67 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     return out
 
 
+# ------------------------------------------------------------ BLAS threads
+# OpenBLAS wakes its worker threads even for the small LAPACK/BLAS calls of a batch (the
+# Dryden set-up's expm, ...). With one worker process per core those threads have no core
+# of their own: every such call then waits for a scheduler slice (measured: 2.4 s instead
+# of 0.05 s to build one 150-trial Simulation while the other core is busy). The hot-loop
+# products are far below OpenBLAS's threading threshold, so one thread per process
+# computes exactly the same numbers.
+_BLAS_THREAD_FUNCS = (("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+                      ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+                      ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
+                      ("openblas_set_num_threads", "openblas_get_num_threads"))
+
+
+def _openblas_thread_controls() -> list:
+    """(set, get) ctypes functions of every OpenBLAS loaded in this process (numpy's and
+    scipy's each have their own); empty where this cannot be found out (non-Linux, MKL)."""
+    import ctypes
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.lower() and ".so" in ln})
+    except OSError:
+        return []
+    out = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for set_name, get_name in _BLAS_THREAD_FUNCS:
+            if hasattr(lib, set_name) and hasattr(lib, get_name):
+                out.append((getattr(lib, set_name), getattr(lib, get_name)))
+                break
+    return out
+
+
+def _limit_blas_threads(n: int) -> list:
+    """Set every loaded OpenBLAS to ``n`` threads; returns [(set_fn, previous count)]."""
+    saved = []
+    for set_fn, get_fn in _openblas_thread_controls():
+        saved.append((set_fn, int(get_fn())))
+        set_fn(int(n))
+    return saved
+
+
+class _SingleThreadedBlas:
+    """Context manager: one OpenBLAS thread in this process, restored on exit."""
+
+    def __enter__(self):
+        self._saved = _limit_blas_threads(1)
+        return self
+
+    def __exit__(self, *exc):
+        for set_fn, n in self._saved:
+            set_fn(n)
+        return False
+
+
+def _worker_init():
+    _limit_blas_threads(1)                 # a pool worker, for its whole life
+
+
 def _worker(args):
     params, trials, duration, thr = args
     return run_summary(params, trials, duration, thr)
@@ -225,13 +286,14 @@ def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_
     jobs = [(p, c, duration_s, threshold_n_m) for c in chunks]
     results = []
     if workers == 1:
-        for i, j in enumerate(jobs):
-            results.append(_worker(j))
-            if progress:
-                progress(i + 1, len(jobs))
+        with _SingleThreadedBlas():
+            for i, j in enumerate(jobs):
+                results.append(_worker(j))
+                if progress:
+                    progress(i + 1, len(jobs))
     else:
         ctx = mp.get_context("fork")
-        with ctx.Pool(workers) as pool:
+        with ctx.Pool(workers, initializer=_worker_init) as pool:
             for i, r in enumerate(pool.imap(_worker, jobs)):
                 results.append(r)
                 if progress:
