@@ -52,8 +52,9 @@ class ThresholdDetector:
         above = (r > thr) & enabled
         self.count = np.where(above, self.count + 1, 0)
         new = (~self.detected) & (self.count >= self.debounce_samples)
-        self.detected |= new
-        self.detection_time_s = np.where(new, t_s, self.detection_time_s)
+        if new.any():
+            self.detected |= new
+            self.detection_time_s = np.where(new, t_s, self.detection_time_s)
         return new
 
 

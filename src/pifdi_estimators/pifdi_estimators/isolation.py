@@ -85,6 +85,54 @@ def severity_projection(d_fault_n_m: np.ndarray, mixer: np.ndarray, motor_idx: n
     return sev_n, frac
 
 
+def _row_norm(d: np.ndarray, keepdims: bool = False) -> np.ndarray:
+    """``np.linalg.norm(d, axis=1)`` by the same ufunc calls, without its Python overhead."""
+    return np.sqrt(np.add.reduce(d * d, axis=1, keepdims=keepdims))
+
+
+class MixerIsolation:
+    """Eq. 6 and eq. 7 for one mixer (and optional axis weights), the mixer's column norms
+    computed once: the same numbers as :func:`isolation_scores`, :func:`severity` and
+    :func:`severity_projection`, for the per-sample hot path. Motor indices are trusted
+    (0-based, in range: they come from :func:`isolate`)."""
+
+    def __init__(self, mixer: np.ndarray, weights=None):
+        M = np.asarray(mixer, dtype=float)
+        self.mixer = M
+        self.col_norm = np.linalg.norm(M, axis=0)
+        self.weights = None if weights is None else np.asarray(weights, dtype=float).reshape(3)
+        self.M_scores = M if self.weights is None else M * self.weights[:, None]
+        self._score_norm = np.linalg.norm(self.M_scores, axis=0)[None, :]
+        self._w_proj = np.ones(3) if self.weights is None else self.weights
+        self._rows = None
+
+    def scores(self, d: np.ndarray) -> np.ndarray:
+        if self.weights is not None:
+            d = d * self.weights
+        norms = _row_norm(d, keepdims=True) * self._score_norm
+        return np.where(norms > _EPS, -(d @ self.M_scores) / np.maximum(norms, _EPS), 0.0)
+
+    def _pick(self, f_cmd_n: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        if self._rows is None or self._rows.size != idx.size:
+            self._rows = np.arange(idx.size)
+        return f_cmd_n[self._rows, idx]
+
+    def severity(self, d: np.ndarray, idx: np.ndarray, f_cmd_n: np.ndarray | None = None):
+        sev_n = _row_norm(d) / self.col_norm[idx]
+        if f_cmd_n is None:
+            return sev_n, np.full_like(sev_n, np.nan)
+        f_i = self._pick(f_cmd_n, idx)
+        return sev_n, np.where(f_i > _EPS, sev_n / np.maximum(f_i, _EPS), np.nan)
+
+    def severity_projection(self, d: np.ndarray, idx: np.ndarray, f_cmd_n: np.ndarray | None = None):
+        m = self.mixer[:, idx].T * self._w_proj          # (built exactly as severity_projection does)
+        sev_n = -((d * self._w_proj) * m).sum(axis=1) / np.maximum((m * m).sum(axis=1), _EPS)
+        if f_cmd_n is None:
+            return sev_n, np.full_like(sev_n, np.nan)
+        f_i = self._pick(f_cmd_n, idx)
+        return sev_n, np.where(f_i > _EPS, sev_n / np.maximum(f_i, _EPS), np.nan)
+
+
 def check_severity(fraction: float, name: str = "severity") -> float:
     """Validate a loss fraction in [0, 1] (used for fault injection and configuration)."""
     f = float(fraction)

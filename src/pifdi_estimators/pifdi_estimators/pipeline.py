@@ -24,7 +24,7 @@ from .airframe import Airframe
 from .detection import CusumDetector, ThresholdDetector
 from .dob import DisturbanceObserver
 from .frames import quat_to_rotmat
-from .isolation import isolate, isolation_scores, severity, severity_projection
+from .isolation import MixerIsolation, _row_norm, isolate, isolation_scores, severity, severity_projection
 from .params import ParameterError, get_choice, get_float, get_int, get_vector
 from .rotor import RotorLag
 from .wind_ekf import BACKENDS, MEASUREMENTS, WindEKF
@@ -328,6 +328,10 @@ class IsolatorStage:
         self.complete_sev = np.zeros((self.B, 2))           # its [severity N, fraction] when reported
         self._prev_kind = np.zeros(self.B, dtype=int)
         self._prev_f_i = np.zeros(self.B)                   # commanded thrust of the motor while kind 3 [N]
+        self._isolation = MixerIsolation(self.af.mixer, self._iso_weights)
+        self._smooth_alpha: dict[float, float] = {}
+        self._false = np.zeros(self.B, dtype=bool)
+        self._thr_fixed = None
         self.rls = None
         if self.cfg.online_calibration:
             from .calibration import MomentCoefficientRLS
@@ -336,15 +340,22 @@ class IsolatorStage:
     def threshold_for(self, airspeed_m_s=None) -> np.ndarray:
         """Threshold in force (B,) [N m] for the estimated horizontal airspeed (B,) [m/s]."""
         if self.cfg.threshold_mode == "fixed" or airspeed_m_s is None:
-            return np.broadcast_to(np.asarray(self.threshold_n_m, float), (self.B,))
+            src = self.threshold_n_m
+            if self._thr_fixed is None or self._thr_fixed[0] is not src:
+                self._thr_fixed = (src, np.broadcast_to(np.asarray(src, float), (self.B,)))
+            return self._thr_fixed[1]
         return np.interp(airspeed_m_s, self.cfg.schedule_airspeed_m_s, self.cfg.schedule_threshold_n_m)
 
     def step(self, t_s: float, d_total_n_m, d_wind_n_m, f_cmd_n=None, airspeed_m_s=None,
              thrust_deficit_n=None) -> IsolatorOutput:
+        # Hot path of the Monte Carlo: the branches on "any vehicle of the batch ..." skip
+        # the work whose result is known (nothing settled, nothing detected, no complete
+        # failure); the arrays they leave are exactly those the full expressions give.
         B = self.B
         d_total = batch_array(d_total_n_m, "d_total_n_m", B, (3,))
         d_wind = batch_array(d_wind_n_m, "d_wind_n_m", B, (3,))
         dt = self.clock.tick(t_s)
+        t = float(t_s)
         f_model = self.lag.step(dt, f_cmd_n) if f_cmd_n is not None else None
         if self.rls is not None:
             # d_wind = C_nominal (.) phi for both laws: recover phi, use the calibrated C instead
@@ -352,18 +363,21 @@ class IsolatorStage:
             phi = np.where(c_nom != 0, d_wind / np.where(c_nom != 0, c_nom, 1.0), 0.0)
             d_wind = self.rls.C * phi
         d_fault = d_total - d_wind                                   # eq. (4)
-        norm = np.linalg.norm(d_fault, axis=1)
+        norm = _row_norm(d_fault)
         if self.r_smooth is None or self.cfg.smoothing_s <= 0:
             self.r_smooth = d_fault.copy()
         else:
-            a = np.exp(-dt / self.cfg.smoothing_s)
+            a = self._smooth_alpha.get(dt)
+            if a is None:
+                a = self._smooth_alpha[dt] = np.exp(-dt / self.cfg.smoothing_s)
             self.r_smooth = a * self.r_smooth + (1 - a) * d_fault
-        scores = isolation_scores(self.r_smooth, self.af.mixer, self._iso_weights)   # eq. (6)
+        iso = self._isolation
+        scores = iso.scores(self.r_smooth)                           # eq. (6)
         best = isolate(scores)
         arm_time = self.cfg.arm_time_s + (self.cfg.calibration_warmup_s if self.rls is not None else 0.0)
-        armed = (float(t_s) - self.clock.t0) >= arm_time
+        armed = (t - self.clock.t0) >= arm_time
         w_ax = self._weights
-        stat = norm if w_ax is None else np.linalg.norm(d_fault * w_ax, axis=1)
+        stat = norm if w_ax is None else _row_norm(d_fault * w_ax)
         thr = self.threshold_for(airspeed_m_s)
         enabled = armed
         if self.cfg.inhibit_on_saturation and f_cmd_n is not None:
@@ -373,69 +387,90 @@ class IsolatorStage:
             # first, the saturation is the controller answering a fault, and it is not inhibited.
             fc = np.asarray(f_cmd_n, dtype=float)
             sat = ((fc >= self.af.f_max_n * (1 - 1e-9)) | (fc <= self.af.f_min_n + 1e-9)).any(axis=1)
-            t = float(t_s)     # start times are inf outside a run, so min() keeps a run's first sample
+            # start times are inf outside a run, so min() keeps a run's first sample
             self.sat_start_s = np.where(sat, np.minimum(self.sat_start_s, t), np.inf)
             self.above_start_s = np.where(stat > thr, np.minimum(self.above_start_s, t), np.inf)
             enabled = armed & ~(sat & (self.sat_start_s < self.above_start_s - SATURATION_LEAD_S))
-        new = self.detector.step(float(t_s), stat, enabled, threshold_n_m=thr)
+        new = self.detector.step(t, stat, enabled, threshold_n_m=thr)
         if self.rls is not None:   # learn only while nothing is suspected
             quiet = (~self.detector.detected) & ((stat < self.cfg.calibration_freeze_fraction * thr) | (not armed))
             self.rls.update(phi, d_total, quiet)
-        self.latched_motor = np.where(new, best, self.latched_motor)
         det = self.detector.detected
-        motor = np.where(det, self.latched_motor, best)
-        # running mean of the residual since the detection (exponential once the window is full)
-        n_max = max(1.0, self.cfg.severity_window_s / dt)
-        settled = det & (float(t_s) >= self.detector.detection_time_s + self.cfg.severity_delay_s - 1e-9)
-        self.n_sev = np.where(settled, np.minimum(self.n_sev + 1, n_max), 0.0)
-        w = np.where(settled, 1.0 / np.maximum(self.n_sev, 1.0), 0.0)[:, None]
-        self.r_sev = np.where(settled[:, None], (1 - w) * self.r_sev + w * d_fault, 0.0)
-        r_for_sev = np.where(settled[:, None], self.r_sev, self.r_smooth)
-        # once settled, the isolation is refined on the mean residual (more evidence, same rule)
-        sc_settled = isolation_scores(self.r_sev, self.af.mixer, self._iso_weights)
-        refined = isolate(sc_settled)
-        if self.cfg.sign_test and thrust_deficit_n is not None:
-            # loss or gain? eq. 6 assumes a loss (direction -m_i); a thrust *gain* on motor j points
-            # along +m_j, and on mirror pairs (m_j = -m_i) the two are the same moment. The mean
-            # thrust deficit (> 0 loss, < 0 gain) decides; elsewhere the better-aligned hypothesis.
-            dfc = np.asarray(thrust_deficit_n, dtype=float)
-            self.deficit_sev = np.where(settled, (1 - w[:, 0]) * self.deficit_sev + w[:, 0] * dfc, 0.0)
-            best_gain = np.argmin(sc_settled, axis=1)
-            s_loss = np.take_along_axis(sc_settled, refined[:, None], 1)[:, 0]
-            s_gain = -np.take_along_axis(sc_settled, best_gain[:, None], 1)[:, 0]
-            tie = np.abs(s_loss - s_gain) < 0.05
-            gain = np.where(tie, self.deficit_corrected(refined) < 0.0, s_gain > s_loss)
-            self.gain = np.where(settled, gain, False)
-            refined = np.where(self.gain, best_gain, refined)
-        self.latched_motor = np.where(settled & ~self.complete, refined, self.latched_motor)
-        motor = np.where(det, self.latched_motor, best)
+        any_det = bool(det.any())
+        if any_det:
+            self.latched_motor = np.where(new, best, self.latched_motor)
+            # running mean of the residual since the detection (exponential once the window is full)
+            settled = det & (t >= self.detector.detection_time_s + self.cfg.severity_delay_s - 1e-9)
+            any_settled = bool(settled.any())
+        else:     # new is all False: latched_motor is unchanged
+            settled, any_settled = self._false, False
+        if any_settled:
+            n_max = max(1.0, self.cfg.severity_window_s / dt)
+            self.n_sev = np.where(settled, np.minimum(self.n_sev + 1, n_max), 0.0)
+            w = np.where(settled, 1.0 / np.maximum(self.n_sev, 1.0), 0.0)[:, None]
+            self.r_sev = np.where(settled[:, None], (1 - w) * self.r_sev + w * d_fault, 0.0)
+            r_for_sev = np.where(settled[:, None], self.r_sev, self.r_smooth)
+            # once settled, the isolation is refined on the mean residual (more evidence, same rule)
+            sc_settled = iso.scores(self.r_sev)
+            refined = isolate(sc_settled)
+            if self.cfg.sign_test and thrust_deficit_n is not None:
+                # loss or gain? eq. 6 assumes a loss (direction -m_i); a thrust *gain* on motor j points
+                # along +m_j, and on mirror pairs (m_j = -m_i) the two are the same moment. The mean
+                # thrust deficit (> 0 loss, < 0 gain) decides; elsewhere the better-aligned hypothesis.
+                dfc = np.asarray(thrust_deficit_n, dtype=float)
+                self.deficit_sev = np.where(settled, (1 - w[:, 0]) * self.deficit_sev + w[:, 0] * dfc, 0.0)
+                best_gain = np.argmin(sc_settled, axis=1)
+                s_loss = np.take_along_axis(sc_settled, refined[:, None], 1)[:, 0]
+                s_gain = -np.take_along_axis(sc_settled, best_gain[:, None], 1)[:, 0]
+                tie = np.abs(s_loss - s_gain) < 0.05
+                gain = np.where(tie, self.deficit_corrected(refined) < 0.0, s_gain > s_loss)
+                self.gain = np.where(settled, gain, False)
+                refined = np.where(self.gain, best_gain, refined)
+            self.latched_motor = np.where(settled & ~self.complete, refined, self.latched_motor)
+        else:
+            # nothing settled: the running mean, its scores and the loss/gain test are all zero
+            if self.n_sev.any() or self.r_sev.any():
+                self.n_sev, self.r_sev = np.zeros(B), np.zeros((B, 3))
+            r_for_sev = self.r_smooth
+            if self.cfg.sign_test and thrust_deficit_n is not None:
+                if self.deficit_sev.any():
+                    self.deficit_sev = np.zeros(B)
+                if self.gain.any():
+                    self.gain = np.zeros(B, dtype=bool)
+        motor = np.where(det, self.latched_motor, best) if any_det else best
         if self._iso_weights is None:
-            sev_n, frac = severity(r_for_sev, self.af.mixer, motor, f_model)   # eq. (7), a size >= 0
-            sev_n = np.where(self.gain, -sev_n, sev_n)                          # a gain is a negative loss
-            frac = np.where(self.gain, -frac, frac)
+            sev_n, frac = iso.severity(r_for_sev, motor, f_model)   # eq. (7), a size >= 0
+            if self.gain.any():                                       # a gain is a negative loss
+                sev_n = np.where(self.gain, -sev_n, sev_n)
+                frac = np.where(self.gain, -frac, frac)
         else:   # signed already: a gain on the motor projects onto -m_i as a negative loss
-            sev_n, frac = severity_projection(r_for_sev, self.af.mixer, motor, f_model, self._iso_weights)
-        kind = np.where(~det, 0, np.where(self.gain, 2, np.where(frac >= self.cfg.complete_failure_fraction, 3, 1)))
+            sev_n, frac = iso.severity_projection(r_for_sev, motor, f_model)
+        if any_det:
+            kind = np.where(~det, 0, np.where(self.gain, 2, np.where(frac >= self.cfg.complete_failure_fraction, 3, 1)))
+        else:
+            kind = np.zeros(B, dtype=int)
         # a complete failure stays reported once the motor is no longer commanded (dropped from
         # the allocation): its residual and fraction vanish then, so the last complete-failure
         # report is held, with fraction 1 and in newtons the thrust the motor was producing
         if f_model is not None:
-            f_i = np.take_along_axis(f_model, motor[:, None], 1)[:, 0]
-            newly = (self._prev_kind == 3) & (f_i < COMPLETE_IDLE_FRACTION * self.af.hover_thrust_n) & ~self.complete
-            if newly.any():
-                self.complete_sev = np.where(newly[:, None], np.stack([self._prev_f_i, np.ones(self.B)], axis=1),
-                                             self.complete_sev)
-                self.complete |= newly
-            self._prev_f_i = np.where(kind == 3, f_i, self._prev_f_i)
+            was3, is3 = self._prev_kind == 3, kind == 3
+            if was3.any() or is3.any():
+                f_i = np.take_along_axis(f_model, motor[:, None], 1)[:, 0]
+                newly = was3 & (f_i < COMPLETE_IDLE_FRACTION * self.af.hover_thrust_n) & ~self.complete
+                if newly.any():
+                    self.complete_sev = np.where(newly[:, None], np.stack([self._prev_f_i, np.ones(self.B)], axis=1),
+                                                 self.complete_sev)
+                    self.complete |= newly
+                self._prev_f_i = np.where(is3, f_i, self._prev_f_i)
         self._prev_kind = kind
-        kind = np.where(self.complete, 3, kind)
-        sev_n = np.where(self.complete, self.complete_sev[:, 0], sev_n)
-        frac = np.where(self.complete, self.complete_sev[:, 1], frac)
-        motor = np.where(self.complete, self.latched_motor, motor)
-        return IsolatorOutput(float(t_s), d_fault, norm, scores, motor, sev_n, frac, armed,
-                              self.detector.detected.copy(), new, self.detector.detection_time_s.copy(),
+        if self.complete.any():
+            kind = np.where(self.complete, 3, kind)
+            sev_n = np.where(self.complete, self.complete_sev[:, 0], sev_n)
+            frac = np.where(self.complete, self.complete_sev[:, 1], frac)
+            motor = np.where(self.complete, self.latched_motor, motor)
+        return IsolatorOutput(t, d_fault, norm, scores, motor, sev_n, frac, armed,
+                              det.copy(), new, self.detector.detection_time_s.copy(),
                               stat, thr, kind)
-
 
     def deficit_corrected(self, motor_idx: np.ndarray) -> np.ndarray:
         """Mean thrust deficit [N] with the vertical-wind error taken out through the yaw axis.
