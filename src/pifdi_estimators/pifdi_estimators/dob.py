@@ -34,6 +34,10 @@ class DisturbanceObserver:
         if J.shape != (3, 3):
             raise ValueError(f"DOB: inertia must be 3x3, got {J.shape}")
         self.batch_size, self.J_n, self.tau_s = int(batch_size), J, float(tau_s)
+        d = np.diag(J)
+        # diagonal J_n: "w @ J_n.T" is one product per axis (the other terms are exact zeros)
+        self._J_diag = d.copy() if np.array_equal(J, np.diag(d)) else None
+        self._alpha: dict[float, float] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -45,12 +49,14 @@ class DisturbanceObserver:
         B = self.batch_size
         w = batch_array(omega_b_rad_s, "omega_b_rad_s", B, (3,))
         u = batch_array(u_m_n_m, "u_m_n_m", B, (3,))
-        p = w @ self.J_n.T
+        p = w * self._J_diag if self._J_diag is not None else w @ self.J_n.T
         u_eff = u - cross(w, p)
         if self._yp is None:  # start in steady state: d = -(u - w x Jw)
             self._yp, self._yu = p.copy(), u_eff.copy()
         else:
-            alpha = np.exp(-positive_dt(dt_s) / self.tau_s)
+            alpha = self._alpha.get(dt_s)
+            if alpha is None:
+                alpha = self._alpha[dt_s] = np.exp(-positive_dt(dt_s) / self.tau_s)
             self._yp = alpha * self._yp + (1 - alpha) * 0.5 * (p + self._p_prev)
             self._yu = alpha * self._yu + (1 - alpha) * 0.5 * (u_eff + self._u_prev)
         self._p_prev, self._u_prev = p, u_eff

@@ -14,6 +14,7 @@ batch axis B. Body frame FRD, world NED, SI units.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -148,7 +149,7 @@ class _Clock:
 
     def tick(self, t_s: float) -> float:
         t = float(t_s)
-        if not np.isfinite(t):
+        if not math.isfinite(t):
             raise InputError(f"stamp must be finite, got {t_s}")
         if self.t_prev is None:
             self.t0, self.t_prev = t, t
@@ -185,6 +186,9 @@ class WindStage:
         self.lag = RotorLag(self.B, 4, self.af.rotor_tau_s)
         self.ekf.reset()
         self._initialised = False
+        self._H_t = np.empty((2, 2, self.B))
+        self._deficit_inputs = None
+        self._thrust_deficit_n = None
 
     def step(self, t_s: float, f_b_m_s2, q_nb, v_n_m_s, wrench_cmd,
              fault_declared=None, lost_thrust_n=None) -> tuple[np.ndarray, np.ndarray]:
@@ -218,8 +222,14 @@ class WindStage:
             # z = f_b,xy = k [R^T (w - v)]_xy with w = [x, 0]: thrust-free
             RT = np.swapaxes(R, 1, 2)
             z = f_b[:, :2]
-            H = k * RT[:, :2, :2]
             off = -k * (RT[:, :2, :] @ v[:, :, None])[:, :, 0]
+            if self.ekf.backend == "vectorized" and self._initialised:
+                # the batched filter works on component-major arrays: H_t[i, j] = k R[:, j, i]
+                H_t = np.multiply(k, np.transpose(R[:, :2, :2], (2, 1, 0)), out=self._H_t)
+                wind = np.zeros((B, 3))
+                wind[:, :2] = self.ekf.step_2d_t(dt, z.T, off.T, H_t).T
+                return self._finish(wind, v, f_b, R, wrench)
+            H = k * RT[:, :2, :2]
         else:
             z = (R @ f_b[:, :, None])[:, :2, 0]
             a_thrust = R[:, :2, 2] * (-wrench[:, 0:1] / self.af.mass_kg)
@@ -234,14 +244,26 @@ class WindStage:
         else:
             x = self.ekf.step(dt, z, off, H)
             wind = np.concatenate([x, np.zeros((B, 1))], axis=1)
+        return self._finish(wind, v, f_b, R, wrench)
+
+    def _finish(self, wind, v, f_b, R, wrench):
         v_rel = wind - v
         self.airspeed_m_s = np.sqrt(v_rel[:, 0] ** 2 + v_rel[:, 1] ** 2)   # estimated horizontal airspeed
-        # thrust deficit [N]: modelled thrust minus the thrust the accelerometer's z axis shows,
-        # f_b,z = -T/m + k [R^T v_rel]_z  ->  T_meas = -m (f_b,z - k [R^T v_rel]_z); > 0 for a loss
-        drag_z = k * np.einsum("bj,bj->b", R[:, :, 2], v_rel)
-        self.thrust_deficit_n = wrench[:, 0] + self.af.mass_kg * (f_b[:, 2] - drag_z)
+        self._deficit_inputs = (wrench, f_b[:, 2].copy(), R, v_rel)
+        self._thrust_deficit_n = None
         d_wind = wind_moment(self.af.wind_moment_law, self.af.c_moment_n_s, v_rel, R)
         return wind, d_wind
+
+    @property
+    def thrust_deficit_n(self) -> np.ndarray:
+        """Thrust deficit (B,) [N] at the last step (computed when first asked for)."""
+        if self._thrust_deficit_n is None and self._deficit_inputs is not None:
+            wrench, f_bz, R, v_rel = self._deficit_inputs
+            # modelled thrust minus the thrust the accelerometer's z axis shows,
+            # f_b,z = -T/m + k [R^T v_rel]_z  ->  T_meas = -m (f_b,z - k [R^T v_rel]_z); > 0 for a loss
+            drag_z = self.ekf.H_gain * np.einsum("bj,bj->b", R[:, :, 2], v_rel)
+            self._thrust_deficit_n = wrench[:, 0] + self.af.mass_kg * (f_bz - drag_z)
+        return self._thrust_deficit_n
 
 
 class DobStage:
@@ -559,8 +581,9 @@ class FdiPipeline:
                                       lost_thrust_n=self._lost_thrust_n)
         d_total = self.dob.step(s.t_s, s.omega_b_rad_s, wrench_cmd)
         iso = self.isolator.step(s.t_s, d_total, d_wind, f_cmd, airspeed_m_s=self.wind.airspeed_m_s,
-                                 thrust_deficit_n=self.wind.thrust_deficit_n)
-        self._lost_thrust_n = lost_thrust(iso)
+                                 thrust_deficit_n=self.wind.thrust_deficit_n if self.cfg.sign_test else None)
+        if self.wind.three_d:    # (the other wind measurements do not use it)
+            self._lost_thrust_n = lost_thrust(iso)
         base_r, base_new = self.baseline.step(s.t_s, d_total)
         return {"wind_n_m_s": wind, "d_wind_n_m": d_wind, "d_total_n_m": d_total, "iso": iso,
                 "baseline_residual_n_m": base_r, "baseline_new": base_new}

@@ -24,6 +24,7 @@ class RotorLag:
         self.batch_size, self.width, self.tau_s = int(batch_size), int(width), float(tau_s)
         self.value: np.ndarray | None = None
         self._cmd_prev: np.ndarray | None = None
+        self._alpha: dict[float, float] = {}       # exp(-dt / tau) per dt seen
 
     def reset(self) -> None:
         self.value = None
@@ -40,7 +41,9 @@ class RotorLag:
         if self.value is None:
             self.value = cmd.copy()
         else:
-            alpha = np.exp(-positive_dt(dt_s) / self.tau_s)
+            alpha = self._alpha.get(dt_s)
+            if alpha is None:
+                alpha = self._alpha[dt_s] = np.exp(-positive_dt(dt_s) / self.tau_s)
             self.value = alpha * self.value + (1.0 - alpha) * self._cmd_prev
         self._cmd_prev = cmd.copy()
         return self.value

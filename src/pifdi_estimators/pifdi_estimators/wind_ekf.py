@@ -119,7 +119,11 @@ class WindEKF:
                 self._kf.append(kf)
         else:
             self._x = np.zeros((B, n))
-            self._P = np.broadcast_to(P0, (B, n, n)).copy()
+            if n == 2:   # component-major (2, 2, B): see _step_2d
+                self._Pt = np.broadcast_to(P0[:, :, None], (n, n, B)).copy()
+            else:
+                self._P = np.broadcast_to(P0, (B, n, n)).copy()
+        self._Q2: dict[float, np.ndarray] = {}
 
     def set_state(self, x_n_m_s: np.ndarray) -> None:
         """Overwrite the estimate (B, n) [m/s], e.g. from the first measurement."""
@@ -141,6 +145,8 @@ class WindEKF:
     def P(self) -> np.ndarray:
         if self.backend == "filterpy":
             return np.stack([kf.P for kf in self._kf])
+        if self.dim == 2:
+            return np.ascontiguousarray(np.moveaxis(self._Pt, 2, 0))
         return self._P
 
     # ------------------------------------------------------------------ step
@@ -169,52 +175,60 @@ class WindEKF:
                 Hi, oi = H[i], off[i].reshape(2, 1)
                 kf.update(z[i].reshape(2, 1), lambda x, Hi=Hi: Hi, lambda x, Hi=Hi, oi=oi: oi + Hi @ x)
             return self.x
-        # vectorised twin of filterpy's predict() + update() (Joseph form), with the 2x2
-        # products written out element by element (much cheaper than stacked matmuls)
-        P = self._P + Q
-        h00, h01, h10, h11 = H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1]
-        p00, p01, p10, p11 = P[:, 0, 0], P[:, 0, 1], P[:, 1, 0], P[:, 1, 1]
-        # PHT = P H^T
-        a00 = p00 * h00 + p01 * h01
-        a01 = p00 * h10 + p01 * h11
-        a10 = p10 * h00 + p11 * h01
-        a11 = p10 * h10 + p11 * h11
-        r = self.R[0, 0]
-        # S = H PHT + R, and its inverse
-        s00 = h00 * a00 + h01 * a10 + r
-        s01 = h00 * a01 + h01 * a11
-        s10 = h10 * a00 + h11 * a10
-        s11 = h10 * a01 + h11 * a11 + r
-        det = s00 * s11 - s01 * s10
-        i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
-        # K = PHT S^-1
-        k00 = a00 * i00 + a01 * i10
-        k01 = a00 * i01 + a01 * i11
-        k10 = a10 * i00 + a11 * i10
-        k11 = a10 * i01 + a11 * i11
-        x0, x1 = self._x[:, 0], self._x[:, 1]
-        y0 = z[:, 0] - (off[:, 0] + h00 * x0 + h01 * x1)
-        y1 = z[:, 1] - (off[:, 1] + h10 * x0 + h11 * x1)
-        xn = np.empty_like(self._x)
-        xn[:, 0] = x0 + k00 * y0 + k01 * y1
-        xn[:, 1] = x1 + k10 * y0 + k11 * y1
-        self._x = xn
-        # Joseph form: (I - K H) P (I - K H)^T + K R K^T
-        m00 = 1.0 - (k00 * h00 + k01 * h10)
-        m01 = -(k00 * h01 + k01 * h11)
-        m10 = -(k10 * h00 + k11 * h10)
-        m11 = 1.0 - (k10 * h01 + k11 * h11)
-        b00 = m00 * p00 + m01 * p10
-        b01 = m00 * p01 + m01 * p11
-        b10 = m10 * p00 + m11 * p10
-        b11 = m10 * p01 + m11 * p11
-        Pn = np.empty_like(P)
-        Pn[:, 0, 0] = b00 * m00 + b01 * m01 + r * (k00 * k00 + k01 * k01)
-        Pn[:, 0, 1] = b00 * m10 + b01 * m11 + r * (k00 * k10 + k01 * k11)
-        Pn[:, 1, 0] = b10 * m00 + b11 * m01 + r * (k10 * k00 + k11 * k01)
-        Pn[:, 1, 1] = b10 * m10 + b11 * m11 + r * (k10 * k10 + k11 * k11)
-        self._P = Pn
+        # vectorised twin of filterpy's predict() + update() (Joseph form)
+        self._x = self._step_2d(dt, z.T, off.T, np.transpose(H, (1, 2, 0))).T.copy()
         return self._x
+
+    def step_2d_t(self, dt_s: float, z_t, off_t, H_t) -> np.ndarray:
+        """:meth:`step` of the 2-D vectorised filter on component-major inputs (``z_t``,
+        ``off_t`` (2, B), ``H_t`` (2, 2, B)), which the caller has checked; returns the
+        estimate as (2, B) (``x`` holds it as (B, 2))."""
+        xn = self._step_2d(positive_dt(dt_s), z_t, off_t, H_t)
+        self._x = xn.T.copy()
+        return xn
+
+    def _step_2d(self, dt: float, z_t, off_t, H_t) -> np.ndarray:
+        """The 2-D vectorised step on component-major arrays: ``z_t``, ``off_t`` (2, B),
+        ``H_t`` (2, 2, B) [i, j, b] = H_b[i, j]; returns the new estimate (2, B).
+
+        The 2x2 products are written element by element, each entry the same sum of two
+        products as filterpy's matrix expressions, as broadcasts over (2, 2, B) arrays
+        whose inner loop runs over the batch (a few calls for each matrix product).
+        """
+        r = self.R[0, 0]
+        q = self._Q2.get(dt)
+        if q is None:
+            q = self._Q2[dt] = (np.eye(2) * (self.q_c * dt))[:, :, None]
+        P = self._Pt + q                                           # predict: P + Q
+
+        def mul(X, Y):       # [i, j] = X[i, 0] Y[0, j] + X[i, 1] Y[1, j]  (X Y)
+            return X[:, None, 0] * Y[None, 0, :] + X[:, None, 1] * Y[None, 1, :]
+
+        def mul_t(X, Y):     # [i, j] = X[i, 0] Y[j, 0] + X[i, 1] Y[j, 1]  (X Y^T)
+            return X[:, None, 0] * Y[None, :, 0] + X[:, None, 1] * Y[None, :, 1]
+
+        A = mul_t(P, H_t)                                          # P H^T
+        S = mul(H_t, A)                                            # H P H^T + R
+        S[0, 0] += r
+        S[1, 1] += r
+        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+        Si = np.empty_like(S)
+        Si[0, 0], Si[1, 1] = S[1, 1], S[0, 0]
+        np.negative(S[0, 1], out=Si[0, 1])
+        np.negative(S[1, 0], out=Si[1, 0])
+        Si /= det
+        K = mul(A, Si)                                             # P H^T S^-1
+        x = self._x.T
+        y = z_t - ((off_t + H_t[:, 0] * x[0]) + H_t[:, 1] * x[1])
+        xn = (x + K[:, 0] * y[0]) + K[:, 1] * y[1]
+        # Joseph form: (I - K H) P (I - K H)^T + K R K^T
+        M = mul(K, H_t)
+        M[0, 0] = 1.0 - M[0, 0]
+        M[1, 1] = 1.0 - M[1, 1]
+        np.negative(M[0, 1], out=M[0, 1])
+        np.negative(M[1, 0], out=M[1, 0])
+        self._Pt = mul_t(mul(M, P), M) + r * mul_t(K, K)
+        return xn
 
     def _step_3d(self, dt, z, off, H, freeze_vertical):
         """3-D step: filterpy per vehicle, or the same equations on stacked (B, 3, 3) arrays."""
