@@ -70,3 +70,64 @@ def test_without_reconfiguration_the_same_failures_do_worse(runs):
     assert np.all(r["max_alt_dev_after_fault_m"] > 5 * rc["max_alt_dev_after_fault_m"])
     assert np.sum(r["max_alt_dev_after_fault_m"] > 1.0) >= 2
 
+
+
+def _reachable_with_yaw_balanced(af, failed, thrust_n, torque_rp):
+    """Smallest ||[T, tau_x, tau_y, tau_z = 0] error|| the motors left can reach in their limits."""
+    from scipy.optimize import lsq_linear
+    keep = ~failed
+    target = np.array([thrust_n, torque_rp[0], torque_rp[1], 0.0])
+    res = lsq_linear(af.allocation[:, keep], target, bounds=(af.f_min_n, af.f_max_n), method="bvls")
+    return float(np.linalg.norm(af.allocation[:, keep] @ res.x - target))
+
+
+def test_yaw_balanced_trim_lies_inside_a_one_sided_cone():
+    """With one motor out of the Hexa-X, the torques the other five make with yaw balanced
+    form a cone with its apex at zero: the trim point has the margin it was asked for in
+    every direction, while the opposite torque cannot be made at all with yaw balanced."""
+    af = build_airframe(merged_params())
+    ra = ReducedAllocation(af)
+    T = 1.05 * af.mass_kg * af.gravity_m_s2
+    for m in range(6):
+        failed = np.arange(6) == m
+        c = ra.yaw_balanced_trim(failed, T, 0.4)
+        assert 0.3 < np.linalg.norm(c) < 1.0, c
+        for a in np.linspace(0, 2 * np.pi, 12, endpoint=False):
+            u = np.array([np.cos(a), np.sin(a)])
+            assert _reachable_with_yaw_balanced(af, failed, T, c + 0.39 * u) < 1e-6, (m + 1, a)
+        assert _reachable_with_yaw_balanced(af, failed, T, -c) > 0.05, m + 1
+
+
+@pytest.fixture(scope="module")
+def flapping_runs():
+    """Case 1's wind in the flapping world, motors 3, 4 and 5 out: the failures that
+    holding the heading cannot ride out there (measured 88, 53 and 28 m of altitude lost
+    in 8 s)."""
+    trials = _trials_for((3, 4, 5))
+    out = {}
+    for strategy in ("yaw_last", "weathervane"):
+        p = merged_params(["config/presets/flapping.yaml", "config/presets/robust.yaml"],
+                          {"wind_ekf.backend": "vectorized", "controller.reconfigure_on_failure": True,
+                           "controller.failure_strategy": strategy})
+        out[strategy] = run_summary(p, trials, 12.0, 0.2327)      # 6 s after the failure
+    return out
+
+
+def _trials_for(motors):
+    base = load_scenario("case1").trial
+    out = []
+    for m in motors:
+        t = copy.deepcopy(base)
+        t.seed, t.gusts = 299 + m, []
+        t.fault = {"mode": "complete_failure", "motor": m, "t_start_s": 6.0}
+        out.append(t)
+    return out
+
+
+def test_weathervaning_holds_the_failures_that_yaw_last_loses(flapping_runs):
+    """Turning the heading until the wind moment is one the five motors balance with yaw
+    held keeps the altitude within 1 m; giving up yaw alone lets the vehicle spin up and fall."""
+    wv, yl = flapping_runs["weathervane"], flapping_runs["yaw_last"]
+    assert wv["det_motor"].tolist() == [3, 4, 5] and np.all(wv["det_kind"] == 3)
+    assert np.all(wv["max_alt_dev_after_fault_m"] < 1.0), wv["max_alt_dev_after_fault_m"]
+    assert np.sum(yl["max_alt_dev_after_fault_m"] > 5.0) >= 2, yl["max_alt_dev_after_fault_m"]

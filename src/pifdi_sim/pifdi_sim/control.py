@@ -31,6 +31,20 @@ so thrust, roll and pitch are met whenever the remaining motors can meet them, a
 takes what is left (on a Hexa-X with one motor out, balancing yaw means switching the
 opposite motor off too, leaving a quad; when that does not fit, the vehicle spins).
 
+Why it spins: with a motor out, the roll/pitch torques the others make at hover thrust
+*with yaw balanced* form a cone with its apex at zero torque (on a Hexa-X, one sign of the
+failed motor's axis only: :meth:`ReducedAllocation.yaw_balanced_trim`). A wind moment whose
+counter-torque lies outside it can only be met by giving up yaw.
+``controller.failure_strategy``:
+
+- ``yaw_last``: the allocation above, nothing else.
+- ``weathervane`` (default): the heading gets its own rate-limited loop, the yaw weight
+  rises with the yaw-rate error so the vehicle does not spin up, and, with the flapping
+  law (whose moment turns with the vehicle), the heading is turned until the wind moment
+  is one whose counter-torque lies inside the cone with ``failure_trim_margin_n_m`` to
+  spare. The turn goes the way the unbalanced yaw torque already pushes. Under the
+  paper's eq. 2 the wind moment does not depend on the heading: the heading is held.
+
 Gains are per axis and live in config/sim.yaml (``controller.*``).
 """
 from __future__ import annotations
@@ -43,7 +57,12 @@ import numpy as np
 from pifdi_estimators.airframe import Airframe
 from pifdi_estimators.frames import cross, quat_to_rotmat
 from pifdi_estimators.dob import DisturbanceObserver
-from pifdi_estimators.params import get_bool, get_float, get_vector
+from pifdi_estimators.params import get_bool, get_choice, get_float, get_vector
+
+FAILURE_STRATEGIES = ("yaw_last", "weathervane")
+YAW_WEIGHT_MAX = 10.0                 # yaw weight of the reduced allocation at large yaw-rate errors [1/(N m)]
+YAW_WEIGHT_RAMP_RAD_S = (0.5, 2.0)
+TURN_LATCH_RAD = np.deg2rad(20.0)     # heading error below which a turn ends (its direction is free again)    # yaw-rate error over which it rises from 0.1 to YAW_WEIGHT_MAX [rad/s]
 
 
 @dataclass(frozen=True)
@@ -60,6 +79,10 @@ class ControllerGains:
     accel_filter_tau_s: float = 0.05
     dob_tau_s: float = 0.02
     reconfigure_on_failure: bool = False
+    failure_strategy: str = "weathervane"
+    failure_trim_margin_n_m: float = 0.4
+    failure_wind_tau_s: float = 0.5
+    failure_yaw_rate_max_rad_s: float = 1.5
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> "ControllerGains":
@@ -77,6 +100,13 @@ class ControllerGains:
             dob_feedforward=get_bool(p, "controller.dob_feedforward", d.dob_feedforward),
             dob_tau_s=get_float(p, "controller.dob_tau_s", d.dob_tau_s, strictly_positive=True),
             reconfigure_on_failure=get_bool(p, "controller.reconfigure_on_failure", d.reconfigure_on_failure),
+            failure_strategy=get_choice(p, "controller.failure_strategy", FAILURE_STRATEGIES, d.failure_strategy),
+            failure_trim_margin_n_m=get_float(p, "controller.failure_trim_margin_n_m", d.failure_trim_margin_n_m,
+                                              min_value=0.0),
+            failure_wind_tau_s=get_float(p, "controller.failure_wind_tau_s", d.failure_wind_tau_s,
+                                         strictly_positive=True),
+            failure_yaw_rate_max_rad_s=get_float(p, "controller.failure_yaw_rate_max_rad_s",
+                                                 d.failure_yaw_rate_max_rad_s, strictly_positive=True),
         )
 
 
@@ -102,6 +132,7 @@ class ReducedAllocation:
     def __init__(self, af: Airframe):
         self.af = af
         self._pinv: dict[tuple, np.ndarray] = {}
+        self._trim: dict[tuple, np.ndarray] = {}
 
     def _exact(self, failed_row: np.ndarray) -> np.ndarray:
         key = tuple(bool(x) for x in failed_row)
@@ -112,26 +143,92 @@ class ReducedAllocation:
             P = self._pinv[key] = np.linalg.pinv(A)
         return P
 
-    def __call__(self, wrench: np.ndarray, failed: np.ndarray) -> np.ndarray:
-        """Thrusts (B, N) [N] for wrench (B, 4) with ``failed`` (B, N) bool motors left out.
+    def __call__(self, wrench: np.ndarray, failed: np.ndarray, yaw_weight: np.ndarray | None = None) -> np.ndarray:
+        """Thrusts (B, N) [N] for wrench (B, 4) with ``failed`` (B, N) bool motors left out;
+        ``yaw_weight`` (B,) replaces the yaw weight of :attr:`WEIGHTS` per row.
 
         Where the exact four-axis solution (pseudo-inverse) fits in the limits it is the
         least-squares optimum (zero error) and is used directly; elsewhere BVLS."""
         from scipy.optimize import lsq_linear
         af = self.af
         f = np.zeros((wrench.shape[0], af.n_motors))
-        WA = self.WEIGHTS[:, None] * af.allocation
         for b in range(wrench.shape[0]):
             keep = ~failed[b]
             fa = self._exact(failed[b]) @ wrench[b]
             if np.all(fa[keep] >= af.f_min_n) and np.all(fa[keep] <= af.f_max_n):
                 f[b] = fa
             else:
-                res = lsq_linear(WA[:, keep], self.WEIGHTS * wrench[b], bounds=(af.f_min_n, af.f_max_n),
-                                 method="bvls")
+                W = self.WEIGHTS.copy()
+                if yaw_weight is not None:
+                    W[3] = yaw_weight[b]
+                res = lsq_linear(W[:, None] * af.allocation[:, keep], W * wrench[b],
+                                 bounds=(af.f_min_n, af.f_max_n), method="bvls")
                 f[b, keep] = res.x
         f[failed] = 0.0
         return f
+
+    def yaw_balanced_trim(self, failed_row: np.ndarray, thrust_n: float, margin_n_m: float,
+                          n_dirs: int = 16) -> np.ndarray:
+        """Roll/pitch torque (2,) [N m] the remaining motors should trim at, with yaw balanced.
+
+        With a motor out, the torques the others can make with thrust ``thrust_n`` and zero
+        yaw torque form a cone with its apex at zero torque (on a Hexa-X: one sign of the
+        failed motor's own axis only). This is the point of that cone closest to zero
+        (L1) whose every neighbour within ``margin_n_m`` can still be made with yaw
+        balanced, or, if the cone is narrower, 0.8 of its widest margin. Linear programme
+        over the centre c, the margin r and one thrust split per direction u_k::
+
+            min |c|_1   s.t.   A_T f_k = T,  A_yaw f_k = 0,  A_rp f_k = c + r u_k,
+                               f_min <= f_k <= f_max,  r >= r_req
+        """
+        from scipy.optimize import linprog
+        key = (tuple(bool(x) for x in failed_row), float(thrust_n), float(margin_n_m))
+        hit = self._trim.get(key)
+        if hit is not None:
+            return hit
+        af, A = self.af, self.af.allocation
+        keep = np.nonzero(~np.asarray(failed_row, bool))[0]
+        n, K = keep.size, int(n_dirs)
+        ang = 2 * np.pi * np.arange(K) / K
+        U = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        nv = 3 + K * n + 2                   # c (2), r, f_k (K n), |c| bounds (2)
+        A_eq, b_eq = [], []
+        for k in range(K):
+            sl = slice(3 + k * n, 3 + (k + 1) * n)
+            for row, rhs in ((0, thrust_n), (3, 0.0)):
+                a = np.zeros(nv)
+                a[sl] = A[row, keep]
+                A_eq.append(a)
+                b_eq.append(rhs)
+            for j in (0, 1):
+                a = np.zeros(nv)
+                a[sl], a[j], a[2] = A[1 + j, keep], -1.0, -U[k, j]
+                A_eq.append(a)
+                b_eq.append(0.0)
+        A_ub, b_ub = [], []
+        for j in (0, 1):
+            for sign in (1.0, -1.0):
+                a = np.zeros(nv)
+                a[j], a[nv - 2 + j] = sign, -1.0
+                A_ub.append(a)
+                b_ub.append(0.0)
+        bounds = [(None, None)] * 2 + [(0.0, None)] + [(af.f_min_n, af.f_max_n)] * (K * n) + [(0.0, None)] * 2
+        c = np.zeros(nv)
+        c[2] = -1.0
+        widest = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds)
+        if not widest.success:               # no yaw-balanced hover at all: trim at zero torque
+            out = np.zeros(2)
+        else:
+            a = np.zeros(nv)
+            a[2] = -1.0
+            A_ub.append(a)
+            b_ub.append(-min(margin_n_m, 0.8 * widest.x[2]))
+            c = np.zeros(nv)
+            c[nv - 2:] = 1.0
+            res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds)
+            out = res.x[:2].copy() if res.success else widest.x[:2].copy()
+        self._trim[key] = out
+        return out
 
     def shortfall(self, wrench: np.ndarray, failed: np.ndarray) -> float:
         """Smallest ||[T, tau_x, tau_y] error|| the remaining motors can reach within their
@@ -165,6 +262,8 @@ class FlightController:
         self._i_att_lim = self.k.att_integral_limit_n_m / np.maximum(self.k.ki_att, 1e-9)
         self.failed = None       # (B, N) bool motors dropped from the allocation, None = all in use
         self._reduced = ReducedAllocation(self.af)
+        self._turn_sign = None       # (B,) direction of the current heading turn, 0 = none
+        self.wind_moment_f = None    # low-passed DOB estimate of the wind moment FRD [N m] (trim_airspeed)
 
     def set_failed_motors(self, failed: np.ndarray) -> None:
         """Drop motors from the allocation, (B, N) bool (OR-ed with those already dropped)."""
@@ -178,6 +277,14 @@ class FlightController:
         e_p = p_ref_n_m - p_n_m
         self.i_pos = np.clip(self.i_pos + e_p * dt_s, -20.0, 20.0)
         a_des = k.kp_pos * e_p - k.kd_pos * v_n_m_s + k.ki_pos * self.i_pos
+        R = quat_to_rotmat(q_nb)
+        yaw = np.broadcast_to(np.asarray(yaw_ref_rad, float), (self.B,))
+        psi_des = f_rows = None
+        if k.failure_strategy == "weathervane" and self.dob is not None:
+            psi_des, f_rows = self._weathervane(dt_s, R)
+            if f_rows.size:               # tilt about the current heading; the heading has its own loop below
+                yaw = yaw.copy()
+                yaw[f_rows] = np.arctan2(R[f_rows, 1, 0], R[f_rows, 0, 0])
         a_xy = np.sqrt(a_des[:, 0] ** 2 + a_des[:, 1] ** 2)
         if np.any(a_xy > self._a_lim):
             a_des[:, :2] *= np.minimum(1.0, self._a_lim / np.maximum(a_xy, 1e-9))[:, None]
@@ -189,10 +296,8 @@ class FlightController:
                 self.a_des_f = a * self.a_des_f + (1 - a) * a_des
             a_des = self.a_des_f
         F = af.mass_kg * (a_des - self._g_vec)
-        R = quat_to_rotmat(q_nb)
         T = np.maximum(0.0, -(F * R[:, :, 2]).sum(axis=1))
         zb = F * (-1.0 / np.sqrt((F * F).sum(axis=1)))[:, None]
-        yaw = np.broadcast_to(np.asarray(yaw_ref_rad, float), (self.B,))
         xc = np.zeros((self.B, 3))
         xc[:, 0], xc[:, 1] = np.cos(yaw), np.sin(yaw)
         yb = cross(zb, xc)
@@ -216,6 +321,9 @@ class FlightController:
                 a = self._alpha(dt_s, af.rotor_tau_s)
                 self.f_model = a * self.f_model + (1 - a) * self.f_cmd_prev
             tau = tau - self.dob.step(dt_s, w, self.f_model @ af.mixer.T)
+        yaw_weight = None
+        if f_rows is not None and f_rows.size:
+            tau, yaw_weight = self._heading_loop(tau, psi_des, f_rows, R, w)
         wrench = np.empty((self.B, 4))
         wrench[:, 0], wrench[:, 1:] = T, tau
         if self.failed is None or not self.failed.any():
@@ -223,9 +331,77 @@ class FlightController:
         else:
             f_cmd = allocate_yaw_last(af, wrench)
             rows = self.failed.any(axis=1)
-            f_cmd[rows] = self._reduced(wrench[rows], self.failed[rows])
+            f_cmd[rows] = self._reduced(wrench[rows], self.failed[rows],
+                                        None if yaw_weight is None else yaw_weight[rows])
         self.f_cmd_prev = f_cmd
         return f_cmd, wrench
+
+    def _weathervane(self, dt_s, R):
+        """Heading wanted by the ``weathervane`` strategy (module docstring): (psi_des (B,)
+        [rad], rows of the trials with a motor dropped).
+
+        The wind moment is the controller's DOB estimate rotated by the heading psi into the
+        level heading frame, where the flapping law does not depend on psi, and low-passed
+        (``failure_wind_tau_s``, running from the start so a failure finds it settled):
+        ``w_h = Rz(psi) w_b``. The wanted wind moment is ``w* = -tau*``, minus the
+        torque :meth:`ReducedAllocation.yaw_balanced_trim` puts the trim at; the flapping
+        moment turns with the heading, so ``psi_des = angle(w_h) - angle(w*)``. Under the
+        paper's eq. 2, where the heading changes nothing, and in light wind (``|w_h|``
+        below half the margin) the heading is held where it is."""
+        af, k = self.af, self.k
+        psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+        d = self.dob.d_total
+        cp, sp = np.cos(psi), np.sin(psi)
+        w_h = np.stack([cp * d[:, 0] - sp * d[:, 1], sp * d[:, 0] + cp * d[:, 1]], axis=1)
+        if self.wind_moment_f is None:
+            self.wind_moment_f = w_h
+        else:
+            a = self._alpha(dt_s, k.failure_wind_tau_s)
+            self.wind_moment_f = a * self.wind_moment_f + (1 - a) * w_h
+        psi_des = psi.copy()
+        if self.failed is None:
+            return psi_des, np.zeros(0, dtype=int)
+        rows = np.nonzero(self.failed.any(axis=1))[0]
+        if rows.size == 0 or af.wind_moment_law != "flapping":
+            return psi_des, rows
+        T_trim = 1.05 * af.mass_kg * af.gravity_m_s2
+        w_star = np.stack([-self._reduced.yaw_balanced_trim(self.failed[b], T_trim, k.failure_trim_margin_n_m)
+                           for b in rows])
+        w = self.wind_moment_f[rows]
+        strong = np.hypot(w[:, 0], w[:, 1]) > 0.5 * k.failure_trim_margin_n_m
+        want = np.arctan2(w[:, 1], w[:, 0]) - np.arctan2(w_star[:, 1], w_star[:, 0])
+        psi_des[rows] = np.where(strong, want, psi[rows])
+        return psi_des, rows
+
+    def _heading_loop(self, tau, psi_des, rows, R, w):
+        """Yaw of the failed rows: a rate-limited heading loop instead of the attitude loop's
+        yaw axis, ``r_cmd = clip(k_R/k_w wrap(psi_des - psi), +-failure_yaw_rate_max)``,
+        ``tau_z = k_w (r_cmd - r)``; and the yaw weight of the reduced allocation rises from
+        0.1 to 10 (that of roll and pitch) as the rate error grows from 0.5 to 2 rad/s, so
+        the vehicle does not spin up where giving up yaw would let it."""
+        k = self.k
+        psi = np.arctan2(R[rows, 1, 0], R[rows, 0, 0])
+        e = np.angle(np.exp(1j * (psi_des[rows] - psi)))
+        # turn the way the unbalanced yaw torque already turns the vehicle (latched per turn)
+        if self._turn_sign is None:
+            self._turn_sign = np.zeros(self.B)
+        sign = self._turn_sign[rows]
+        tz = self.f_cmd_prev[rows] @ self.af.allocation[3] if self.f_cmd_prev is not None else np.zeros(rows.size)
+        small = np.abs(e) < TURN_LATCH_RAD
+        start = (sign == 0) & ~small
+        sign = np.where(start, np.where(np.abs(tz) > 0.05, np.sign(tz), np.sign(e)), sign)
+        sign = np.where(small, 0.0, sign)
+        self._turn_sign[rows] = sign
+        e = np.where(sign == 0, e, sign * np.mod(sign * e, 2 * np.pi))
+        r_lim = k.failure_yaw_rate_max_rad_s
+        r_cmd = np.clip(k.kr_att[2] / max(k.kw_att[2], 1e-9) * e, -r_lim, r_lim)
+        tau = tau.copy()
+        r_err = r_cmd - w[rows, 2]
+        tau[rows, 2] = k.kw_att[2] * r_err
+        weight = np.full(self.B, ReducedAllocation.WEIGHTS[3])
+        lo, hi = YAW_WEIGHT_RAMP_RAD_S
+        weight[rows] = 0.1 + (YAW_WEIGHT_MAX - 0.1) * np.clip((np.abs(r_err) - lo) / (hi - lo), 0.0, 1.0)
+        return tau, weight
 
     def _alpha(self, dt_s: float, tau_s: float) -> float:
         key = (dt_s, tau_s)
