@@ -7,6 +7,7 @@ autopilots. Each trial of a batch has its own fault.
 """
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,10 +63,23 @@ class FaultSet:
 
     def apply_or_none(self, t_s: float, n_motors: int):
         """As :meth:`apply`, but (None, None) while no trial of the batch has an active fault
-        (the plant then skips the fault arithmetic: same numbers, less work)."""
-        if not np.any((self.mode > 0) & (t_s >= self.t_start_s)):
+        (the plant then skips the fault arithmetic: same numbers, less work).
+
+        Called twice per IMU sample: which faults are active is known from how many of the
+        (sorted) start times have passed, so the arrays are rebuilt only when that changes.
+        The fault arrays must not be changed after the first call."""
+        starts = self.__dict__.get("_starts")
+        if starts is None:
+            starts = self._starts = sorted(float(t) for t, m in zip(self.t_start_s, self.mode) if m > 0)
+        n = bisect.bisect_right(starts, float(t_s))      # faults with t_s >= t_start
+        if n == 0:
             return None, None
-        return self.apply(t_s, n_motors)
+        cached = self.__dict__.get("_started")
+        if cached is not None and cached[0] == (n, n_motors):
+            return cached[1], cached[2]
+        scale, bias = self.apply(t_s, n_motors)
+        self._started = ((n, n_motors), scale, bias)
+        return scale, bias
 
     def apply(self, t_s: float, n_motors: int) -> tuple[np.ndarray, np.ndarray]:
         """(loss_scale (B,N), bias (B,N)) in force at time ``t_s``."""

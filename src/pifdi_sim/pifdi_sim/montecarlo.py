@@ -135,21 +135,31 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     base_sum = np.zeros((B, 3))
     base_n = np.zeros(B)
     last_f_model = None
+    # the first and last fault start of the batch (inf / -inf when none): before the first,
+    # no trial is past its fault; from the last on, every trial is
+    t_fault_min = float(np.min(t_fault))
+    t_fault_max = float(np.max(t_fault))
+    no_capture = np.zeros(B, dtype=bool)
     for k in range(n_steps):
         s = sim.step(truth=False)
         o = fdi.step(s.fdi)
         iso = o["iso"]
         new_rc = sim.apply_fault_report(iso.fault_kind, iso.motor_idx)      # closes the loop if configured
         t = s.t_s
-        out["reconfigured_t"] = np.where(new_rc, t, out["reconfigured_t"])
-        dev = np.abs(sim.plant.state.x[:, 2] - sim.p_ref_n_m[:, 2])
-        out["max_alt_dev_after_fault_m"] = np.where(t >= t_fault, np.maximum(out["max_alt_dev_after_fault_m"], dev),
-                                                    out["max_alt_dev_after_fault_m"])
+        # (the "any" tests below skip updates that would leave every value unchanged)
+        if new_rc.any():
+            out["reconfigured_t"] = np.where(new_rc, t, out["reconfigured_t"])
+        if t >= t_fault_min:
+            dev = np.abs(sim.plant.state.x[:, 2] - sim.p_ref_n_m[:, 2])
+            out["max_alt_dev_after_fault_m"] = np.where(t >= t_fault, np.maximum(out["max_alt_dev_after_fault_m"], dev),
+                                                        out["max_alt_dev_after_fault_m"])
         pre = t < t_fault
-        if iso.armed:
+        any_pre = t < t_fault_max
+        if iso.armed and any_pre:
             out["max_prefault_res"] = np.where(pre, np.maximum(out["max_prefault_res"], iso.residual_norm_n_m),
                                                out["max_prefault_res"])
-            b = np.clip(np.searchsorted(AIRSPEED_BIN_EDGES_M_S, fdi.wind.airspeed_m_s, side="right") - 1, 0, nb - 1)
+            b = np.searchsorted(AIRSPEED_BIN_EDGES_M_S, fdi.wind.airspeed_m_s, side="right") - 1
+            b = np.minimum(np.maximum(b, 0), nb - 1)
             cur = bin_max[rows, b]
             bin_max[rows, b] = np.where(pre, np.maximum(cur, iso.statistic_n_m), cur)
             g = getattr(fdi.isolator.detector, "g", None)
@@ -157,13 +167,13 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
                 out["max_prefault_cusum"] = np.where(pre, np.maximum(out["max_prefault_cusum"], g),
                                                      out["max_prefault_cusum"])
         base_r = o["baseline_residual_n_m"]
-        if fdi.baseline.reference is not None:
+        if fdi.baseline.reference is not None and any_pre:
             bn = np.linalg.norm(base_r, axis=1)
             out["base_max_prefault_res"] = np.where(pre, np.maximum(out["base_max_prefault_res"], bn),
                                                     out["base_max_prefault_res"])
         # PI-FDI: capture the reported diagnosis `settle` seconds after the detection
         det_t = iso.detection_time_s
-        cap = iso.detected & ~captured & (t >= det_t + settle - 1e-9)
+        cap = iso.detected & ~captured & (t >= det_t + settle - 1e-9) if iso.detected.any() else no_capture
         if cap.any() or k == n_steps - 1:
             if k == n_steps - 1:
                 cap = iso.detected & ~captured
@@ -178,10 +188,12 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
             captured |= cap
         # baseline: same detector on the raw DOB change; diagnosis from its mean residual
         bdet = fdi.baseline.detector
-        bt = bdet.detection_time_s
-        in_win = bdet.detected & (t >= bt + cfg.severity_delay_s - 1e-9) & (t < bt + settle - 1e-9)
-        base_sum += np.where(in_win[:, None], base_r, 0.0)
-        base_n += in_win
+        if bdet.detected.any():
+            bt = bdet.detection_time_s
+            in_win = bdet.detected & (t >= bt + cfg.severity_delay_s - 1e-9) & (t < bt + settle - 1e-9)
+            if in_win.any():    # (adding 0.0 elsewhere leaves base_sum's values as they are)
+                base_sum += np.where(in_win[:, None], base_r, 0.0)
+                base_n += in_win
         last_f_model = fdi.isolator.lag.value
         if progress is not None and k % 250 == 0:
             progress(k, n_steps)
