@@ -58,3 +58,17 @@ def test_attitude_conversion_both_ways_preserves_physical_vectors(rng):
     # level, nose north in NED/FRD is level, nose north in ENU/FLU: yaw pi/2 from east
     q = flu_enu_to_frd_ned_quat(np.array([[1.0, 0, 0, 0]]))       # REP-103 identity: nose east
     np.testing.assert_allclose(quat_to_euler(q)[0], [0.0, 0.0, np.pi / 2], atol=1e-12)
+
+
+@pytest.mark.parametrize("B", [1, 2, 3, 150, 151])
+def test_batched_fast_paths_give_the_numbers_of_the_generic_products(B):
+    """quat_to_rotmat, quat_mul and cross on (B, n) arrays build their outer products on
+    contiguous rows; the results must be those of the generic broadcast, bit for bit."""
+    from pifdi_estimators import frames as F
+    rng = np.random.default_rng(B)
+    for _ in range(20):
+        x = rng.standard_normal((B, 19)) * rng.choice([1e-3, 1.0, 30.0])
+        q, p, a, b = x[:, 6:10], x[:, 0:4], x[:, 10:13], x[:, 3:6]
+        np.testing.assert_array_equal(F.quat_to_rotmat(q), (F._outer(q, q) @ F._KR).reshape(B, 3, 3))
+        np.testing.assert_array_equal(F.quat_mul(q, p), F._outer(q, p) @ F._KQ)
+        np.testing.assert_array_equal(F.cross(a, b), F._outer(a, b) @ F._KC)

@@ -53,6 +53,21 @@ def _outer(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (a[..., :, None] * b[..., None, :]).reshape(a.shape[:-1] + (a.shape[-1] * b.shape[-1],))
 
 
+def _outer_rows(a: np.ndarray, b: np.ndarray | None = None) -> np.ndarray:
+    """:func:`_outer` of (B, m) and (B, n) arrays (b = a if None), the same products
+    computed on contiguous (m, B) rows -- one call with an inner loop over the batch instead
+    of a broadcast with an inner loop of n -- and returned in Fortran order (a (B, m n)
+    view). Its products with the coefficient tensors below are then the same BLAS products
+    (BLAS packs either order identically; checked bit for bit in test_frames)."""
+    at = a.T.copy()
+    bt = at if b is None else b.T.copy()
+    return (at[:, None, :] * bt[None, :, :]).reshape(at.shape[0] * bt.shape[0], at.shape[1]).T
+
+
+def _is_batch(x: np.ndarray, n: int) -> bool:
+    return x.ndim == 2 and x.shape[1] == n and x.shape[0] > 0
+
+
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     """(B, 4) unit quaternions -> (B, 3, 3) rotation matrices body->world.
 
@@ -60,12 +75,17 @@ def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     matrix product so that small batches cost a few numpy calls.
     """
     q = np.asarray(q, dtype=float)
+    if _is_batch(q, 4):
+        return (_outer_rows(q) @ _KR).reshape(q.shape[0], 3, 3)
     return (_outer(q, q) @ _KR).reshape(q.shape[:-1] + (3, 3))
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a (x) b, shapes (..., 4)."""
-    return _outer(np.asarray(a, float), np.asarray(b, float)) @ _KQ
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if _is_batch(a, 4) and a.shape == b.shape:
+        return _outer_rows(a, b) @ _KQ
+    return _outer(a, b) @ _KQ
 
 
 def quat_normalize(q: np.ndarray) -> np.ndarray:
@@ -125,7 +145,10 @@ def rotmat_to_quat(R: np.ndarray) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Batched cross product of (..., 3) arrays (cheaper than np.cross for small B)."""
-    return _outer(np.asarray(a, float), np.asarray(b, float)) @ _KC
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if _is_batch(a, 3) and a.shape == b.shape:
+        return _outer_rows(a, b) @ _KC
+    return _outer(a, b) @ _KC
 
 
 # ------------------------------------------------------------ REP-103 conversions

@@ -15,7 +15,7 @@ STREAMS = {"sensors": 1, "turbulence": 2, "scenario": 3}
 class TrialNoise:
     """Duck-types ``Generator.standard_normal((B, k))`` with one stream per trial."""
 
-    def __init__(self, seeds, stream: str, chunk: int = 1024):
+    def __init__(self, seeds, stream: str, chunk: int = 256):
         if stream not in STREAMS:
             raise ValueError(f"unknown noise stream {stream!r}")
         self.seeds = [int(s) for s in np.atleast_1d(seeds)]
@@ -37,7 +37,11 @@ class TrialNoise:
             raise ValueError(f"asked for {B} trials, this stream has {len(self.gens)}")
         pos = self._pos.get(k, self.chunk)
         if pos >= self.chunk:
-            self._buf[k] = np.stack([g.standard_normal((self.chunk, k)) for g in self.gens], axis=0)
+            # each generator fills its own rows in place (no stacking copy); a new buffer each
+            # time, so views handed out earlier keep their numbers
+            buf = self._buf[k] = np.empty((len(self.gens), self.chunk, k))
+            for g, rows in zip(self.gens, buf):
+                g.standard_normal(out=rows)
             pos = 0
         self._pos[k] = pos + 1
         return self._buf[k][:, pos, :]
