@@ -76,6 +76,11 @@ class MultirotorPlant:
         self._c_moment_col = np.asarray(airframe.c_moment_n_s, dtype=float).reshape(3, 1)
         self._g_col = self.g.reshape(3, 1)
         self._qq = self._qw = None                               # outer-product buffers (4, 4|3, B)
+        self._fault_rows = None                                  # (scale, bias, their (N, B) copies)
+        self._ROLL1, self._ROLL2 = np.array([1, 2, 0]), np.array([2, 0, 1])
+        self._W_ROLL1, self._W_ROLL2 = 10 + self._ROLL1, 10 + self._ROLL2     # rows of omega in x.T
+        if self._J_diag is not None:
+            self._J_roll1, self._J_roll2 = self._J_diag[self._ROLL1], self._J_diag[self._ROLL2]
 
     @staticmethod
     def _rows(a, shape) -> np.ndarray:
@@ -161,17 +166,18 @@ class MultirotorPlant:
         z_b *= tq[0]
         z_b += v_rel * self._cd_over_m
         np.add(z_b, self._g_col, out=dx[3:6])
-        Jw = w * self._J_diag if self._J_diag is not None else (w.T @ self.J.T).T.copy()
-        # omega x J omega: two non-zero terms per component, so any summation order is exact
+        # omega x J omega, row c: w[c+1] Jw[c+2] - w[c+2] Jw[c+1] (indices mod 3); two non-zero
+        # terms per component, so any summation order of the matmul gives these numbers
+        w1, w2 = y[self._W_ROLL1], y[self._W_ROLL2]
+        if self._J_diag is not None:                             # Jw = w * diag(J), rolled
+            gyro = w1 * (w2 * self._J_roll2)
+            gyro -= w2 * (w1 * self._J_roll1)
+        else:
+            Jw = (w.T @ self.J.T).T.copy()
+            gyro = w1 * Jw[self._ROLL2]
+            gyro -= w2 * Jw[self._ROLL1]
         m = tq[1:4]
         m += v_rel * self._c_moment_col                          # + tau_w
-        gyro = z_b                                               # (its buffer is free again)
-        np.multiply(w[1], Jw[2], out=gyro[0])
-        gyro[0] -= w[2] * Jw[1]
-        np.multiply(w[2], Jw[0], out=gyro[1])
-        gyro[1] -= w[0] * Jw[2]
-        np.multiply(w[0], Jw[1], out=gyro[2])
-        gyro[2] -= w[1] * Jw[0]
         m -= gyro
         if self._J_inv_diag is not None:
             np.multiply(m, self._J_inv_diag, out=dx[10:13])
@@ -192,7 +198,14 @@ class MultirotorPlant:
         if loss_scale is None:
             scale_t = bias_t = None
         else:
-            scale_t, bias_t = self._rows(loss_scale, (B, N)), self._rows(bias_n, (B, N))
+            c = self._fault_rows
+            if (c is not None and c[0] is loss_scale and c[1] is bias_n and isinstance(loss_scale, np.ndarray)
+                    and isinstance(bias_n, np.ndarray) and not loss_scale.flags.writeable
+                    and not bias_n.flags.writeable):
+                scale_t, bias_t = c[2], c[3]      # FaultSet hands out the same read-only arrays
+            else:
+                scale_t, bias_t = self._rows(loss_scale, (B, N)), self._rows(bias_n, (B, N))
+                self._fault_rows = (loss_scale, bias_n, scale_t, bias_t)
         d = self._derivatives_t
         k1 = d(x0, f_cmd_t, wind_t, scale_t, bias_t)
         k2 = d(x0 + (h / 2) * k1, f_cmd_t, wind_t, scale_t, bias_t)
@@ -201,8 +214,8 @@ class MultirotorPlant:
         x1 = x0 + (h / 6) * (k1 + 2 * (k2 + k3) + k4)
         q = x1[6:10]
         # np.linalg.norm(q, axis=1) of the (B, 4) layout sums the squares in this order
-        norm = np.sqrt(((q[0] * q[0] + q[1] * q[1]) + q[2] * q[2]) + q[3] * q[3])
-        q /= norm
+        sq = q * q
+        q /= np.sqrt(((sq[0] + sq[1]) + sq[2]) + sq[3])
         self.state = PlantState(np.ascontiguousarray(x1.T))
         return self.state
 
