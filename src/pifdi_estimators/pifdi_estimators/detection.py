@@ -49,7 +49,9 @@ class ThresholdDetector:
         scheduled threshold)."""
         r = np.asarray(residual_norm_n_m, dtype=float)
         thr = self.threshold_n_m if threshold_n_m is None else threshold_n_m
-        above = (r > thr) & enabled
+        above = r > thr
+        if enabled is not True:
+            above &= enabled
         self.count = np.where(above, self.count + 1, 0)
         new = (~self.detected) & (self.count >= self.debounce_samples)
         if new.any():

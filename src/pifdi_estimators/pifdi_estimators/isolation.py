@@ -110,7 +110,10 @@ class MixerIsolation:
         if self.weights is not None:
             d = d * self.weights
         norms = _row_norm(d, keepdims=True) * self._score_norm
-        return np.where(norms > _EPS, -(d @ self.M_scores) / np.maximum(norms, _EPS), 0.0)
+        ok = norms > _EPS
+        if ok.all():      # (then np.maximum and np.where below change nothing)
+            return -(d @ self.M_scores) / norms
+        return np.where(ok, -(d @ self.M_scores) / np.maximum(norms, _EPS), 0.0)
 
     def _pick(self, f_cmd_n: np.ndarray, idx: np.ndarray) -> np.ndarray:
         if self._rows is None or self._rows.size != idx.size:

@@ -353,6 +353,7 @@ class IsolatorStage:
         self._isolation = MixerIsolation(self.af.mixer, self._iso_weights)
         self._smooth_alpha: dict[float, float] = {}
         self._false = np.zeros(self.B, dtype=bool)
+        self._prev_any3 = False                             # does _prev_kind hold a 3?
         self._thr_fixed = None
         self.rls = None
         if self.cfg.online_calibration:
@@ -474,9 +475,9 @@ class IsolatorStage:
         # a complete failure stays reported once the motor is no longer commanded (dropped from
         # the allocation): its residual and fraction vanish then, so the last complete-failure
         # report is held, with fraction 1 and in newtons the thrust the motor was producing
-        if f_model is not None:
+        if f_model is not None and (self._prev_any3 or any_det):
             was3, is3 = self._prev_kind == 3, kind == 3
-            if was3.any() or is3.any():
+            if self._prev_any3 or is3.any():
                 f_i = np.take_along_axis(f_model, motor[:, None], 1)[:, 0]
                 newly = was3 & (f_i < COMPLETE_IDLE_FRACTION * self.af.hover_thrust_n) & ~self.complete
                 if newly.any():
@@ -485,6 +486,7 @@ class IsolatorStage:
                     self.complete |= newly
                 self._prev_f_i = np.where(is3, f_i, self._prev_f_i)
         self._prev_kind = kind
+        self._prev_any3 = any_det and bool((kind == 3).any())
         if self.complete.any():
             kind = np.where(self.complete, 3, kind)
             sev_n = np.where(self.complete, self.complete_sev[:, 0], sev_n)
@@ -531,6 +533,7 @@ class StandardDobDetector:
         self._n = 0
         self._start: float | None = None
         self.reference = None
+        self.residual_norm_n_m = None
 
     def step(self, t_s: float, d_total_n_m) -> tuple[np.ndarray, np.ndarray]:
         """Returns (residual (B,3) [N m] relative to the trim, newly declared (B,))."""
@@ -544,9 +547,11 @@ class StandardDobDetector:
                 self._n += 1
             if rel_t >= self.t1 and self._n:
                 self.reference = self._sum / self._n
+            self.residual_norm_n_m = np.zeros(self.B)
             return np.zeros_like(d), np.zeros(self.B, dtype=bool)
         r = d - self.reference
-        return r, self.detector.step(float(t_s), np.linalg.norm(r, axis=1))
+        self.residual_norm_n_m = _row_norm(r)          # ||r|| (B,) of this sample
+        return r, self.detector.step(float(t_s), self.residual_norm_n_m)
 
 
 @dataclass

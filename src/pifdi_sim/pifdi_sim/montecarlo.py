@@ -168,7 +168,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
                                                      out["max_prefault_cusum"])
         base_r = o["baseline_residual_n_m"]
         if fdi.baseline.reference is not None and any_pre:
-            bn = np.linalg.norm(base_r, axis=1)
+            bn = fdi.baseline.residual_norm_n_m           # np.linalg.norm(base_r, axis=1)
             out["base_max_prefault_res"] = np.where(pre, np.maximum(out["base_max_prefault_res"], bn),
                                                     out["base_max_prefault_res"])
         # PI-FDI: capture the reported diagnosis `settle` seconds after the detection

@@ -146,6 +146,7 @@ class DiscreteGust:
             raise ValueError(f"direction must contain unit vectors (norms {norm.min():.6g}..{norm.max():.6g})")
         self.direction_ned = dirn / norm[:, None]
         self._two_pi_over_d = 2.0 * math.pi / self.duration_s
+        self._half_magnitude = 0.5 * self.magnitude_m_s
 
     @classmethod
     def from_azimuth_elevation(cls, t_start_s, duration_s, magnitude_m_s, azimuth_rad,
@@ -167,7 +168,7 @@ class DiscreteGust:
             inside = (tau >= 0.0) & (tau <= self.duration_s)
             if not inside.any():
                 return np.zeros(self.batch_size)
-            return np.where(inside, 0.5 * self.magnitude_m_s * (1.0 - np.cos(self._two_pi_over_d * tau)), 0.0)
+            return np.where(inside, self._half_magnitude * (1.0 - np.cos(self._two_pi_over_d * tau)), 0.0)
         t = _finite_array("t_s", t_s)
         if t.ndim not in (0, 1) or (t.ndim == 1 and t.shape != (self.batch_size,)):
             raise ValueError(f"t_s must be a scalar or shape ({self.batch_size},), got shape {t.shape}")
