@@ -378,7 +378,10 @@ class FlightController:
         yaw axis, ``r_cmd = clip(k_R/k_w wrap(psi_des - psi), +-failure_yaw_rate_max)``,
         ``tau_z = k_w (r_cmd - r)``; and the yaw weight of the reduced allocation rises from
         0.1 to 10 (that of roll and pitch) as the rate error grows from 0.5 to 2 rad/s, so
-        the vehicle does not spin up where giving up yaw would let it."""
+        the vehicle does not spin up where giving up yaw would let it. A turn of more than
+        ``TURN_LATCH_RAD`` goes the way the last command's yaw torque already pushed (when
+        that torque is over 0.05 N m, else the short way), latched until the turn ends:
+        fighting the unbalanced torque to take the short way spins the vehicle up instead."""
         k = self.k
         psi = np.arctan2(R[rows, 1, 0], R[rows, 0, 0])
         e = np.angle(np.exp(1j * (psi_des[rows] - psi)))
