@@ -280,7 +280,7 @@ class FlightController:
         R = quat_to_rotmat(q_nb)
         yaw = np.broadcast_to(np.asarray(yaw_ref_rad, float), (self.B,))
         psi_des = f_rows = None
-        if k.failure_strategy == "weathervane" and self.dob is not None:
+        if k.reconfigure_on_failure and k.failure_strategy == "weathervane" and self.dob is not None:
             psi_des, f_rows = self._weathervane(dt_s, R)
             if f_rows.size:               # tilt about the current heading; the heading has its own loop below
                 yaw = yaw.copy()
