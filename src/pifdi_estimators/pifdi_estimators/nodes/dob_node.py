@@ -53,7 +53,7 @@ class DobEstimator(c.Estimator):
 
     def step(self, ns, v) -> None:
         d = self.stage.step(ns * 1e-9, v["imu"], v["cmd"])
-        self.emit("disturbance", c.wrench_stamped(c.header(c.stamp_from_ns(ns), c.FRAME_BODY), d[0]))
+        self.emit_wrench("disturbance", ns, c.FRAME_BODY, d[0])
 
 
 class DobNode(Node, c.EstimatorNodeBase):

@@ -108,7 +108,7 @@ class IsolatorEstimator(c.Estimator):
             s.message = "no fault"
         if bool(iso.new_detection[0]):
             self.log.error(s.message)
-        self.emit("fault_residual", c.wrench_stamped(s.header, iso.d_fault_n_m[0]))
+        self.emit_wrench("fault_residual", ns, c.FRAME_BODY, iso.d_fault_n_m[0])
         self.emit("fault_status", s)
         self.last = s
         if self.fault_level(time.monotonic()) != self.level:

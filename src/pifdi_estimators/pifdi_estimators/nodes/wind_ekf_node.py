@@ -90,13 +90,10 @@ class WindEstimator(c.Estimator):
         f_b, q = v["imu"]
         wind, d_wind = self.stage.step(ns * 1e-9, f_b, q, v["odom"], v["cmd"], fault_declared=self.fault_declared,
                                        lost_thrust_n=self.lost_thrust_n)
-        stamp = c.stamp_from_ns(ns)
-        m = self.Vector3Stamped(header=c.header(stamp, c.FRAME_WORLD))
-        c.vec_to_msg(wind[0], m.vector)
-        self.emit("wind_velocity", m)
-        self.emit("wind_moment", c.wrench_stamped(c.header(stamp, c.FRAME_BODY), d_wind[0]))
+        self.emit_vector3("wind_velocity", ns, c.FRAME_WORLD, wind[0])
+        self.emit_wrench("wind_moment", ns, c.FRAME_BODY, d_wind[0])
         if self.AirData is not None:
-            a = self.AirData(header=m.header, airspeed_m_s=float(self.stage.airspeed_m_s[0]),
+            a = self.AirData(header=c.header(c.stamp_from_ns(ns), c.FRAME_WORLD), airspeed_m_s=float(self.stage.airspeed_m_s[0]),
                              thrust_deficit_n=float(self.stage.thrust_deficit_n[0]),
                              vertical_frozen=bool(self.stage.three_d and self.fault_declared[0]
                                                   and not np.isfinite(self.lost_thrust_n[0])))

@@ -50,8 +50,9 @@ class SimulatorNode(Node):
                                    "lockstep: give up (exit 1) when fault_status of a sample does not arrive within this [s]")
         self.autostart = c.declare(self, "autostart", False, "start at once instead of waiting for ~/start")
         self.precompute = c.declare(self, "precompute", False,
-                                    "simulate the whole trial before starting (the plant does not depend on the "
-                                    "estimators), so publication is not limited by the plant's cost")
+                                    "simulate the whole trial and serialize its messages before starting (the plant "
+                                    "does not depend on the estimators), so publication is not limited by the "
+                                    "plant's or the message conversion's cost")
         if self.pacing not in ("lockstep", "realtime"):
             raise ParameterError("pacing", f"must be 'lockstep' or 'realtime', got {self.pacing!r}")
         if not (isinstance(self.factor, (int, float)) and self.factor > 0 and math.isfinite(self.factor)):
@@ -76,10 +77,18 @@ class SimulatorNode(Node):
         if self.precompute and self.sim.controller.k.reconfigure_on_failure:
             self.get_logger().warn("precompute: the samples are computed before the run, so "
                                    "controller.reconfigure_on_failure cannot act on the fault status")
+        self._capture = None
+        self.serialized = None        # precompute: per sample, [(publisher, CDR bytes)]
         if self.precompute:
+            from rclpy.serialization import serialize_message
+            self._serialize = serialize_message
             t0 = time.perf_counter()
             self.samples = [self.sim.step() for _ in range(self.n_steps)]
-            self.get_logger().info(f"precomputed {self.n_steps} samples in {time.perf_counter() - t0:.1f} s")
+            # messages serialized before the run as well: publishing bytes skips the Python ->
+            # C conversion and the serialization, the simulator's main cost at 500 Hz
+            self.serialized = [self.serialize_sample(smp) for smp in self.samples]
+            self.get_logger().info(f"precomputed and serialized {self.n_steps} samples in "
+                                   f"{time.perf_counter() - t0:.1f} s")
         self.create_service(Trigger, "~/start", self._on_start)
         self.get_logger().info(
             f"scenario '{self.scenario.name}' seed {self.sim.trials[0].seed}: {self.n_steps} samples at "
@@ -141,10 +150,25 @@ class SimulatorNode(Node):
             self.m_fault.start_time = c.to_stamp(float(f.t_start_s[0]))
         self.f_max_n = float(self.sim.af_nominal.f_max_n)
 
+    def _emit(self, key: str, msg) -> None:
+        if self._capture is None:
+            self.pub[key].publish(msg)
+        else:                          # precompute: serialize now, publish the bytes in the run
+            self._capture.append((self.pub[key], self._serialize(msg)))
+
+    def serialize_sample(self, s) -> list:
+        """[(publisher, CDR bytes)] of one sample, in publication order."""
+        self._capture = []
+        try:
+            self.publish_sample(s)
+            return self._capture
+        finally:
+            self._capture = None
+
     def publish_sample(self, s) -> None:
         stamp = c.to_stamp(s.t_s)
         self.m_clock.clock = stamp
-        self.pub["clock"].publish(self.m_clock)
+        self._emit("clock", self.m_clock)
         fdi = s.fdi
         q = fdi.q_nb[0]
         R = quat_to_rotmat(fdi.q_nb)[0]
@@ -153,52 +177,52 @@ class SimulatorNode(Node):
         c.quat_to_msg(q, m.orientation)
         c.vec_to_msg(fdi.omega_b_rad_s[0], m.angular_velocity)
         c.vec_to_msg(fdi.f_b_m_s2[0], m.linear_acceleration)
-        self.pub["imu"].publish(m)
+        self._emit("imu", m)
         o = self.m_odom
         o.header.stamp = stamp
         c.vec_to_msg(s.p_n_m[0], o.pose.pose.position)
         c.quat_to_msg(q, o.pose.pose.orientation)
         c.vec_to_msg(R.T @ fdi.v_n_m_s[0], o.twist.twist.linear)        # body frame (child_frame_id)
         c.vec_to_msg(fdi.omega_b_rad_s[0], o.twist.twist.angular)
-        self.pub["odom"].publish(o)
+        self._emit("odom", o)
         w = self.m_cmd
         w.header.stamp = stamp
         T = float(s.wrench_cmd[0, 0])
         c.vec_to_msg((0.0, 0.0, -T), w.wrench.force)
         c.vec_to_msg(s.wrench_cmd[0, 1:4], w.wrench.torque)
-        self.pub["cmd_wrench"].publish(w)
+        self._emit("cmd_wrench", w)
         mc = self.m_motors
         mc.header.stamp = stamp
         f_cmd = np.asarray(fdi.f_cmd_n[0], dtype=float)
         mc.thrust_n = [float(x) for x in f_cmd]
         mc.normalized = [float(x) for x in f_cmd / self.f_max_n]
-        self.pub["motor_commands"].publish(mc)
+        self._emit("motor_commands", mc)
         # ---- truth
         tw = self.m_wind
         tw.header.stamp = stamp
         c.vec_to_msg(s.wind_n_m_s[0], tw.vector)
-        self.pub["truth/wind"].publish(tw)
+        self._emit("truth/wind", tw)
         self.m_wmom.header.stamp = stamp
         c.vec_to_msg(s.wind_moment_n_m[0], self.m_wmom.wrench.torque)
-        self.pub["truth/wind_moment"].publish(self.m_wmom)
+        self._emit("truth/wind_moment", self.m_wmom)
         self.m_fmom.header.stamp = stamp
         c.vec_to_msg(s.fault_moment_n_m[0], self.m_fmom.wrench.torque)
-        self.pub["truth/fault_moment"].publish(self.m_fmom)
+        self._emit("truth/fault_moment", self.m_fmom)
         self.m_fault.header.stamp = stamp
         self.m_fault.active = bool(s.fault_active[0])
-        self.pub["truth/fault"].publish(self.m_fault)
+        self._emit("truth/fault", self.m_fault)
         to = self.m_truth
         to.header.stamp = stamp
         c.vec_to_msg(s.p_n_m[0], to.pose.pose.position)
         c.quat_to_msg(s.q_nb[0], to.pose.pose.orientation)
         c.vec_to_msg(quat_to_rotmat(s.q_nb)[0].T @ s.v_n_m_s[0], to.twist.twist.linear)
         c.vec_to_msg(s.omega_b_rad_s[0], to.twist.twist.angular)
-        self.pub["truth/odometry"].publish(to)
+        self._emit("truth/odometry", to)
         a = self.m_att
         a.header.stamp = stamp
         e = s.euler_des_rad[0]
         c.quat_to_msg(euler_to_quat(e[0], e[1], e[2]), a.quaternion)
-        self.pub["attitude_setpoint"].publish(a)
+        self._emit("attitude_setpoint", a)
 
     # -------------------------------------------------------------- callbacks
     def _on_status(self, msg) -> None:
@@ -262,7 +286,11 @@ class SimulatorNode(Node):
                     executor.spin_once(timeout_sec=target - now)
                 if time.monotonic() - target > dt / self.factor:
                     late += 1
-            self.publish_sample(s)
+            if self.serialized is not None:
+                for pub, data in self.serialized[k]:
+                    pub.publish(data)
+            else:
+                self.publish_sample(s)
             # the plant does not depend on the estimators: step it while they work
             if k + 1 < self.n_steps:
                 nxt = self.samples[k + 1] if self.samples is not None else self.sim.step()

@@ -1,0 +1,85 @@
+"""The estimator nodes read Imu, Odometry and WrenchStamped from their CDR bytes
+(nodes/_cdr.py); what they read must be what rclpy deserializes, field by field."""
+import random
+
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import Imu
+
+from pifdi_estimators.nodes import _cdr
+
+
+def _fill(msg, rng):
+    """Random values in every float field, random stamps and frame ids of every length mod 8."""
+    def walk(m):
+        for name in m.get_fields_and_field_types():
+            v = getattr(m, name)
+            if isinstance(v, float):
+                setattr(m, name, rng.uniform(-1e3, 1e3))
+            elif hasattr(v, "get_fields_and_field_types"):
+                walk(v)
+            elif hasattr(v, "__len__") and not isinstance(v, str) and len(v) and isinstance(v[0], float):
+                setattr(m, name, [rng.uniform(-1, 1) for _ in range(len(v))])
+    walk(msg)
+    msg.header.stamp.sec = rng.randint(-2**31, 2**31 - 1)
+    msg.header.stamp.nanosec = rng.randint(0, 999_999_999)
+    msg.header.frame_id = "f" * rng.randint(0, 17)
+    if hasattr(msg, "child_frame_id"):
+        msg.child_frame_id = "c" * rng.randint(0, 17)
+    return msg
+
+
+def _same(fast, ref, path="msg"):
+    for name in ref.get_fields_and_field_types():
+        a, b = getattr(fast, name), getattr(ref, name)
+        if hasattr(b, "get_fields_and_field_types"):
+            _same(a, b, f"{path}.{name}")
+        elif isinstance(b, (int, float, str)):
+            assert a == b, f"{path}.{name}: {a!r} != {b!r}"
+        else:
+            assert list(a) == list(b), f"{path}.{name}"
+
+
+@pytest.mark.parametrize("typ", [Imu, Odometry, WrenchStamped])
+def test_fast_reader_reads_what_rclpy_deserializes(typ):
+    rng = random.Random(7)
+    read = _cdr.reader_for(typ)
+    for _ in range(60):
+        buf = serialize_message(_fill(typ(), rng))
+        _same(read(buf), deserialize_message(buf, typ))
+
+
+def test_short_or_big_endian_bytes_fall_back_to_rclpy():
+    got = []
+    cb = _cdr.raw_callback(Imu, got.append)
+    buf = serialize_message(_fill(Imu(), random.Random(1)))
+    cb(buf)
+    assert isinstance(got[-1].angular_velocity.x, float)
+    with pytest.raises(Exception):           # truncated: the fast reader gives up, rclpy raises
+        cb(buf[:40])
+    assert _cdr.reader_for(str) is None
+
+
+def test_packed_outputs_deserialize_to_the_message():
+    from geometry_msgs.msg import Vector3Stamped
+    rng = random.Random(3)
+    for _ in range(40):
+        ns = rng.randint(0, 2**40)
+        frame = "b" * rng.randint(0, 17)
+        f, t = [rng.uniform(-9, 9) for _ in range(3)], [rng.uniform(-9, 9) for _ in range(3)]
+        m = WrenchStamped()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns, 10**9)
+        m.header.frame_id = frame
+        m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = f
+        m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = t
+        b = _cdr.wrench_stamped_bytes(ns, frame, f, t)
+        assert len(b) == len(serialize_message(m))       # same layout (rclpy leaves its padding bytes unset)
+        _same(deserialize_message(b, WrenchStamped), m)
+        v = Vector3Stamped()
+        v.header = m.header
+        v.vector.x, v.vector.y, v.vector.z = t
+        b = _cdr.vector3_stamped_bytes(ns, frame, t)
+        assert len(b) == len(serialize_message(v))
+        _same(deserialize_message(b, Vector3Stamped), v)
