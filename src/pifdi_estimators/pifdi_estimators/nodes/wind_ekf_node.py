@@ -53,7 +53,6 @@ class WindEstimator(c.Estimator):
         cfg = FdiConfig.from_params(params)
         self.stage = WindStage(self.af, cfg, 1)
         frame = opts.get("input_frame", "frd_ned")
-        self.Vector3Stamped = Vector3Stamped
         self.input_types = {"imu": ("imu", Imu), "odom": ("odom", Odometry)}
         self.extractors = {"imu": lambda m: c.imu_from_msg(m, frame)[1:],
                            "odom": lambda m: c.velocity_ned_from_odom(m, frame)}
