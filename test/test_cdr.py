@@ -83,3 +83,16 @@ def test_packed_outputs_deserialize_to_the_message():
         b = _cdr.vector3_stamped_bytes(ns, frame, t)
         assert len(b) == len(serialize_message(v))
         _same(deserialize_message(b, Vector3Stamped), v)
+
+
+def test_fault_status_head_reads_stamp_motor_and_kind():
+    from pifdi_msgs.msg import FaultStatus
+    rng = random.Random(5)
+    for _ in range(40):
+        m = FaultStatus(state=rng.randint(0, 2), detected=rng.random() < 0.5, faulty_motor=rng.randint(-3, 8),
+                        fault_kind=rng.randint(0, 3), message="x" * rng.randint(0, 30))
+        m.header.stamp.sec, m.header.stamp.nanosec = rng.randint(0, 10**6), rng.randint(0, 999_999_999)
+        m.header.frame_id = "b" * rng.randint(0, 17)
+        h, motor, kind = _cdr.read_fault_status_head(serialize_message(m))
+        assert (h.stamp.sec, h.stamp.nanosec, h.frame_id, motor, kind) == (
+            m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id, m.faulty_motor, m.fault_kind)

@@ -363,7 +363,10 @@ class Orchestrator:
             sim_done = None
             while sim_done is None:
                 sim_done = self.check_children()
-                self.spin(0.05)
+                t_check = time.monotonic() + 0.05      # dispatch for 50 ms between checks: at 500 Hz a
+                self.spin(0.05)                          # check per message cost a tenth of a core
+                while time.monotonic() < t_check:
+                    self.spin(max(0.0, t_check - time.monotonic()))
                 n = self.node.count("fault_status")
                 if dt is None and n > 1:
                     dt = 1.0 / self._imu_rate(files)

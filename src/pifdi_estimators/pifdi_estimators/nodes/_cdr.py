@@ -144,3 +144,19 @@ def wrench_stamped_bytes(ns: int, frame_id: str, force, torque) -> bytes:
 def vector3_stamped_bytes(ns: int, frame_id: str, v) -> bytes:
     """CDR of a geometry_msgs/Vector3Stamped."""
     return _stamped(ns, frame_id) + _V3.pack(float(v[0]), float(v[1]), float(v[2]))
+
+
+_I32 = struct.Struct("<i")
+
+
+def read_fault_status_head(buf: bytes):
+    """(header namespace, faulty_motor, fault_kind) of a pifdi_msgs/FaultStatus: its first
+    fields are ``header``, ``uint8 state``, ``bool detected``, ``int32 faulty_motor``,
+    ``uint8 fault_kind`` (what the simulator needs of it, 500 times a second)."""
+    if buf[:2] != _LE:
+        raise ValueError("not little-endian CDR")
+    h, off = _header(buf)
+    off = (off + 2 + 3) & ~3                 # state, detected, then int32 alignment
+    motor = _I32.unpack_from(buf, 4 + off)[0]
+    kind = buf[4 + off + 4]
+    return h, motor, kind

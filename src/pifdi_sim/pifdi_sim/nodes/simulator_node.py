@@ -21,6 +21,7 @@ The run begins on a call of the ``~/start`` service (std_srvs/Trigger) or at onc
 from __future__ import annotations
 
 import math
+import struct
 import sys
 import time
 
@@ -72,7 +73,10 @@ class SimulatorNode(Node):
         self.n_status = 0
         from pifdi_msgs.msg import FaultStatus
         from std_srvs.srv import Trigger
-        self.create_subscription(FaultStatus, "fault_status", self._on_status, c.data_qos())
+        self.KIND_COMPLETE_FAILURE = FaultStatus.KIND_COMPLETE_FAILURE
+        # raw: only the stamp, motor and kind are read (_cdr; rclpy's full conversion of a
+        # FaultStatus costs more than all the simulator's own work per sample)
+        self.create_subscription(FaultStatus, "fault_status", self._on_status_bytes, c.data_qos(), raw=True)
         self.samples = None
         if self.precompute and self.sim.controller.k.reconfigure_on_failure:
             self.get_logger().warn("precompute: the samples are computed before the run, so "
@@ -225,15 +229,25 @@ class SimulatorNode(Node):
         self._emit("attitude_setpoint", a)
 
     # -------------------------------------------------------------- callbacks
-    def _on_status(self, msg) -> None:
+    def _on_status_bytes(self, buf: bytes) -> None:
+        from pifdi_estimators.nodes import _cdr
+        try:
+            header, motor, kind = _cdr.read_fault_status_head(buf)
+        except (ValueError, IndexError, struct.error, UnicodeDecodeError):
+            from pifdi_msgs.msg import FaultStatus
+            from rclpy.serialization import deserialize_message
+            m = deserialize_message(buf, FaultStatus)
+            header, motor, kind = m.header, m.faulty_motor, m.fault_kind
+        self._on_status(header, motor, kind)
+
+    def _on_status(self, header, faulty_motor: int, fault_kind: int) -> None:
         self.n_status += 1
-        self.status_ns = max(self.status_ns, c.stamp_ns(msg.header.stamp))
-        if msg.fault_kind == msg.KIND_COMPLETE_FAILURE and msg.faulty_motor > 0 and self.samples is None:
+        self.status_ns = max(self.status_ns, c.stamp_ns(header.stamp))
+        if fault_kind == self.KIND_COMPLETE_FAILURE and faulty_motor > 0 and self.samples is None:
             # controller.reconfigure_on_failure: drop the reported motor (applies from the next
             # sample the plant computes; a no-op when the parameter is off)
-            import numpy as np
-            if self.sim.apply_fault_report(np.array([3]), np.array([msg.faulty_motor - 1])).any():
-                self.get_logger().warn(f"complete failure of motor {msg.faulty_motor} reported: "
+            if self.sim.apply_fault_report(np.array([3]), np.array([faulty_motor - 1])).any():
+                self.get_logger().warn(f"complete failure of motor {faulty_motor} reported: "
                                        f"allocation reconfigured without it (yaw given up first)")
 
     def _on_start(self, request, response):
