@@ -279,11 +279,12 @@ class Orchestrator:
             if not client.service_is_ready():
                 missing.append("/simulator/start service")
             if not missing:
-                if self.args.extra_subscribers:
-                    # the graph sees them; give every publisher time to match them too
-                    t_settle = time.monotonic() + 2.0
-                    while time.monotonic() < t_settle:
-                        self.spin(0.05)
+                # the recorder sees every publisher; give the publishers time to match it too
+                # (discovery is not symmetric, and a reliable volatile writer drops what it
+                # publishes before it knows a reader), longer for subscribers it cannot see
+                t_settle = time.monotonic() + (2.0 if self.args.extra_subscribers else 0.5)
+                while time.monotonic() < t_settle:
+                    self.spin(0.05)
                 return
             if time.monotonic() > t_end:
                 raise TimeoutError("graph not connected after %.0f s: %s" % (self.args.connect_timeout,
