@@ -37,11 +37,7 @@ def isolation_scores(d_fault_n_m: np.ndarray, mixer: np.ndarray, weights=None) -
     M = np.asarray(mixer, dtype=float)
     if M.ndim != 2 or M.shape[0] != 3:
         raise ValueError(f"mixer: expected shape (3, N), got {M.shape}")
-    if weights is not None:
-        w = np.asarray(weights, dtype=float).reshape(3)
-        d, M = d * w, M * w[:, None]
-    norms = np.linalg.norm(d, axis=1, keepdims=True) * np.linalg.norm(M, axis=0)[None, :]
-    return np.where(norms > _EPS, -(d @ M) / np.maximum(norms, _EPS), 0.0)
+    return MixerIsolation(M, weights).scores(d)
 
 
 def isolate(scores: np.ndarray) -> np.ndarray:
@@ -59,13 +55,7 @@ def severity(d_fault_n_m: np.ndarray, mixer: np.ndarray, motor_idx: np.ndarray,
     idx = np.asarray(motor_idx, dtype=int)
     if np.any(idx < 0) or np.any(idx >= mixer.shape[1]):
         raise ValueError(f"motor index out of range 0..{mixer.shape[1] - 1}: {idx}")
-    col_norm = np.linalg.norm(mixer, axis=0)[idx]
-    sev_n = np.linalg.norm(d, axis=1) / col_norm
-    if f_cmd_n is None:
-        return sev_n, np.full_like(sev_n, np.nan)
-    f_i = np.take_along_axis(np.asarray(f_cmd_n, dtype=float), idx[:, None], axis=1)[:, 0]
-    frac = np.where(f_i > _EPS, sev_n / np.maximum(f_i, _EPS), np.nan)
-    return sev_n, frac
+    return MixerIsolation(mixer).severity(d, idx, None if f_cmd_n is None else np.asarray(f_cmd_n, dtype=float))
 
 
 def severity_projection(d_fault_n_m: np.ndarray, mixer: np.ndarray, motor_idx: np.ndarray,
@@ -75,14 +65,8 @@ def severity_projection(d_fault_n_m: np.ndarray, mixer: np.ndarray, motor_idx: n
     idx = np.asarray(motor_idx, dtype=int)
     if np.any(idx < 0) or np.any(idx >= mixer.shape[1]):
         raise ValueError(f"motor index out of range 0..{mixer.shape[1] - 1}: {idx}")
-    w = np.ones(3) if weights is None else np.asarray(weights, dtype=float).reshape(3)
-    m = np.asarray(mixer, dtype=float)[:, idx].T * w                 # (B, 3)
-    sev_n = -((d * w) * m).sum(axis=1) / np.maximum((m * m).sum(axis=1), _EPS)
-    if f_cmd_n is None:
-        return sev_n, np.full_like(sev_n, np.nan)
-    f_i = np.take_along_axis(np.asarray(f_cmd_n, dtype=float), idx[:, None], axis=1)[:, 0]
-    frac = np.where(f_i > _EPS, sev_n / np.maximum(f_i, _EPS), np.nan)
-    return sev_n, frac
+    return MixerIsolation(mixer, weights).severity_projection(
+        d, idx, None if f_cmd_n is None else np.asarray(f_cmd_n, dtype=float))
 
 
 def _row_norm(d: np.ndarray, keepdims: bool = False) -> np.ndarray:
@@ -92,9 +76,9 @@ def _row_norm(d: np.ndarray, keepdims: bool = False) -> np.ndarray:
 
 class MixerIsolation:
     """Eq. 6 and eq. 7 for one mixer (and optional axis weights), the mixer's column norms
-    computed once: the same numbers as :func:`isolation_scores`, :func:`severity` and
-    :func:`severity_projection`, for the per-sample hot path. Motor indices are trusted
-    (0-based, in range: they come from :func:`isolate`)."""
+    computed once, for the per-sample hot path; :func:`isolation_scores`, :func:`severity`
+    and :func:`severity_projection` check their inputs and call it. Motor indices are
+    trusted (0-based, in range: they come from :func:`isolate`)."""
 
     def __init__(self, mixer: np.ndarray, weights=None):
         M = np.asarray(mixer, dtype=float)

@@ -25,7 +25,7 @@ from .airframe import Airframe
 from .detection import CusumDetector, ThresholdDetector
 from .dob import DisturbanceObserver
 from .frames import quat_to_rotmat
-from .isolation import MixerIsolation, _row_norm, isolate, isolation_scores, severity, severity_projection
+from .isolation import MixerIsolation, _row_norm, isolate
 from .params import ParameterError, get_choice, get_float, get_int, get_vector
 from .rotor import RotorLag
 from .wind_ekf import BACKENDS, MEASUREMENTS, WindEKF

@@ -273,18 +273,18 @@ class FlightController:
     def update(self, dt_s: float, p_ref_n_m, yaw_ref_rad, p_n_m, v_n_m_s, q_nb, omega_b_rad_s):
         """Returns (f_cmd_n (B,N) clipped thrust commands, wrench_cmd (B,4) requested)."""
         af, k = self.af, self.k
-        g = af.gravity_m_s2
         e_p = p_ref_n_m - p_n_m
         self.i_pos = np.clip(self.i_pos + e_p * dt_s, -20.0, 20.0)
         a_des = k.kp_pos * e_p - k.kd_pos * v_n_m_s + k.ki_pos * self.i_pos
         R = quat_to_rotmat(q_nb)
         yaw = np.broadcast_to(np.asarray(yaw_ref_rad, float), (self.B,))
-        psi_des = f_rows = None
+        psi_des = f_rows = psi = None
         if k.reconfigure_on_failure and k.failure_strategy == "weathervane" and self.dob is not None:
-            psi_des, f_rows = self._weathervane(dt_s, R)
+            psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])          # measured heading [rad]
+            psi_des, f_rows = self._weathervane(dt_s, psi)
             if f_rows.size:               # tilt about the current heading; the heading has its own loop below
                 yaw = yaw.copy()
-                yaw[f_rows] = np.arctan2(R[f_rows, 1, 0], R[f_rows, 0, 0])
+                yaw[f_rows] = psi[f_rows]
         a_xy = np.sqrt(a_des[:, 0] ** 2 + a_des[:, 1] ** 2)
         if np.any(a_xy > self._a_lim):
             a_des[:, :2] *= np.minimum(1.0, self._a_lim / np.maximum(a_xy, 1e-9))[:, None]
@@ -323,7 +323,7 @@ class FlightController:
             tau = tau - self.dob.step(dt_s, w, self.f_model @ af.mixer.T)
         yaw_weight = None
         if f_rows is not None and f_rows.size:
-            tau, yaw_weight = self._heading_loop(tau, psi_des, f_rows, R, w)
+            tau, yaw_weight = self._heading_loop(tau, psi_des, f_rows, psi, w)
         wrench = np.empty((self.B, 4))
         wrench[:, 0], wrench[:, 1:] = T, tau
         if self.failed is None or not self.failed.any():
@@ -336,7 +336,7 @@ class FlightController:
         self.f_cmd_prev = f_cmd
         return f_cmd, wrench
 
-    def _weathervane(self, dt_s, R):
+    def _weathervane(self, dt_s, psi):
         """Heading wanted by the ``weathervane`` strategy (module docstring): (psi_des (B,)
         [rad], rows of the trials with a motor dropped).
 
@@ -349,7 +349,6 @@ class FlightController:
         paper's eq. 2, where the heading changes nothing, and in light wind (``|w_h|``
         below half the margin) the heading is held where it is."""
         af, k = self.af, self.k
-        psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])
         d = self.dob.d_total
         cp, sp = np.cos(psi), np.sin(psi)
         w_h = np.stack([cp * d[:, 0] - sp * d[:, 1], sp * d[:, 0] + cp * d[:, 1]], axis=1)
@@ -373,7 +372,7 @@ class FlightController:
         psi_des[rows] = np.where(strong, want, psi[rows])
         return psi_des, rows
 
-    def _heading_loop(self, tau, psi_des, rows, R, w):
+    def _heading_loop(self, tau, psi_des, rows, psi, w):
         """Yaw of the failed rows: a rate-limited heading loop instead of the attitude loop's
         yaw axis, ``r_cmd = clip(k_R/k_w wrap(psi_des - psi), +-failure_yaw_rate_max)``,
         ``tau_z = k_w (r_cmd - r)``; and the yaw weight of the reduced allocation rises from
@@ -383,8 +382,7 @@ class FlightController:
         that torque is over 0.05 N m, else the short way), latched until the turn ends:
         fighting the unbalanced torque to take the short way spins the vehicle up instead."""
         k = self.k
-        psi = np.arctan2(R[rows, 1, 0], R[rows, 0, 0])
-        e = np.angle(np.exp(1j * (psi_des[rows] - psi)))
+        e = np.angle(np.exp(1j * (psi_des[rows] - psi[rows])))
         # turn the way the unbalanced yaw torque already turns the vehicle (latched per turn)
         if self._turn_sign is None:
             self._turn_sign = np.zeros(self.B)

@@ -29,6 +29,7 @@ import numpy as np
 from rclpy.node import Node
 
 from pifdi_estimators.frames import euler_to_quat, quat_to_rotmat
+from pifdi_estimators.nodes import _cdr
 from pifdi_estimators.nodes import _common as c
 from pifdi_estimators.params import ParameterError
 
@@ -230,7 +231,6 @@ class SimulatorNode(Node):
 
     # -------------------------------------------------------------- callbacks
     def _on_status_bytes(self, buf: bytes) -> None:
-        from pifdi_estimators.nodes import _cdr
         try:
             header, motor, kind = _cdr.read_fault_status_head(buf)
         except (ValueError, IndexError, struct.error, UnicodeDecodeError):
