@@ -83,7 +83,8 @@ def test_graph_replay_matches_live(recorded, tmp_path):
     r = json.loads(js.read_text())
     print(f"live: {live['detection_time_s']} {live['isolated_motor']} {live['severity_fraction']}; "
           f"replay: {r['detection_time_s']} {r['isolated_motor']} {r['severity_fraction']} ({r['wall_time_s']:.1f} s)")
-    assert r["samples"] == int(round(CUT_S * 500)) + 1
+    assert r["samples"] == int(round(CUT_S * 500)) + 1, p.stderr[-3000:]
+    assert not r["lost"], p.stderr[-3000:]
     assert r["detection_time_s"] == pytest.approx(live["detection_time_s"], abs=1e-9)
     assert r["isolated_motor"] == live["isolated_motor"]
     assert r["severity_fraction"] == pytest.approx(live["severity_fraction"], abs=1e-9)

@@ -87,6 +87,40 @@ class GraphRecorder(Node):
                 for t, lst in self.raw.items() if t in RECORDED_TOPICS}
 
 
+class WriterMatchWatch:
+    """Which writers of the graph have not yet matched every reader the harness sees.
+
+    The graph API (``count_subscribers``) shows what *this* participant discovered; a
+    writer in another process matches a reader only when *its* participant discovered
+    it, and a reliable, volatile writer drops what it publishes before that. Every pifdi
+    node reports its writers' own matched counts in a ``"<node>: outputs"`` status on
+    /diagnostics (:func:`pifdi_estimators.nodes._common.outputs_status`); this watch
+    subscribes to /diagnostics on ``node`` and compares them with the harness's view."""
+
+    def __init__(self, node: Node, nodes):
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.node, self.nodes = node, tuple(nodes)
+        self.counts: dict[str, dict[str, int]] = {}
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, data_qos(100))
+
+    def _on_diag(self, arr) -> None:
+        from pifdi_estimators.nodes._common import parse_outputs_status
+        for st in arr.status:
+            got = parse_outputs_status(st)
+            if got is not None:
+                self.counts[got[0]] = got[1]
+
+    def unmatched(self) -> list[str]:
+        """Descriptions of what is not matched yet (empty: every writer reached every reader)."""
+        out = [f"{n} (no outputs report yet)" for n in self.nodes if n not in self.counts]
+        for n in self.nodes:
+            for topic, matched in self.counts.get(n, {}).items():
+                seen = self.node.count_subscribers(topic)
+                if matched < seen:
+                    out.append(f"{topic} ({n}'s writer matched {matched} of {seen} subscribers)")
+        return out
+
+
 def index_by_stamp(topic: str, messages) -> dict[int, Any]:
     """{stamp_ns: message}; the first message wins on a repeated stamp, and the isolator's
     "no data" statuses (published while an input is silent, not per sample) are left out."""

@@ -279,12 +279,11 @@ class Orchestrator:
             if not client.service_is_ready():
                 missing.append("/simulator/start service")
             if not missing:
-                # the recorder sees every publisher; give the publishers time to match it too
+                # the recorder sees every reader; the writers must have matched them too
                 # (discovery is not symmetric, and a reliable volatile writer drops what it
-                # publishes before it knows a reader), longer for subscribers it cannot see
-                t_settle = time.monotonic() + (2.0 if self.args.extra_subscribers else 0.5)
-                while time.monotonic() < t_settle:
-                    self.spin(0.05)
+                # publishes before it knows a reader): their own counts, on /diagnostics
+                missing = self.watch.unmatched()
+            if not missing:
                 return
             if time.monotonic() > t_end:
                 raise TimeoutError("graph not connected after %.0f s: %s" % (self.args.connect_timeout,
@@ -342,13 +341,14 @@ class Orchestrator:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
         from std_srvs.srv import Trigger
-        from .graph_record import GraphRecorder
+        from .graph_record import GraphRecorder, WriterMatchWatch
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         t_wall0 = time.monotonic()
         try:
             from pifdi_estimators.nodes._common import make_executor
             from .graph_record import ALL_TOPICS, RECORDED_TOPICS
             self.node = GraphRecorder(topics=ALL_TOPICS if a.record else RECORDED_TOPICS)
+            self.watch = WriterMatchWatch(self.node, [name for name, _, _ in NODES])
             self.executor = make_executor()
             self.executor.add_node(self.node)
             client = self.node.create_client(Trigger, "/simulator/start")

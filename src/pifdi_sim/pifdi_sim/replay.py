@@ -184,10 +184,11 @@ class GraphReplay:
         from rclpy.signals import SignalHandlerOptions
         from std_srvs.srv import Trigger
         from pifdi_estimators.nodes._common import make_executor
-        from .graph_record import GraphRecorder
+        from .graph_record import GraphRecorder, WriterMatchWatch
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         node = GraphRecorder("pifdi_replay", topics=("fault_status", "fault_residual", "disturbance", "wind_moment",
                                                       "wind_velocity"))
+        watch = WriterMatchWatch(node, [name for name, _ in ESTIMATORS] + ["bag_player"])
         ex = make_executor()
         ex.add_node(node)
         try:
@@ -215,8 +216,10 @@ class GraphReplay:
                      ("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2))
 
             def missing():
-                return node.unmatched() + [t for t, p, s in links
-                                           if node.count_publishers(t) < p or node.count_subscribers(t) < s]
+                # the readers this node sees, then every writer's own matched count (/diagnostics)
+                return (node.unmatched() + [t for t, p, s in links
+                                            if node.count_publishers(t) < p or node.count_subscribers(t) < s]
+                        or watch.unmatched())
             while missing() or not client.service_is_ready():
                 check()
                 if time.monotonic() > t_end:
@@ -301,7 +304,8 @@ def main(argv=None) -> int:
         (tmp / "player.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": {
             "bag": str(Path(a.bag).resolve()), "topics": play,
             "topic_map": [f"{k}:={v}" for k, v in tmap.items()] or [""], "qos": a.player_qos}}}))
-        n_expected = sum(1 for _ in _lock_count(a.bag, inv.get("/imu", "/imu")))
+        lock_stamps = _lock_stamps(a.bag, inv.get("/imu", "/imu"))
+        n_expected = len(lock_stamps)
         from .orchestrator import NodeFailed
         try:
             msgs = GraphReplay(a, pf, tmp / "player.yaml").run(n_expected)
@@ -310,12 +314,15 @@ def main(argv=None) -> int:
             return 2 if isinstance(exc, NodeFailed) and exc.child.poll() == 2 else 1
         from .graph_record import index_by_stamp
         from .bag import decode_bag
+        lost = _report_lost(msgs, lock_stamps)
         for t, lst in decode_bag(a.bag, [t for t in available if t.startswith("/truth/") or t == "/attitude_setpoint"]).items():
             msgs[t[1:]] = index_by_stamp(t, lst)
         mode = "ROS 2 graph replay"
     wall = time.monotonic() - t0
     m, text = results(msgs, params, run_info, f"{name} ({mode} of {Path(a.bag).name})")
     m.update(mode=mode, wall_time_s=wall, bag=str(a.bag))
+    if not a.in_process:
+        m.update(lost=lost)
     print(text)
     print(f"\n{mode}: {m.get('samples')} fault_status samples in {wall:.1f} s wall")
     if a.json:
@@ -324,9 +331,28 @@ def main(argv=None) -> int:
     return 0
 
 
-def _lock_count(bag, topic):
-    from .bag import read_bag
-    return read_bag(bag, [topic])
+def _lock_stamps(bag, topic) -> list[int]:
+    """Header stamps [ns] of the bag's lockstep topic (the samples the graph must answer)."""
+    from rclpy.serialization import deserialize_message
+    from pifdi_estimators.nodes._common import stamp_ns
+    from .bag import read_bag, ros_class
+    out, cls = [], None
+    for _, msgtype, _, data in read_bag(bag, [topic]):
+        cls = cls or ros_class(msgtype)
+        out.append(stamp_ns(deserialize_message(data, cls).header.stamp))
+    return out
+
+
+def _report_lost(msgs, stamps) -> dict[str, list[float]]:
+    """{topic: sample times [s] of the bag with no message on that output}; logged as warnings."""
+    lost = {}
+    for t, d in msgs.items():
+        gone = [k * 1e-9 for k in stamps if k not in d]
+        if gone:
+            lost[t] = gone
+            shown = ", ".join(f"{x:.4f}" for x in gone[:5]) + (" ..." if len(gone) > 5 else "")
+            log.warning("%s: no message for %d of %d samples (t = %s s)", t, len(gone), len(stamps), shown)
+    return lost
 
 
 if __name__ == "__main__":

@@ -577,6 +577,65 @@ def diagnostic_status(level: int, name: str, message: str, kv, hardware_id: str)
     return st
 
 
+OUTPUTS_SUFFIX = ": outputs"
+
+
+def outputs_status(node_name: str, pubs, hardware_id: str):
+    """DiagnosticStatus ``"<node>: outputs"``: for every data publisher, the number of
+    subscriptions its DDS writer has matched (key = topic, value = count).
+
+    This is the writer's own view (``Publisher.get_subscription_count``), which can lag
+    the graph a subscriber sees: a reliable, volatile writer drops what it publishes
+    before it has matched a reader. The orchestrator and pifdi-replay start the data only
+    when every writer has matched every reader they see (:class:`pifdi_sim.orchestrator.
+    WriterMatchWatch`); a user can read it to see who listens to what."""
+    counts = [(p.topic_name, p.get_subscription_count()) for p in pubs]
+    idle = [t for t, n in counts if n == 0]
+    msg = (f"{len(counts) - len(idle)} of {len(counts)} outputs have subscribers"
+           + (f" (none on {', '.join(idle)})" if idle else ""))
+    return diagnostic_status(OK, f"{node_name}{OUTPUTS_SUFFIX}", msg, counts, hardware_id)
+
+
+class OutputsReporter:
+    """For a node that is not an estimator (the simulator, the bag player): publishes its
+    :func:`outputs_status` on /diagnostics every ``period_s`` [s, wall] while it waits
+    for its start, so a harness can see its writers match; :meth:`stop` at the start."""
+
+    def __init__(self, node, pubs, hardware_id: str = "pifdi_multirotor", period_s: float = 0.25):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.clock import Clock, ClockType
+        self.node, self.pubs, self.hardware_id, self.Array = node, list(pubs), hardware_id, DiagnosticArray
+        self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.timer = node.create_timer(period_s, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def publish(self) -> None:
+        arr = self.Array(status=[outputs_status(self.node.get_name(), self.pubs, self.hardware_id)])
+        arr.header.stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(arr)
+
+    def stop(self) -> None:
+        if self.timer is not None:
+            self.timer.cancel()
+            self.node.destroy_timer(self.timer)
+            self.timer = None
+
+
+def writers_matched(node, pubs) -> bool:
+    """Every publisher has matched at least one subscription and at least as many as the
+    node's graph shows on its topic (the writer's view can lag the graph's)."""
+    return all(p.get_subscription_count() >= max(1, node.count_subscribers(p.topic_name)) for p in pubs)
+
+
+def parse_outputs_status(status) -> tuple[str, dict[str, int]] | None:
+    """(node name, {topic: matched subscriptions}) of an :func:`outputs_status`, else None."""
+    if not status.name.endswith(OUTPUTS_SUFFIX):
+        return None
+    try:
+        return status.name[: -len(OUTPUTS_SUFFIX)], {kv.key: int(kv.value) for kv in status.values}
+    except ValueError:
+        return None
+
+
 class EstimatorNodeBase:
     """Mixin for the three estimator nodes: declares the edge parameters, subscribes every
     input of ``self.est`` (an estimator object with ``inputs``, ``outputs``, ``front`` and
@@ -610,7 +669,8 @@ class EstimatorNodeBase:
         now = time.monotonic()
         for name, msg in self.est.timer_messages(now):
             self.pubs[name].publish(msg)
-        arr = self.DiagnosticArray(status=self.est.diagnostics(now))
+        arr = self.DiagnosticArray(status=self.est.diagnostics(now)
+                                   + [outputs_status(self.get_name(), self.pubs.values(), self.est.hardware_id)])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(arr)
 

@@ -13,6 +13,9 @@ isolator's ``fault_status`` with the stamp of the previous one came back (nothin
 dropped, as fast as the chain goes; after ``lockstep_timeout_s`` it moves on with a
 warning); ``realtime`` follows the bag times scaled by ``rate``. Starts on its ``~/start``
 service (std_srvs/Trigger) or at once with ``autostart``; exits 0 at the end of the bag.
+Before it plays, it waits until each of its writers has matched all the subscribers it
+sees (at least one) and reports its writers' matched counts on /diagnostics
+("bag_player: outputs"), which pifdi-replay waits on before it calls ~/start.
 """
 from __future__ import annotations
 
@@ -83,6 +86,7 @@ class BagPlayerNode(Node):
         self.create_subscription(FaultStatus, "fault_status", self._on_status, c.data_qos())
         self.started = bool(self.autostart)
         self.create_service(Trigger, "~/start", self._on_start)
+        self.outputs_report = c.OutputsReporter(self, self.pubs.values())
         self.get_logger().info(f"bag {self.bag}: {len(self.items)} messages on {', '.join(self.out_name.values())}; "
                                f"pacing {self.pacing}, QoS {self.qos_kind}")
 
@@ -104,11 +108,12 @@ class BagPlayerNode(Node):
         while not self.started:
             executor.spin_once(timeout_sec=0.1)
         t_end = time.monotonic() + 30.0
-        while time.monotonic() < t_end and not all(p.get_subscription_count() > 0 for p in self.pubs.values()):
+        while time.monotonic() < t_end and not c.writers_matched(self, self.pubs.values()):
             executor.spin_once(timeout_sec=0.05)
         t_settle = time.monotonic() + 0.5
         while time.monotonic() < t_settle:
             executor.spin_once(timeout_sec=0.05)
+        self.outputs_report.stop()
         log.info("playing")
         lockstep = self.pacing == "lockstep"
         wall0, t0 = time.monotonic(), (self.items[0][1] if self.items else 0)

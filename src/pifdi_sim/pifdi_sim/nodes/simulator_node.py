@@ -95,6 +95,7 @@ class SimulatorNode(Node):
             self.get_logger().info(f"precomputed and serialized {self.n_steps} samples in "
                                    f"{time.perf_counter() - t0:.1f} s")
         self.create_service(Trigger, "~/start", self._on_start)
+        self.outputs_report = c.OutputsReporter(self, self.pub.values())
         self.get_logger().info(
             f"scenario '{self.scenario.name}' seed {self.sim.trials[0].seed}: {self.n_steps} samples at "
             f"{1 / self.sim.dt_imu_s:.0f} Hz, pacing {self.pacing}"
@@ -260,15 +261,17 @@ class SimulatorNode(Node):
 
     # -------------------------------------------------------------- run
     def _wait_for_chain(self, executor) -> None:
-        """Before the first sample: every estimator input has a matched subscriber and
-        fault_status a matched publisher (reliable, volatile topics drop what is published
-        before matching), then a short settling time for the estimators' own matching."""
+        """Before the first sample: every estimator input's writer has matched all the
+        subscribers this node sees (at least one) and fault_status a publisher (reliable,
+        volatile topics drop what is published before matching), then a short settling
+        time for the estimators' own matching (the orchestrator checks that one exactly,
+        on /diagnostics, before it calls ~/start)."""
         log = self.get_logger()
         t_end = time.monotonic() + 30.0
         ins = ("imu", "odom", "cmd_wrench", "motor_commands")
         sub = next(s for s in self.subscriptions if s.topic_name.endswith("fault_status"))
         while time.monotonic() < t_end:
-            if all(self.pub[k].get_subscription_count() > 0 for k in ins) and sub.get_publisher_count() > 0:
+            if c.writers_matched(self, [self.pub[k] for k in ins]) and sub.get_publisher_count() > 0:
                 break
             executor.spin_once(timeout_sec=0.05)
         else:
@@ -282,6 +285,7 @@ class SimulatorNode(Node):
         while not self.started:
             executor.spin_once(timeout_sec=0.1)
         self._wait_for_chain(executor)
+        self.outputs_report.stop()
         log.info("run started")
         dt = self.sim.dt_imu_s
         wall0 = time.monotonic()
