@@ -7,7 +7,10 @@ Prints:
    recorded topic has every sample and the run kept up with the wall clock;
 2. the end-to-end latency IMU publication -> fault_status of the same sample at 250 and 500 Hz
    (median, p99), measured by a separate subscriber process from the receive times of
-   /imu and /fault_status with the same stamp;
+   /imu and /fault_status with the same stamp; twice: the full graph (the simulator also
+   publishes six truth topics and /clock every sample, all recorded), and the inputs as an
+   autopilot gives them (``--no-truth --clock-rate 100``: imu, odom, cmd_wrench,
+   motor_commands per sample, /clock at 100 Hz), which is what a drop-in FDI node sees;
 3. Case 1 wall time in lockstep next to the in-process run's.
 
 Usage: .venv/bin/python bench/bench_graph.py [--quick] [--rates 250,500,1000] [--repeat N]
@@ -87,7 +90,8 @@ def _listen(out_path: str, duration_s: float) -> None:
     def rec(store):
         def cb(raw: bytes):
             sec, nsec = struct.unpack_from("<iI", raw, 4)   # CDR: 4-byte encapsulation, then header.stamp
-            store[sec * 1_000_000_000 + nsec] = time.monotonic()
+            store.setdefault(sec * 1_000_000_000 + nsec, time.monotonic())   # first receipt (not a later
+            # "no data" status carrying the last sample's stamp)
         return cb
     node.create_subscription(Imu, "/imu", rec(t_imu), QoSProfile(depth=1000), raw=True)
     node.create_subscription(FaultStatus, "/fault_status", rec(t_st), QoSProfile(depth=1000), raw=True)
@@ -101,14 +105,18 @@ def _listen(out_path: str, duration_s: float) -> None:
     rclpy.try_shutdown()
 
 
-def latency_run(rate: int, duration: float, domain: int) -> dict:
+# the graph as an autopilot feeds it: no truth topics, /clock at 100 Hz (see 2. in the docstring)
+DEPLOY = ("--no-truth", "--clock-rate", "100")
+
+
+def latency_run(rate: int, duration: float, domain: int, extra: tuple = ()) -> dict:
     with tempfile.TemporaryDirectory() as td:
         out = str(Path(td) / "lat.json")
         lst = subprocess.Popen([sys.executable, __file__, "_listen", out, "300"], env=_env(domain), cwd=REPO)
         try:
             time.sleep(3.0)   # the listener is discovered while the graph starts (~5 s)
             r, _, _ = _orchestrate(domain, "--pacing", "realtime", "--realtime-factor", "1.0", "--precompute",
-                                   "--duration", str(duration),
+                                   "--duration", str(duration), *extra,
                                    "--set", f"sensors.imu_rate_hz={float(rate)}", "--set", f"fdi.rate_hz={float(rate)}")
             Path(out + ".stop").write_text("")
             lst.wait(timeout=30)
@@ -168,16 +176,19 @@ def main(argv=None) -> int:
     print(f"  highest sustained IMU rate: {best or 'none'}{' Hz' if best else ''}")
     for rate in [int(x) for x in a.latency_rates.split(",") if x.strip()]:
         print(f"== 2. end-to-end latency, IMU publication -> fault_status ({rate} Hz, real time; target at 500 Hz: p99 <= 10 ms)")
-        lats = []
-        for _ in range(a.repeat):
-            i += 1
-            lats.append(latency_run(rate, a.duration, _domain(i)))
-        if lats[0].get("n"):
-            print(f"  median {med([x['median_ms'] for x in lats]):.2f} ms, p99 {med([x['p99_ms'] for x in lats]):.2f} ms, "
-                  f"max {med([x['max_ms'] for x in lats]):.2f} ms over {lats[0]['n']} samples "
-                  f"(run at {lats[0]['speed']:.2f}x real time)")
-        else:
-            print("  no sample received")
+        for label, extra in (("full graph (11 simulator topics, /clock per sample)", ()),
+                             ("deployment inputs (--no-truth --clock-rate 100)", DEPLOY)):
+            lats = []
+            for _ in range(a.repeat):
+                i += 1
+                lats.append(latency_run(rate, a.duration, _domain(i), extra))
+            if lats[0].get("n"):
+                print(f"  {label}: median {med([x['median_ms'] for x in lats]):.2f} ms, "
+                      f"p99 {med([x['p99_ms'] for x in lats]):.2f} ms, max {med([x['max_ms'] for x in lats]):.2f} ms "
+                      f"over {lats[0]['n']} samples (p99 of the runs: "
+                      f"{', '.join('%.1f' % x['p99_ms'] for x in lats)} ms)")
+            else:
+                print(f"  {label}: no sample received")
     if not a.quick:
         print("== 3. Case 1 (20 s) wall time")
         cs = []

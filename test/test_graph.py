@@ -140,6 +140,45 @@ def test_external_subscriber_sees_every_topic_and_the_fault(tmp_path):
     assert {"motor", "severity", "residual", "threshold"} <= set(err[4])
 
 
+def test_deployment_inputs_only_no_truth_and_a_slower_clock(tmp_path):
+    """--no-truth --clock-rate 100: the simulator publishes only what an autopilot gives the
+    estimators, /clock at 100 Hz of simulated time; the FDI result still comes, every sample."""
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+    scen = gh.write_scenario(tmp_path / "short.yaml", name="short_fault", duration_s=DUR_S,
+                             wind={"gusts": []}, fault={"t_start_s": FAULT_S},
+                             phases={"P1": [0.0, FAULT_S], "P3": [FAULT_S, DUR_S]})
+    listen_out, out = tmp_path / "listen.json", tmp_path / "run.json"
+    env = gh.graph_env(domain, tag)
+    listener = subprocess.Popen([sys.executable, str(Path(gh.__file__)), "listen", str(listen_out), "90"],
+                                cwd=gh.REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(2.0)
+        proc = subprocess.run(gh.orchestrator_cmd("--scenario", str(scen), "--no-truth", "--clock-rate", "100",
+                                                  "--no-figures", "--json", str(out), "--extra-subscribers", "1",
+                                                  domain=domain),
+                              cwd=gh.REPO, env=env, capture_output=True, text=True, timeout=150)
+        assert proc.returncode == 0, _fail_msg(proc)
+        Path(str(listen_out) + ".stop").write_text("")
+        listener.wait(timeout=20)
+    finally:
+        if listener.poll() is None:
+            listener.kill()
+    res, r = json.loads(listen_out.read_text()), json.loads(out.read_text())
+    n = int(round(DUR_S * 500)) + 1
+    counts = {t: st["count"] for t, st in res["topics"].items()}
+    print(proc.stdout[-400:], counts)
+    assert "samples" in proc.stdout and "detection" in proc.stdout      # the summary, not the Case 1 table
+    assert r["samples"] == r["samples_expected"] == n and not r["messages_missing"]
+    assert r["isolated_motor"] == 1 and FAULT_S <= r["detection_time_s"] < FAULT_S + 0.5
+    for t in ("/truth/wind", "/truth/wind_moment", "/truth/fault_moment", "/truth/fault", "/truth/odometry",
+              "/attitude_setpoint"):
+        assert counts[t] == 0, t
+    for t in ("/imu", "/odom", "/cmd_wrench", "/motor_commands", "/wind_moment", "/disturbance", "/fault_status"):
+        assert counts[t] >= n, (t, counts[t])        # (+ the isolator's "no data" statuses after the end)
+    n_clock = int(DUR_S * 100) + 1                   # one per 10 ms of simulated time
+    assert 0.5 * n_clock <= counts["/clock"] <= n_clock, counts["/clock"]   # best effort: losses allowed
+
+
 # ---------------------------------------------------------------- 3. failures
 def _start_orchestrator(tmp_path, domain, tag, *args):
     scen = gh.write_scenario(tmp_path / "long.yaml", name="long", duration_s=60.0)

@@ -52,6 +52,12 @@ OWN_SUBSCRIBERS = {
     "/fault_status": 2, "/diagnostics": 0,
 }
 
+def _is_truth(topic: str) -> bool:
+    """A simulator topic for evaluation only (not published with --no-truth)."""
+    t = topic.lstrip("/")
+    return t.startswith("truth/") or t == "attitude_setpoint"
+
+
 EXIT_NODE_FAILED = 1
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
@@ -181,6 +187,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--extra-subscribers", type=int, default=0, metavar="N",
                     help="start only when every topic also has N subscribers outside the graph "
                          "(an external recorder or monitor), so they miss nothing (default 0)")
+    ap.add_argument("--no-truth", action="store_true",
+                    help="the simulator publishes only the estimators' inputs (no truth topics, as in deployment); "
+                         "the results are a summary instead of the Case 1 table")
+    ap.add_argument("--clock-rate", type=float, default=0.0, metavar="HZ",
+                    help="publish /clock at most this often in simulated time (default 0: every IMU sample)")
     ap.add_argument("--precompute", action="store_true",
                     help="simulate the whole trial before starting, so publishing is not limited by the plant's cost")
     ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn",
@@ -236,6 +247,10 @@ class Orchestrator:
                     extra += ["-p", f"duration_s:={float(a.duration)!r}"]
                 if a.precompute:
                     extra += ["-p", "precompute:=true"]
+                if a.no_truth:
+                    extra += ["-p", "publish_truth:=false"]
+                if a.clock_rate:
+                    extra += ["-p", f"clock_rate_hz:={float(a.clock_rate)!r}"]
             cmd = node_command(script, name, sim_time, files, a.set, extra)
             self.children.append(Child(name, script, cmd, env, a.node_output))
             log.debug("started %s (pid %d): %s", name, self.children[-1].pid, " ".join(cmd))
@@ -269,6 +284,8 @@ class Orchestrator:
             missing += [f"{t} (not matched)" for t in self.node.unmatched()]
             if self.args.extra_subscribers:
                 for topic, own in OWN_SUBSCRIBERS.items():
+                    if self.args.no_truth and _is_truth(topic):
+                        continue
                     own += int(bool(self.args.record) and topic.lstrip("/") in self.node.raw
                                and topic.lstrip("/") not in ("fault_status", "fault_residual", "disturbance",
                                                              "wind_moment", "wind_velocity") and not topic.startswith("/truth")
@@ -347,7 +364,10 @@ class Orchestrator:
         try:
             from pifdi_estimators.nodes._common import make_executor
             from .graph_record import ALL_TOPICS, RECORDED_TOPICS
-            self.node = GraphRecorder(topics=ALL_TOPICS if a.record else RECORDED_TOPICS)
+            topics = ALL_TOPICS if a.record else RECORDED_TOPICS
+            if a.no_truth:
+                topics = tuple(t for t in topics if not _is_truth(t))
+            self.node = GraphRecorder(topics=topics)
             self.watch = WriterMatchWatch(self.node, [name for name, _, _ in NODES])
             self.executor = make_executor()
             self.executor.add_node(self.node)

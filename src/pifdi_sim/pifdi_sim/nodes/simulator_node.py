@@ -4,7 +4,10 @@ Wraps :class:`pifdi_sim.simulation.Simulation` (plant, wind, faults, sensors, co
 for one seed. Every IMU sample k is published with header stamp = its simulation time:
 ``/clock`` first, then ``imu``, ``odom``, ``cmd_wrench``, ``motor_commands`` (estimator
 inputs) and ``truth/wind``, ``truth/wind_moment``, ``truth/fault_moment``,
-``truth/fault``, ``truth/odometry``, ``attitude_setpoint`` (evaluation only).
+``truth/fault``, ``truth/odometry``, ``attitude_setpoint`` (evaluation only; not with
+``publish_truth: false``). ``clock_rate_hz`` > 0 publishes ``/clock`` only on the first
+sample of each 1/clock_rate_hz period: at 500 Hz, the /clock subscriptions of rclpy's time
+source cost the three estimators more than a tenth of a core.
 
 Pacing (parameter ``pacing``):
 
@@ -55,6 +58,17 @@ class SimulatorNode(Node):
                                     "simulate the whole trial and serialize its messages before starting (the plant "
                                     "does not depend on the estimators), so publication is not limited by the "
                                     "plant's or the message conversion's cost")
+        self.publish_truth = c.declare(self, "publish_truth", True,
+                                       "publish the truth topics and attitude_setpoint (evaluation only); false = "
+                                       "only what an autopilot gives the estimators, as in deployment")
+        self.clock_rate_hz = c.declare(self, "clock_rate_hz", 0.0,
+                                       "publish /clock at most this often in simulated time [Hz]; 0 = every IMU sample")
+        if not isinstance(self.publish_truth, bool):
+            raise ParameterError("publish_truth", f"expected true or false, got {self.publish_truth!r}")
+        if not (isinstance(self.clock_rate_hz, (int, float)) and math.isfinite(self.clock_rate_hz)
+                and self.clock_rate_hz >= 0):
+            raise ParameterError("clock_rate_hz", f"must be >= 0 (0 = every sample), got {self.clock_rate_hz!r}")
+        self._clock_tick = None
         if self.pacing not in ("lockstep", "realtime"):
             raise ParameterError("pacing", f"must be 'lockstep' or 'realtime', got {self.pacing!r}")
         if not (isinstance(self.factor, (int, float)) and self.factor > 0 and math.isfinite(self.factor)):
@@ -115,11 +129,15 @@ class SimulatorNode(Node):
             "clock": P(Clock, "/clock", 10),
             "imu": P(Imu, "imu", qos), "odom": P(Odometry, "odom", qos),
             "cmd_wrench": P(WrenchStamped, "cmd_wrench", qos), "motor_commands": P(MotorCommands, "motor_commands", qos),
-            "truth/wind": P(Vector3Stamped, "truth/wind", qos), "truth/wind_moment": P(WrenchStamped, "truth/wind_moment", qos),
-            "truth/fault_moment": P(WrenchStamped, "truth/fault_moment", qos),
-            "truth/fault": P(FaultTruth, "truth/fault", qos), "truth/odometry": P(Odometry, "truth/odometry", qos),
-            "attitude_setpoint": P(QuaternionStamped, "attitude_setpoint", qos),
         }
+        if self.publish_truth:
+            self.pub.update({
+                "truth/wind": P(Vector3Stamped, "truth/wind", qos),
+                "truth/wind_moment": P(WrenchStamped, "truth/wind_moment", qos),
+                "truth/fault_moment": P(WrenchStamped, "truth/fault_moment", qos),
+                "truth/fault": P(FaultTruth, "truth/fault", qos), "truth/odometry": P(Odometry, "truth/odometry", qos),
+                "attitude_setpoint": P(QuaternionStamped, "attitude_setpoint", qos),
+            })
         sc = self.sim.sensor_cfg
         self.m_clock = Clock()
         self.m_imu = Imu()
@@ -156,6 +174,16 @@ class SimulatorNode(Node):
             self.m_fault.start_time = c.to_stamp(float(f.t_start_s[0]))
         self.f_max_n = float(self.sim.af_nominal.f_max_n)
 
+    def _clock_due(self, t_s: float) -> bool:
+        """/clock for this sample? Every sample, or the first one of each 1/clock_rate_hz period."""
+        if self.clock_rate_hz <= 0:
+            return True
+        tick = math.floor(t_s * self.clock_rate_hz + 1e-6)
+        if tick == self._clock_tick:
+            return False
+        self._clock_tick = tick
+        return True
+
     def _emit(self, key: str, msg) -> None:
         if self._capture is None:
             self.pub[key].publish(msg)
@@ -173,8 +201,9 @@ class SimulatorNode(Node):
 
     def publish_sample(self, s) -> None:
         stamp = c.to_stamp(s.t_s)
-        self.m_clock.clock = stamp
-        self._emit("clock", self.m_clock)
+        if self._clock_due(s.t_s):
+            self.m_clock.clock = stamp
+            self._emit("clock", self.m_clock)
         fdi = s.fdi
         q = fdi.q_nb[0]
         R = quat_to_rotmat(fdi.q_nb)[0]
@@ -203,6 +232,8 @@ class SimulatorNode(Node):
         mc.thrust_n = [float(x) for x in f_cmd]
         mc.normalized = [float(x) for x in f_cmd / self.f_max_n]
         self._emit("motor_commands", mc)
+        if not self.publish_truth:
+            return
         # ---- truth
         tw = self.m_wind
         tw.header.stamp = stamp
