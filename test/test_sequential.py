@@ -59,3 +59,32 @@ def test_saturation_inhibit_blocks_only_when_the_saturation_came_first():
         cmd = sat if k >= 102 else np.where([[True], [False]], sat, hover)   # trial 1 saturates after it
         out = iso.step(DT * k, big, np.zeros((2, 3)), cmd)
     assert out.detected.tolist() == [False, True]
+
+
+def test_calibration_skips_only_the_samples_the_saturation_inhibit_blocks():
+    """pifdi-calibrate with inhibit_on_saturation: a sample counts unless a motor has been at
+    its limit for SATURATION_LEAD_S (no declaration can start there); the first 0.1 s of a
+    saturation and the samples after it count. Without the inhibit, every sample counts."""
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.pipeline import SATURATION_LEAD_S, IsolatorStage
+    p = merged_params([], {"detector.inhibit_on_saturation": True, "detector.arm_time_s": 0.0})
+    af = build_airframe(p)
+    hover = np.full((2, 6), af.hover_thrust_n)
+    sat = hover.copy()
+    sat[:, 3] = af.f_max_n
+    lead_n = int(round(SATURATION_LEAD_S / DT))
+    for inhibit in (True, False):
+        cfg = FdiConfig.from_params(dict(p, **{"detector.inhibit_on_saturation": inhibit}))
+        iso = IsolatorStage(af, cfg, 2, threshold_n_m=1e9)
+        counted = []
+        for k in range(200):                    # trial 0 saturated from sample 20 to 119, trial 1 never
+            cmd = np.where([[20 <= k < 120], [False]], sat, hover)
+            iso.step(DT * k, np.zeros((2, 3)), np.zeros((2, 3)), cmd)
+            counted.append(iso.counts_for_calibration(DT * k))
+        c = np.array(counted)
+        assert c[:, 1].all()
+        if inhibit:
+            skipped = np.nonzero(~c[:, 0])[0]
+            assert skipped.tolist() == list(range(20 + lead_n, 120))
+        else:
+            assert c[:, 0].all()

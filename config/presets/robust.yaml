@@ -13,8 +13,8 @@
       inhibit_on_saturation: true   # no new declaration while a motor command is at its limit (outside the calibrated envelope)
       threshold_mode: airspeed_schedule   # fixed | airspeed_schedule
       axis_weights: [1.00, 1.00, 0.25]   # weights of roll, pitch, yaw in the detector's residual norm [-]
-      schedule_airspeed_m_s: [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5, 25.0]   # estimated horizontal airspeed breakpoints [m/s]
-      schedule_threshold_n_m: [0.0364, 0.0377, 0.0391, 0.0391, 0.0410, 0.0410, 0.0410, 0.0410, 0.0464, 0.0464, 0.0464]   # threshold at each breakpoint, linear in between [N m]
+      schedule_airspeed_m_s: [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5]   # estimated horizontal airspeed breakpoints [m/s]
+      schedule_threshold_n_m: [0.0364, 0.0377, 0.0391, 0.0391, 0.0410, 0.0410, 0.0410, 0.0410, 0.0410, 0.0410]   # threshold at each breakpoint, linear in between [N m]
     isolation:
       method: weighted_projection  # paper (eq. 6, eq. 7 norm) | weighted_projection (axis-weighted scores, least-squares severity)
       sign_test: true              # loss or gain: decide mirror-pair ties with the thrust deficit (accelerometer z, yaw-corrected)

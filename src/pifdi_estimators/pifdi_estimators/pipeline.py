@@ -360,6 +360,17 @@ class IsolatorStage:
             from .calibration import MomentCoefficientRLS
             self.rls = MomentCoefficientRLS(self.B, self.af.c_moment_n_s, forgetting=self.cfg.calibration_forgetting)
 
+    def counts_for_calibration(self, t_s: float) -> np.ndarray:
+        """(B,) bool: may this sample's statistic set a calibrated threshold? All samples,
+        except with ``inhibit_on_saturation`` those where a motor has been at its limit for
+        at least SATURATION_LEAD_S: no declaration can start there, whatever the threshold
+        (the statistic, still under the threshold, cannot have risen first), so they would
+        only inflate it with what the vehicle does outside its authority. The first
+        SATURATION_LEAD_S of a saturation and the samples after it still count."""
+        if not self.cfg.inhibit_on_saturation:
+            return np.ones(self.B, dtype=bool)
+        return (t_s - self.sat_start_s) < SATURATION_LEAD_S - 1e-9
+
     def threshold_for(self, airspeed_m_s=None) -> np.ndarray:
         """Threshold in force (B,) [N m] for the estimated horizontal airspeed (B,) [m/s]."""
         if self.cfg.threshold_mode == "fixed" or airspeed_m_s is None:

@@ -69,7 +69,9 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     # body_3d wind freezes its vertical channel), so the detector is disabled in this pass
     quiet = {"detector.threshold_mode": "fixed", "detector.sequential": "none"}
     res = run_trials(dict(params, **quiet), trials, mc.duration_s, 1e9, workers=workers, progress=progress)
-    per_trial = res["max_prefault_res"]
+    # (with detector.inhibit_on_saturation: not the samples where a motor has been at its limit
+    # long enough that no declaration can start, see IsolatorStage.counts_for_calibration)
+    per_trial = res["max_prefault_res_calib"]
     worst = float(per_trial.max())
     from .montecarlo import AIRSPEED_BIN_EDGES_M_S
     env = np.maximum.accumulate(res["stat_bin_max"].max(axis=0))     # upper envelope, non-decreasing

@@ -125,6 +125,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     out["settled"][:] = 0
     out["max_prefault_res"][:] = 0
     out["base_max_prefault_res"][:] = 0
+    out["max_prefault_res_calib"] = np.zeros(B)   # max_prefault_res over the samples a calibration counts
     out["max_prefault_cusum"] = np.zeros(B)     # largest CUSUM statistic g before the fault [s] (0 without CUSUM)
     out["max_alt_dev_after_fault_m"] = np.zeros(B)   # largest |altitude - reference| after the fault [m]
     out["reconfigured_t"] = np.full(B, np.nan)  # when the allocation dropped the reported motor [s]
@@ -158,10 +159,15 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
         if iso.armed and any_pre:
             out["max_prefault_res"] = np.where(pre, np.maximum(out["max_prefault_res"], iso.residual_norm_n_m),
                                                out["max_prefault_res"])
+            # calibration: not the samples the saturation inhibit blocks (IsolatorStage.counts_for_calibration)
+            cnt = pre & fdi.isolator.counts_for_calibration(t)
+            out["max_prefault_res_calib"] = np.where(cnt, np.maximum(out["max_prefault_res_calib"],
+                                                                     iso.residual_norm_n_m),
+                                                     out["max_prefault_res_calib"])
             b = np.searchsorted(AIRSPEED_BIN_EDGES_M_S, fdi.wind.airspeed_m_s, side="right") - 1
             b = np.minimum(np.maximum(b, 0), nb - 1)
             cur = bin_max[rows, b]
-            bin_max[rows, b] = np.where(pre, np.maximum(cur, iso.statistic_n_m), cur)
+            bin_max[rows, b] = np.where(cnt, np.maximum(cur, iso.statistic_n_m), cur)
             g = getattr(fdi.isolator.detector, "g", None)
             if g is not None:
                 out["max_prefault_cusum"] = np.where(pre, np.maximum(out["max_prefault_cusum"], g),
