@@ -44,6 +44,7 @@
       schedule_airspeed_m_s: [0.0]  # airspeed_schedule: estimated horizontal airspeed breakpoints [m/s]
       schedule_threshold_n_m: [0.2327]   # airspeed_schedule: threshold at each breakpoint, linear in between [N m]
       inhibit_on_saturation: false  # no new declaration while a motor command is at its limit (the vehicle at the edge of its authority)
+      saturation_hold_s: 0.0        # inhibit_on_saturation: a saturation lasts this long after a motor last touched its limit (bridges chattering) [s]
       sequential: none              # none | cusum: a one-sided CUSUM on statistic/threshold beside the threshold test (whichever fires first)
       cusum_drift: 0.6              # cusum: drift nu, the fraction of the threshold the statistic must exceed to accumulate [-]
       cusum_limit_s: 0.2            # cusum: decision limit h on g = sum max(0, stat/threshold - nu) dt [s]; set by pifdi-calibrate --write-preset

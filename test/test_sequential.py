@@ -88,3 +88,31 @@ def test_calibration_skips_only_the_samples_the_saturation_inhibit_blocks():
             assert skipped.tolist() == list(range(20 + lead_n, 120))
         else:
             assert c[:, 0].all()
+
+
+def test_saturation_hold_bridges_chattering_and_covers_the_recovery():
+    """detector.saturation_hold_s: a motor touching its limit every other sample is one
+    saturation (without the hold each gap restarts it, so it never blocks), and the inhibit
+    lasts saturation_hold_s after the last touch."""
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.pipeline import SATURATION_LEAD_S, IsolatorStage
+    p = merged_params([], {"detector.inhibit_on_saturation": True, "detector.arm_time_s": 0.0})
+    af = build_airframe(p)
+    hover = np.full((1, 6), af.hover_thrust_n)
+    sat = hover.copy()
+    sat[:, 3] = af.f_max_n
+    lead_n, hold_n = int(round(SATURATION_LEAD_S / DT)), 50
+    res = {}
+    for hold in (0.0, hold_n * DT):
+        cfg = FdiConfig.from_params(dict(p, **{"detector.saturation_hold_s": hold}))
+        iso = IsolatorStage(af, cfg, 1, threshold_n_m=1e9)
+        counted = []
+        for k in range(300):                    # chattering from sample 20 to 119 (even samples at the limit)
+            cmd = sat if (20 <= k < 120 and k % 2 == 0) else hover
+            iso.step(DT * k, np.zeros((1, 3)), np.zeros((1, 3)), cmd)
+            counted.append(bool(iso.counts_for_calibration(DT * k)[0]))
+        res[hold] = np.nonzero(~np.array(counted))[0].tolist()
+    assert res[0.0] == []                                        # every gap restarts the saturation
+    assert res[hold_n * DT] == list(range(20 + lead_n, 118 + hold_n + 1))   # last touch at 118, then the hold
+    with pytest.raises(ParameterError, match="detector.saturation_hold_s"):
+        FdiConfig.from_params(dict(p, **{"detector.saturation_hold_s": -0.1}))

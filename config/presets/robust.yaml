@@ -11,6 +11,7 @@
       vertical_bandwidth_rad_s: 10.0   # bandwidth of the vertical wind channel; frozen while a fault is declared [rad/s]
     detector:
       inhibit_on_saturation: true   # no new declaration while a motor command is at its limit (outside the calibrated envelope)
+      saturation_hold_s: 0.3        # a saturation lasts this long after a motor last touched its limit: chattering at the limit is one saturation, and the inhibit covers the recovery [s]
       threshold_mode: airspeed_schedule   # fixed | airspeed_schedule
       axis_weights: [1.00, 1.00, 0.25]   # weights of roll, pitch, yaw in the detector's residual norm [-]
       schedule_airspeed_m_s: [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5]   # estimated horizontal airspeed breakpoints [m/s]

@@ -66,6 +66,7 @@ class FdiConfig:
     complete_failure_fraction: float = 0.9
     isolation_method: str = "paper"
     inhibit_on_saturation: bool = False
+    saturation_hold_s: float = 0.0
     threshold_mode: str = "fixed"
     sequential: str = "none"
     cusum_drift: float = 0.6
@@ -110,6 +111,7 @@ class FdiConfig:
                                                   min_value=0.0, max_value=1.0),
             sign_test=get_bool(p, "isolation.sign_test", d.sign_test),
             inhibit_on_saturation=get_bool(p, "detector.inhibit_on_saturation", d.inhibit_on_saturation),
+            saturation_hold_s=get_float(p, "detector.saturation_hold_s", d.saturation_hold_s, min_value=0.0),
             isolation_method=get_choice(p, "isolation.method", ISOLATION_METHODS, d.isolation_method),
             complete_failure_fraction=get_float(p, "isolation.complete_failure_fraction", d.complete_failure_fraction,
                                                 min_value=0.0, max_value=1.0),
@@ -346,6 +348,7 @@ class IsolatorStage:
         self.gain = np.zeros(self.B, dtype=bool)
         self.complete = np.zeros(self.B, dtype=bool)        # a complete failure has been reported
         self.sat_start_s = np.full(self.B, np.inf)          # start of the current saturation [s] (inhibit_on_saturation)
+        self.sat_last_s = np.full(self.B, -np.inf)          # last sample with a motor at its limit [s]
         self.above_start_s = np.full(self.B, np.inf)        # start of the current run above threshold [s]
         self.complete_sev = np.zeros((self.B, 2))           # its [severity N, fraction] when reported
         self._prev_kind = np.zeros(self.B, dtype=int)
@@ -421,6 +424,10 @@ class IsolatorStage:
             # first, the saturation is the controller answering a fault, and it is not inhibited.
             fc = np.asarray(f_cmd_n, dtype=float)
             sat = ((fc >= self.af.f_max_n * (1 - 1e-9)) | (fc <= self.af.f_min_n + 1e-9)).any(axis=1)
+            hold = self.cfg.saturation_hold_s
+            if hold > 0:     # a motor chattering at its limit is one saturation, which ends `hold` after the last
+                self.sat_last_s = np.where(sat, t, self.sat_last_s)
+                sat = t - self.sat_last_s <= hold + 1e-9
             # start times are inf outside a run, so min() keeps a run's first sample
             self.sat_start_s = np.where(sat, np.minimum(self.sat_start_s, t), np.inf)
             self.above_start_s = np.where(stat > thr, np.minimum(self.above_start_s, t), np.inf)
