@@ -78,24 +78,24 @@ def test_case1_graph_matches_in_process(tmp_path, preset):
         assert g["detection_time_s"] - 10.0 < 0.03
 
 
-# ---------------------------------------------------------------- 2. topics, types, rates, diagnostics
-def test_external_subscriber_sees_every_topic_and_the_fault(tmp_path):
-    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
-    # a short variant: no gust, fault at 2.5 s, 4 s long; real-time pacing at a quarter of
-    # real time, which the 2-core test machine sustains with this extra subscriber
-    scen = gh.write_scenario(tmp_path / "short.yaml", name="short_fault", duration_s=DUR_S,
+def _short_scenario(tmp_path):
+    """Case 1 shortened: no gust, fault at FAULT_S, DUR_S long."""
+    return gh.write_scenario(tmp_path / "short.yaml", name="short_fault", duration_s=DUR_S,
                              wind={"gusts": []}, fault={"t_start_s": FAULT_S},
                              phases={"P1": [0.0, FAULT_S], "P3": [FAULT_S, DUR_S]})
-    factor = 0.25
+
+
+def _run_with_listener(tmp_path, *orch_args):
+    """The orchestrator (waiting for one extra subscriber) with graph_helpers' listener as its
+    own process on the same private domain: (orchestrator process, listener results)."""
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     listen_out = tmp_path / "listen.json"
     env = gh.graph_env(domain, tag)
     listener = subprocess.Popen([sys.executable, str(Path(gh.__file__)), "listen", str(listen_out), "90"],
                                 cwd=gh.REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(2.0)
-        proc = subprocess.run(gh.orchestrator_cmd("--scenario", str(scen), "--pacing", "realtime",
-                                                  "--realtime-factor", str(factor), "--no-figures", "-q",
-                                                  "--extra-subscribers", "1",
+        proc = subprocess.run(gh.orchestrator_cmd(*orch_args, "--no-figures", "--extra-subscribers", "1",
                                                   domain=domain),
                               cwd=gh.REPO, env=env, capture_output=True, text=True, timeout=150)
         assert proc.returncode == 0, _fail_msg(proc)
@@ -104,7 +104,16 @@ def test_external_subscriber_sees_every_topic_and_the_fault(tmp_path):
     finally:
         if listener.poll() is None:
             listener.kill()
-    res = json.loads(listen_out.read_text())
+    return proc, json.loads(listen_out.read_text())
+
+
+# ---------------------------------------------------------------- 2. topics, types, rates, diagnostics
+def test_external_subscriber_sees_every_topic_and_the_fault(tmp_path):
+    # a short variant: no gust, fault at 2.5 s, 4 s long; real-time pacing at a quarter of
+    # real time, which the 2-core test machine sustains with this extra subscriber
+    factor = 0.25
+    proc, res = _run_with_listener(tmp_path, "--scenario", str(_short_scenario(tmp_path)), "--pacing", "realtime",
+                                   "--realtime-factor", str(factor), "-q")
     n_samples = int(round(DUR_S * 500)) + 1
     rate = 500 * factor
     print(proc.stdout[-300:], res["status"][:3])
@@ -143,27 +152,10 @@ def test_external_subscriber_sees_every_topic_and_the_fault(tmp_path):
 def test_deployment_inputs_only_no_truth_and_a_slower_clock(tmp_path):
     """--no-truth --clock-rate 100: the simulator publishes only what an autopilot gives the
     estimators, /clock at 100 Hz of simulated time; the FDI result still comes, every sample."""
-    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
-    scen = gh.write_scenario(tmp_path / "short.yaml", name="short_fault", duration_s=DUR_S,
-                             wind={"gusts": []}, fault={"t_start_s": FAULT_S},
-                             phases={"P1": [0.0, FAULT_S], "P3": [FAULT_S, DUR_S]})
-    listen_out, out = tmp_path / "listen.json", tmp_path / "run.json"
-    env = gh.graph_env(domain, tag)
-    listener = subprocess.Popen([sys.executable, str(Path(gh.__file__)), "listen", str(listen_out), "90"],
-                                cwd=gh.REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        time.sleep(2.0)
-        proc = subprocess.run(gh.orchestrator_cmd("--scenario", str(scen), "--no-truth", "--clock-rate", "100",
-                                                  "--no-figures", "--json", str(out), "--extra-subscribers", "1",
-                                                  domain=domain),
-                              cwd=gh.REPO, env=env, capture_output=True, text=True, timeout=150)
-        assert proc.returncode == 0, _fail_msg(proc)
-        Path(str(listen_out) + ".stop").write_text("")
-        listener.wait(timeout=20)
-    finally:
-        if listener.poll() is None:
-            listener.kill()
-    res, r = json.loads(listen_out.read_text()), json.loads(out.read_text())
+    out = tmp_path / "run.json"
+    proc, res = _run_with_listener(tmp_path, "--scenario", str(_short_scenario(tmp_path)), "--no-truth",
+                                   "--clock-rate", "100", "--json", str(out))
+    r = json.loads(out.read_text())
     n = int(round(DUR_S * 500)) + 1
     counts = {t: st["count"] for t, st in res["topics"].items()}
     print(proc.stdout[-400:], counts)
