@@ -263,7 +263,7 @@ class FlightController:
         self.failed = None       # (B, N) bool motors dropped from the allocation, None = all in use
         self._reduced = ReducedAllocation(self.af)
         self._turn_sign = None       # (B,) direction of the current heading turn, 0 = none
-        self.wind_moment_f = None    # low-passed DOB estimate of the wind moment FRD [N m] (trim_airspeed)
+        self.wind_moment_f = None    # low-passed DOB estimate of the wind moment, heading frame [N m] (weathervane)
 
     def set_failed_motors(self, failed: np.ndarray) -> None:
         """Drop motors from the allocation, (B, N) bool (OR-ed with those already dropped)."""
