@@ -171,6 +171,39 @@ def test_deployment_inputs_only_no_truth_and_a_slower_clock(tmp_path):
     assert 0.5 * n_clock <= counts["/clock"] <= n_clock, counts["/clock"]   # best effort: losses allowed
 
 
+def test_a_foreign_reader_that_never_matches_delays_the_start_with_a_warning(tmp_path):
+    """A subscriber outside the graph with an incompatible QoS (transient-local on the
+    volatile /imu) is seen but never matched: the run starts after a bounded wait, names it
+    in a warning, and still records every sample."""
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+    env = gh.graph_env(domain, tag)
+    code = ("import rclpy, time\n"
+            "from rclpy.qos import QoSProfile, DurabilityPolicy\n"
+            "from sensor_msgs.msg import Imu\n"
+            "rclpy.init(); n = rclpy.create_node('foreign_reader')\n"
+            "n.create_subscription(Imu, '/imu', lambda m: None, QoSProfile(depth=10, "
+            "durability=DurabilityPolicy.TRANSIENT_LOCAL))\n"
+            "t = time.monotonic()\n"
+            "while time.monotonic() - t < 90: rclpy.spin_once(n, timeout_sec=0.1)\n")
+    reader = subprocess.Popen([sys.executable, "-c", code], cwd=gh.REPO, env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(2.0)
+        out = tmp_path / "run.json"
+        proc = subprocess.run(gh.orchestrator_cmd("--scenario", str(_short_scenario(tmp_path)), "--duration", "1",
+                                                  "--no-figures", "--json", str(out), "--connect-timeout", "40",
+                                                  domain=domain),
+                              cwd=gh.REPO, env=env, capture_output=True, text=True, timeout=150)
+    finally:
+        reader.kill()
+        reader.wait(timeout=10)
+    assert proc.returncode == 0, _fail_msg(proc)
+    assert "not every subscriber is matched" in proc.stderr and "/imu (simulator's writer matched 2 of 3" in proc.stderr, \
+        _fail_msg(proc)
+    r = json.loads(out.read_text())
+    assert r["samples"] == r["samples_expected"] == 501 and not r["messages_missing"]
+
+
 # ---------------------------------------------------------------- 3. failures
 def _start_orchestrator(tmp_path, domain, tag, *args):
     scen = gh.write_scenario(tmp_path / "long.yaml", name="long", duration_s=60.0)

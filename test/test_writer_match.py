@@ -74,6 +74,8 @@ def test_watch_waits_for_the_writers_own_match(ctx):
         assert _spin_until(ex, lambda: harness.count_subscribers("/w_test") == 2)
         assert not _spin_until(ex, lambda: not watch.unmatched(), timeout_s=2.0)
         assert watch.unmatched() == ["/w_test (talker's writer matched 1 of 2 subscribers)"]
+        assert watch.unmatched({"/w_test": 1}) == []        # the graph's own reader is matched: enough
+        assert watch.unmatched({"/w_test": 2}) != []
         assert watch.counts["talker"] == {"/w_test": 1}
 
         rep.stop()                                          # no more reports after the start

@@ -110,13 +110,16 @@ class WriterMatchWatch:
             if got is not None:
                 self.counts[got[0]] = got[1]
 
-    def unmatched(self) -> list[str]:
-        """Descriptions of what is not matched yet (empty: every writer reached every reader)."""
+    def unmatched(self, required=None) -> list[str]:
+        """Descriptions of what is not matched yet (empty: every writer reached every reader
+        the harness sees). ``required`` {topic: n}: on those topics, n matches are enough
+        (the graph's own readers; a foreign reader with an incompatible QoS never matches)."""
         out = [f"{n} (no outputs report yet)" for n in self.nodes if n not in self.counts]
         for n in self.nodes:
             for topic, matched in self.counts.get(n, {}).items():
                 seen = self.node.count_subscribers(topic)
-                if matched < seen:
+                need = seen if required is None else min(seen, required.get(topic, seen))
+                if matched < need:
                     out.append(f"{topic} ({n}'s writer matched {matched} of {seen} subscribers)")
         return out
 

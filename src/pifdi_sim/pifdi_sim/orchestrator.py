@@ -63,6 +63,7 @@ EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
 
 
+SOFT_MATCH_WAIT_S = 5.0   # start: how long to wait for readers beyond the graph's own to be matched [s]
 QUIET_S = 4.0        # drain: give up on a missing recording after this long without news [s]
 
 class NodeFailed(RuntimeError):
@@ -282,25 +283,28 @@ class Orchestrator:
                 if p < n_pub or s < n_sub:
                     missing.append(f"{topic} ({p}/{n_pub} pub, {s}/{n_sub} sub)")
             missing += [f"{t} (not matched)" for t in self.node.unmatched()]
+            required = self._required_subscribers()
             if self.args.extra_subscribers:
-                for topic, own in OWN_SUBSCRIBERS.items():
-                    if self.args.no_truth and _is_truth(topic):
-                        continue
-                    own += int(bool(self.args.record) and topic.lstrip("/") in self.node.raw
-                               and topic.lstrip("/") not in ("fault_status", "fault_residual", "disturbance",
-                                                             "wind_moment", "wind_velocity") and not topic.startswith("/truth")
-                               and topic != "/attitude_setpoint")
+                for topic, n in required.items():
                     s = self.node.count_subscribers(topic)
-                    if s < own + self.args.extra_subscribers:
-                        missing.append(f"{topic} ({s}/{own + self.args.extra_subscribers} sub)")
+                    if s < n:
+                        missing.append(f"{topic} ({s}/{n} sub)")
             if not client.service_is_ready():
                 missing.append("/simulator/start service")
             if not missing:
                 # the recorder sees every reader; the writers must have matched them too
                 # (discovery is not symmetric, and a reliable volatile writer drops what it
-                # publishes before it knows a reader): their own counts, on /diagnostics
-                missing = self.watch.unmatched()
+                # publishes before it has matched a reader): their own counts, on /diagnostics
+                missing = self.watch.unmatched(required)
             if not missing:
+                # and every other reader it sees, for a while (one with an incompatible QoS never matches)
+                t_soft = time.monotonic() + SOFT_MATCH_WAIT_S
+                while (soft := self.watch.unmatched()) and time.monotonic() < t_soft:
+                    self.check_children()
+                    self.spin(0.05)
+                if soft:
+                    log.warning("starting although not every subscriber is matched after %.0f s more (an "
+                                "incompatible QoS?): %s", SOFT_MATCH_WAIT_S, ", ".join(soft))
                 return
             if time.monotonic() > t_end:
                 raise TimeoutError("graph not connected after %.0f s: %s" % (self.args.connect_timeout,
@@ -309,6 +313,20 @@ class Orchestrator:
                 log.info("waiting for: %s", ", ".join(missing))
                 last_report = time.monotonic()
             self.spin(0.05)
+
+    def _required_subscribers(self) -> dict[str, int]:
+        """{topic: subscribers} the run needs: the graph's own (OWN_SUBSCRIBERS, the recorder's
+        with --record) plus --extra-subscribers."""
+        a, out = self.args, {}
+        for topic, own in OWN_SUBSCRIBERS.items():
+            if a.no_truth and _is_truth(topic):
+                continue
+            own += int(bool(a.record) and topic.lstrip("/") in self.node.raw
+                       and topic.lstrip("/") not in ("fault_status", "fault_residual", "disturbance",
+                                                     "wind_moment", "wind_velocity") and not topic.startswith("/truth")
+                       and topic != "/attitude_setpoint")
+            out[topic] = own + a.extra_subscribers
+        return out
 
     def call_start(self, client) -> None:
         from std_srvs.srv import Trigger

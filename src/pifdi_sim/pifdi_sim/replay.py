@@ -215,16 +215,28 @@ class GraphReplay:
             links = (("/imu", 1, 2), ("/odom", 1, 1), ("/cmd_wrench", 1, 2), ("/motor_commands", 1, 1),
                      ("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2))
 
+            # the graph's own readers per topic (the writers must match these; others, for a while)
+            required = {t: s for t, _, s in links}
+            required.update({"/clock": 3, "/fault_residual": 1, "/wind_velocity": 1})
+
             def missing():
                 # the readers this node sees, then every writer's own matched count (/diagnostics)
                 return (node.unmatched() + [t for t, p, s in links
                                             if node.count_publishers(t) < p or node.count_subscribers(t) < s]
-                        or watch.unmatched())
+                        or watch.unmatched(required))
             while missing() or not client.service_is_ready():
                 check()
                 if time.monotonic() > t_end:
                     raise TimeoutError(f"replay graph not connected: {missing()}")
                 ex.spin_once(timeout_sec=0.05)
+            from .orchestrator import SOFT_MATCH_WAIT_S
+            t_soft = time.monotonic() + SOFT_MATCH_WAIT_S
+            while (soft := watch.unmatched()) and time.monotonic() < t_soft:
+                check()
+                ex.spin_once(timeout_sec=0.05)
+            if soft:
+                log.warning("starting although not every subscriber is matched after %.0f s more (an "
+                            "incompatible QoS?): %s", SOFT_MATCH_WAIT_S, ", ".join(soft))
             fut = client.call_async(Trigger.Request())
             while not fut.done():
                 check()

@@ -620,10 +620,28 @@ class OutputsReporter:
             self.timer = None
 
 
-def writers_matched(node, pubs) -> bool:
-    """Every publisher has matched at least one subscription and at least as many as the
-    node's graph shows on its topic (the writer's view can lag the graph's)."""
-    return all(p.get_subscription_count() >= max(1, node.count_subscribers(p.topic_name)) for p in pubs)
+def writers_matched(node, pubs, every_seen: bool = True) -> bool:
+    """Every publisher has matched at least one subscription and, with ``every_seen``, at
+    least as many as the node's graph shows on its topic (the writer's view can lag the
+    graph's; a reader with an incompatible QoS is seen but never matched)."""
+    return all(p.get_subscription_count() >= (max(1, node.count_subscribers(p.topic_name)) if every_seen else 1)
+               for p in pubs)
+
+
+def wait_for_writers(node, executor, pubs, timeout_s: float = 30.0, soft_s: float = 2.0) -> bool:
+    """Spin until every publisher matched a subscriber (up to ``timeout_s``), then until it
+    matched every subscriber the node sees (up to ``soft_s`` more). False: some publisher
+    had no subscriber at all after ``timeout_s``."""
+    import time
+    t_end = time.monotonic() + timeout_s
+    while not writers_matched(node, pubs, every_seen=False):
+        if time.monotonic() > t_end:
+            return False
+        executor.spin_once(timeout_sec=0.05)
+    t_soft = time.monotonic() + soft_s
+    while not writers_matched(node, pubs) and time.monotonic() < t_soft:
+        executor.spin_once(timeout_sec=0.05)
+    return True
 
 
 def parse_outputs_status(status) -> tuple[str, dict[str, int]] | None:

@@ -13,8 +13,8 @@ isolator's ``fault_status`` with the stamp of the previous one came back (nothin
 dropped, as fast as the chain goes; after ``lockstep_timeout_s`` it moves on with a
 warning); ``realtime`` follows the bag times scaled by ``rate``. Starts on its ``~/start``
 service (std_srvs/Trigger) or at once with ``autostart``; exits 0 at the end of the bag.
-Before it plays, it waits until each of its writers has matched all the subscribers it
-sees (at least one) and reports its writers' matched counts on /diagnostics
+Before it plays, it waits until each of its writers has matched a subscriber (then up to
+2 s more for all the subscribers it sees) and reports its writers' matched counts on /diagnostics
 ("bag_player: outputs"), which pifdi-replay waits on before it calls ~/start.
 """
 from __future__ import annotations
@@ -107,9 +107,8 @@ class BagPlayerNode(Node):
         log = self.get_logger()
         while not self.started:
             executor.spin_once(timeout_sec=0.1)
-        t_end = time.monotonic() + 30.0
-        while time.monotonic() < t_end and not c.writers_matched(self, self.pubs.values()):
-            executor.spin_once(timeout_sec=0.05)
+        if not c.wait_for_writers(self, executor, list(self.pubs.values()), timeout_s=30.0):
+            log.warn("some of the bag's topics have no subscriber after 30 s; playing anyway")
         t_settle = time.monotonic() + 0.5
         while time.monotonic() < t_settle:
             executor.spin_once(timeout_sec=0.05)

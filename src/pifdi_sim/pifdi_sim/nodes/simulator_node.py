@@ -292,8 +292,8 @@ class SimulatorNode(Node):
 
     # -------------------------------------------------------------- run
     def _wait_for_chain(self, executor) -> None:
-        """Before the first sample: every estimator input's writer has matched all the
-        subscribers this node sees (at least one) and fault_status a publisher (reliable,
+        """Before the first sample: every estimator input's writer has matched a subscriber
+        (and for 2 s more, all the subscribers this node sees) and fault_status a publisher (reliable,
         volatile topics drop what is published before matching), then a short settling
         time for the estimators' own matching (the orchestrator checks that one exactly,
         on /diagnostics, before it calls ~/start)."""
@@ -301,11 +301,10 @@ class SimulatorNode(Node):
         t_end = time.monotonic() + 30.0
         ins = ("imu", "odom", "cmd_wrench", "motor_commands")
         sub = next(s for s in self.subscriptions if s.topic_name.endswith("fault_status"))
-        while time.monotonic() < t_end:
-            if c.writers_matched(self, [self.pub[k] for k in ins]) and sub.get_publisher_count() > 0:
-                break
+        ok = c.wait_for_writers(self, executor, [self.pub[k] for k in ins], timeout_s=30.0)
+        while ok and sub.get_publisher_count() == 0 and time.monotonic() < t_end:
             executor.spin_once(timeout_sec=0.05)
-        else:
+        if not ok or sub.get_publisher_count() == 0:
             log.warn("estimator chain not (fully) connected after 30 s; starting anyway")
         t_settle = time.monotonic() + 0.5
         while time.monotonic() < t_settle:
