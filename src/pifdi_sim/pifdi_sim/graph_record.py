@@ -87,6 +87,9 @@ class GraphRecorder(Node):
                 for t, lst in self.raw.items() if t in RECORDED_TOPICS}
 
 
+SOFT_MATCH_WAIT_S = 5.0   # start: how long to wait for readers beyond the graph's own to be matched [s]
+
+
 class WriterMatchWatch:
     """Which writers of the graph have not yet matched every reader the harness sees.
 
@@ -122,6 +125,21 @@ class WriterMatchWatch:
                 if matched < need:
                     out.append(f"{topic} ({n}'s writer matched {matched} of {seen} subscribers)")
         return out
+
+    def wait_for_the_rest(self, spin, check, log, wait_s: float = SOFT_MATCH_WAIT_S) -> list[str]:
+        """Once the graph's own readers are matched: spin (``spin()``, and ``check()`` for
+        dead children) up to ``wait_s`` [s] until every other reader seen is matched too;
+        what is still unmatched then (a reader with an incompatible QoS never is) is
+        logged as a warning on ``log`` and returned."""
+        import time
+        t_end = time.monotonic() + wait_s
+        while (left := self.unmatched()) and time.monotonic() < t_end:
+            check()
+            spin()
+        if left:
+            log.warning("starting although not every subscriber is matched after %.0f s more (an "
+                        "incompatible QoS?): %s", wait_s, ", ".join(left))
+        return left
 
 
 def index_by_stamp(topic: str, messages) -> dict[int, Any]:

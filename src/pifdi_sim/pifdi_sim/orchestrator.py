@@ -63,7 +63,6 @@ EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
 
 
-SOFT_MATCH_WAIT_S = 5.0   # start: how long to wait for readers beyond the graph's own to be matched [s]
 QUIET_S = 4.0        # drain: give up on a missing recording after this long without news [s]
 
 class NodeFailed(RuntimeError):
@@ -298,13 +297,7 @@ class Orchestrator:
                 missing = self.watch.unmatched(required)
             if not missing:
                 # and every other reader it sees, for a while (one with an incompatible QoS never matches)
-                t_soft = time.monotonic() + SOFT_MATCH_WAIT_S
-                while (soft := self.watch.unmatched()) and time.monotonic() < t_soft:
-                    self.check_children()
-                    self.spin(0.05)
-                if soft:
-                    log.warning("starting although not every subscriber is matched after %.0f s more (an "
-                                "incompatible QoS?): %s", SOFT_MATCH_WAIT_S, ", ".join(soft))
+                self.watch.wait_for_the_rest(self.spin, self.check_children, log)
                 return
             if time.monotonic() > t_end:
                 raise TimeoutError("graph not connected after %.0f s: %s" % (self.args.connect_timeout,

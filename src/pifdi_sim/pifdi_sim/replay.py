@@ -171,7 +171,8 @@ class GraphReplay:
         self.children = []
 
     def run(self, n_expected: int) -> dict[str, dict[int, Any]]:
-        from .orchestrator import Child, NodeFailed, _describe_exit, default_domain_id, node_command, stop_children
+        from .orchestrator import (OWN_SUBSCRIBERS, Child, NodeFailed, _describe_exit, default_domain_id,
+                                   node_command, stop_children)
         a = self.args
         from pifdi_estimators.params import default_param_files
         files = [str(p) for p in default_param_files()] + [str(self.params_file)]
@@ -215,9 +216,9 @@ class GraphReplay:
             links = (("/imu", 1, 2), ("/odom", 1, 1), ("/cmd_wrench", 1, 2), ("/motor_commands", 1, 1),
                      ("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2))
 
-            # the graph's own readers per topic (the writers must match these; others, for a while)
-            required = {t: s for t, _, s in links}
-            required.update({"/clock": 3, "/fault_residual": 1, "/wind_velocity": 1})
+            # the graph's own readers per topic: the orchestrator's, the bag player in the simulator's
+            # place (the writers must match these; others, for a while)
+            required = OWN_SUBSCRIBERS
 
             def missing():
                 # the readers this node sees, then every writer's own matched count (/diagnostics)
@@ -229,14 +230,7 @@ class GraphReplay:
                 if time.monotonic() > t_end:
                     raise TimeoutError(f"replay graph not connected: {missing()}")
                 ex.spin_once(timeout_sec=0.05)
-            from .orchestrator import SOFT_MATCH_WAIT_S
-            t_soft = time.monotonic() + SOFT_MATCH_WAIT_S
-            while (soft := watch.unmatched()) and time.monotonic() < t_soft:
-                check()
-                ex.spin_once(timeout_sec=0.05)
-            if soft:
-                log.warning("starting although not every subscriber is matched after %.0f s more (an "
-                            "incompatible QoS?): %s", SOFT_MATCH_WAIT_S, ", ".join(soft))
+            watch.wait_for_the_rest(lambda: ex.spin_once(timeout_sec=0.05), check, log)
             fut = client.call_async(Trigger.Request())
             while not fut.done():
                 check()
