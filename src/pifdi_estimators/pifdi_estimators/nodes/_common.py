@@ -149,6 +149,7 @@ def declare_model_parameters(node, prefixes: Sequence[str]) -> dict[str, Any]:
         d = ParameterDescriptor(description=f"{desc} (default: config/{fname})".strip(),
                                 dynamic_typing=True, read_only=True)
         p = node.declare_parameter(name, default, d)
+        _record_declaration(name, p.value, d.description)
         if p.value is not None:
             out[name] = list(p.value) if isinstance(p.value, (list, tuple)) or hasattr(p.value, "tolist") else p.value
     return out
@@ -157,8 +158,18 @@ def declare_model_parameters(node, prefixes: Sequence[str]) -> dict[str, Any]:
 def declare(node, name: str, default: Any, description: str, read_only: bool = True) -> Any:
     """Declare one node-specific parameter with a description; return its value."""
     from rcl_interfaces.msg import ParameterDescriptor
-    return node.declare_parameter(name, default, ParameterDescriptor(description=description,
-                                                                     read_only=read_only)).value
+    value = node.declare_parameter(name, default, ParameterDescriptor(description=description,
+                                                                      read_only=read_only)).value
+    _record_declaration(name, value, description)
+    return value
+
+
+_help_record: list[tuple[str, Any, str]] | None = None   # set by --help: every declaration, in order
+
+
+def _record_declaration(name: str, value: Any, description: str) -> None:
+    if _help_record is not None:
+        _help_record.append((name, value, description))
 
 
 # ------------------------------------------------------------------ stamp pairing
@@ -779,6 +790,86 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+def _user_args(args: Sequence[str]) -> list[str]:
+    """The command-line arguments before ``--ros-args`` (program name excluded)."""
+    user = list(args[1:])
+    return user[:user.index("--ros-args")] if "--ros-args" in user else user
+
+
+def _ros_args(args: Sequence[str]) -> list[str]:
+    return list(args[:1]) + (list(args[list(args).index("--ros-args"):]) if "--ros-args" in args else [])
+
+
+def _fmt_value(v: Any) -> str:
+    if isinstance(v, str):
+        return repr(v)
+    if hasattr(v, "tolist"):
+        v = v.tolist()
+    return str(list(v)) if isinstance(v, (list, tuple)) else str(v)
+
+
+def print_node_help(node_name: str, factory: Callable[[], Any], args: Sequence[str], out=None) -> int:
+    """``--help`` of a node command: its module docstring, then every parameter it declares
+    (name, the value this command line gives it, description with unit) and its topics.
+
+    The list is the node's own: the node is built (with discovery off, so it never appears
+    on anyone's graph) and its declarations are recorded; nothing is spun. A node that
+    refuses its parameters (the bag player without ``bag``) still lists those it declared."""
+    import os
+    import rclpy
+    from rclpy.logging import LoggingSeverity, set_logger_level
+    global _help_record
+    out = sys.stdout if out is None else out
+    prog = os.path.basename(args[0]) if args else node_name
+    doc = (sys.modules.get(getattr(factory, "__module__", ""), None).__doc__ or "").strip() \
+        if getattr(factory, "__module__", None) in sys.modules else ""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
+    _help_record = []
+    node, refused = None, None
+    try:
+        rclpy.init(args=_ros_args(args))
+        set_logger_level(node_name, LoggingSeverity.ERROR)
+        try:
+            node = factory()
+        except Exception as exc:      # the parameters given (or their absence) were refused
+            refused = str(exc)
+        record = list(_help_record)
+        topics = []
+        if node is not None:
+            for kind, ents in (("subscribes", node.subscriptions), ("publishes", node.publishers)):
+                for e in ents:
+                    if e.topic_name in ("/parameter_events", "/rosout"):
+                        continue          # every node's
+                    t = e.msg_type
+                    topics.append((kind, e.topic_name, f"{t.__module__.split('.')[0]}/{t.__name__}"))
+            for srv in node.services:
+                if "parameter" not in srv.srv_name and "type_description" not in srv.srv_name:
+                    t = srv.srv_type
+                    topics.append(("service", srv.srv_name, f"{t.__module__.split('.')[0]}/{t.__name__}"))
+    finally:
+        _help_record = None
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    w = out.write
+    w(f"usage: {prog} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] [-r FROM:=TO ...]]\n\n")
+    if doc:
+        w(doc + "\n\n")
+    w("parameters (set with --ros-args -p NAME:=VALUE or --params-file FILE; the value shown is what this "
+      "command line gives):\n")
+    for name, value, desc in record:
+        w(f"  {name} = {_fmt_value(value)}\n")
+        if desc:
+            w(f"      {desc}\n")
+    if refused:
+        w(f"\n(with these parameters the node does not start: {refused})\n")
+    if topics:
+        w("\ntopics and services:\n")
+        for kind, name, typ in topics:
+            w(f"  {kind:10s} {name}  [{typ}]\n")
+    return EXIT_OK
+
+
 def run_node(node_name: str, factory: Callable[[], Any], args=None,
              spin: Callable[[Any], int | None] | None = None) -> int:
     """rclpy.init, build the node, spin until shutdown, clean up; returns the exit code.
@@ -796,6 +887,8 @@ def run_node(node_name: str, factory: Callable[[], Any], args=None,
 
     log = get_logger(node_name)
     args = sys.argv if args is None else args
+    if any(a in ("-h", "--help") for a in _user_args(args)):
+        return print_node_help(node_name, factory, args)
     try:
         rclpy.init(args=args)
     except Exception as exc:   # e.g. an unreadable --params-file
