@@ -60,5 +60,6 @@
       forgetting: 0.999             # RLS forgetting factor per sample (time constant dt/(1-lambda) = 2 s at 500 Hz) [-]
       warmup_s: 3.0                 # with online calibration the detector arms this much later [s]
       freeze_fraction: 0.5          # learn only while the detector statistic is below this fraction of the threshold [-]
+      converged_std_fraction: 0.05  # /diagnostics: an excited axis is converged when its 1-sigma is below this fraction of its nominal C_moment [-]
     baseline:
       reference_window_s: [1.0, 3.0]   # standard-DOB baseline: window (from start) of its trim reference [s]

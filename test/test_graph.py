@@ -231,6 +231,36 @@ def _node_pid(tag, script):
     return pids[0]
 
 
+def test_online_calibration_reports_its_convergence_on_diagnostics(tmp_path):
+    """Robust preset with calibration.online and the truth plant's C_moment 20 % above the
+    nominal one: the isolator's "wind-moment calibration" status (recorded in the bag) is
+    WARN before it has learnt, then OK "converged" with the estimate 1.2 x nominal."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+    from pifdi_sim.bag import read_bag
+
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+    bag = tmp_path / "bag"
+    proc = gh.run_orchestrator("--scenario", "case1", "--duration", "6", "--params",
+                               str(gh.REPO / "config/presets/robust.yaml"), "--set", "calibration.online=true",
+                               "--set", "truth.c_moment_scale=1.2", "--no-figures", "--record", str(bag), "-q",
+                               domain=domain, tag=tag)
+    assert proc.returncode == 0, _fail_msg(proc)
+    cal = []
+    for _, _, _, data in read_bag(str(bag), ["/diagnostics"]):
+        for st in deserialize_message(data, DiagnosticArray).status:
+            if st.name == "fault_isolator: wind-moment calibration":
+                level = st.level[0] if isinstance(st.level, bytes) else int(st.level)   # byte field
+                cal.append((level, st.message, {kv.key: kv.value for kv in st.values}))
+    assert len(cal) >= 3, proc.stderr[-3000:]
+    assert cal[0][0] == 1 and cal[0][1].startswith(("not excited yet", "converging")), cal[0]   # WARN first
+    level, msg, kv = cal[-1]
+    assert level == 0 and msg.startswith("converged on x, y"), msg          # OK
+    ratio = [float(x) for x in kv["c_over_nominal"].split()]
+    assert ratio[0] == pytest.approx(1.2, abs=0.02) and ratio[1] == pytest.approx(1.2, abs=0.02)
+    assert kv["learning"] == "true" and int(kv["updates"]) >= 1000    # no fault in 6 s: still learning
+
+
 def test_killed_node_is_named_and_nothing_is_left(tmp_path):
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     p, log = _start_orchestrator(tmp_path, domain, tag)

@@ -12,7 +12,11 @@ the DOB sees ``d_total ~= C_true (.) phi``, so each axis is a scalar regression
 (time constant ``dt / (1 - lambda)``). The update is frozen while a fault is suspected
 (the residual above ``freeze_fraction`` x threshold) and after a detection, so a fault is
 not absorbed into the coefficients. ``std`` (sqrt P scaled by the innovation variance) is
-the convergence figure reported on /diagnostics.
+the convergence figure reported on /diagnostics: an axis is *excited* once its P has
+fallen below its initial value p0 (the data have told it something; with no regressor P
+only grows, P <- P / lambda), and *converged* when, excited, its ``std`` is below a
+fraction of its nominal coefficient after at least one forgetting time constant of
+updates, 1 / (1 - lambda) samples (1000 without forgetting) (:meth:`convergence`).
 """
 from __future__ import annotations
 
@@ -49,3 +53,15 @@ class MomentCoefficientRLS:
     def std(self) -> np.ndarray:
         """Approximate 1-sigma uncertainty of C (B, 3) [N s]."""
         return np.sqrt(self.P * self.innov_var)
+
+    def convergence(self, std_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per axis (B, 3) bool: (excited: P < p0, converged: excited, std < std_fraction x
+        |C_nominal| and at least ``min_updates`` samples learnt)."""
+        excited = self.P < self.p0
+        enough = (self.updates >= self.min_updates)[:, None]
+        return excited, excited & enough & (self.std < std_fraction * np.abs(self.c_nominal))
+
+    @property
+    def min_updates(self) -> int:
+        """One forgetting time constant of samples, 1 / (1 - lambda); 1000 without forgetting."""
+        return int(round(1.0 / (1.0 - self.lam))) if self.lam < 1.0 else 1000

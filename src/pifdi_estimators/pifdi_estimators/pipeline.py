@@ -63,6 +63,7 @@ class FdiConfig:
     calibration_forgetting: float = 0.999
     calibration_warmup_s: float = 3.0
     calibration_freeze_fraction: float = 0.5
+    calibration_converged_std_fraction: float = 0.05
     complete_failure_fraction: float = 0.9
     isolation_method: str = "paper"
     inhibit_on_saturation: bool = False
@@ -109,6 +110,9 @@ class FdiConfig:
             calibration_warmup_s=get_float(p, "calibration.warmup_s", d.calibration_warmup_s, min_value=0.0),
             calibration_freeze_fraction=get_float(p, "calibration.freeze_fraction", d.calibration_freeze_fraction,
                                                   min_value=0.0, max_value=1.0),
+            calibration_converged_std_fraction=get_float(p, "calibration.converged_std_fraction",
+                                                         d.calibration_converged_std_fraction,
+                                                         strictly_positive=True),
             sign_test=get_bool(p, "isolation.sign_test", d.sign_test),
             inhibit_on_saturation=get_bool(p, "detector.inhibit_on_saturation", d.inhibit_on_saturation),
             saturation_hold_s=get_float(p, "detector.saturation_hold_s", d.saturation_hold_s, min_value=0.0),
@@ -359,6 +363,7 @@ class IsolatorStage:
         self._prev_any3 = False                             # does _prev_kind hold a 3?
         self._thr_fixed = None
         self.rls = None
+        self.calibration_learning = self._false             # (B,) did the RLS learn at the last step?
         if self.cfg.online_calibration:
             from .calibration import MomentCoefficientRLS
             self.rls = MomentCoefficientRLS(self.B, self.af.c_moment_n_s, forgetting=self.cfg.calibration_forgetting)
@@ -436,6 +441,7 @@ class IsolatorStage:
         if self.rls is not None:   # learn only while nothing is suspected
             quiet = (~self.detector.detected) & ((stat < self.cfg.calibration_freeze_fraction * thr) | (not armed))
             self.rls.update(phi, d_total, quiet)
+            self.calibration_learning = quiet
         det = self.detector.detected
         any_det = bool(det.any())
         if any_det:

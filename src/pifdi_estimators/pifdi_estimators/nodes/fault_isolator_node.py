@@ -17,7 +17,10 @@ threshold or the sign test is on (robust preset) — pairs them by exact stamp, 
   every ``diagnostic_period_s`` of wall time and immediately when the fault level changes.
   Fault levels: OK (no fault; also while the detector arms), WARN (residual above
   threshold, not yet declared; or input sets dropped), ERROR (fault declared, motor
-  named), STALE (no input yet, or an input silent for ``stale_timeout_s``).
+  named), STALE (no input yet, or an input silent for ``stale_timeout_s``). With
+  ``calibration.online`` also "<node name>: wind-moment calibration": the RLS estimate of
+  C_moment per axis, its 1-sigma, its ratio to the nominal value, whether it is learning
+  or frozen, and OK once every excited axis has converged (WARN before).
 """
 from __future__ import annotations
 
@@ -171,8 +174,42 @@ class IsolatorEstimator(c.Estimator):
               ("resets", str(self.front.resets))]
         self.level = level
         self.dropped_reported = self.front.sync.dropped
-        return [c.diagnostic_status(level, f"{self.node_name}: fault isolation", msg, kv, self.hardware_id)] + \
-            super().diagnostics(now)
+        out = [c.diagnostic_status(level, f"{self.node_name}: fault isolation", msg, kv, self.hardware_id)]
+        if self.stage.rls is not None:
+            out.append(self.calibration_status())
+        return out + super().diagnostics(now)
+
+    def calibration_status(self):
+        """"<node>: wind-moment calibration" (online RLS of C_moment): OK once every excited
+        axis has converged (1-sigma below calibration.converged_std_fraction of its nominal
+        coefficient), WARN while one is still converging or none has been excited yet."""
+        rls, frac = self.stage.rls, self.cfg.calibration_converged_std_fraction
+        excited, converged = (a[0] for a in rls.convergence(frac))
+        axes = "xyz"
+        learning = bool(self.stage.calibration_learning[0])
+        if self.samples == 0:
+            state = "no data yet"
+        elif learning:
+            state = "learning"
+        else:
+            state = ("frozen: fault declared" if self.last is not None and self.last.detected
+                     else "frozen: residual above calibration.freeze_fraction x threshold")
+        if not excited.any():
+            level, msg = WARN, f"not excited yet ({state})"
+        elif (converged == excited).all():
+            level, msg = OK, f"converged on {', '.join(a for a, e in zip(axes, excited) if e)} ({state})"
+        else:
+            level, msg = WARN, (f"converging: {', '.join(a for a, e, v in zip(axes, excited, converged) if e and not v)}"
+                                f" ({state})")
+        f3 = lambda v: " ".join(f"{x:.5f}" for x in v)
+        kv = [("c_moment_n_s", f3(rls.C[0])), ("c_nominal_n_s", f3(rls.c_nominal[0])),
+              ("c_over_nominal", " ".join(f"{x:.3f}" if n else "-" for x, n in zip(rls.C[0] / np.where(
+                  rls.c_nominal[0] != 0, rls.c_nominal[0], 1.0), rls.c_nominal[0]))),
+              ("std_n_s", f3(rls.std[0])),
+              ("axes", " ".join(f"{a}:{'converged' if v else 'converging' if e else 'not excited'}"
+                                for a, e, v in zip(axes, excited, converged))),
+              ("learning", "true" if learning else "false"), ("updates", str(int(rls.updates[0])))]
+        return c.diagnostic_status(level, f"{self.node_name}: wind-moment calibration", msg, kv, self.hardware_id)
 
 
 class FaultIsolatorNode(Node, c.EstimatorNodeBase):
