@@ -60,3 +60,44 @@ def test_without_the_sign_test_a_gain_reads_as_the_mirror_motors_loss():
             out = iso.step(0.002 * k, d, np.zeros((1, 3)), np.full((1, 6), 3.27), thrust_deficit_n=np.array([-1.0]))
         assert out.motor_idx[0] == want, (sign_test, out.motor_idx)
         assert out.fault_kind[0] == (2 if sign_test else 1)
+
+
+# ---------------------------------------------------------------- thrust bias on the Monte Carlo
+def test_bias_trials_draw_case2s_trials_with_a_signed_bias():
+    from pifdi_sim.montecarlo import McScenario, make_trials
+    loss, bias = McScenario.load("case2"), McScenario.load("case2_bias")
+    a = make_trials(loss, 3, 40, True, 6)
+    b = make_trials(bias, 3, 40, True, 6, hover_thrust_n=3.27)
+    for x, y in zip(a, b):      # same wind, gust, motor, time and size; the sign is drawn last
+        assert (x.seed, x.mean_speed_m_s, x.fault["motor"], x.fault["t_start_s"]) == \
+            (y.seed, y.mean_speed_m_s, y.fault["motor"], y.fault["t_start_s"])
+        assert y.fault["mode"] == "thrust_bias"
+        assert abs(y.fault["bias_n"]) == pytest.approx(x.fault["fraction"] * 3.27)
+    signs = [np.sign(t.fault["bias_n"]) for t in b]
+    assert 10 <= signs.count(1.0) <= 30                       # gains and losses, about half each
+    assert [t.seed for t in make_trials(bias, 3, 5, False, 6)] == [t.seed for t in make_trials(loss, 3, 5, False, 6)]
+    with pytest.raises(ValueError, match="hover_thrust_n"):
+        make_trials(bias, 3, 2, True, 6)
+
+
+def test_bias_monte_carlo_isolates_motor_and_sign_and_sizes_the_bias():
+    """12 case2_bias trials (robust preset, seed 3): every bias detected, the right motor
+    with the right sign (gain or loss), sized in newtons; the metrics count the sign."""
+    from pifdi_sim.montecarlo import McScenario, make_trials, mc_metrics, run_trials
+    p = merged_params(["config/presets/robust.yaml"])
+    sc = McScenario.load("case2_bias")
+    af = build_airframe(p)
+    trials = make_trials(sc, 3, 12, True, 6, hover_thrust_n=af.hover_thrust_n)
+    r = run_trials(p, trials, sc.duration_s, sc.threshold_n_m, workers=1, chunk_size=12)
+    bias = r["fault_bias_n"]
+    assert (bias > 0).any() and (bias < 0).any()
+    assert np.all(r["det_t"] >= r["fault_t"]) and np.all(np.isfinite(r["det_t"]))
+    assert np.array_equal(r["det_motor"], r["fault_motor"])
+    assert np.array_equal(r["det_kind"] == 2, bias > 0)          # gain reported exactly for the gains
+    np.testing.assert_allclose(r["sev_n"], -bias, atol=0.15)     # signed size [N]
+    free = {k: v[:0] for k, v in r.items()}
+    m = mc_metrics(r, free, sc, 6, sc.threshold_n_m)["pifdi"]
+    assert m["isolation_accuracy_detected"] == 1.0 and m["n_thrust_bias"] == 12
+    assert m["severity_error_pp"]["mean_abs"] < 2.0
+    wrong = dict(r, det_kind=np.where(r["det_kind"] == 2, 1.0, 2.0))   # every sign flipped
+    assert mc_metrics(wrong, free, sc, 6, sc.threshold_n_m)["pifdi"]["isolation_accuracy_detected"] == 0.0

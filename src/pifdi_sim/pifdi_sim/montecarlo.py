@@ -26,6 +26,7 @@ import yaml
 from pifdi_estimators.isolation import isolate, isolation_scores, severity
 from pifdi_estimators.pipeline import FdiConfig, FdiPipeline
 
+from .faults import MODES as FAULT_MODES
 from .scenario import GustSpec, TrialSpec, resolve_scenario_path
 from .simulation import Simulation
 
@@ -72,9 +73,18 @@ def _u(rng, lo_hi):
 
 
 def make_trials(sc: McScenario, master_seed: int, n: int, faulty: bool, n_motors: int,
-                start: int = 0) -> list[TrialSpec]:
-    """Trials ``start .. start+n-1`` of a kind; each draws from its own stream."""
+                start: int = 0, hover_thrust_n: float | None = None) -> list[TrialSpec]:
+    """Trials ``start .. start+n-1`` of a kind; each draws from its own stream.
+
+    With ``fault_mode: thrust_bias`` the drawn ``fault_fraction`` is the bias's size as a
+    fraction of the hover thrust per motor ``hover_thrust_n`` [N] (required then), and its
+    sign is a gain (+) with probability ``fault_gain_share`` (default 0.5), else a loss:
+    ``bias_n = +-fraction * hover_thrust_n``. The sign is drawn last, so the other draws are
+    those of the same trial index in any other mode."""
     r = sc.ranges
+    mode = r.get("fault_mode", "partial_loss")
+    if faulty and mode == "thrust_bias" and not (hover_thrust_n and hover_thrust_n > 0):
+        raise ValueError("fault_mode thrust_bias: make_trials needs hover_thrust_n > 0 [N]")
     out = []
     for idx in range(start, start + n):
         rng = np.random.default_rng(np.random.SeedSequence([master_seed, KIND_FAULTY if faulty else KIND_FREE, idx]))
@@ -91,8 +101,11 @@ def make_trials(sc: McScenario, master_seed: int, n: int, faulty: bool, n_motors
         w20 = r.get("turbulence_w20", "mean_wind")
         w20 = speed if w20 == "mean_wind" else float(w20)
         seed = master_seed * SEED_STRIDE + (0 if faulty else FREE_OFFSET) + idx
-        fault = ({"mode": r.get("fault_mode", "partial_loss"), "motor": motor, "fraction": frac, "t_start_s": t_fault}
+        fault = ({"mode": mode, "motor": motor, "fraction": frac, "t_start_s": t_fault}
                  if faulty else {"mode": "none"})
+        if faulty and mode == "thrust_bias":
+            gain = rng.random() < float(r.get("fault_gain_share", 0.5))
+            fault["bias_n"] = (1.0 if gain else -1.0) * frac * float(hover_thrust_n)
         out.append(TrialSpec(seed=seed, mean_speed_m_s=speed, mean_dir_rad=direc, turbulence=True, w20_m_s=w20,
                              altitude_m=sc.altitude_m,
                              gusts=[GustSpec(max(0.0, peak - g_dur / 2), g_dur, g_mag, g_dir)],
@@ -211,6 +224,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     sev_n, frac = severity(r_base, af.mixer, bm, last_f_model)
     out["base_det_motor"] = np.where(has, bm + 1, 0).astype(float)
     out["base_sev_frac"] = np.where(has, frac, np.nan)
+    out["base_sev_n"] = np.where(has, sev_n, np.nan)
     for j, name in enumerate(("base_res_roll", "base_res_pitch", "base_res_yaw")):
         out[name] = np.where(has, r_base[:, j], np.nan)
     # the truth of each trial
@@ -219,6 +233,11 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     out["fault_fraction"] = sim.faults.fraction.copy()
     out["fault_mode"] = sim.faults.mode.astype(float)
     out["fault_bias_n"] = sim.faults.bias_n.copy()
+    # the fault's size as a loss fraction (> 0 loss, < 0 gain): the loss fraction, or for a
+    # thrust bias -bias / hover thrust per motor
+    out["fault_size_frac"] = np.where(sim.faults.mode == FAULT_MODES["thrust_bias"],
+                                      -sim.faults.bias_n / af.hover_thrust_n, sim.faults.fraction)
+    out["hover_thrust_n"] = np.full(B, af.hover_thrust_n)
     out["mean_speed_m_s"] = np.array([tr.mean_speed_m_s for tr in trials])
     out["gust_m_s"] = np.array([tr.gusts[0].magnitude_m_s if tr.gusts else 0.0 for tr in trials])
     out["gust_peak_s"] = np.array([tr.gusts[0].t_start_s + tr.gusts[0].duration_s / 2 if tr.gusts else np.nan
@@ -338,9 +357,19 @@ def _stats(x):
 
 def mc_metrics(faulty: Mapping[str, np.ndarray], free: Mapping[str, np.ndarray], sc: McScenario,
                n_motors: int, threshold_n_m: float) -> dict[str, Any]:
-    """Detection, false alarms, isolation, latency and severity, for PI-FDI and the baseline."""
+    """Detection, false alarms, isolation, latency and severity, for PI-FDI and the baseline.
+
+    Thrust-bias trials are banded by the bias's size as a fraction of the hover thrust; a
+    PI-FDI isolation is correct only with the right motor *and* sign (gain reported for a
+    positive bias, loss for a negative one), and the severity error is that of the signed
+    size in newtons, in percentage points of the hover thrust. The standard DOB is
+    loss-only (eq. 6): a gain reads as the mirror motor's loss, and counts as wrong."""
     sev_edges, wind_edges = sc.severity_bands, sc.wind_bands_m_s
-    frac, speed, fault_t = faulty["fault_fraction"], faulty["mean_speed_m_s"], faulty["fault_t"]
+    speed, fault_t = faulty["mean_speed_m_s"], faulty["fault_t"]
+    size = faulty.get("fault_size_frac", faulty["fault_fraction"])      # > 0 loss, < 0 gain
+    frac = np.abs(size)
+    bias = faulty.get("fault_mode", np.zeros_like(frac)) == FAULT_MODES["thrust_bias"]
+    hover = faulty.get("hover_thrust_n", np.ones_like(frac))
     true_motor = faulty["fault_motor"].astype(int)
     sev_bin = np.clip(np.digitize(frac, sev_edges[1:-1]), 0, len(sev_edges) - 2)
     wind_bin = np.clip(np.digitize(speed, wind_edges[1:-1]), 0, len(wind_edges) - 2)
@@ -354,8 +383,13 @@ def mc_metrics(faulty: Mapping[str, np.ndarray], free: Mapping[str, np.ndarray],
         motor = faulty[pre + "det_motor"].astype(int)
         pre_alarm = np.isfinite(det_t) & (det_t < fault_t)
         detected = np.isfinite(det_t) & (det_t >= fault_t)
-        correct = detected & (motor == true_motor)
         m: dict[str, Any] = {}
+        correct = detected & (motor == true_motor)
+        if bias.any():
+            if pre == "":      # the sign reported: gain (kind 2) for a positive bias, else a loss
+                kind = faulty["det_kind"].astype(int)
+                correct &= ~bias | ((kind == 2) == (size < 0))
+            m["n_thrust_bias"] = int(bias.sum())
         m["detection_rate"] = float(detected.mean())
         m["detection_rate_by_severity"] = [float(detected[sev_bin == b].mean()) if (sev_bin == b).any() else None
                                            for b in range(len(sev_labels))]
@@ -374,7 +408,9 @@ def mc_metrics(faulty: Mapping[str, np.ndarray], free: Mapping[str, np.ndarray],
         m["latency_s_by_severity"] = [_stats(lat[sev_bin == b]) for b in range(len(sev_labels))]
         near20 = (frac >= 0.15) & (frac < 0.25)
         m["latency_s_20pct"] = _stats(lat[near20])
-        err = np.where(correct, 100.0 * (faulty[pre + "sev_frac"] - frac), np.nan)
+        sev_n_key = "sev_n" if pre == "" else "base_sev_n"
+        est = np.where(bias, faulty.get(sev_n_key, np.full_like(frac, np.nan)) / hover, faulty[pre + "sev_frac"])
+        err = np.where(correct, 100.0 * (est - size), np.nan)
         e = err[np.isfinite(err)]
         m["severity_error_pp"] = ({"mean_abs": float(np.mean(np.abs(e))), "p95_abs": float(np.percentile(np.abs(e), 95)),
                                    "mean_signed": float(np.mean(e)), "n": int(e.size)} if e.size else None)
@@ -427,8 +463,9 @@ def metrics_table(m: Mapping[str, Any]) -> str:
     def sev(s):
         return "-" if not s else f"{s['mean_abs']:.2f} / {s['p95_abs']:.2f}"
     lines.append(row("severity error mean / p95 [pp]", sev(a["severity_error_pp"]), sev(b["severity_error_pp"])))
-    lines.append(row("max residual, fault-free trials [N m]", f"{a['max_residual_fault_free_n_m']:.3f}",
-                     f"{b['max_residual_fault_free_n_m']:.3f}"))
+    n3 = lambda x: "-" if x is None else f"{x:.3f}"          # None: no fault-free trials
+    lines.append(row("max residual, fault-free trials [N m]", n3(a["max_residual_fault_free_n_m"]),
+                     n3(b["max_residual_fault_free_n_m"])))
     return "\n".join(lines)
 
 
@@ -446,8 +483,9 @@ def table2(m: Mapping[str, Any], case1: Mapping[str, Any] | None = None) -> str:
         lines.append(row("max residual, wind only (Case 1 P2)", f"{case1['p2_raw_dob_max_n_m']:.2f} N m",
                          f"{case1['p2_max_residual_n_m']:.2f} N m", "0.8 N m", "0.2 N m"))
         lines.append(row("detection latency (Case 1, 20 %)", lat_b, f"{case1['latency_s']:.3f} s", "N/A (false alarm)", "0.18 s"))
-    lines.append(row("max residual, fault-free MC trials", f"{b['max_residual_fault_free_n_m']:.2f} N m",
-                     f"{a['max_residual_fault_free_n_m']:.2f} N m", "-", "-"))
+    nm = lambda x: "-" if x is None else f"{x:.2f} N m"        # None: no fault-free trials
+    lines.append(row("max residual, fault-free MC trials", nm(b["max_residual_fault_free_n_m"]),
+                     nm(a["max_residual_fault_free_n_m"]), "-", "-"))
     s20a, s20b = a["latency_s_20pct"], b["latency_s_20pct"]
     lines.append(row("MC latency, 15-25 % faults (median)", "-" if not s20b["n"] else f"{s20b['median']:.3f} s",
                      "-" if not s20a["n"] else f"{s20a['median']:.3f} s", "-", "-"))
@@ -500,8 +538,9 @@ def build_parser():
 
 def run_case2(params, sc: McScenario, *, n_faulty, n_free, seed, threshold, workers, chunk_size, progress=None):
     from pifdi_estimators.airframe import build_airframe
-    n_motors = build_airframe(params).n_motors
-    faulty_trials = make_trials(sc, seed, n_faulty, True, n_motors)
+    af = build_airframe(params)
+    n_motors = af.n_motors
+    faulty_trials = make_trials(sc, seed, n_faulty, True, n_motors, hover_thrust_n=af.hover_thrust_n)
     free_trials = make_trials(sc, seed, n_free, False, n_motors)
     allt = faulty_trials + free_trials
     res = run_trials(params, allt, sc.duration_s, threshold, workers=workers, chunk_size=chunk_size, progress=progress)
