@@ -56,12 +56,14 @@ def _outer(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _outer_rows(a: np.ndarray, b: np.ndarray | None = None) -> np.ndarray:
     """:func:`_outer` of (B, m) and (B, n) arrays (b = a if None), the same products
     computed on contiguous (m, B) rows -- one call with an inner loop over the batch instead
-    of a broadcast with an inner loop of n -- and returned in Fortran order (a (B, m n)
-    view). Its products with the coefficient tensors below are then the same BLAS products
-    (BLAS packs either order identically; checked bit for bit in test_frames)."""
+    of a broadcast with an inner loop of n -- and returned in C order (B, m n), like
+    :func:`_outer`. Its products with the coefficient tensors below are then the same BLAS
+    calls as the generic path's (a Fortran-order operand would make a transposed call,
+    which some kernels -- OpenBLAS's AVX-512 small-matrix kernels -- sum in another order;
+    checked bit for bit in test_frames)."""
     at = a.T.copy()
     bt = at if b is None else b.T.copy()
-    return (at[:, None, :] * bt[None, :, :]).reshape(at.shape[0] * bt.shape[0], at.shape[1]).T
+    return np.ascontiguousarray((at[:, None, :] * bt[None, :, :]).reshape(at.shape[0] * bt.shape[0], at.shape[1]).T)
 
 
 def _is_batch(x: np.ndarray, n: int) -> bool:

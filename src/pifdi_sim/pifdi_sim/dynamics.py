@@ -29,6 +29,8 @@ from pifdi_estimators.airframe import Airframe
 from pifdi_estimators.frames import cross, quat_mul, quat_normalize, quat_to_rotmat
 from pifdi_estimators.wind_moment import wind_moment
 
+_c = np.ascontiguousarray      # a BLAS operand in C order: the generic path's call, same numbers
+
 
 class PlantState:
     """Named views into the packed state array ``x`` (B, 13 + N)."""
@@ -146,8 +148,10 @@ class MultirotorPlant:
 
         The same arithmetic as :meth:`derivatives`, value for value: every elementwise
         operation is the same, and each contraction with a coefficient matrix is the same
-        (B, K) @ (K, n) BLAS product (its left operand handed over in Fortran order, which
-        BLAS packs identically; checked bit for bit). Rows of ``y`` are contiguous (B,)
+        (B, K) @ (K, n) BLAS product, its left operand copied to C order first (``_c``): a
+        Fortran-order operand makes a transposed BLAS call, which some kernels (OpenBLAS's
+        AVX-512 small-matrix kernels) sum in another order, so the last bit differed
+        (checked bit for bit in test_dynamics). Rows of ``y`` are contiguous (B,)
         vectors, so the outer products cost one call each instead of a broadcast with an
         inner loop of length 3 or 4. Paper eq. 2 wind-moment law only.
         """
@@ -159,9 +163,9 @@ class MultirotorPlant:
         v_rel = wind_t - v
         dx = np.empty_like(y)
         dx[0:3] = v
-        tq = (f_eff.T @ self._thrust_moment).T.copy()            # (4, B): [T, tau_x, tau_y, tau_z]
+        tq = (_c(f_eff.T) @ self._thrust_moment).T.copy()            # (4, B): [T, tau_x, tau_y, tau_z]
         np.multiply(q[:, None, :], q[None, :, :], out=self._qq)
-        z_b = (self._qq.reshape(16, B).T @ self._KZ).T.copy()    # third column of R(q)
+        z_b = (_c(self._qq.reshape(16, B).T) @ self._KZ).T.copy()    # third column of R(q)
         tq[0] *= self._m_inv_neg
         z_b *= tq[0]
         z_b += v_rel * self._cd_over_m
@@ -173,7 +177,7 @@ class MultirotorPlant:
             gyro = w1 * (w2 * self._J_roll2)
             gyro -= w2 * (w1 * self._J_roll1)
         else:
-            Jw = (w.T @ self.J.T).T.copy()
+            Jw = (_c(w.T) @ self.J.T).T.copy()
             gyro = w1 * Jw[self._ROLL2]
             gyro -= w2 * Jw[self._ROLL1]
         m = tq[1:4]
@@ -182,9 +186,9 @@ class MultirotorPlant:
         if self._J_inv_diag is not None:
             np.multiply(m, self._J_inv_diag, out=dx[10:13])
         else:
-            dx[10:13] = (m.T @ self.J_inv.T).T
+            dx[10:13] = (_c(m.T) @ self.J_inv.T).T
         np.multiply(q[:, None, :], w[None, :, :], out=self._qw)
-        dx[6:10] = (self._qw.reshape(12, B).T @ self._KQW).T
+        dx[6:10] = (_c(self._qw.reshape(12, B).T) @ self._KQW).T
         np.subtract(f_cmd_t, f, out=dx[13:])
         dx[13:] *= self._inv_tau
         return dx
