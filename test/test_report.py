@@ -1,5 +1,5 @@
 """``pifdi-report``: one command runs Case 1 and Case 2 (paper-faithful and robust preset on
-the same trials) and writes one Markdown report whose figures exist and whose numbers are
+the same trials, partial losses and thrust biases) and writes one Markdown report whose figures exist and whose numbers are
 those of the JSON summaries written beside it."""
 import json
 import re
@@ -24,7 +24,7 @@ def report(tmp_path_factory):
 def test_report_has_every_section(report):
     _, md = report
     for heading in ("## Verdict", "## Case 1 (seed 1, in-process)", "## Case 2: Monte Carlo", "## Table 2",
-                    "## Paper-faithful against the robust preset"):
+                    "## Paper-faithful against the robust preset", "## Thrust bias"):
         assert heading in md, heading
     assert f"{N} faulty + {N} fault-free trials" in md
 
@@ -51,5 +51,9 @@ def test_report_numbers_are_the_runs_numbers(report):
     assert row in md
     assert (f"**False alarms: {a['false_alarms_fault_free']} in {N} fault-free trials and "
             f"{a['false_alarms_prefault']} in {N} pre-fault windows**") in md
+    bias = json.loads((out / "case2_bias.json").read_text())
+    assert bias["robust"]["n_faulty"] == N and bias["robust"]["n_fault_free"] == 0
+    rb, pb = bias["robust"]["pifdi"], bias["paper_faithful"]["pifdi"]
+    assert f"| detection rate | {100 * pb['detection_rate']:.1f} % | {100 * rb['detection_rate']:.1f} % |" in md
     trials = (out / "case2_trials.csv").read_text().splitlines()
     assert len(trials) == 1 + 2 * N                                 # header + one row per trial

@@ -1,5 +1,7 @@
 """``pifdi-report``: run Case 1 and Case 2 and write one Markdown report with the figures,
-every number beside the paper's claim.
+every number beside the paper's claim. With a robust preset (default) Case 2 also runs with
+it on the same trials, and the same trials once more with thrust biases (case2_bias) under
+both presets.
 
     pifdi-report [--out out/report] [--trials 300] [--fault-free 300]
 """
@@ -111,7 +113,16 @@ def main(argv=None) -> int:
             rf, r0 = run_case2(params_r, mc, n_faulty=n_f, n_free=n_0, seed=mc.seed, threshold=mc.threshold_n_m,
                                workers=args.workers, chunk_size=150, progress=prog)
             prog.done()
-            robust = (params_r, rf, r0)
+            # fault modes beyond partial loss: the same trials with a thrust bias (gain or loss);
+            # their fault-free trials are case2's, counted above
+            mb = McScenario.load("case2_bias")
+            bias_runs = []
+            for label, p_b in (("paper-faithful", params), ("robust", params_r)):
+                prog = Progress(f"Case 2 thrust bias, {label} ({n_f} trials)", not args.quiet)
+                bias_runs.append(run_case2(p_b, mb, n_faulty=n_f, n_free=0, seed=mc.seed, threshold=mb.threshold_n_m,
+                                           workers=args.workers, chunk_size=150, progress=prog))
+                prog.done()
+            robust = (params_r, rf, r0, mb, bias_runs)
     except (ParameterError, ValueError, FileNotFoundError) as exc:
         log.error("%s", exc)
         return 2
@@ -131,7 +142,7 @@ def main(argv=None) -> int:
               "```", metrics_table(m2), "```", "", "## Table 2", "", "```", table2(m2, c1), "```", ""]
     lines += [f"![{Path(p).stem}]({Path(p).name})" for p in figs2]
     if robust is not None:
-        params_r, rf, r0 = robust
+        params_r, rf, r0, mb, bias_runs = robust
         from pifdi_estimators.pipeline import FdiConfig
         fc = FdiConfig.from_params(params_r)
         mr = mc_metrics(rf, r0, mc, af.n_motors, mc.threshold_n_m)
@@ -162,9 +173,36 @@ def main(argv=None) -> int:
                   row("severity error mean / p95", sev(a["severity_error_pp"]), sev(r["severity_error_pp"]))]
         lines += ["", "The robust preset is calibrated on the same calibration seed as the fixed threshold "
                   "(`pifdi-calibrate --scenario case2 --params config/presets/robust.yaml --write-preset ...`)."]
-    lines += ["", "Isolation is evaluated under the loss-only hypothesis of eq. (6): on a Hexa-X, motors 1/2, "
+        (bpf, _), (brf, _) = bias_runs
+        no_free = {k: v[:0] for k, v in bpf.items()}
+        mbp = mc_metrics(bpf, no_free, mb, af.n_motors, mb.threshold_n_m)
+        mbr = mc_metrics(brf, no_free, mb, af.n_motors, mb.threshold_n_m)
+        write_json(out / "case2_bias.json", {"paper_faithful": mbp, "robust": mbr})
+        bp, br, bd = mbp["pifdi"], mbr["pifdi"], mbp["standard_dob"]
+        n_gain = int((bpf["fault_bias_n"] > 0).sum())
+
+        def row3(name, x, y, z):
+            return f"| {name} | {x} | {y} | {z} |"
+        lines += ["", f"## Thrust bias: the same {n_f} trials with a bias instead of a loss (`case2_bias`)", "",
+                  f"A bias of 5-40 % of the hover thrust on a random motor, {n_gain} gains and {n_f - n_gain} losses. "
+                  "On the Hexa-X a gain on one motor of a mirror pair makes the moment of a loss on the other: "
+                  "an isolation counts as correct only with the right motor *and* sign. The paper's eq. 6 is "
+                  "loss-only (so is the standard DOB here); the robust preset decides the sign from the thrust "
+                  "deficit (`isolation.sign_test`). Fault-free trials: case2's, above.", "",
+                  "| metric | paper-faithful | robust | standard DOB |", "| --- | --- | --- | --- |",
+                  row3("detection rate", _pct(bp["detection_rate"]), _pct(br["detection_rate"]), _pct(bd["detection_rate"])),
+                  row3("pre-fault false alarms", f"{bp['false_alarms_prefault']} / {n_f}",
+                       f"{br['false_alarms_prefault']} / {n_f}", f"{bd['false_alarms_prefault']} / {n_f}"),
+                  row3("isolation (motor and sign) of detected", _pct(bp["isolation_accuracy_detected"]),
+                       _pct(br["isolation_accuracy_detected"]), _pct(bd["isolation_accuracy_detected"])),
+                  row3("latency median / p95, 15-25 % biases", lat(bp["latency_s_20pct"]), lat(br["latency_s_20pct"]),
+                       lat(bd["latency_s_20pct"])),
+                  row3("severity error mean / p95 (pp of hover thrust)", sev(bp["severity_error_pp"]),
+                       sev(br["severity_error_pp"]), sev(bd["severity_error_pp"]))]
+    lines += ["", "Partial losses are isolated under the loss-only hypothesis of eq. (6): on a Hexa-X, motors 1/2, "
               "3/4 and 5/6 are mirror images, so a gain on one would read as a loss on the other.",
-              "", "Per-trial results: `case2_trials.csv`; summaries: `case1.json`, `case2.json`."]
+              "", "Per-trial results: `case2_trials.csv`; summaries: `case1.json`, `case2.json`, `case2_robust.json`, "
+              "`case2_bias.json`."]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines[:20]))
     print(f"\nreport: {out / 'report.md'}")
