@@ -821,8 +821,8 @@ def print_node_help(node_name: str, factory: Callable[[], Any], args: Sequence[s
     global _help_record
     out = sys.stdout if out is None else out
     prog = os.path.basename(args[0]) if args else node_name
-    doc = (sys.modules.get(getattr(factory, "__module__", ""), None).__doc__ or "").strip() \
-        if getattr(factory, "__module__", None) in sys.modules else ""
+    module = sys.modules.get(getattr(factory, "__module__", ""))
+    doc = (module.__doc__ or "").strip() if module is not None else ""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
     _help_record = []
     node, refused = None, None
