@@ -131,3 +131,23 @@ def test_weathervaning_holds_the_failures_that_yaw_last_loses(flapping_runs):
     assert wv["det_motor"].tolist() == [3, 4, 5] and np.all(wv["det_kind"] == 3)
     assert np.all(wv["max_alt_dev_after_fault_m"] < 1.0), wv["max_alt_dev_after_fault_m"]
     assert np.sum(yl["max_alt_dev_after_fault_m"] > 5.0) >= 2, yl["max_alt_dev_after_fault_m"]
+
+
+def test_drifting_with_the_wind_holds_every_failure_even_without_a_hover_trim():
+    """``failure_strategy: drift`` gives up the position first (level, the drag carries the
+    vehicle with the wind): in Case 1's 10 m/s wind (paper's law) every motor's complete
+    failure stays within 1 m of altitude, motor 4 included, for which no thrust split holds
+    the hover point (test above); holding the position there loses more than 1 m.
+    Measured: drift 0.28, 0.08, 0.06, 0.47, 0.07, 0.10 m; weathervane 1.08 (motor 1) and
+    3.73 m (motor 4)."""
+    trials = _trials_for(range(1, 7))
+    out = {}
+    for strategy in ("weathervane", "drift"):
+        p = merged_params(["config/presets/robust.yaml"],
+                          {"wind_ekf.backend": "vectorized", "controller.reconfigure_on_failure": True,
+                           "controller.failure_strategy": strategy})
+        out[strategy] = run_summary(p, trials, 14.0, 0.2327)      # 8 s after the failure
+    d, w = out["drift"], out["weathervane"]
+    assert d["det_motor"].tolist() == [1, 2, 3, 4, 5, 6] and np.all(d["det_kind"] == 3)
+    assert np.all(d["max_alt_dev_after_fault_m"] < 1.0), d["max_alt_dev_after_fault_m"]
+    assert w["max_alt_dev_after_fault_m"][3] > 1.0, w["max_alt_dev_after_fault_m"]

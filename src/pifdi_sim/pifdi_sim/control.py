@@ -44,6 +44,12 @@ counter-torque lies outside it can only be met by giving up yaw.
   is one whose counter-torque lies inside the cone with ``failure_trim_margin_n_m`` to
   spare. The turn goes the way the unbalanced yaw torque already pushes. Under the
   paper's eq. 2 the wind moment does not depend on the heading: the heading is held.
+- ``drift``: the heading as in ``weathervane``, and the horizontal position is given up
+  first: the tilt command goes level, so the whole thrust holds altitude and the drag
+  carries the vehicle with the wind. The air-relative speed, and with it the wind moment
+  (eq. 2) and the tilt the gyroscopic torque of a spinning vehicle acts on, decay
+  towards zero (time constant m / c_drag = 4 s), until the counter-torque lies inside the
+  cone and yaw can be balanced again. The vehicle ends up flying with the wind.
 
 Gains are per axis and live in config/sim.yaml (``controller.*``).
 """
@@ -59,7 +65,7 @@ from pifdi_estimators.frames import cross, quat_to_rotmat
 from pifdi_estimators.dob import DisturbanceObserver
 from pifdi_estimators.params import get_bool, get_choice, get_float, get_vector
 
-FAILURE_STRATEGIES = ("yaw_last", "weathervane")
+FAILURE_STRATEGIES = ("yaw_last", "weathervane", "drift")
 YAW_WEIGHT_MAX = 10.0                 # yaw weight of the reduced allocation at large yaw-rate errors [1/(N m)]
 YAW_WEIGHT_RAMP_RAD_S = (0.5, 2.0)
 TURN_LATCH_RAD = np.deg2rad(20.0)     # heading error below which a turn ends (its direction is free again)    # yaw-rate error over which it rises from 0.1 to YAW_WEIGHT_MAX [rad/s]
@@ -279,7 +285,13 @@ class FlightController:
         R = quat_to_rotmat(q_nb)
         yaw = np.broadcast_to(np.asarray(yaw_ref_rad, float), (self.B,))
         psi_des = f_rows = psi = None
-        if k.reconfigure_on_failure and k.failure_strategy == "weathervane" and self.dob is not None:
+        if k.reconfigure_on_failure and k.failure_strategy == "drift" and self.failed is not None:
+            rows_f = self.failed.any(axis=1)
+            if rows_f.any():      # level: the drag carries the vehicle with the wind, airspeed -> 0
+                a_des[rows_f, :2] = 0.0
+                self.i_pos[rows_f, :2] = 0.0
+        if (k.reconfigure_on_failure and k.failure_strategy in ("weathervane", "drift")
+                and self.dob is not None):
             psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])          # measured heading [rad]
             psi_des, f_rows = self._weathervane(dt_s, psi)
             if f_rows.size:               # tilt about the current heading; the heading has its own loop below
