@@ -24,7 +24,7 @@ def report(tmp_path_factory):
 def test_report_has_every_section(report):
     _, md = report
     for heading in ("## Verdict", "## Case 1 (seed 1, in-process)", "## Case 2: Monte Carlo", "## Table 2",
-                    "## Paper-faithful against the robust preset", "## Thrust bias"):
+                    "## Paper-faithful against the robust preset", "## Thrust bias", "## Complete failures"):
         assert heading in md, heading
     assert f"{N} faulty + {N} fault-free trials" in md
 
@@ -55,5 +55,11 @@ def test_report_numbers_are_the_runs_numbers(report):
     assert bias["robust"]["n_faulty"] == N and bias["robust"]["n_fault_free"] == 0
     rb, pb = bias["robust"]["pifdi"], bias["paper_faithful"]["pifdi"]
     assert f"| detection rate | {100 * pb['detection_rate']:.1f} % | {100 * rb['detection_rate']:.1f} % |" in md
+    cf = json.loads((out / "case2_complete.json").read_text())
+    for strategy in ("weathervane", "drift"):
+        c = cf[strategy]
+        assert c["n"] == N and 0 <= c["held_within_1_m"] <= N and 0 <= c["detected"] <= N
+        assert (f"| `{strategy}` | {c['detected']} / {N} | {c['isolated_as_complete']} / {N} | "
+                f"{c['held_within_1_m']} / {N} |") in md
     trials = (out / "case2_trials.csv").read_text().splitlines()
     assert len(trials) == 1 + 2 * N                                 # header + one row per trial

@@ -1,7 +1,8 @@
 """``pifdi-report``: run Case 1 and Case 2 and write one Markdown report with the figures,
 every number beside the paper's claim. With a robust preset (default) Case 2 also runs with
-it on the same trials, and the same trials once more with thrust biases (case2_bias) under
-both presets.
+it on the same trials, the same trials once more with thrust biases (case2_bias) under
+both presets, and the complete failures of case2_complete with the loop closed, holding the
+position (weathervane) and drifting with the wind (drift).
 
     pifdi-report [--out out/report] [--trials 300] [--fault-free 300]
 """
@@ -122,7 +123,20 @@ def main(argv=None) -> int:
                 bias_runs.append(run_case2(p_b, mb, n_faulty=n_f, n_free=0, seed=mc.seed, threshold=mb.threshold_n_m,
                                            workers=args.workers, chunk_size=150, progress=prog))
                 prog.done()
-            robust = (params_r, rf, r0, mb, bias_runs)
+            # complete failures with the loop closed: holding the position or drifting with the wind
+            mcc = McScenario.load("case2_complete")
+            n_c = mcc.n_trials if args.trials is None else min(args.trials, mcc.n_trials)
+            cf_runs = {}
+            for strategy in ("weathervane", "drift"):
+                p_c = merged_params([*args.params, args.robust],
+                                    {**parse_overrides(args.set), "controller.reconfigure_on_failure": True,
+                                     "controller.failure_strategy": strategy})
+                prog = Progress(f"Case 2 complete failures, {strategy} ({n_c} trials)", not args.quiet)
+                cf_runs[strategy] = run_case2(p_c, mcc, n_faulty=n_c, n_free=0, seed=mcc.seed,
+                                              threshold=mcc.threshold_n_m, workers=args.workers, chunk_size=150,
+                                              progress=prog)[0]
+                prog.done()
+            robust = (params_r, rf, r0, mb, bias_runs, mcc, cf_runs)
     except (ParameterError, ValueError, FileNotFoundError) as exc:
         log.error("%s", exc)
         return 2
@@ -142,7 +156,7 @@ def main(argv=None) -> int:
               "```", metrics_table(m2), "```", "", "## Table 2", "", "```", table2(m2, c1), "```", ""]
     lines += [f"![{Path(p).stem}]({Path(p).name})" for p in figs2]
     if robust is not None:
-        params_r, rf, r0, mb, bias_runs = robust
+        params_r, rf, r0, mb, bias_runs, mcc, cf_runs = robust
         from pifdi_estimators.pipeline import FdiConfig
         fc = FdiConfig.from_params(params_r)
         mr = mc_metrics(rf, r0, mc, af.n_motors, mc.threshold_n_m)
@@ -199,10 +213,33 @@ def main(argv=None) -> int:
                        lat(bd["latency_s_20pct"])),
                   row3("severity error mean / p95 (pp of hover thrust)", sev(bp["severity_error_pp"]),
                        sev(br["severity_error_pp"]), sev(bd["severity_error_pp"]))]
+        cf_json = {}
+        cf_rows = []
+        for strategy, r in cf_runs.items():
+            dev = r["max_alt_dev_after_fault_m"]
+            det = np.isfinite(r["det_t"]) & (r["det_t"] >= r["fault_t"])
+            ok = det & (r["det_motor"] == r["fault_motor"]) & (r["det_kind"] == 3)
+            cf_json[strategy] = {"n": int(dev.size), "detected": int(det.sum()), "isolated_as_complete": int(ok.sum()),
+                                 "held_within_1_m": int((dev <= 1.0).sum()), "altitude_dev_median_m": float(np.median(dev)),
+                                 "altitude_dev_max_m": float(dev.max())}
+            c = cf_json[strategy]
+            cf_rows.append(f"| `{strategy}` | {c['detected']} / {c['n']} | {c['isolated_as_complete']} / {c['n']} | "
+                           f"{c['held_within_1_m']} / {c['n']} | {c['altitude_dev_median_m']:.2f} / "
+                           f"{c['altitude_dev_max_m']:.2f} m |")
+        write_json(out / "case2_complete.json", cf_json)
+        lines += ["", f"## Complete failures with the loop closed (`case2_complete`, seed {mcc.seed}, robust preset)", "",
+                  f"{mcc.ranges['mean_speed_m_s'][0]:g} m/s of mean wind in any direction, Dryden turbulence, a gust of "
+                  "up to 8 m/s; on the reported complete failure the controller drops the motor "
+                  "(`controller.reconfigure_on_failure`). `weathervane` holds the position; `drift` gives it up "
+                  "first (level, the vehicle flies on with the wind, so the airspeed and the wind moment decay). "
+                  "The issue asks for altitude held within 1 m in every trial; where no split of the five "
+                  "remaining thrusts balances the wind moment, holding the position cannot do it.", "",
+                  "| failure strategy | detected | isolated, reported complete | altitude within 1 m | "
+                  "altitude deviation median / max |", "| --- | --- | --- | --- | --- |"] + cf_rows
     lines += ["", "Partial losses are isolated under the loss-only hypothesis of eq. (6): on a Hexa-X, motors 1/2, "
               "3/4 and 5/6 are mirror images, so a gain on one would read as a loss on the other.",
               "", "Per-trial results: `case2_trials.csv`; summaries: `case1.json`, `case2.json`, `case2_robust.json`, "
-              "`case2_bias.json`."]
+              "`case2_bias.json`, `case2_complete.json`."]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines[:20]))
     print(f"\nreport: {out / 'report.md'}")
