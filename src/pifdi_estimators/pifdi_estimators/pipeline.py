@@ -68,6 +68,7 @@ class FdiConfig:
     isolation_method: str = "paper"
     inhibit_on_saturation: bool = False
     saturation_hold_s: float = 0.0
+    saturation_inhibit_max_ratio: float = 0.0
     threshold_mode: str = "fixed"
     sequential: str = "none"
     cusum_drift: float = 0.6
@@ -116,6 +117,8 @@ class FdiConfig:
             sign_test=get_bool(p, "isolation.sign_test", d.sign_test),
             inhibit_on_saturation=get_bool(p, "detector.inhibit_on_saturation", d.inhibit_on_saturation),
             saturation_hold_s=get_float(p, "detector.saturation_hold_s", d.saturation_hold_s, min_value=0.0),
+            saturation_inhibit_max_ratio=get_float(p, "detector.saturation_inhibit_max_ratio",
+                                                   d.saturation_inhibit_max_ratio, min_value=0.0),
             isolation_method=get_choice(p, "isolation.method", ISOLATION_METHODS, d.isolation_method),
             complete_failure_fraction=get_float(p, "isolation.complete_failure_fraction", d.complete_failure_fraction,
                                                 min_value=0.0, max_value=1.0),
@@ -436,7 +439,11 @@ class IsolatorStage:
             # start times are inf outside a run, so min() keeps a run's first sample
             self.sat_start_s = np.where(sat, np.minimum(self.sat_start_s, t), np.inf)
             self.above_start_s = np.where(stat > thr, np.minimum(self.above_start_s, t), np.inf)
-            enabled = armed & ~(sat & (self.sat_start_s < self.above_start_s - SATURATION_LEAD_S))
+            blocked = sat & (self.sat_start_s < self.above_start_s - SATURATION_LEAD_S)
+            rho = self.cfg.saturation_inhibit_max_ratio
+            if rho > 0:       # a statistic this far above the threshold is no saturation's doing
+                blocked &= stat < rho * thr
+            enabled = armed & ~blocked
         new = self.detector.step(t, stat, enabled, threshold_n_m=thr)
         if self.rls is not None:   # learn only while nothing is suspected
             quiet = (~self.detector.detected) & ((stat < self.cfg.calibration_freeze_fraction * thr) | (not armed))

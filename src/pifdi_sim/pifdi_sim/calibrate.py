@@ -74,14 +74,21 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     per_trial = res["max_prefault_res_calib"]
     worst = float(per_trial.max())
     from .montecarlo import AIRSPEED_BIN_EDGES_M_S
-    env = np.maximum.accumulate(res["stat_bin_max"].max(axis=0))     # upper envelope, non-decreasing
-    seen = res["stat_bin_max"].max(axis=0) > 0
+    from pifdi_estimators.pipeline import FdiConfig
+    cfg = FdiConfig.from_params(params)
+    counted = res["stat_bin_max"].max(axis=0)
+    blocked = res["stat_bin_max_blocked"].max(axis=0)
+    if cfg.inhibit_on_saturation and cfg.saturation_inhibit_max_ratio > 0:
+        # a blocked sample still declares above saturation_inhibit_max_ratio x threshold:
+        # the threshold must keep it below that too
+        counted = np.maximum(counted, blocked / cfg.saturation_inhibit_max_ratio)
+    env = np.maximum.accumulate(counted)     # upper envelope, non-decreasing
+    seen = counted > 0
     last = int(np.nonzero(seen)[0].max()) + 1 if seen.any() else 1
     schedule = {"airspeed_m_s": [float(x) for x in AIRSPEED_BIN_EDGES_M_S[:last]],
                 "threshold_n_m": [float(max(x, 1e-3) * margin) for x in env[:last]]}
     max_cusum = 0.0
-    from pifdi_estimators.pipeline import FdiConfig
-    if FdiConfig.from_params(params).sequential == "cusum":
+    if cfg.sequential == "cusum":
         # the CUSUM runs on stat / threshold: a second pass with the thresholds just found
         p2 = dict(params, **{"detector.schedule_airspeed_m_s": schedule["airspeed_m_s"],
                              "detector.schedule_threshold_n_m": schedule["threshold_n_m"],
@@ -91,6 +98,7 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     return {"schedule": schedule, "max_cusum_s": max_cusum, "scenario": mc.name, "calibration_seed": mc.calibration_seed, "n_trials": n_trials, "margin": margin,
             "max_residual_n_m": worst, "p95_of_trial_max_n_m": float(np.percentile(per_trial, 95)),
             "threshold_n_m": worst * margin,
+            "max_blocked_statistic_per_bin_n_m": [float(x) for x in blocked[:last]],
             "max_residual_per_trial_n_m": [float(x) for x in per_trial]}
 
 

@@ -145,6 +145,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     captured = np.zeros(B, dtype=bool)
     nb = AIRSPEED_BIN_EDGES_M_S.size
     bin_max = np.zeros((B, nb))          # max detector statistic per estimated-airspeed bin, pre-fault
+    bin_max_blocked = np.zeros((B, nb))  # the same over the samples the saturation inhibit blocks
     rows = np.arange(B)
     base_sum = np.zeros((B, 3))
     base_n = np.zeros(B)
@@ -181,6 +182,10 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
             b = np.minimum(np.maximum(b, 0), nb - 1)
             cur = bin_max[rows, b]
             bin_max[rows, b] = np.where(cnt, np.maximum(cur, iso.statistic_n_m), cur)
+            blk = pre & ~cnt
+            if blk.any():
+                cur = bin_max_blocked[rows, b]
+                bin_max_blocked[rows, b] = np.where(blk, np.maximum(cur, iso.statistic_n_m), cur)
             g = getattr(fdi.isolator.detector, "g", None)
             if g is not None:
                 out["max_prefault_cusum"] = np.where(pre, np.maximum(out["max_prefault_cusum"], g),
@@ -244,6 +249,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
                                    for tr in trials])
     out["seed"] = np.array([tr.seed for tr in trials], dtype=float)
     out["stat_bin_max"] = bin_max
+    out["stat_bin_max_blocked"] = bin_max_blocked
     return out
 
 
