@@ -261,6 +261,31 @@ def test_online_calibration_reports_its_convergence_on_diagnostics(tmp_path):
     assert kv["learning"] == "true" and int(kv["updates"]) >= 1000    # no fault in 6 s: still learning
 
 
+def test_closing_the_loop_through_the_graph_holds_a_failure_position_hold_cannot(tmp_path):
+    """Robust preset, motor 6 out at 4 s in Case 1's 10 m/s wind (no gust): the isolator
+    reports a complete failure on fault_status, the simulator node drops the motor from its
+    allocation and, with failure_strategy drift, the vehicle keeps its altitude within 1 m
+    (in-process: 0.45 m; holding the position, weathervane, 1.97 m: no thrust split
+    balances this wind moment, test_reconfiguration)."""
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+    sc = gh.write_scenario(tmp_path / "cf.yaml", name="complete_failure_m6", duration_s=8.0,
+                           wind={"gusts": []}, fault={"mode": "complete_failure", "motor": 6, "t_start_s": 4.0},
+                           phases={"P1": [0.0, 4.0], "P3": [4.0, 8.0]})
+    out = tmp_path / "cf.json"
+    proc = gh.run_orchestrator("--scenario", str(sc), "--params", str(gh.REPO / "config/presets/robust.yaml"),
+                               "--set", "controller.reconfigure_on_failure=true",
+                               "--set", "controller.failure_strategy=drift", "--no-figures", "--json", str(out),
+                               domain=domain, tag=tag)
+    assert proc.returncode == 0, _fail_msg(proc)
+    g = json.loads(out.read_text())
+    print(f"motor {g['isolated_motor']} at {g['detection_time_s']} s, altitude loss {g['altitude_loss_after_fault_m']:.3f} m, "
+          f"{g['max_position_error_m']:.1f} m from the hold point")
+    assert g["isolated_motor"] == 6 and 4.0 <= g["detection_time_s"] < 4.05
+    assert "allocation reconfigured without it" in proc.stdout + proc.stderr, _fail_msg(proc)
+    assert g["altitude_loss_after_fault_m"] < 1.0, g["altitude_loss_after_fault_m"]
+    assert g["samples"] == g["samples_expected"]
+
+
 def test_killed_node_is_named_and_nothing_is_left(tmp_path):
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     p, log = _start_orchestrator(tmp_path, domain, tag)
