@@ -33,7 +33,7 @@ def test_report_figures_exist_as_png(report):
     out, md = report
     figs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
     assert {"fig3_decoupling.png", "fig6_residual_clusters.png", "confusion_matrix.png",
-            "latency_vs_severity.png", "detection_vs_wind.png"} <= set(figs)
+            "latency_vs_severity.png", "detection_vs_wind.png", "complete_failures_altitude.png"} <= set(figs)
     for f in figs:
         assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", f
 

@@ -204,11 +204,13 @@ def mc_figures(faulty, metrics, mixer, out_dir) -> list[str]:
     paths.append(str(p))
 
     fig, ax = plt.subplots(figsize=(7, 5))
+    size = np.abs(faulty.get("fault_size_frac", faulty["fault_fraction"]))    # a bias: its size / hover thrust
     for pre, lab, mk in (("", "PI-FDI", "o"), ("base_", "standard DOB", "x")):
         det = faulty[pre + "det_t"]
         ok = np.isfinite(det) & (det >= faulty["fault_t"])
-        ax.scatter(100 * faulty["fault_fraction"][ok], det[ok] - faulty["fault_t"][ok], s=12, marker=mk, label=lab)
-    ax.set_xlabel("injected loss [% of the motor's thrust]")
+        ax.scatter(100 * size[ok], det[ok] - faulty["fault_t"][ok], s=12, marker=mk, label=lab)
+    bias = (faulty.get("fault_bias_n", np.zeros(1)) != 0).any()
+    ax.set_xlabel("injected bias [% of the hover thrust]" if bias else "injected loss [% of the motor's thrust]")
     ax.set_ylabel("detection latency [s]")
     ax.set_yscale("log")
     ax.grid(alpha=0.3, which="both")
@@ -242,3 +244,26 @@ def mc_figures(faulty, metrics, mixer, out_dir) -> list[str]:
     plt.close(fig)
     paths.append(str(p))
     return paths
+
+
+def complete_failure_figure(runs: Mapping[str, Mapping[str, np.ndarray]], out_dir, tolerance_m: float = 1.0) -> str:
+    """Largest altitude deviation after a complete failure, per trial, sorted, for each
+    failure strategy (``runs``: strategy -> Monte Carlo summary), with the tolerance line."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for name, r in runs.items():
+        dev = np.sort(np.asarray(r["max_alt_dev_after_fault_m"], dtype=float))
+        held = int((dev <= tolerance_m).sum())
+        ax.plot(np.arange(1, dev.size + 1), np.maximum(dev, 1e-3), marker=".", label=f"{name}: {held} / {dev.size} held")
+    ax.axhline(tolerance_m, color="k", lw=0.8, ls="--")
+    ax.set_yscale("log")
+    ax.set_xlabel("trials, sorted by deviation")
+    ax.set_ylabel("largest altitude deviation after the failure [m]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    ax.set_title("Complete failures with the loop closed")
+    fig.tight_layout()
+    p = Path(out_dir) / "complete_failures_altitude.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return str(p)

@@ -22,7 +22,7 @@ from pifdi_estimators.params import ParameterError
 
 from .case1 import metrics_for, trial_record
 from .cli_common import Progress, add_params_args, parse_overrides, setup_logging
-from .figures import mc_figures, write_case1_figures
+from .figures import complete_failure_figure, mc_figures, write_case1_figures
 from .montecarlo import McScenario, mc_metrics, metrics_table, run_case2, table2, write_csv
 from .report import results_table, write_json
 from .scenario import load_scenario
@@ -236,6 +236,8 @@ def main(argv=None) -> int:
                   "remaining thrusts balances the wind moment, holding the position cannot do it.", "",
                   "| failure strategy | detected | isolated, reported complete | altitude within 1 m | "
                   "altitude deviation median / max |", "| --- | --- | --- | --- | --- |"] + cf_rows
+        fig_cf = complete_failure_figure(cf_runs, out)
+        lines += ["", f"![{Path(fig_cf).stem}]({Path(fig_cf).name})"]
     lines += ["", "Partial losses are isolated under the loss-only hypothesis of eq. (6): on a Hexa-X, motors 1/2, "
               "3/4 and 5/6 are mirror images, so a gain on one would read as a loss on the other.",
               "", "Per-trial results: `case2_trials.csv`; summaries: `case1.json`, `case2.json`, `case2_robust.json`, "
