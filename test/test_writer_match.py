@@ -87,3 +87,20 @@ def test_watch_waits_for_the_writers_own_match(ctx):
         ex.shutdown()
         talker.destroy_node()
         harness.destroy_node()
+
+
+def test_finish_ros_gives_up_on_a_shutdown_that_hangs():
+    """graph_record.finish_ros: a DDS teardown that never returns (seen once: the
+    orchestrator done, then no exit for 150 s) is abandoned after its timeout."""
+    import threading
+    from pifdi_sim.graph_record import finish_ros
+
+    class Stuck:
+        released = threading.Event()
+
+        def destroy_node(self):
+            self.released.wait()        # never set: the daemon thread stays here
+
+    t0 = time.monotonic()
+    assert finish_ros(Stuck(), timeout_s=0.3) is False
+    assert time.monotonic() - t0 < 2.0

@@ -252,3 +252,40 @@ def build_record(msgs: dict[str, dict[int, Any]], cfg: FdiConfig) -> tuple[dict[
 
 def finite_or_none(x):
     return x if isinstance(x, (int, float)) and math.isfinite(x) else None
+
+
+ROS_SHUTDOWN_TIMEOUT_S = 10.0
+
+
+def finish_ros(node, timeout_s: float = ROS_SHUTDOWN_TIMEOUT_S) -> bool:
+    """``node.destroy_node()`` and ``rclpy.try_shutdown()`` within ``timeout_s``; False when
+    they did not finish. A DDS teardown that hangs is rare but was seen once in the test
+    suite (pifdi-orchestrator done and its results printed, then no exit for 150 s): the
+    harness must not hold its results back for it. They run on a daemon thread; the caller
+    exits without waiting (:func:`exit_now`) when they did not finish."""
+    import threading
+
+    import rclpy
+    done = threading.Event()
+
+    def work():
+        try:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            done.set()
+    threading.Thread(target=work, name="ros-shutdown", daemon=True).start()
+    return done.wait(timeout_s)
+
+
+def exit_now(code: int) -> None:
+    """Flush and leave the process at once, without the interpreter's finalization (where
+    the DDS library's own teardown can hang too): the end of a harness command-line run."""
+    import logging
+    import os
+    import sys
+    sys.stdout.flush()
+    sys.stderr.flush()
+    logging.shutdown()
+    os._exit(int(code))

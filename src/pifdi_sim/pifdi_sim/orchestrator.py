@@ -450,9 +450,10 @@ class Orchestrator:
         try:
             return self.report(scenario, files, wall_run)
         finally:
-            if self.node is not None:
-                self.node.destroy_node()
-            rclpy.try_shutdown()
+            from .graph_record import ROS_SHUTDOWN_TIMEOUT_S, finish_ros
+            if not finish_ros(self.node):
+                log.warning("ROS 2 shutdown (DDS teardown) not finished after %.0f s; exiting without it",
+                            ROS_SHUTDOWN_TIMEOUT_S)
 
     def _params(self, files):
         from pifdi_estimators.params import load_params
@@ -562,5 +563,12 @@ def main(argv=None) -> int:
         return EXIT_INTERRUPTED
 
 
+def cli() -> None:
+    """The ``pifdi-orchestrator`` entry point: :func:`main`, then exit at once (graph_record.exit_now)."""
+    code = main()
+    from .graph_record import exit_now
+    exit_now(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()

@@ -249,8 +249,10 @@ class GraphReplay:
             raise
         finally:
             stop_children(self.children)
-            node.destroy_node()
-            rclpy.try_shutdown()
+            from .graph_record import ROS_SHUTDOWN_TIMEOUT_S, finish_ros
+            if not finish_ros(node):
+                log.warning("ROS 2 shutdown (DDS teardown) not finished after %.0f s; exiting without it",
+                            ROS_SHUTDOWN_TIMEOUT_S)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -361,5 +363,12 @@ def _report_lost(msgs, stamps) -> dict[str, list[float]]:
     return lost
 
 
+def cli() -> None:
+    """The ``pifdi-replay`` entry point: :func:`main`, then exit at once (graph_record.exit_now)."""
+    code = main()
+    from .graph_record import exit_now
+    exit_now(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()
