@@ -377,7 +377,10 @@ class IsolatorStage:
         at least SATURATION_LEAD_S: no declaration can start there, whatever the threshold
         (the statistic, still under the threshold, cannot have risen first), so they would
         only inflate it with what the vehicle does outside its authority. The first
-        SATURATION_LEAD_S of a saturation and the samples after it still count."""
+        SATURATION_LEAD_S of a saturation and the samples after it still count. With
+        ``saturation_inhibit_max_ratio`` a blocked sample can still declare above that
+        multiple of the threshold: pifdi-calibrate keeps those samples below it separately
+        (``stat_bin_max_blocked`` of the Monte Carlo summary)."""
         if not self.cfg.inhibit_on_saturation:
             return np.ones(self.B, dtype=bool)
         return (t_s - self.sat_start_s) < SATURATION_LEAD_S - 1e-9
