@@ -110,3 +110,18 @@ def test_blas_thread_limit_is_restored():
     with _SingleThreadedBlas():
         assert all(get() == 1 for _, get in controls)
     assert [get() for _, get in controls] == before
+
+
+def test_an_invalid_parameter_in_a_worker_process_is_raised_not_hung(params, short_mc):
+    """A worker process sends its exception back to the parent through pickle: an
+    invalid parameter (found only when a worker builds its simulation) is raised as the
+    ParameterError, with its message, instead of leaving the pool waiting forever."""
+    import pickle
+    from pifdi_estimators.params import ParameterError
+    e = pickle.loads(pickle.dumps(ParameterError("controller.failure_strategy", "bad")))
+    assert (e.name, e.reason, str(e)) == ("controller.failure_strategy", "bad",
+                                          "parameter 'controller.failure_strategy': bad")
+    bad = dict(params, **{"controller.failure_strategy": "tumble"})
+    trials = make_trials(short_mc, 2, 2, True, 6)
+    with pytest.raises(ParameterError, match="controller.failure_strategy"):
+        run_trials(bad, trials, 1.0, 0.3, workers=2, chunk_size=1)

@@ -25,6 +25,10 @@ class ParameterError(ValueError):
         self.reason = reason
         super().__init__(f"parameter '{name}': {reason}")
 
+    def __reduce__(self):
+        # picklable with its two arguments: a Monte Carlo worker process can send it back
+        return type(self), (self.name, self.reason)
+
 
 def config_dir() -> Path:
     """Directory that holds the project's config files.
