@@ -58,7 +58,7 @@ def test_complete_failure_is_reported_and_the_reconfigured_vehicle_holds_altitud
     assert r["det_motor"].tolist() == list(MOTORS)
     assert np.all(r["det_kind"] == 3)                            # reported as a complete failure
     assert np.all(r["sev_frac"] == 1.0)                        # held after the motor is dropped
-    assert np.all(r["reconfigured_t"] - 6.0 < 0.2)               # and the allocation switched
+    assert np.all(r["reconfigured_t"] - 6.0 < 0.05)              # and the allocation switched (lead test)
     assert np.all(r["max_alt_dev_after_fault_m"] < 1.0), r["max_alt_dev_after_fault_m"]
 
 
@@ -101,8 +101,10 @@ def test_yaw_balanced_trim_lies_inside_a_one_sided_cone():
 @pytest.fixture(scope="module")
 def flapping_runs():
     """Case 1's wind in the flapping world, motors 3, 4 and 5 out: the failures that
-    holding the heading cannot ride out there (measured 88, 53 and 28 m of altitude lost
-    in 8 s)."""
+    holding the heading could not ride out there when the complete failure was reported
+    ~80 ms after it (88, 53 and 28 m of altitude lost in 8 s). With the robust preset's
+    lead-compensated test (reported ~25 ms after it) yaw_last holds 4 and 5 and still
+    loses motor 3: measured 36.3, 0.06 and 0.46 m."""
     trials = _trials_for((3, 4, 5))
     out = {}
     for strategy in ("yaw_last", "weathervane"):
@@ -130,7 +132,7 @@ def test_weathervaning_holds_the_failures_that_yaw_last_loses(flapping_runs):
     wv, yl = flapping_runs["weathervane"], flapping_runs["yaw_last"]
     assert wv["det_motor"].tolist() == [3, 4, 5] and np.all(wv["det_kind"] == 3)
     assert np.all(wv["max_alt_dev_after_fault_m"] < 1.0), wv["max_alt_dev_after_fault_m"]
-    assert np.sum(yl["max_alt_dev_after_fault_m"] > 5.0) >= 2, yl["max_alt_dev_after_fault_m"]
+    assert yl["max_alt_dev_after_fault_m"][0] > 5.0, yl["max_alt_dev_after_fault_m"]
 
 
 def test_drifting_with_the_wind_holds_every_failure_even_without_a_hover_trim():
@@ -138,8 +140,8 @@ def test_drifting_with_the_wind_holds_every_failure_even_without_a_hover_trim():
     vehicle with the wind): in Case 1's 10 m/s wind (paper's law) every motor's complete
     failure stays within 1 m of altitude, motor 4 included, for which no thrust split holds
     the hover point (test above); holding the position there loses more than 1 m.
-    Measured: drift 0.28, 0.08, 0.06, 0.47, 0.07, 0.10 m; weathervane 1.08 (motor 1) and
-    3.73 m (motor 4)."""
+    Measured: drift 0.28, 0.04, 0.06, 0.45, 0.04, 0.11 m; weathervane 1.09 (motor 1) and
+    3.75 m (motor 4)."""
     trials = _trials_for(range(1, 7))
     out = {}
     for strategy in ("weathervane", "drift"):
@@ -151,3 +153,29 @@ def test_drifting_with_the_wind_holds_every_failure_even_without_a_hover_trim():
     assert d["det_motor"].tolist() == [1, 2, 3, 4, 5, 6] and np.all(d["det_kind"] == 3)
     assert np.all(d["max_alt_dev_after_fault_m"] < 1.0), d["max_alt_dev_after_fault_m"]
     assert w["max_alt_dev_after_fault_m"][3] > 1.0, w["max_alt_dev_after_fault_m"]
+
+
+def test_lead_compensated_test_reports_a_complete_failure_sooner_and_not_a_partial_loss():
+    """``isolation.complete_failure_lead`` (robust preset): the fraction of eq. 7 lags a
+    complete failure through the DOB and the smoothing and reaches 0.9 ~80 ms after it;
+    on r + (tau_dob + tau_smooth) dr/dt it does ~25 ms after it. A 40 % loss, the largest
+    partial loss of the Monte Carlo, is still reported as a partial loss and not dropped
+    from the allocation. Measured in Case 1's wind: the allocation switched 0.018-0.020 s
+    after the failure with the test, 0.100-0.178 s without."""
+    trials = _trials() + [copy.deepcopy(t) for t in _trials()]
+    for t in trials[3:]:
+        t.fault = {"mode": "partial_loss", "motor": t.fault["motor"], "fraction": 0.4, "t_start_s": 6.0}
+    out = {}
+    for lead in (False, True):
+        p = merged_params(["config/presets/robust.yaml"],
+                          {"wind_ekf.backend": "vectorized", "controller.reconfigure_on_failure": True,
+                           "isolation.complete_failure_lead": lead})
+        out[lead] = run_summary(p, trials, 7.5, 0.2327)
+    on, off = out[True], out[False]
+    for r in (on, off):
+        assert r["det_motor"].tolist() == list(MOTORS) * 2
+        assert r["det_kind"].tolist() == [3, 3, 3, 1, 1, 1], r["det_kind"]
+        assert np.all(np.isnan(r["reconfigured_t"][3:]))          # the 40 % losses keep their motor
+    assert np.all(on["reconfigured_t"][:3] - 6.0 < 0.04), on["reconfigured_t"]
+    assert np.all(off["reconfigured_t"][:3] - 6.0 > 0.06), off["reconfigured_t"]
+    assert np.all(on["max_alt_dev_after_fault_m"][:3] <= off["max_alt_dev_after_fault_m"][:3] + 0.01)

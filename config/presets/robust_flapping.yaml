@@ -23,3 +23,4 @@
       method: weighted_projection  # paper (eq. 6, eq. 7 norm) | weighted_projection (axis-weighted scores, least-squares severity)
       sign_test: true              # loss or gain: decide mirror-pair ties with the thrust deficit (accelerometer z, yaw-corrected)
       complete_failure_fraction: 0.9   # a loss of at least this fraction is reported as a complete failure [-]
+      complete_failure_lead: true       # complete failure also from the lead-compensated residual, which undoes the DOB and smoothing lags: reported ~25 ms after the failure instead of ~80 ms

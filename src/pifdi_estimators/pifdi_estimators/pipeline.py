@@ -65,6 +65,7 @@ class FdiConfig:
     calibration_freeze_fraction: float = 0.5
     calibration_converged_std_fraction: float = 0.05
     complete_failure_fraction: float = 0.9
+    complete_failure_lead: bool = False
     isolation_method: str = "paper"
     inhibit_on_saturation: bool = False
     saturation_hold_s: float = 0.0
@@ -122,6 +123,7 @@ class FdiConfig:
             isolation_method=get_choice(p, "isolation.method", ISOLATION_METHODS, d.isolation_method),
             complete_failure_fraction=get_float(p, "isolation.complete_failure_fraction", d.complete_failure_fraction,
                                                 min_value=0.0, max_value=1.0),
+            complete_failure_lead=get_bool(p, "isolation.complete_failure_lead", d.complete_failure_lead),
             axis_weights=tuple(float(x) for x in weights),
             threshold_mode=mode,
             sequential=get_choice(p, "detector.sequential", ("none", "cusum"), d.sequential),
@@ -329,6 +331,23 @@ class IsolatorStage:
     ``detector.threshold_mode: airspeed_schedule``, interpolated in a table of the estimated
     horizontal airspeed (``schedule_airspeed_m_s`` -> ``schedule_threshold_n_m``), since the
     residual floor grows with the wind.
+
+    Complete failures are reported (``fault_kind`` 3) once the loss fraction reaches
+    ``isolation.complete_failure_fraction``. The fraction of eq. 7 follows a step of the
+    fault moment through the DOB's first-order lag (``dob.tau_s``) and the smoothing
+    (``smoothing_s``): it reaches 0.9 of a complete failure some 80 ms after the failure.
+    With ``isolation.complete_failure_lead`` a second test runs beside it on the
+    lead-compensated residual, which undoes both lags to first order::
+
+        r_lead = r_smooth + (tau_dob + tau_smooth) d r_smooth / dt
+
+    A complete failure is declared when the fraction of eq. 7 on ``r_lead``, for the motor
+    eq. 6 picks on ``r_lead``, stays at or above the complete-failure fraction for
+    ``detector.debounce_samples`` consecutive samples on the same motor, between a detection
+    and the moment the severity settles (``severity_delay_s`` later; from then on the
+    mean-residual rule alone decides).
+    The decision and that motor are latched: closing the loop drops the motor at once,
+    after which its residual vanishes and nothing could revise it.
     """
 
     def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
@@ -354,6 +373,10 @@ class IsolatorStage:
         self.deficit_sev = np.zeros(self.B)
         self.gain = np.zeros(self.B, dtype=bool)
         self.complete = np.zeros(self.B, dtype=bool)        # a complete failure has been reported
+        self.early_complete = np.zeros(self.B, dtype=bool)  # ... declared by the lead-compensated test (latched)
+        self._lead_count = np.zeros(self.B, dtype=int)      # consecutive samples of that test above the fraction
+        self._lead_motor = np.full(self.B, -1)              # the motor of that run (0-based, -1 none)
+        self._r_smooth_prev = None
         self.sat_start_s = np.full(self.B, np.inf)          # start of the current saturation [s] (inhibit_on_saturation)
         self.sat_last_s = np.full(self.B, -np.inf)          # last sample with a motor at its limit [s]
         self.above_start_s = np.full(self.B, np.inf)        # start of the current run above threshold [s]
@@ -419,6 +442,10 @@ class IsolatorStage:
             if a is None:
                 a = self._smooth_alpha[dt] = np.exp(-dt / self.cfg.smoothing_s)
             self.r_smooth = a * self.r_smooth + (1 - a) * d_fault
+        if self.cfg.complete_failure_lead:
+            prev = self.r_smooth if self._r_smooth_prev is None else self._r_smooth_prev
+            r_lead = self.r_smooth + (self.cfg.dob_tau_s + self.cfg.smoothing_s) / dt * (self.r_smooth - prev)
+            self._r_smooth_prev = self.r_smooth
         iso = self._isolation
         scores = iso.scores(self.r_smooth)                           # eq. (6)
         best = isolate(scores)
@@ -481,9 +508,10 @@ class IsolatorStage:
                 s_gain = -np.take_along_axis(sc_settled, best_gain[:, None], 1)[:, 0]
                 tie = np.abs(s_loss - s_gain) < 0.05
                 gain = np.where(tie, self.deficit_corrected(refined) < 0.0, s_gain > s_loss)
-                self.gain = np.where(settled, gain, False)
+                self.gain = np.where(settled & ~self.early_complete, gain, False)
                 refined = np.where(self.gain, best_gain, refined)
-            self.latched_motor = np.where(settled & ~self.complete, refined, self.latched_motor)
+            self.latched_motor = np.where(settled & ~(self.complete | self.early_complete), refined,
+                                          self.latched_motor)
         else:
             # nothing settled: the running mean, its scores and the loss/gain test are all zero
             if self.n_sev.any() or self.r_sev.any():
@@ -494,6 +522,8 @@ class IsolatorStage:
                     self.deficit_sev = np.zeros(B)
                 if self.gain.any():
                     self.gain = np.zeros(B, dtype=bool)
+        if self.cfg.complete_failure_lead and any_det:
+            self._lead_test(r_lead, det & ~settled, f_model)
         motor = np.where(det, self.latched_motor, best) if any_det else best
         if self._iso_weights is None:
             sev_n, frac = iso.severity(r_for_sev, motor, f_model)   # eq. (7), a size >= 0
@@ -504,6 +534,8 @@ class IsolatorStage:
             sev_n, frac = iso.severity_projection(r_for_sev, motor, f_model)
         if any_det:
             kind = np.where(~det, 0, np.where(self.gain, 2, np.where(frac >= self.cfg.complete_failure_fraction, 3, 1)))
+            if self.early_complete.any():
+                kind = np.where(self.early_complete, 3, kind)
         else:
             kind = np.zeros(B, dtype=int)
         # a complete failure stays reported once the motor is no longer commanded (dropped from
@@ -529,6 +561,29 @@ class IsolatorStage:
         return IsolatorOutput(t, d_fault, norm, scores, motor, sev_n, frac, armed,
                               det.copy(), new, self.detector.detection_time_s.copy(),
                               stat, thr, kind)
+
+    def _lead_test(self, r_lead: np.ndarray, det: np.ndarray, f_model: np.ndarray | None) -> None:
+        """The lead-compensated complete-failure test (class docstring) on the rows ``det``
+        (detected, severity not settled yet): updates ``early_complete`` and, where it is
+        newly declared, ``latched_motor``."""
+        if f_model is None:
+            return
+        iso = self._isolation
+        best = isolate(iso.scores(r_lead))
+        if self._iso_weights is None:
+            _, frac = iso.severity(r_lead, best, f_model)
+        else:
+            _, frac = iso.severity_projection(r_lead, best, f_model)
+        with np.errstate(invalid="ignore"):
+            above = frac >= self.cfg.complete_failure_fraction
+        ok = det & ~self.early_complete & above & ((self._lead_count == 0) | (best == self._lead_motor))
+        self._lead_count = np.where(ok, self._lead_count + 1, 0)
+        self._lead_motor = np.where(ok, best, -1)
+        new = self._lead_count >= self.cfg.debounce_samples
+        if new.any():
+            self.early_complete |= new
+            self.latched_motor = np.where(new, best, self.latched_motor)
+            self.gain = np.where(new, False, self.gain)
 
     def deficit_corrected(self, motor_idx: np.ndarray) -> np.ndarray:
         """Mean thrust deficit [N] with the vertical-wind error taken out through the yaw axis.
