@@ -101,3 +101,26 @@ def test_bias_monte_carlo_isolates_motor_and_sign_and_sizes_the_bias():
     assert m["severity_error_pp"]["mean_abs"] < 2.0
     wrong = dict(r, det_kind=np.where(r["det_kind"] == 2, 1.0, 2.0))   # every sign flipped
     assert mc_metrics(wrong, free, sc, 6, sc.threshold_n_m)["pifdi"]["isolation_accuracy_detected"] == 0.0
+
+
+def test_a_complete_failure_while_another_motor_is_saturated_is_still_declared():
+    """case2_complete, seed 2, trial 6: motor 1 fails at the peak of a 7.1 m/s gust while
+    motor 6 has been at its limit since before. The saturation inhibit blocks every new
+    declaration there, and the failure, with 1.7-2 N m of residual for 4 s, was never
+    declared. ``detector.saturation_exempt_complete`` (robust preset) lets a residual
+    with one motor's complete-failure signature through: declared 0.085 s after the
+    failure, motor 1, complete. (On the 1000 fault-free trials of seed 3: 0 false alarms
+    with it, C_moment nominal, x 1.2 and x 0.8 with online calibration.)"""
+    from pifdi_sim.montecarlo import McScenario, make_trials
+    mc = McScenario.load("case2_complete")
+    trial = make_trials(mc, 2, 7, True, 6)[6]
+    assert trial.fault["mode"] == "complete_failure" and trial.fault["motor"] == 1
+    out = {}
+    for exempt in (False, True):
+        p = merged_params(["config/presets/robust.yaml"], {"wind_ekf.backend": "vectorized",
+                                                             "detector.saturation_exempt_complete": exempt})
+        out[exempt] = run_summary(p, [trial], 8.0, mc.threshold_n_m)
+    assert np.isnan(out[False]["det_t"][0])
+    r = out[True]
+    assert r["det_t"][0] - trial.fault["t_start_s"] < 0.15, r["det_t"]
+    assert r["det_motor"][0] == 1 and r["det_kind"][0] == 3

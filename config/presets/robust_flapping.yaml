@@ -14,6 +14,7 @@
       vertical_bandwidth_rad_s: 10.0   # bandwidth of the vertical wind channel; frozen while a fault is declared [rad/s]
     detector:
       inhibit_on_saturation: true   # no new declaration while a motor command is at its limit (outside the calibrated envelope)
+      saturation_exempt_complete: false  # off here: in the flapping world it declared 3 / 1000 fault-free trials (seed 3)
       saturation_hold_s: 0.3        # a saturation lasts this long after a motor last touched its limit: chattering at the limit is one saturation, and the inhibit covers the recovery [s]
       threshold_mode: airspeed_schedule   # fixed | airspeed_schedule
       axis_weights: [1.00, 1.00, 0.25]   # weights of roll, pitch, yaw in the detector's residual norm [-]
@@ -22,5 +23,5 @@
     isolation:
       method: weighted_projection  # paper (eq. 6, eq. 7 norm) | weighted_projection (axis-weighted scores, least-squares severity)
       sign_test: true              # loss or gain: decide mirror-pair ties with the thrust deficit (accelerometer z, yaw-corrected)
-      complete_failure_fraction: 0.9   # a loss of at least this fraction is reported as a complete failure [-]
+      complete_failure_fraction: 0.75  # a loss of at least this fraction is reported as a complete failure: a complete failure reads 0.75-1.0 in saturated flight (10 % inertia error), a 40 % loss at most 0.5 [-]
       complete_failure_lead: true       # complete failure also from the lead-compensated residual, which undoes the DOB and smoothing lags: reported ~25 ms after the failure instead of ~80 ms

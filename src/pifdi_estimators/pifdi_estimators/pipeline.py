@@ -34,6 +34,8 @@ from .wind_moment import wind_moment
 
 ISOLATION_METHODS = ("paper", "weighted_projection")
 SATURATION_LEAD_S = 0.1         # inhibit_on_saturation: saturation must precede the residual by this much [s]
+COMPLETE_SIGNATURE_SCORE = 0.95           # detector.saturation_exempt_complete: alignment with -m_i [-]
+COMPLETE_SIGNATURE_FRACTION = (0.9, 1.2)  # ... and loss fraction of the motor's commanded thrust [-]
 COMPLETE_IDLE_FRACTION = 0.05    # a motor commanded below this fraction of hover thrust counts as dropped [-]
 
 
@@ -70,6 +72,7 @@ class FdiConfig:
     inhibit_on_saturation: bool = False
     saturation_hold_s: float = 0.0
     saturation_inhibit_max_ratio: float = 0.0
+    saturation_exempt_complete: bool = False
     threshold_mode: str = "fixed"
     sequential: str = "none"
     cusum_drift: float = 0.6
@@ -120,6 +123,8 @@ class FdiConfig:
             saturation_hold_s=get_float(p, "detector.saturation_hold_s", d.saturation_hold_s, min_value=0.0),
             saturation_inhibit_max_ratio=get_float(p, "detector.saturation_inhibit_max_ratio",
                                                    d.saturation_inhibit_max_ratio, min_value=0.0),
+            saturation_exempt_complete=get_bool(p, "detector.saturation_exempt_complete",
+                                                d.saturation_exempt_complete),
             isolation_method=get_choice(p, "isolation.method", ISOLATION_METHODS, d.isolation_method),
             complete_failure_fraction=get_float(p, "isolation.complete_failure_fraction", d.complete_failure_fraction,
                                                 min_value=0.0, max_value=1.0),
@@ -348,6 +353,14 @@ class IsolatorStage:
     mean-residual rule alone decides).
     The decision and that motor are latched: closing the loop drops the motor at once,
     after which its residual vanishes and nothing could revise it.
+
+    ``detector.inhibit_on_saturation`` blocks new declarations while a motor has been at
+    its limit since before the residual rose. A complete failure met in such flight (a
+    motor already at its limit in a gust) would stay undeclared; with
+    ``detector.saturation_exempt_complete`` the samples whose smoothed residual has one
+    motor's complete-failure signature are not blocked: aligned with ``-m_i`` (eq. 6 score
+    >= COMPLETE_SIGNATURE_SCORE) and as large as all of that motor's modelled thrust
+    (fraction of eq. 7 within COMPLETE_SIGNATURE_FRACTION).
     """
 
     def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
@@ -386,6 +399,7 @@ class IsolatorStage:
         self._isolation = MixerIsolation(self.af.mixer, self._iso_weights)
         self._smooth_alpha: dict[float, float] = {}
         self._false = np.zeros(self.B, dtype=bool)
+        self._exempt = self._false                          # blocked samples exempted (saturation_exempt_complete)
         self._prev_any3 = False                             # does _prev_kind hold a 3?
         self._thr_fixed = None
         self.rls = None
@@ -400,13 +414,14 @@ class IsolatorStage:
         at least SATURATION_LEAD_S: no declaration can start there, whatever the threshold
         (the statistic, still under the threshold, cannot have risen first), so they would
         only inflate it with what the vehicle does outside its authority. The first
-        SATURATION_LEAD_S of a saturation and the samples after it still count. With
+        SATURATION_LEAD_S of a saturation and the samples after it still count, and so do
+        the samples ``saturation_exempt_complete`` exempts (they can declare). With
         ``saturation_inhibit_max_ratio`` a blocked sample can still declare above that
         multiple of the threshold: pifdi-calibrate keeps those samples below it separately
         (``stat_bin_max_blocked`` of the Monte Carlo summary)."""
         if not self.cfg.inhibit_on_saturation:
             return np.ones(self.B, dtype=bool)
-        return (t_s - self.sat_start_s) < SATURATION_LEAD_S - 1e-9
+        return ((t_s - self.sat_start_s) < SATURATION_LEAD_S - 1e-9) | self._exempt
 
     def threshold_for(self, airspeed_m_s=None) -> np.ndarray:
         """Threshold in force (B,) [N m] for the estimated horizontal airspeed (B,) [m/s]."""
@@ -473,6 +488,12 @@ class IsolatorStage:
             rho = self.cfg.saturation_inhibit_max_ratio
             if rho > 0:       # a statistic this far above the threshold is no saturation's doing
                 blocked &= stat < rho * thr
+            if self.cfg.saturation_exempt_complete and f_model is not None and blocked.any():
+                # one motor's complete failure is no saturation's doing either (class docstring)
+                self._exempt = blocked & self._complete_signature(self.r_smooth, scores, best, f_model)
+                blocked &= ~self._exempt
+            elif self._exempt.any():
+                self._exempt = self._false
             enabled = armed & ~blocked
         new = self.detector.step(t, stat, enabled, threshold_n_m=thr)
         if self.rls is not None:   # learn only while nothing is suspected
@@ -561,6 +582,23 @@ class IsolatorStage:
         return IsolatorOutput(t, d_fault, norm, scores, motor, sev_n, frac, armed,
                               det.copy(), new, self.detector.detection_time_s.copy(),
                               stat, thr, kind)
+
+    def _fraction(self, r: np.ndarray, motor: np.ndarray, f_model: np.ndarray) -> np.ndarray:
+        """Loss fraction (B,) of eq. 7 (or its least-squares twin) on residual r for motor."""
+        iso = self._isolation
+        if self._iso_weights is None:
+            return iso.severity(r, motor, f_model)[1]
+        return iso.severity_projection(r, motor, f_model)[1]
+
+    def _complete_signature(self, r, scores, best, f_model) -> np.ndarray:
+        """(B,) bool: does residual r look like one motor's complete failure? Aligned with
+        -m_i (eq. 6 score >= COMPLETE_SIGNATURE_SCORE) and as large as all of that motor's
+        commanded thrust (fraction of eq. 7 in COMPLETE_SIGNATURE_FRACTION)."""
+        align = np.take_along_axis(scores, best[:, None], 1)[:, 0]
+        frac = self._fraction(r, best, f_model)
+        lo, hi = COMPLETE_SIGNATURE_FRACTION
+        with np.errstate(invalid="ignore"):
+            return (align >= COMPLETE_SIGNATURE_SCORE) & (frac >= lo) & (frac <= hi)
 
     def _lead_test(self, r_lead: np.ndarray, det: np.ndarray, f_model: np.ndarray | None) -> None:
         """The lead-compensated complete-failure test (class docstring) on the rows ``det``
