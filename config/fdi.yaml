@@ -56,6 +56,7 @@
       method: paper                 # paper: eq. 6 scores, eq. 7 norm | weighted_projection: scores on the axis-weighted residual, least-squares severity
       sign_test: false              # paper: loss-only hypothesis (eq. 6); true: loss vs gain decided by the thrust deficit
       complete_failure_fraction: 0.9   # a loss of at least this fraction is reported as a complete failure [-]
+      complete_failure_min_loss_n: 0.0   # a loss is reported as complete only with at least this much thrust lost (0 = any) [N]
       complete_failure_lead: false      # true: a second, faster complete-failure test on the lead-compensated residual r + (dob.tau_s + smoothing_s) dr/dt, from the detection until the severity settles (paper: off)
       severity_delay_s: 0.06        # ... starting this long after the detection, once the DOB has settled (~3 dob.tau_s) [s]
     calibration:

@@ -124,3 +124,28 @@ def test_a_complete_failure_while_another_motor_is_saturated_is_still_declared()
     r = out[True]
     assert r["det_t"][0] - trial.fault["t_start_s"] < 0.15, r["det_t"]
     assert r["det_motor"][0] == 1 and r["det_kind"][0] == 3
+
+
+def test_a_bias_on_a_lightly_loaded_motor_is_not_taken_for_a_complete_failure():
+    """case2_bias, seed 2, trial 180: a loss bias of 39 % of the hover thrust (1.26 N) on a
+    motor commanded little more than that. For a moment it is most of the motor's thrust,
+    and the lead-compensated complete-failure test declared it complete: closing the loop
+    then dropped a working motor 0.022 s after the fault. The robust preset's
+    ``isolation.complete_failure_min_loss_n`` (2 N, above any bias of the Monte Carlo)
+    keeps it a thrust loss, and the motor in use. (Every complete failure of
+    case2_complete seeds 2, 5, 6, 7 is still reported complete: 240 / 240.)"""
+    from pifdi_sim.montecarlo import McScenario, make_trials
+    mc = McScenario.load("case2_bias")
+    af = build_airframe(merged_params())
+    trial = make_trials(mc, 2, 181, True, 6, hover_thrust_n=af.hover_thrust_n)[180]
+    assert trial.fault["mode"] == "thrust_bias" and -1.3 < trial.fault["bias_n"] < -1.2
+    out = {}
+    for min_loss in (0.0, 2.0):
+        p = merged_params(["config/presets/robust.yaml"], {"wind_ekf.backend": "vectorized",
+                                                             "controller.reconfigure_on_failure": True,
+                                                             "isolation.complete_failure_min_loss_n": min_loss})
+        out[min_loss] = run_summary(p, [trial], 8.0, mc.threshold_n_m)
+    assert out[0.0]["reconfigured_t"][0] - trial.fault["t_start_s"] < 0.05
+    r = out[2.0]
+    assert np.isnan(r["reconfigured_t"][0]) and r["det_kind"][0] == 1
+    assert r["det_motor"][0] == trial.fault["motor"]

@@ -68,6 +68,7 @@ class FdiConfig:
     calibration_converged_std_fraction: float = 0.05
     complete_failure_fraction: float = 0.9
     complete_failure_lead: bool = False
+    complete_failure_min_loss_n: float = 0.0
     isolation_method: str = "paper"
     inhibit_on_saturation: bool = False
     saturation_hold_s: float = 0.0
@@ -129,6 +130,8 @@ class FdiConfig:
             complete_failure_fraction=get_float(p, "isolation.complete_failure_fraction", d.complete_failure_fraction,
                                                 min_value=0.0, max_value=1.0),
             complete_failure_lead=get_bool(p, "isolation.complete_failure_lead", d.complete_failure_lead),
+            complete_failure_min_loss_n=get_float(p, "isolation.complete_failure_min_loss_n",
+                                                  d.complete_failure_min_loss_n, min_value=0.0),
             axis_weights=tuple(float(x) for x in weights),
             threshold_mode=mode,
             sequential=get_choice(p, "detector.sequential", ("none", "cusum"), d.sequential),
@@ -554,7 +557,10 @@ class IsolatorStage:
         else:   # signed already: a gain on the motor projects onto -m_i as a negative loss
             sev_n, frac = iso.severity_projection(r_for_sev, motor, f_model)
         if any_det:
-            kind = np.where(~det, 0, np.where(self.gain, 2, np.where(frac >= self.cfg.complete_failure_fraction, 3, 1)))
+            cf = frac >= self.cfg.complete_failure_fraction
+            if self.cfg.complete_failure_min_loss_n > 0:
+                cf &= sev_n >= self.cfg.complete_failure_min_loss_n
+            kind = np.where(~det, 0, np.where(self.gain, 2, np.where(cf, 3, 1)))
             if self.early_complete.any():
                 kind = np.where(self.early_complete, 3, kind)
         else:
@@ -609,11 +615,11 @@ class IsolatorStage:
         iso = self._isolation
         best = isolate(iso.scores(r_lead))
         if self._iso_weights is None:
-            _, frac = iso.severity(r_lead, best, f_model)
+            sev_n, frac = iso.severity(r_lead, best, f_model)
         else:
-            _, frac = iso.severity_projection(r_lead, best, f_model)
+            sev_n, frac = iso.severity_projection(r_lead, best, f_model)
         with np.errstate(invalid="ignore"):
-            above = frac >= self.cfg.complete_failure_fraction
+            above = (frac >= self.cfg.complete_failure_fraction) & (sev_n >= self.cfg.complete_failure_min_loss_n)
         ok = det & ~self.early_complete & above & ((self._lead_count == 0) | (best == self._lead_motor))
         self._lead_count = np.where(ok, self._lead_count + 1, 0)
         self._lead_motor = np.where(ok, best, -1)
