@@ -46,7 +46,7 @@
       inhibit_on_saturation: false  # no new declaration while a motor command is at its limit (the vehicle at the edge of its authority)
       saturation_hold_s: 0.0        # inhibit_on_saturation: a saturation lasts this long after a motor last touched its limit (bridges chattering) [s]
       saturation_inhibit_max_ratio: 0.0   # inhibit_on_saturation: a statistic above this multiple of the threshold is declared even while saturated (pifdi-calibrate keeps the blocked samples below it too); 0 = no cap [-]
-      saturation_exempt_complete: false   # inhibit_on_saturation: true = a residual with one motor's complete-failure signature (aligned with -m_i, fraction 0.9-1.2 of its thrust) is declared even while saturated
+      saturation_exempt_complete: false   # inhibit_on_saturation: true = a residual with one motor's complete-failure signature (aligned with -m_i, fraction 0.9-1.2 of its thrust, at least isolation.complete_failure_min_loss_n) is declared even while saturated
       sequential: none              # none | cusum: a one-sided CUSUM on statistic/threshold beside the threshold test (whichever fires first)
       cusum_drift: 0.6              # cusum: drift nu, the fraction of the threshold the statistic must exceed to accumulate [-]
       cusum_limit_s: 0.2            # cusum: decision limit h on g = sum max(0, stat/threshold - nu) dt [s]; set by pifdi-calibrate --write-preset

@@ -11,7 +11,7 @@
       vertical_bandwidth_rad_s: 10.0   # bandwidth of the vertical wind channel; frozen while a fault is declared [rad/s]
     detector:
       inhibit_on_saturation: true   # no new declaration while a motor command is at its limit (outside the calibrated envelope)
-      saturation_exempt_complete: true   # ... except a residual with one motor's complete-failure signature (aligned with -m_i, 0.9-1.2 of its thrust): a motor can fail while another is at its limit
+      saturation_exempt_complete: true   # ... except a residual with one motor's complete-failure signature (aligned with -m_i, 0.9-1.2 of its thrust, >= complete_failure_min_loss_n): a motor can fail while another is at its limit
       saturation_hold_s: 0.3        # a saturation lasts this long after a motor last touched its limit: chattering at the limit is one saturation, and the inhibit covers the recovery [s]
       threshold_mode: airspeed_schedule   # fixed | airspeed_schedule
       axis_weights: [1.00, 1.00, 0.25]   # weights of roll, pitch, yaw in the detector's residual norm [-]

@@ -363,7 +363,8 @@ class IsolatorStage:
     ``detector.saturation_exempt_complete`` the samples whose smoothed residual has one
     motor's complete-failure signature are not blocked: aligned with ``-m_i`` (eq. 6 score
     >= COMPLETE_SIGNATURE_SCORE) and as large as all of that motor's modelled thrust
-    (fraction of eq. 7 within COMPLETE_SIGNATURE_FRACTION).
+    (fraction of eq. 7 within COMPLETE_SIGNATURE_FRACTION), that thrust being at least
+    ``isolation.complete_failure_min_loss_n``.
     """
 
     def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
@@ -589,22 +590,26 @@ class IsolatorStage:
                               det.copy(), new, self.detector.detection_time_s.copy(),
                               stat, thr, kind)
 
-    def _fraction(self, r: np.ndarray, motor: np.ndarray, f_model: np.ndarray) -> np.ndarray:
-        """Loss fraction (B,) of eq. 7 (or its least-squares twin) on residual r for motor."""
+    def _severity(self, r: np.ndarray, motor: np.ndarray, f_model: np.ndarray):
+        """Lost thrust [N] (B,) and fraction (B,) of eq. 7 (or of its least-squares twin,
+        ``isolation.method``) on residual r for motor."""
         iso = self._isolation
         if self._iso_weights is None:
-            return iso.severity(r, motor, f_model)[1]
-        return iso.severity_projection(r, motor, f_model)[1]
+            return iso.severity(r, motor, f_model)
+        return iso.severity_projection(r, motor, f_model)
 
     def _complete_signature(self, r, scores, best, f_model) -> np.ndarray:
         """(B,) bool: does residual r look like one motor's complete failure? Aligned with
         -m_i (eq. 6 score >= COMPLETE_SIGNATURE_SCORE) and as large as all of that motor's
-        commanded thrust (fraction of eq. 7 in COMPLETE_SIGNATURE_FRACTION)."""
+        commanded thrust (fraction of eq. 7 in COMPLETE_SIGNATURE_FRACTION), and at least
+        ``isolation.complete_failure_min_loss_n`` of thrust (a motor the allocation is
+        driving to idle has a small thrust any residual is "all of")."""
         align = np.take_along_axis(scores, best[:, None], 1)[:, 0]
-        frac = self._fraction(r, best, f_model)
+        sev_n, frac = self._severity(r, best, f_model)
         lo, hi = COMPLETE_SIGNATURE_FRACTION
         with np.errstate(invalid="ignore"):
-            return (align >= COMPLETE_SIGNATURE_SCORE) & (frac >= lo) & (frac <= hi)
+            return ((align >= COMPLETE_SIGNATURE_SCORE) & (frac >= lo) & (frac <= hi)
+                    & (sev_n >= self.cfg.complete_failure_min_loss_n))
 
     def _lead_test(self, r_lead: np.ndarray, det: np.ndarray, f_model: np.ndarray | None) -> None:
         """The lead-compensated complete-failure test (class docstring) on the rows ``det``
@@ -612,12 +617,8 @@ class IsolatorStage:
         newly declared, ``latched_motor``."""
         if f_model is None:
             return
-        iso = self._isolation
-        best = isolate(iso.scores(r_lead))
-        if self._iso_weights is None:
-            sev_n, frac = iso.severity(r_lead, best, f_model)
-        else:
-            sev_n, frac = iso.severity_projection(r_lead, best, f_model)
+        best = isolate(self._isolation.scores(r_lead))
+        sev_n, frac = self._severity(r_lead, best, f_model)
         with np.errstate(invalid="ignore"):
             above = (frac >= self.cfg.complete_failure_fraction) & (sev_n >= self.cfg.complete_failure_min_loss_n)
         ok = det & ~self.early_complete & above & ((self._lead_count == 0) | (best == self._lead_motor))
