@@ -58,6 +58,8 @@ def test_complete_failure_is_reported_and_the_reconfigured_vehicle_holds_altitud
     assert r["det_motor"].tolist() == list(MOTORS)
     assert np.all(r["det_kind"] == 3)                            # reported as a complete failure
     assert np.all(r["sev_frac"] == 1.0)                        # held after the motor is dropped
+    # in newtons: the motor's thrust when it was reported (hover 3.27 N), not its decayed model
+    assert np.all((r["sev_n"] > 2.0) & (r["sev_n"] < 6.6)), r["sev_n"]
     assert np.all(r["reconfigured_t"] - 6.0 < 0.05)              # and the allocation switched (lead test)
     assert np.all(r["max_alt_dev_after_fault_m"] < 1.0), r["max_alt_dev_after_fault_m"]
 

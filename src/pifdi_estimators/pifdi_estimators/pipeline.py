@@ -567,8 +567,10 @@ class IsolatorStage:
         else:
             kind = np.zeros(B, dtype=int)
         # a complete failure stays reported once the motor is no longer commanded (dropped from
-        # the allocation): its residual and fraction vanish then, so the last complete-failure
-        # report is held, with fraction 1 and in newtons the thrust the motor was producing
+        # the allocation): its residual vanishes then, so the complete-failure report is held,
+        # with fraction 1 and in newtons the motor's modelled thrust when it was first
+        # reported complete (not the last value before idle: after the drop the model decays
+        # through the rotor lag, and the fraction stays near 1 all the way down)
         if f_model is not None and (self._prev_any3 or any_det):
             was3, is3 = self._prev_kind == 3, kind == 3
             if self._prev_any3 or is3.any():
@@ -578,7 +580,7 @@ class IsolatorStage:
                     self.complete_sev = np.where(newly[:, None], np.stack([self._prev_f_i, np.ones(self.B)], axis=1),
                                                  self.complete_sev)
                     self.complete |= newly
-                self._prev_f_i = np.where(is3, f_i, self._prev_f_i)
+                self._prev_f_i = np.where(is3 & ~was3, f_i, self._prev_f_i)
         self._prev_kind = kind
         self._prev_any3 = any_det and bool((kind == 3).any())
         if self.complete.any():
