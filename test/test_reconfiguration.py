@@ -105,7 +105,7 @@ def flapping_runs():
     """Case 1's wind in the flapping world, motors 3, 4 and 5 out: the failures that
     holding the heading could not ride out there when the complete failure was reported
     ~80 ms after it (88, 53 and 28 m of altitude lost in 8 s). With the robust preset's
-    lead-compensated test (reported ~25 ms after it) yaw_last holds 4 and 5 and still
+    lead-compensated test (reported ~20 ms after it) yaw_last holds 4 and 5 and still
     loses motor 3: measured 36.3, 0.06 and 0.46 m."""
     trials = _trials_for((3, 4, 5))
     out = {}
@@ -160,7 +160,7 @@ def test_drifting_with_the_wind_holds_every_failure_even_without_a_hover_trim():
 def test_lead_compensated_test_reports_a_complete_failure_sooner_and_not_a_partial_loss():
     """``isolation.complete_failure_lead`` (robust preset): the fraction of eq. 7 lags a
     complete failure through the DOB and the smoothing and reaches 0.9 ~80 ms after it;
-    on r + (tau_dob + tau_smooth) dr/dt it does ~25 ms after it. A 40 % loss, the largest
+    on r + (tau_dob + tau_smooth) dr/dt it does ~20 ms after it. A 40 % loss, the largest
     partial loss of the Monte Carlo, is still reported as a partial loss and not dropped
     from the allocation. Measured in Case 1's wind: the allocation switched 0.018-0.020 s
     after the failure with the test, 0.100-0.178 s without."""

@@ -24,5 +24,5 @@
       method: weighted_projection  # paper (eq. 6, eq. 7 norm) | weighted_projection (axis-weighted scores, least-squares severity)
       sign_test: true              # loss or gain: decide mirror-pair ties with the thrust deficit (accelerometer z, yaw-corrected)
       complete_failure_fraction: 0.75  # a loss of at least this fraction is reported as a complete failure: a complete failure reads 0.75-1.0 in saturated flight (10 % inertia error), a 40 % loss at most 0.5 [-]
-      complete_failure_lead: true       # complete failure also from the lead-compensated residual, which undoes the DOB and smoothing lags: reported ~25 ms after the failure instead of ~80 ms
+      complete_failure_lead: true       # complete failure also from the lead-compensated residual, which undoes the DOB and smoothing lags: reported ~20 ms after the failure instead of ~80-180 ms
       complete_failure_min_loss_n: 2.0  # ... and only with at least this much thrust lost: a 1.3 N bias (40 % of hover) on a lightly loaded motor is, for a moment, most of its thrust [N]
