@@ -454,6 +454,8 @@ class IsolatorStage:
             d_wind = self.rls.C * phi
         d_fault = d_total - d_wind                                   # eq. (4)
         norm = _row_norm(d_fault)
+        if self.cfg.complete_failure_lead:      # the last sample's, for the lead test's derivative
+            self._r_smooth_prev = self.r_smooth
         if self.r_smooth is None or self.cfg.smoothing_s <= 0:
             self.r_smooth = d_fault.copy()
         else:
@@ -461,10 +463,6 @@ class IsolatorStage:
             if a is None:
                 a = self._smooth_alpha[dt] = np.exp(-dt / self.cfg.smoothing_s)
             self.r_smooth = a * self.r_smooth + (1 - a) * d_fault
-        if self.cfg.complete_failure_lead:
-            prev = self.r_smooth if self._r_smooth_prev is None else self._r_smooth_prev
-            r_lead = self.r_smooth + (self.cfg.dob_tau_s + self.cfg.smoothing_s) / dt * (self.r_smooth - prev)
-            self._r_smooth_prev = self.r_smooth
         iso = self._isolation
         scores = iso.scores(self.r_smooth)                           # eq. (6)
         best = isolate(scores)
@@ -548,7 +546,7 @@ class IsolatorStage:
                 if self.gain.any():
                     self.gain = np.zeros(B, dtype=bool)
         if self.cfg.complete_failure_lead and any_det:
-            self._lead_test(r_lead, det & ~settled, f_model)
+            self._lead_test(dt, det & ~settled, f_model)
         motor = np.where(det, self.latched_motor, best) if any_det else best
         if self._iso_weights is None:
             sev_n, frac = iso.severity(r_for_sev, motor, f_model)   # eq. (7), a size >= 0
@@ -558,10 +556,7 @@ class IsolatorStage:
         else:   # signed already: a gain on the motor projects onto -m_i as a negative loss
             sev_n, frac = iso.severity_projection(r_for_sev, motor, f_model)
         if any_det:
-            cf = frac >= self.cfg.complete_failure_fraction
-            if self.cfg.complete_failure_min_loss_n > 0:
-                cf &= sev_n >= self.cfg.complete_failure_min_loss_n
-            kind = np.where(~det, 0, np.where(self.gain, 2, np.where(cf, 3, 1)))
+            kind = np.where(~det, 0, np.where(self.gain, 2, np.where(self._is_complete(sev_n, frac), 3, 1)))
             if self.early_complete.any():
                 kind = np.where(self.early_complete, 3, kind)
         else:
@@ -600,6 +595,12 @@ class IsolatorStage:
             return iso.severity(r, motor, f_model)
         return iso.severity_projection(r, motor, f_model)
 
+    def _is_complete(self, sev_n: np.ndarray, frac: np.ndarray) -> np.ndarray:
+        """(B,) bool: a loss of at least ``complete_failure_fraction`` of the motor's thrust
+        and at least ``complete_failure_min_loss_n`` [N]: reported as a complete failure."""
+        with np.errstate(invalid="ignore"):
+            return (frac >= self.cfg.complete_failure_fraction) & (sev_n >= self.cfg.complete_failure_min_loss_n)
+
     def _complete_signature(self, r, scores, best, f_model) -> np.ndarray:
         """(B,) bool: does residual r look like one motor's complete failure? Aligned with
         -m_i (eq. 6 score >= COMPLETE_SIGNATURE_SCORE) and as large as all of that motor's
@@ -613,24 +614,23 @@ class IsolatorStage:
             return ((align >= COMPLETE_SIGNATURE_SCORE) & (frac >= lo) & (frac <= hi)
                     & (sev_n >= self.cfg.complete_failure_min_loss_n))
 
-    def _lead_test(self, r_lead: np.ndarray, det: np.ndarray, f_model: np.ndarray | None) -> None:
+    def _lead_test(self, dt: float, det: np.ndarray, f_model: np.ndarray | None) -> None:
         """The lead-compensated complete-failure test (class docstring) on the rows ``det``
         (detected, severity not settled yet): updates ``early_complete`` and, where it is
-        newly declared, ``latched_motor``."""
+        newly declared, ``latched_motor``. (Rows not settled carry no gain: nothing to undo.)"""
         if f_model is None:
             return
+        prev = self.r_smooth if self._r_smooth_prev is None else self._r_smooth_prev
+        r_lead = self.r_smooth + (self.cfg.dob_tau_s + self.cfg.smoothing_s) / dt * (self.r_smooth - prev)
         best = isolate(self._isolation.scores(r_lead))
-        sev_n, frac = self._severity(r_lead, best, f_model)
-        with np.errstate(invalid="ignore"):
-            above = (frac >= self.cfg.complete_failure_fraction) & (sev_n >= self.cfg.complete_failure_min_loss_n)
-        ok = det & ~self.early_complete & above & ((self._lead_count == 0) | (best == self._lead_motor))
+        ok = (det & ~self.early_complete & self._is_complete(*self._severity(r_lead, best, f_model))
+              & ((self._lead_count == 0) | (best == self._lead_motor)))
         self._lead_count = np.where(ok, self._lead_count + 1, 0)
         self._lead_motor = np.where(ok, best, -1)
         new = self._lead_count >= self.cfg.debounce_samples
         if new.any():
             self.early_complete |= new
             self.latched_motor = np.where(new, best, self.latched_motor)
-            self.gain = np.where(new, False, self.gain)
 
     def deficit_corrected(self, motor_idx: np.ndarray) -> np.ndarray:
         """Mean thrust deficit [N] with the vertical-wind error taken out through the yaw axis.

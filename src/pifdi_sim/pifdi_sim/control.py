@@ -67,8 +67,8 @@ from pifdi_estimators.params import get_bool, get_choice, get_float, get_vector
 
 FAILURE_STRATEGIES = ("yaw_last", "weathervane", "drift")
 YAW_WEIGHT_MAX = 10.0                 # yaw weight of the reduced allocation at large yaw-rate errors [1/(N m)]
-YAW_WEIGHT_RAMP_RAD_S = (0.5, 2.0)
-TURN_LATCH_RAD = np.deg2rad(20.0)     # heading error below which a turn ends (its direction is free again)    # yaw-rate error over which it rises from 0.1 to YAW_WEIGHT_MAX [rad/s]
+YAW_WEIGHT_RAMP_RAD_S = (0.5, 2.0)    # yaw-rate error over which it rises from 0.1 to YAW_WEIGHT_MAX [rad/s]
+TURN_LATCH_RAD = np.deg2rad(20.0)     # heading error below which a turn ends (its direction is free again)
 
 
 @dataclass(frozen=True)

@@ -257,12 +257,12 @@ def finite_or_none(x):
 ROS_SHUTDOWN_TIMEOUT_S = 10.0
 
 
-def finish_ros(node, timeout_s: float = ROS_SHUTDOWN_TIMEOUT_S) -> bool:
-    """``node.destroy_node()`` and ``rclpy.try_shutdown()`` within ``timeout_s``; False when
-    they did not finish. A DDS teardown that hangs is rare but was seen once in the test
-    suite (pifdi-orchestrator done and its results printed, then no exit for 150 s): the
-    harness must not hold its results back for it. They run on a daemon thread; the caller
-    exits without waiting (:func:`exit_now`) when they did not finish."""
+def finish_ros(node, log=None, timeout_s: float = ROS_SHUTDOWN_TIMEOUT_S) -> bool:
+    """``node.destroy_node()`` and ``rclpy.try_shutdown()`` within ``timeout_s``; False (and
+    a warning on ``log``) when they did not finish. A DDS teardown that hangs is rare but was
+    seen once in the test suite (pifdi-orchestrator done and its results printed, then no
+    exit for 150 s): the harness must not hold its results back for it. They run on a
+    daemon thread; the caller exits without waiting (:func:`exit_now`)."""
     import threading
 
     import rclpy
@@ -276,7 +276,10 @@ def finish_ros(node, timeout_s: float = ROS_SHUTDOWN_TIMEOUT_S) -> bool:
         finally:
             done.set()
     threading.Thread(target=work, name="ros-shutdown", daemon=True).start()
-    return done.wait(timeout_s)
+    finished = done.wait(timeout_s)
+    if not finished and log is not None:
+        log.warning("ROS 2 shutdown (DDS teardown) not finished after %.0f s; exiting without it", timeout_s)
+    return finished
 
 
 def exit_now(code: int) -> None:

@@ -450,10 +450,8 @@ class Orchestrator:
         try:
             return self.report(scenario, files, wall_run)
         finally:
-            from .graph_record import ROS_SHUTDOWN_TIMEOUT_S, finish_ros
-            if not finish_ros(self.node):
-                log.warning("ROS 2 shutdown (DDS teardown) not finished after %.0f s; exiting without it",
-                            ROS_SHUTDOWN_TIMEOUT_S)
+            from .graph_record import finish_ros
+            finish_ros(self.node, log)
 
     def _params(self, files):
         from pifdi_estimators.params import load_params

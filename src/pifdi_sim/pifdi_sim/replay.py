@@ -249,10 +249,8 @@ class GraphReplay:
             raise
         finally:
             stop_children(self.children)
-            from .graph_record import ROS_SHUTDOWN_TIMEOUT_S, finish_ros
-            if not finish_ros(node):
-                log.warning("ROS 2 shutdown (DDS teardown) not finished after %.0f s; exiting without it",
-                            ROS_SHUTDOWN_TIMEOUT_S)
+            from .graph_record import finish_ros
+            finish_ros(node, log)
 
 
 def build_parser() -> argparse.ArgumentParser:
