@@ -30,7 +30,7 @@
       dob_feedforward: true         # subtract the controller's own DOB estimate from the torque command (DOB-based control)
       dob_tau_s: 0.02               # Q-filter time constant of the controller's DOB [s]
       reconfigure_on_failure: false # on a complete failure reported by the FDI, drop that motor from the allocation (yaw given up first)
-      failure_strategy: weathervane # after that reconfiguration: yaw_last (hold position, yaw takes what is left) | weathervane (hold position, turn so the wind moment is one the remaining motors balance with yaw held; needs the flapping law to have an effect) | drift (give up position first: level, drift with the wind so the airspeed and wind moment decay; heading as weathervane)
+      failure_strategy: drift       # after that reconfiguration: drift (altitude first: level, drift with the wind so the airspeed and wind moment decay, thrust holds the vertical force; heading as weathervane) | weathervane (hold position, turn so the wind moment is one the remaining motors balance with yaw held; needs the flapping law to have an effect) | yaw_last (hold position, yaw takes what is left)
       failure_trim_margin_n_m: 0.4  # margin, in every direction, of the torque the remaining motors trim at with yaw balanced [N m]
       failure_wind_tau_s: 0.5       # low-pass time constant of the wind-moment estimate (controller DOB) the failure strategy uses [s]
       failure_yaw_rate_max_rad_s: 1.5   # yaw-rate limit of the heading loop after a failure [rad/s]

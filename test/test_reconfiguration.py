@@ -142,8 +142,8 @@ def test_drifting_with_the_wind_holds_every_failure_even_without_a_hover_trim():
     vehicle with the wind): in Case 1's 10 m/s wind (paper's law) every motor's complete
     failure stays within 1 m of altitude, motor 4 included, for which no thrust split holds
     the hover point (test above); holding the position there loses more than 1 m.
-    Measured: drift 0.28, 0.04, 0.06, 0.45, 0.04, 0.11 m; weathervane 1.09 (motor 1) and
-    3.75 m (motor 4)."""
+    Measured: drift 0.06, 0.04, 0.06, 0.22, 0.04, 0.05 m; weathervane 1.09 (motor 1) and
+    3.76 m (motor 4)."""
     trials = _trials_for(range(1, 7))
     out = {}
     for strategy in ("weathervane", "drift"):
@@ -181,3 +181,27 @@ def test_lead_compensated_test_reports_a_complete_failure_sooner_and_not_a_parti
     assert np.all(on["reconfigured_t"][:3] - 6.0 < 0.04), on["reconfigured_t"]
     assert np.all(off["reconfigured_t"][:3] - 6.0 > 0.06), off["reconfigured_t"]
     assert np.all(on["max_alt_dev_after_fault_m"][:3] <= off["max_alt_dev_after_fault_m"][:3] + 0.01)
+
+
+@pytest.mark.parametrize("strategy", ["drift", "weathervane"])
+def test_drift_holds_the_vertical_force_at_the_tilt_the_vehicle_has(strategy):
+    """With a motor dropped, ``drift`` (horizontal given up) asks for the thrust whose
+    vertical part is the weight, m g / cos(tilt); the other strategies keep the geometric
+    controller's projection of the wanted force on the body axis, m g cos(tilt). The tilt
+    is capped at ``tilt_max`` (40 deg): at 60 deg drift asks m g / cos(40 deg)."""
+    from pifdi_estimators.frames import euler_to_quat
+    from pifdi_sim.control import ControllerGains, FlightController
+    p = merged_params([], {"controller.reconfigure_on_failure": True, "controller.failure_strategy": strategy})
+    af = build_airframe(p)
+    tilt = np.radians([20.0, 60.0])
+    fc = FlightController(af, ControllerGains.from_params(p), batch_size=2)
+    fc.set_failed_motors(np.tile(np.arange(6) == 0, (2, 1)))
+    p_ref = np.tile([0.0, 0.0, -10.0], (2, 1))
+    q = euler_to_quat(tilt, np.zeros(2), np.zeros(2))
+    _, wrench = fc.update(0.002, p_ref, np.zeros(2), p_ref.copy(), np.zeros((2, 3)), q, np.zeros((2, 3)))
+    mg = af.mass_kg * af.gravity_m_s2
+    if strategy == "drift":
+        expected = mg / np.cos(np.minimum(tilt, np.radians(40.0)))
+    else:
+        expected = mg * np.cos(tilt)
+    assert wrench[:, 0] == pytest.approx(expected, rel=1e-6)

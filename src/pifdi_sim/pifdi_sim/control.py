@@ -38,18 +38,21 @@ counter-torque lies outside it can only be met by giving up yaw.
 ``controller.failure_strategy``:
 
 - ``yaw_last``: the allocation above, nothing else.
-- ``weathervane`` (default): the heading gets its own rate-limited loop, the yaw weight
+- ``weathervane``: the heading gets its own rate-limited loop, the yaw weight
   rises with the yaw-rate error so the vehicle does not spin up, and, with the flapping
   law (whose moment turns with the vehicle), the heading is turned until the wind moment
   is one whose counter-torque lies inside the cone with ``failure_trim_margin_n_m`` to
   spare. The turn goes the way the unbalanced yaw torque already pushes. Under the
   paper's eq. 2 the wind moment does not depend on the heading: the heading is held.
-- ``drift``: the heading as in ``weathervane``, and the horizontal position is given up
+- ``drift`` (default): the heading as in ``weathervane``, and the horizontal position is given up
   first: the tilt command goes level, so the whole thrust holds altitude and the drag
   carries the vehicle with the wind. The air-relative speed, and with it the wind moment
   (eq. 2) and the tilt the gyroscopic torque of a spinning vehicle acts on, decay
   towards zero (time constant m / c_drag = 4 s), until the counter-torque lies inside the
-  cone and yaw can be balanced again. The vehicle ends up flying with the wind.
+  cone and yaw can be balanced again. The vehicle ends up flying with the wind. The thrust
+  holds the vertical force at the tilt the vehicle actually has, ``T = -F_z / cos(tilt)``
+  (tilt capped at ``tilt_max``), instead of the projection ``-F . z_b``, which falls with
+  cos^2(tilt) while a spinning vehicle cones.
 
 Gains are per axis and live in config/sim.yaml (``controller.*``).
 """
@@ -85,7 +88,7 @@ class ControllerGains:
     accel_filter_tau_s: float = 0.05
     dob_tau_s: float = 0.02
     reconfigure_on_failure: bool = False
-    failure_strategy: str = "weathervane"
+    failure_strategy: str = "drift"
     failure_trim_margin_n_m: float = 0.4
     failure_wind_tau_s: float = 0.5
     failure_yaw_rate_max_rad_s: float = 1.5
@@ -264,6 +267,7 @@ class FlightController:
         self.a_des_f = None
         self._alpha_cache: dict = {}
         self._a_lim = self.af.gravity_m_s2 * np.tan(self.k.tilt_max_rad)
+        self._cos_tilt_max = float(np.cos(self.k.tilt_max_rad))
         self._g_vec = np.array([0.0, 0.0, self.af.gravity_m_s2])
         self._i_att_lim = self.k.att_integral_limit_n_m / np.maximum(self.k.ki_att, 1e-9)
         self.failed = None       # (B, N) bool motors dropped from the allocation, None = all in use
@@ -285,6 +289,7 @@ class FlightController:
         R = quat_to_rotmat(q_nb)
         yaw = np.broadcast_to(np.asarray(yaw_ref_rad, float), (self.B,))
         psi_des = f_rows = psi = None
+        rows_f = None             # (B,) bool: trials flying the drift strategy with a motor dropped
         if k.reconfigure_on_failure and k.failure_strategy == "drift" and self.failed is not None:
             rows_f = self.failed.any(axis=1)
             if rows_f.any():      # level: the drag carries the vehicle with the wind, airspeed -> 0
@@ -309,6 +314,11 @@ class FlightController:
             a_des = self.a_des_f
         F = af.mass_kg * (a_des - self._g_vec)
         T = np.maximum(0.0, -(F * R[:, :, 2]).sum(axis=1))
+        if rows_f is not None and rows_f.any():
+            # drift: the horizontal is given up, so the thrust holds the vertical force whatever
+            # the tilt the spinning vehicle is thrown to: T = -F_z / cos(tilt), tilt <= tilt_max
+            cos_tilt = np.maximum(R[rows_f, 2, 2], self._cos_tilt_max)
+            T[rows_f] = np.maximum(T[rows_f], -F[rows_f, 2] / cos_tilt)
         zb = F * (-1.0 / np.sqrt((F * F).sum(axis=1)))[:, None]
         xc = np.zeros((self.B, 3))
         xc[:, 0], xc[:, 1] = np.cos(yaw), np.sin(yaw)
