@@ -125,3 +125,30 @@ def test_an_invalid_parameter_in_a_worker_process_is_raised_not_hung(params, sho
     trials = make_trials(short_mc, 2, 2, True, 6)
     with pytest.raises(ParameterError, match="controller.failure_strategy"):
         run_trials(bad, trials, 1.0, 0.3, workers=2, chunk_size=1)
+
+
+def test_steady_wind_variant_draws_the_same_trials_without_turbulence_or_gust():
+    """case2_complete_steady makes every draw of case2_complete (motor, failure time, wind
+    direction), and a W20 of 0 and a 0 m/s gust leave the turbulence and the gust out."""
+    gusty, steady = McScenario.load("case2_complete"), McScenario.load("case2_complete_steady")
+    a, b = make_trials(gusty, 5, 20, True, 6), make_trials(steady, 5, 20, True, 6)
+    assert [t.fault for t in a] == [t.fault for t in b]
+    assert [t.mean_dir_rad for t in a] == [t.mean_dir_rad for t in b]
+    assert all(t.turbulence and len(t.gusts) == 1 for t in a)
+    assert all(not t.turbulence and t.gusts == [] and t.mean_speed_m_s == 10.0 for t in b)
+
+
+def test_closed_loop_metrics_count_the_trials_held_within_the_tolerance():
+    from pifdi_sim.montecarlo import closed_loop_metrics
+    nan = np.nan
+    faulty = {"reconfigured_t": np.array([5.02, nan, 6.03]), "fault_t": np.array([5.0, 5.5, 6.0]),
+              "det_t": np.array([5.01, 5.6, 6.01]), "det_motor": np.array([2, 3, 4]),
+              "fault_motor": np.array([2, 3, 1]), "det_kind": np.array([3, 1, 3]),
+              "max_alt_dev_after_fault_m": np.array([0.2, 3.0, 1.0])}
+    c = closed_loop_metrics(faulty, tolerance_m=1.0)
+    assert (c["n"], c["detected"], c["isolated_as_complete"], c["reconfigured"], c["held_within_tolerance"]) \
+        == (3, 3, 1, 2, 2)
+    assert c["reconfiguration_latency_s"]["max"] == pytest.approx(0.03)
+    assert c["altitude_dev_max_m"] == 3.0
+    faulty["reconfigured_t"][:] = nan
+    assert closed_loop_metrics(faulty) is None            # loop not closed: no closed-loop section

@@ -56,10 +56,11 @@ def test_report_numbers_are_the_runs_numbers(report):
     rb, pb = bias["robust"]["pifdi"], bias["paper_faithful"]["pifdi"]
     assert f"| detection rate | {100 * pb['detection_rate']:.1f} % | {100 * rb['detection_rate']:.1f} % |" in md
     cf = json.loads((out / "case2_complete.json").read_text())
-    for strategy in ("weathervane", "drift"):
-        c = cf[strategy]
-        assert c["n"] == N and 0 <= c["held_within_1_m"] <= N and 0 <= c["detected"] <= N
-        assert (f"| `{strategy}` | {c['detected']} / {N} | {c['isolated_as_complete']} / {N} | "
-                f"{c['held_within_1_m']} / {N} |") in md
+    for key in ("weathervane", "drift", "weathervane_steady", "drift_steady"):
+        c = cf[key]
+        assert c["n"] == N and 0 <= c["held_within_tolerance"] <= N and 0 <= c["detected"] <= N
+        wind = "steady 10 m/s" if key.endswith("_steady") else "10 m/s, turbulence, gust"
+        assert (f"| `{key.removesuffix('_steady')}` | {wind} | {c['detected']} / {N} | "
+                f"{c['isolated_as_complete']} / {N} | {c['held_within_tolerance']} / {N} |") in md
     trials = (out / "case2_trials.csv").read_text().splitlines()
     assert len(trials) == 1 + 2 * N                                 # header + one row per trial

@@ -106,9 +106,10 @@ def make_trials(sc: McScenario, master_seed: int, n: int, faulty: bool, n_motors
         if faulty and mode == "thrust_bias":
             gain = rng.random() < float(r.get("fault_gain_share", 0.5))
             fault["bias_n"] = (1.0 if gain else -1.0) * frac * float(hover_thrust_n)
-        out.append(TrialSpec(seed=seed, mean_speed_m_s=speed, mean_dir_rad=direc, turbulence=True, w20_m_s=w20,
+        # W20 0 = no turbulence, a gust of 0 m/s = none (a steady wind; the draws stay the same)
+        out.append(TrialSpec(seed=seed, mean_speed_m_s=speed, mean_dir_rad=direc, turbulence=w20 > 0, w20_m_s=w20,
                              altitude_m=sc.altitude_m,
-                             gusts=[GustSpec(max(0.0, peak - g_dur / 2), g_dur, g_mag, g_dir)],
+                             gusts=[GustSpec(max(0.0, peak - g_dur / 2), g_dur, g_mag, g_dir)] if g_mag > 0 else [],
                              fault=fault))
     return out
 
@@ -426,6 +427,24 @@ def mc_metrics(faulty: Mapping[str, np.ndarray], free: Mapping[str, np.ndarray],
     return res
 
 
+def closed_loop_metrics(faulty: Mapping[str, np.ndarray], tolerance_m: float = 1.0) -> dict[str, Any] | None:
+    """Closing the loop (``controller.reconfigure_on_failure``): complete failures declared
+    (kind 3) on the right motor, the trials whose allocation dropped a motor, when, and how
+    far the altitude strayed from its reference after the fault; None when no trial was
+    reconfigured."""
+    rc_t = np.asarray(faulty.get("reconfigured_t", []), dtype=float)
+    if rc_t.size == 0 or not np.isfinite(rc_t).any():
+        return None
+    dev = np.asarray(faulty["max_alt_dev_after_fault_m"], dtype=float)
+    det = np.isfinite(faulty["det_t"]) & (faulty["det_t"] >= faulty["fault_t"])
+    ok = det & (faulty["det_motor"] == faulty["fault_motor"]) & (faulty["det_kind"] == 3)
+    return {"n": int(dev.size), "detected": int(det.sum()), "isolated_as_complete": int(ok.sum()),
+            "reconfigured": int(np.isfinite(rc_t).sum()),
+            "reconfiguration_latency_s": _stats(rc_t - faulty["fault_t"]),
+            "tolerance_m": float(tolerance_m), "held_within_tolerance": int((dev <= tolerance_m).sum()),
+            "altitude_dev_median_m": float(np.median(dev)), "altitude_dev_max_m": float(dev.max())}
+
+
 def _fmt_pct(x):
     return "-" if x is None else f"{100 * x:.1f} %"
 
@@ -472,6 +491,16 @@ def metrics_table(m: Mapping[str, Any]) -> str:
     n3 = lambda x: "-" if x is None else f"{x:.3f}"          # None: no fault-free trials
     lines.append(row("max residual, fault-free trials [N m]", n3(a["max_residual_fault_free_n_m"]),
                      n3(b["max_residual_fault_free_n_m"])))
+    c = m.get("closed_loop")
+    if c:                 # the loop was closed on PI-FDI's reports
+        n = c["n"]
+        lines += [row("reported complete, right motor", f"{c['isolated_as_complete']} / {n}", "-"),
+                  row("allocation reconfigured", f"{c['reconfigured']} / {n}", "-"),
+                  row("  after the fault median / p95 / max [s]", lat(c["reconfiguration_latency_s"]), "-"),
+                  row(f"altitude within {c['tolerance_m']:g} m after the fault", f"{c['held_within_tolerance']} / {n}",
+                      "-"),
+                  row("altitude deviation median / max [m]",
+                      f"{c['altitude_dev_median_m']:.2f} / {c['altitude_dev_max_m']:.2f}", "-")]
     return "\n".join(lines)
 
 
@@ -594,6 +623,9 @@ def main(argv=None) -> int:
         return 2
     af = build_airframe(params)
     m = mc_metrics(faulty, free, sc, af.n_motors, thr)
+    closed = closed_loop_metrics(faulty)
+    if closed:
+        m["closed_loop"] = closed
     from pifdi_estimators.pipeline import FdiConfig
     fc = FdiConfig.from_params(params)
     if fc.threshold_mode == "airspeed_schedule":

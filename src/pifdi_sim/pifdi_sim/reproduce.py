@@ -23,7 +23,7 @@ from pifdi_estimators.params import ParameterError
 from .case1 import metrics_for, trial_record
 from .cli_common import Progress, add_params_args, parse_overrides, setup_logging
 from .figures import complete_failure_figure, mc_figures, write_case1_figures
-from .montecarlo import McScenario, mc_metrics, metrics_table, run_case2, table2, write_csv
+from .montecarlo import McScenario, closed_loop_metrics, mc_metrics, metrics_table, run_case2, table2, write_csv
 from .report import results_table, write_json
 from .scenario import load_scenario
 from .simulation import merged_params, run_in_process
@@ -124,18 +124,22 @@ def main(argv=None) -> int:
                                            workers=args.workers, chunk_size=150, progress=prog))
                 prog.done()
             # complete failures with the loop closed: holding the position or drifting with the wind
+            # (case2_complete's gusty wind, and the same trials in a steady 10 m/s: the issue's condition)
             mcc = McScenario.load("case2_complete")
             n_c = mcc.n_trials if args.trials is None else min(args.trials, mcc.n_trials)
             cf_runs = {}
-            for strategy in ("weathervane", "drift"):
-                p_c = merged_params([*args.params, args.robust],
-                                    {**parse_overrides(args.set), "controller.reconfigure_on_failure": True,
-                                     "controller.failure_strategy": strategy})
-                prog = Progress(f"Case 2 complete failures, {strategy} ({n_c} trials)", not args.quiet)
-                cf_runs[strategy] = run_case2(p_c, mcc, n_faulty=n_c, n_free=0, seed=mcc.seed,
-                                              threshold=mcc.threshold_n_m, workers=args.workers, chunk_size=150,
-                                              progress=prog)[0]
-                prog.done()
+            for scenario in ("case2_complete", "case2_complete_steady"):
+                sc_c = McScenario.load(scenario)
+                for strategy in ("weathervane", "drift"):
+                    key = strategy if scenario == "case2_complete" else f"{strategy}_steady"
+                    p_c = merged_params([*args.params, args.robust],
+                                        {**parse_overrides(args.set), "controller.reconfigure_on_failure": True,
+                                         "controller.failure_strategy": strategy})
+                    prog = Progress(f"{scenario}, {strategy} ({n_c} trials)", not args.quiet)
+                    cf_runs[key] = run_case2(p_c, sc_c, n_faulty=n_c, n_free=0, seed=mcc.seed,
+                                             threshold=sc_c.threshold_n_m, workers=args.workers, chunk_size=150,
+                                             progress=prog)[0]
+                    prog.done()
             robust = (params_r, rf, r0, mb, bias_runs, mcc, cf_runs)
     except (ParameterError, ValueError, FileNotFoundError) as exc:
         log.error("%s", exc)
@@ -215,27 +219,25 @@ def main(argv=None) -> int:
                        sev(br["severity_error_pp"]), sev(bd["severity_error_pp"]))]
         cf_json = {}
         cf_rows = []
-        for strategy, r in cf_runs.items():
-            dev = r["max_alt_dev_after_fault_m"]
-            det = np.isfinite(r["det_t"]) & (r["det_t"] >= r["fault_t"])
-            ok = det & (r["det_motor"] == r["fault_motor"]) & (r["det_kind"] == 3)
-            cf_json[strategy] = {"n": int(dev.size), "detected": int(det.sum()), "isolated_as_complete": int(ok.sum()),
-                                 "held_within_1_m": int((dev <= 1.0).sum()), "altitude_dev_median_m": float(np.median(dev)),
-                                 "altitude_dev_max_m": float(dev.max())}
-            c = cf_json[strategy]
-            cf_rows.append(f"| `{strategy}` | {c['detected']} / {c['n']} | {c['isolated_as_complete']} / {c['n']} | "
-                           f"{c['held_within_1_m']} / {c['n']} | {c['altitude_dev_median_m']:.2f} / "
+        for key, r in cf_runs.items():
+            c = cf_json[key] = closed_loop_metrics(r, tolerance_m=1.0)
+            strategy, steady = key.removesuffix("_steady"), key.endswith("_steady")
+            wind = "steady 10 m/s" if steady else "10 m/s, turbulence, gust"
+            cf_rows.append(f"| `{strategy}` | {wind} | {c['detected']} / {c['n']} | {c['isolated_as_complete']} / {c['n']} | "
+                           f"{c['held_within_tolerance']} / {c['n']} | {c['altitude_dev_median_m']:.2f} / "
                            f"{c['altitude_dev_max_m']:.2f} m |")
         write_json(out / "case2_complete.json", cf_json)
         lines += ["", f"## Complete failures with the loop closed (`case2_complete`, seed {mcc.seed}, robust preset)", "",
                   f"{mcc.ranges['mean_speed_m_s'][0]:g} m/s of mean wind in any direction, Dryden turbulence, a gust of "
-                  "up to 8 m/s; on the reported complete failure the controller drops the motor "
-                  "(`controller.reconfigure_on_failure`). `weathervane` holds the position; `drift` gives it up "
-                  "first (level, the vehicle flies on with the wind, so the airspeed and the wind moment decay). "
-                  "The issue asks for altitude held within 1 m in every trial; where no split of the five "
-                  "remaining thrusts balances the wind moment, holding the position cannot do it.", "",
-                  "| failure strategy | detected | isolated, reported complete | altitude within 1 m | "
-                  "altitude deviation median / max |", "| --- | --- | --- | --- | --- |"] + cf_rows
+                  "up to 8 m/s (`case2_complete`), and the same trials in a steady 10 m/s wind "
+                  "(`case2_complete_steady`: same motors, failure times and wind directions); on the reported "
+                  "complete failure the controller drops the motor (`controller.reconfigure_on_failure`). "
+                  "`weathervane` holds the position; `drift` gives it up first (level, the vehicle flies on with "
+                  "the wind, so the airspeed and the wind moment decay). The issue asks for altitude held within "
+                  "1 m in 10 m/s wind; where no split of the five remaining thrusts balances the wind moment, "
+                  "holding the position cannot do it.", "",
+                  "| failure strategy | wind | detected | isolated, reported complete | altitude within 1 m | "
+                  "altitude deviation median / max |", "| --- | --- | --- | --- | --- | --- |"] + cf_rows
         fig_cf = complete_failure_figure(cf_runs, out)
         lines += ["", f"![{Path(fig_cf).stem}]({Path(fig_cf).name})"]
     lines += ["", "Partial losses are isolated under the loss-only hypothesis of eq. (6): on a Hexa-X, motors 1/2, "
