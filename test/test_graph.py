@@ -265,8 +265,8 @@ def test_closing_the_loop_through_the_graph_holds_a_failure_position_hold_cannot
     """Robust preset, motor 6 out at 4 s in Case 1's 10 m/s wind (no gust): the isolator
     reports a complete failure on fault_status, the simulator node drops the motor from its
     allocation and, with failure_strategy drift, the vehicle keeps its altitude within 1 m
-    (in-process: 0.45 m; holding the position, weathervane, 1.97 m: no thrust split
-    balances this wind moment, test_reconfiguration)."""
+    (measured through the graph: 0.23 m; holding the position, weathervane, 1.97 m: no
+    thrust split balances this wind moment, test_reconfiguration)."""
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     sc = gh.write_scenario(tmp_path / "cf.yaml", name="complete_failure_m6", duration_s=8.0,
                            wind={"gusts": []}, fault={"mode": "complete_failure", "motor": 6, "t_start_s": 4.0},
