@@ -149,3 +149,35 @@ def test_a_bias_on_a_lightly_loaded_motor_is_not_taken_for_a_complete_failure():
     r = out[2.0]
     assert np.isnan(r["reconfigured_t"][0]) and r["det_kind"][0] == 1
     assert r["det_motor"][0] == trial.fault["motor"]
+
+
+@pytest.mark.parametrize("loss", [0.3, 1.0])
+def test_the_fraction_is_the_mean_loss_over_the_mean_thrust_of_the_same_window(loss):
+    """Eq. 7's fraction once settled: the mean residual since the detection over the mean
+    modelled thrust of the same window. Against the thrust of the moment, a 30 % loss on a
+    motor whose command dips to 0.3 N for 60 ms every 0.3 s (a vehicle fighting for its
+    attitude) read 0.3 * 5.6 / 0.3 = 5.6, a complete failure (seen in closed loop: a 30 %
+    loss reported complete 4 s after the fault and its motor dropped). A complete failure
+    still reads 1."""
+    p = merged_params()
+    af = build_airframe(p)
+    cfg = FdiConfig.from_params(dict(p, **{"detector.arm_time_s": 0.0}))
+    iso = IsolatorStage(af, cfg, 1, threshold_n_m=0.05)
+    dt, f_lag = 0.002, 6.0
+    kinds, fracs = [], []
+    for k in range(1500):                                         # 3 s
+        t = k * dt
+        f_cmd = np.full((1, 6), af.hover_thrust_n)
+        f_cmd[0, 0] = 0.3 if (t % 0.3) < 0.06 else 6.0
+        f_lag += (f_cmd[0, 0] - f_lag) * (1 - np.exp(-dt / af.rotor_tau_s))
+        d = (-af.mixer[:, 0] * loss * f_lag)[None]                # the lost thrust's moment (eq. 5)
+        out = iso.step(t, d, np.zeros((1, 3)), f_cmd)
+        if t > 1.5:                                               # settled, the window full
+            kinds.append(int(out.fault_kind[0]))
+            fracs.append(float(out.severity_fraction[0]))
+    assert out.detected[0] and out.motor_idx[0] == 0
+    if loss < 1.0:
+        assert set(kinds) == {1}, sorted(set(kinds))
+        assert min(fracs) > 0.25 and max(fracs) < 0.35, (min(fracs), max(fracs))
+    else:
+        assert set(kinds) == {3} and min(fracs) > 0.95, (set(kinds), min(fracs))

@@ -386,6 +386,7 @@ class IsolatorStage:
         self.latched_motor = np.zeros(self.B, dtype=int)
         self.r_smooth = None
         self.r_sev = np.zeros((self.B, 3))
+        self.f_sev = None          # (B, N) mean modelled thrust over r_sev's window [N]
         self.n_sev = np.zeros(self.B)
         self.deficit_sev = np.zeros(self.B)
         self.gain = np.zeros(self.B, dtype=bool)
@@ -517,6 +518,11 @@ class IsolatorStage:
             w = np.where(settled, 1.0 / np.maximum(self.n_sev, 1.0), 0.0)[:, None]
             self.r_sev = np.where(settled[:, None], (1 - w) * self.r_sev + w * d_fault, 0.0)
             r_for_sev = np.where(settled[:, None], self.r_sev, self.r_smooth)
+            f_for_sev = f_model
+            if f_model is not None:   # eq. 7's fraction: the mean loss over the mean thrust of the same window
+                f_prev = f_model if self.f_sev is None else self.f_sev     # (w = 1 on a row's first sample)
+                self.f_sev = np.where(settled[:, None], (1 - w) * f_prev + w * f_model, 0.0)
+                f_for_sev = np.where(settled[:, None], self.f_sev, f_model)
             # once settled, the isolation is refined on the mean residual (more evidence, same rule)
             sc_settled = iso.scores(self.r_sev)
             refined = isolate(sc_settled)
@@ -540,6 +546,7 @@ class IsolatorStage:
             if self.n_sev.any() or self.r_sev.any():
                 self.n_sev, self.r_sev = np.zeros(B), np.zeros((B, 3))
             r_for_sev = self.r_smooth
+            f_for_sev = f_model
             if self.cfg.sign_test and thrust_deficit_n is not None:
                 if self.deficit_sev.any():
                     self.deficit_sev = np.zeros(B)
@@ -549,12 +556,12 @@ class IsolatorStage:
             self._lead_test(dt, det & ~settled, f_model)
         motor = np.where(det, self.latched_motor, best) if any_det else best
         if self._iso_weights is None:
-            sev_n, frac = iso.severity(r_for_sev, motor, f_model)   # eq. (7), a size >= 0
+            sev_n, frac = iso.severity(r_for_sev, motor, f_for_sev)   # eq. (7), a size >= 0
             if self.gain.any():                                       # a gain is a negative loss
                 sev_n = np.where(self.gain, -sev_n, sev_n)
                 frac = np.where(self.gain, -frac, frac)
         else:   # signed already: a gain on the motor projects onto -m_i as a negative loss
-            sev_n, frac = iso.severity_projection(r_for_sev, motor, f_model)
+            sev_n, frac = iso.severity_projection(r_for_sev, motor, f_for_sev)
         if any_det:
             kind = np.where(~det, 0, np.where(self.gain, 2, np.where(self._is_complete(sev_n, frac), 3, 1)))
             if self.early_complete.any():
