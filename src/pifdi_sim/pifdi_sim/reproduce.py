@@ -2,7 +2,8 @@
 every number beside the paper's claim. With a robust preset (default) Case 2 also runs with
 it on the same trials, the same trials once more with thrust biases (case2_bias) under
 both presets, and the complete failures of case2_complete with the loop closed, holding the
-position (weathervane) and drifting with the wind (drift).
+position (weathervane) and drifting with the wind (drift), in its gusty wind and in a steady
+10 m/s (case2_complete_steady).
 
     pifdi-report [--out out/report] [--trials 300] [--fault-free 300]
 """
