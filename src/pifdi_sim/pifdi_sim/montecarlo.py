@@ -150,7 +150,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     rows = np.arange(B)
     base_sum = np.zeros((B, 3))
     base_n = np.zeros(B)
-    last_f_model = None
+    base_f_sum = np.zeros((B, af.n_motors))    # modelled thrusts over the same window [N]
     # the first and last fault start of the batch (inf / -inf when none): before the first,
     # no trial is past its fault; from the last on, every trial is
     t_fault_min = float(np.min(t_fault))
@@ -218,8 +218,8 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
             in_win = bdet.detected & (t >= bt + cfg.severity_delay_s - 1e-9) & (t < bt + settle - 1e-9)
             if in_win.any():    # (adding 0.0 elsewhere leaves base_sum's values as they are)
                 base_sum += np.where(in_win[:, None], base_r, 0.0)
+                base_f_sum += np.where(in_win[:, None], fdi.isolator.lag.value, 0.0)
                 base_n += in_win
-        last_f_model = fdi.isolator.lag.value
         if progress is not None and k % 250 == 0:
             progress(k, n_steps)
     out["det_t"] = fdi.isolator.detector.detection_time_s.copy()
@@ -227,7 +227,9 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     has = base_n > 0
     r_base = np.where(has[:, None], base_sum / np.maximum(base_n, 1)[:, None], 0.0)
     bm = isolate(isolation_scores(r_base, af.mixer))
-    sev_n, frac = severity(r_base, af.mixer, bm, last_f_model)
+    # eq. 7's fraction: the mean residual over the mean modelled thrust of the same window
+    f_base = np.where(has[:, None], base_f_sum / np.maximum(base_n, 1)[:, None], af.hover_thrust_n)
+    sev_n, frac = severity(r_base, af.mixer, bm, f_base)
     out["base_det_motor"] = np.where(has, bm + 1, 0).astype(float)
     out["base_sev_frac"] = np.where(has, frac, np.nan)
     out["base_sev_n"] = np.where(has, sev_n, np.nan)
