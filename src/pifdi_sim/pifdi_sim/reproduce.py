@@ -239,7 +239,9 @@ def main(argv=None) -> int:
                   "holding the position cannot do it.", "",
                   "| failure strategy | wind | detected | isolated, reported complete | altitude within 1 m | "
                   "altitude deviation median / max |", "| --- | --- | --- | --- | --- | --- |"] + cf_rows
-        fig_cf = complete_failure_figure(cf_runs, out)
+        labels = {k: (k.removesuffix("_steady") + ", steady 10 m/s" if k.endswith("_steady")
+                      else k + ", turbulence + gust") for k in cf_runs}
+        fig_cf = complete_failure_figure({labels[k]: r for k, r in cf_runs.items()}, out)
         lines += ["", f"![{Path(fig_cf).stem}]({Path(fig_cf).name})"]
     lines += ["", "Partial losses are isolated under the loss-only hypothesis of eq. (6): on a Hexa-X, motors 1/2, "
               "3/4 and 5/6 are mirror images, so a gain on one would read as a loss on the other.",
