@@ -554,6 +554,9 @@ def main(argv=None) -> int:
     def on_term(signum, frame):
         raise KeyboardInterrupt
     signal.signal(signal.SIGTERM, on_term)
+    # SIGINT too, explicitly: a process started in the background by a non-interactive shell
+    # inherits SIGINT ignored, and Python then leaves it so (Ctrl-C / kill -INT did nothing)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return orch.run()
     except KeyboardInterrupt:
