@@ -221,3 +221,34 @@ def test_per_motor_normalised_commands_give_the_same_diagnosis(recorded):
     assert m["detection_time_s"] == pytest.approx(live["detection_time_s"], abs=1e-9)
     assert m["isolated_motor"] == live["isolated_motor"] == 1
     assert m["severity_fraction"] == pytest.approx(live["severity_fraction"], abs=1e-6)
+
+
+def test_interrupted_graph_replay_stops_its_nodes_and_exits_130(recorded, tmp_path):
+    """Ctrl-C (SIGINT) mid-replay: the estimator nodes and the bag player are stopped, the
+    replay exits 130. Started with SIGINT ignored, as a non-interactive shell starts a
+    background job: the replay sets its handler itself."""
+    import signal
+    import subprocess
+    import time
+    bag, _ = recorded
+    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+    log = open(tmp_path / "replay.log", "w+")
+    p = subprocess.Popen([str(gh.BIN / "pifdi-replay"), str(bag), "--domain-id", str(domain)], cwd=gh.REPO,
+                         env=gh.graph_env(domain, tag), stdout=log, stderr=subprocess.STDOUT, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end and len([q for q in gh.tagged_pids(tag) if q != p.pid]) < 4:
+            assert p.poll() is None, log.read()
+            time.sleep(0.2)
+        time.sleep(2.0)
+        p.send_signal(signal.SIGINT)
+        rc = p.wait(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    log.seek(0)
+    text = log.read()
+    assert rc == 130, text
+    assert "interrupted; the nodes are stopped" in text
+    assert gh.wait_gone(tag, 10.0) == []

@@ -313,11 +313,22 @@ def main(argv=None) -> int:
         lock_stamps = _lock_stamps(a.bag, inv.get("/imu", "/imu"))
         n_expected = len(lock_stamps)
         from .orchestrator import NodeFailed
+        # Ctrl-C / SIGTERM stop the nodes (GraphReplay.run's finally) and exit 130; SIGINT set
+        # explicitly, as a background start by a non-interactive shell inherits it ignored
+        import signal
+
+        def on_term(signum, frame):
+            raise KeyboardInterrupt
+        signal.signal(signal.SIGTERM, on_term)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
             msgs = GraphReplay(a, pf, tmp / "player.yaml").run(n_expected)
         except (NodeFailed, TimeoutError) as exc:
             log.error("%s", exc)
             return 2 if isinstance(exc, NodeFailed) and exc.child.poll() == 2 else 1
+        except KeyboardInterrupt:
+            log.warning("interrupted; the nodes are stopped")
+            return 130
         from .graph_record import index_by_stamp
         from .bag import decode_bag
         lost = _report_lost(msgs, lock_stamps)
