@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -168,3 +169,14 @@ if __name__ == "__main__":
         listen(sys.argv[2], float(sys.argv[3]))
     else:
         sys.exit("usage: graph_helpers.py listen OUT.json DURATION_S")
+
+
+def interrupt(p: subprocess.Popen, timeout: float = 30.0) -> int:
+    """Ctrl-C a process (SIGINT) and wait for it; killed if it has not exited by ``timeout``
+    (then TimeoutExpired). Returns its exit code."""
+    try:
+        p.send_signal(signal.SIGINT)
+        return p.wait(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            p.kill()

@@ -242,11 +242,8 @@ def test_interrupted_graph_replay_stops_its_nodes_and_exits_130(recorded, tmp_pa
             assert p.poll() is None, log.read()
             time.sleep(0.2)
         time.sleep(2.0)
-        p.send_signal(signal.SIGINT)
-        rc = p.wait(timeout=30)
     finally:
-        if p.poll() is None:
-            p.kill()
+        rc = gh.interrupt(p)
     log.seek(0)
     text = log.read()
     assert rc == 130, text

@@ -306,12 +306,7 @@ def test_killed_node_is_named_and_nothing_is_left(tmp_path):
 def test_ctrl_c_stops_everything(tmp_path):
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     p, log = _start_orchestrator(tmp_path, domain, tag)
-    try:
-        p.send_signal(signal.SIGINT)
-        rc = p.wait(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
+    rc = gh.interrupt(p)
     log.seek(0)
     assert rc == 130, log.read()
     assert gh.wait_gone(tag, 10.0) == []

@@ -542,6 +542,16 @@ class Orchestrator:
         return 0
 
 
+def install_stop_signals() -> None:
+    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, so a harness stops its
+    nodes and exits 130 on either. SIGINT is set explicitly: a process started in the
+    background by a non-interactive shell inherits it ignored, and Python leaves it so."""
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     for s in args.set:
@@ -550,13 +560,7 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, stream=sys.stderr,
                         format="[%(levelname)s] [orchestrator]: %(message)s")
     orch = Orchestrator(args)
-
-    def on_term(signum, frame):
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, on_term)
-    # SIGINT too, explicitly: a process started in the background by a non-interactive shell
-    # inherits SIGINT ignored, and Python then leaves it so (Ctrl-C / kill -INT did nothing)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    install_stop_signals()
     try:
         return orch.run()
     except KeyboardInterrupt:

@@ -313,14 +313,8 @@ def main(argv=None) -> int:
         lock_stamps = _lock_stamps(a.bag, inv.get("/imu", "/imu"))
         n_expected = len(lock_stamps)
         from .orchestrator import NodeFailed
-        # Ctrl-C / SIGTERM stop the nodes (GraphReplay.run's finally) and exit 130; SIGINT set
-        # explicitly, as a background start by a non-interactive shell inherits it ignored
-        import signal
-
-        def on_term(signum, frame):
-            raise KeyboardInterrupt
-        signal.signal(signal.SIGTERM, on_term)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        from .orchestrator import install_stop_signals
+        install_stop_signals()     # Ctrl-C / SIGTERM: GraphReplay.run's finally stops the nodes, exit 130
         try:
             msgs = GraphReplay(a, pf, tmp / "player.yaml").run(n_expected)
         except (NodeFailed, TimeoutError) as exc:
