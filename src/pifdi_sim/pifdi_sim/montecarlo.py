@@ -318,8 +318,20 @@ def _worker_init():
 
 
 def _worker(args):
+    """One chunk in a pool worker. An exception comes back as the chunk's result, not
+    raised: raised, it surfaced in the parent while the pool's task thread was still handing
+    out chunks, and ``Pool.terminate()`` then hung at times on that thread (seen once in the
+    suite: the task thread waiting on the input queue's lock, the workers already gone)."""
     params, trials, duration, thr = args
-    return run_summary(params, trials, duration, thr)
+    try:
+        return run_summary(params, trials, duration, thr)
+    except Exception as exc:          # noqa: BLE001 -- re-raised in the parent
+        import pickle
+        try:
+            pickle.dumps(exc)
+        except Exception:             # noqa: BLE001 -- an exception pickle cannot carry
+            exc = RuntimeError(f"{type(exc).__name__}: {exc}")
+        return exc
 
 
 def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_s: float, threshold_n_m: float,
@@ -334,16 +346,20 @@ def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_
     if workers == 1:
         with _SingleThreadedBlas():
             for i, j in enumerate(jobs):
-                results.append(_worker(j))
+                results.append(run_summary(*j))
                 if progress:
                     progress(i + 1, len(jobs))
     else:
         ctx = mp.get_context("fork")
         with ctx.Pool(workers, initializer=_worker_init) as pool:
+            # every chunk is collected before the pool is left (_worker); the first error is then raised
             for i, r in enumerate(pool.imap(_worker, jobs)):
                 results.append(r)
-                if progress:
+                if progress and not isinstance(r, BaseException):
                     progress(i + 1, len(jobs))
+        for r in results:
+            if isinstance(r, BaseException):
+                raise r
     return {k: np.concatenate([r[k] for r in results]) for k in results[0]}
 
 
