@@ -386,7 +386,7 @@ class IsolatorStage:
         self.latched_motor = np.zeros(self.B, dtype=int)
         self.r_smooth = None
         self.r_sev = np.zeros((self.B, 3))
-        self.f_sev = None          # (B, N) mean modelled thrust over r_sev's window [N]
+        self.f_sev = np.zeros((self.B, self.af.n_motors))   # mean modelled thrust over r_sev's window [N]
         self.n_sev = np.zeros(self.B)
         self.deficit_sev = np.zeros(self.B)
         self.gain = np.zeros(self.B, dtype=bool)
@@ -520,8 +520,7 @@ class IsolatorStage:
             r_for_sev = np.where(settled[:, None], self.r_sev, self.r_smooth)
             f_for_sev = f_model
             if f_model is not None:   # eq. 7's fraction: the mean loss over the mean thrust of the same window
-                f_prev = f_model if self.f_sev is None else self.f_sev     # (w = 1 on a row's first sample)
-                self.f_sev = np.where(settled[:, None], (1 - w) * f_prev + w * f_model, 0.0)
+                self.f_sev = np.where(settled[:, None], (1 - w) * self.f_sev + w * f_model, 0.0)   # (w = 1 first)
                 f_for_sev = np.where(settled[:, None], self.f_sev, f_model)
             # once settled, the isolation is refined on the mean residual (more evidence, same rule)
             sc_settled = iso.scores(self.r_sev)
@@ -555,13 +554,12 @@ class IsolatorStage:
         if self.cfg.complete_failure_lead and any_det:
             self._lead_test(dt, det & ~settled, f_model)
         motor = np.where(det, self.latched_motor, best) if any_det else best
-        if self._iso_weights is None:
-            sev_n, frac = iso.severity(r_for_sev, motor, f_for_sev)   # eq. (7), a size >= 0
-            if self.gain.any():                                       # a gain is a negative loss
-                sev_n = np.where(self.gain, -sev_n, sev_n)
-                frac = np.where(self.gain, -frac, frac)
-        else:   # signed already: a gain on the motor projects onto -m_i as a negative loss
-            sev_n, frac = iso.severity_projection(r_for_sev, motor, f_for_sev)
+        sev_n, frac = self._severity(r_for_sev, motor, f_for_sev)
+        if self._iso_weights is None and self.gain.any():
+            # eq. (7) is a size >= 0: a gain is a negative loss (the projection is signed already:
+            # a gain on the motor projects onto -m_i as a negative loss)
+            sev_n = np.where(self.gain, -sev_n, sev_n)
+            frac = np.where(self.gain, -frac, frac)
         if any_det:
             kind = np.where(~det, 0, np.where(self.gain, 2, np.where(self._is_complete(sev_n, frac), 3, 1)))
             if self.early_complete.any():

@@ -313,7 +313,7 @@ def main(argv=None) -> int:
         lock_stamps = _lock_stamps(a.bag, inv.get("/imu", "/imu"))
         n_expected = len(lock_stamps)
         from .orchestrator import NodeFailed
-        from .orchestrator import install_stop_signals
+        from .orchestrator import EXIT_INTERRUPTED, install_stop_signals
         install_stop_signals()     # Ctrl-C / SIGTERM: GraphReplay.run's finally stops the nodes, exit 130
         try:
             msgs = GraphReplay(a, pf, tmp / "player.yaml").run(n_expected)
@@ -322,7 +322,7 @@ def main(argv=None) -> int:
             return 2 if isinstance(exc, NodeFailed) and exc.child.poll() == 2 else 1
         except KeyboardInterrupt:
             log.warning("interrupted; the nodes are stopped")
-            return 130
+            return EXIT_INTERRUPTED
         from .graph_record import index_by_stamp
         from .bag import decode_bag
         lost = _report_lost(msgs, lock_stamps)
