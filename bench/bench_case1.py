@@ -14,7 +14,7 @@ import statistics
 import time
 
 from pifdi_sim.scenario import load_scenario
-from pifdi_sim.simulation import Simulation, merged_params, run_in_process
+from pifdi_sim.plant.simulation import Simulation, merged_params, run_in_process
 
 
 def sim_only(params, scenario):

@@ -17,7 +17,7 @@ import time
 
 from pifdi_sim.montecarlo import McScenario, make_trials, run_trials
 from pifdi_sim.scenario import Scenario
-from pifdi_sim.simulation import merged_params, run_in_process
+from pifdi_sim.plant.simulation import merged_params, run_in_process
 
 
 def main() -> None:

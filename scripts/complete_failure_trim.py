@@ -44,8 +44,8 @@ def main(argv=None) -> int:
     from pifdi_estimators.airframe import build_airframe
     from pifdi_estimators.wind_moment import wind_moment
     from pifdi_sim.montecarlo import McScenario, make_trials
-    from pifdi_sim.simulation import merged_params
-    from pifdi_sim.wind.gust import gust_direction_ned
+    from pifdi_sim.plant.simulation import merged_params
+    from pifdi_sim.plant.wind.gust import gust_direction_ned
 
     params = merged_params(a.params or ["config/presets/robust.yaml"])
     if params.get("truth.wind_moment_law", "paper_eq2") != "paper_eq2":

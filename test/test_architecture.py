@@ -5,8 +5,8 @@ import sys
 CORE = ["pifdi_estimators.params", "pifdi_estimators.airframe", "pifdi_estimators.frames", "pifdi_estimators.rotor",
         "pifdi_estimators.wind_ekf", "pifdi_estimators.wind_moment", "pifdi_estimators.dob",
         "pifdi_estimators.isolation", "pifdi_estimators.detection", "pifdi_estimators.pipeline",
-        "pifdi_estimators.calibration", "pifdi_sim.dynamics", "pifdi_sim.wind", "pifdi_sim.control",
-        "pifdi_sim.faults", "pifdi_sim.sensors", "pifdi_sim.simulation", "pifdi_sim.montecarlo"]
+        "pifdi_estimators.calibration", "pifdi_sim.plant.dynamics", "pifdi_sim.plant.wind", "pifdi_sim.plant.control",
+        "pifdi_sim.plant.faults", "pifdi_sim.plant.sensors", "pifdi_sim.plant.simulation", "pifdi_sim.montecarlo"]
 
 
 def test_core_modules_do_not_import_rclpy_and_estimators_do_not_import_the_sim():

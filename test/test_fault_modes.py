@@ -9,7 +9,7 @@ from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
 from pifdi_sim.montecarlo import run_summary
 from pifdi_sim.scenario import load_scenario
-from pifdi_sim.simulation import merged_params
+from pifdi_sim.plant.simulation import merged_params
 
 FAULTS = [  # (spec, expected motor, expected kind: 1 loss, 2 gain, 3 complete failure)
     ({"mode": "thrust_bias", "motor": 2, "bias_n": 1.2, "t_start_s": 6.0}, 2, 2),

@@ -41,7 +41,7 @@ def test_case1_graph_matches_in_process(tmp_path, preset):
     air_data (airspeed schedule, sign test) and whose wind node takes fault_status back."""
     from pifdi_sim.case1 import metrics_for
     from pifdi_sim.scenario import load_scenario
-    from pifdi_sim.simulation import merged_params, run_in_process
+    from pifdi_sim.plant.simulation import merged_params, run_in_process
 
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     out = tmp_path / "graph.json"

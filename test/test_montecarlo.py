@@ -7,7 +7,7 @@ import pytest
 
 from pifdi_sim.montecarlo import McScenario, make_trials, mc_metrics, run_case2, run_trials
 from pifdi_sim.scenario import Scenario
-from pifdi_sim.simulation import merged_params, run_in_process
+from pifdi_sim.plant.simulation import merged_params, run_in_process
 
 
 SMALL_THR = 0.25

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from pifdi_estimators.airframe import build_airframe
-from pifdi_sim.control import ReducedAllocation
+from pifdi_sim.plant.control import ReducedAllocation
 from pifdi_sim.montecarlo import run_summary
 from pifdi_sim.scenario import load_scenario
-from pifdi_sim.simulation import merged_params
+from pifdi_sim.plant.simulation import merged_params
 
 MOTORS = (2, 3, 5)          # the failures the remaining five motors can hold in Case 1's wind (see below)
 
@@ -190,7 +190,7 @@ def test_drift_holds_the_vertical_force_at_the_tilt_the_vehicle_has(strategy):
     controller's projection of the wanted force on the body axis, m g cos(tilt). The tilt
     is capped at ``tilt_max`` (40 deg): at 60 deg drift asks m g / cos(40 deg)."""
     from pifdi_estimators.frames import euler_to_quat
-    from pifdi_sim.control import ControllerGains, FlightController
+    from pifdi_sim.plant.control import ControllerGains, FlightController
     p = merged_params([], {"controller.reconfigure_on_failure": True, "controller.failure_strategy": strategy})
     af = build_airframe(p)
     tilt = np.radians([20.0, 60.0])

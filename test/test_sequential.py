@@ -5,7 +5,7 @@ import pytest
 from pifdi_estimators.detection import CusumDetector, ThresholdDetector
 from pifdi_estimators.params import ParameterError
 from pifdi_estimators.pipeline import FdiConfig
-from pifdi_sim.simulation import merged_params
+from pifdi_sim.plant.simulation import merged_params
 
 DT = 0.002
 

@@ -1,4 +1,4 @@
-"""Tests for pifdi_sim.wind: Dryden turbulence, eq. (8) gust, WindField.
+"""Tests for pifdi_sim.plant.wind: Dryden turbulence, eq. (8) gust, WindField.
 
 Expected turbulence statistics are computed here from the MIL-F-8785C
 low-altitude formulas (in feet) independently of the implementation.
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from pifdi_sim.wind import (DiscreteGust, DrydenTurbulence, WindField, gust_direction_ned,
+from pifdi_sim.plant.wind import (DiscreteGust, DrydenTurbulence, WindField, gust_direction_ned,
                             one_minus_cosine_gust, w20_from_intensity)
 
 FT = 0.3048          # m per ft

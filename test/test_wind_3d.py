@@ -8,7 +8,7 @@ from pifdi_estimators.frames import euler_to_quat, quat_to_rotmat
 from pifdi_estimators.isolation import severity, severity_projection
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage, WindStage
 from pifdi_estimators.wind_ekf import WindEKF
-from pifdi_sim.simulation import merged_params
+from pifdi_sim.plant.simulation import merged_params
 
 K_DRAG = 0.5 / 2.0   # C_drag / m [1/s]
 T_N = 19.62          # hover thrust [N]

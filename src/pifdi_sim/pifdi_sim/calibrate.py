@@ -23,7 +23,7 @@ from pifdi_estimators.pipeline import FdiConfig
 from .cli_common import Progress, add_params_args, parse_overrides, setup_logging
 from .report import write_json
 from .scenario import load_scenario
-from .simulation import merged_params, run_in_process
+from .plant.simulation import merged_params, run_in_process
 
 log = logging.getLogger("pifdi.calibrate")
 CALIBRATION_SEED_BASE = 1000

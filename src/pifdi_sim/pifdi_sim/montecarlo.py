@@ -26,9 +26,9 @@ import yaml
 from pifdi_estimators.isolation import isolate, isolation_scores, severity
 from pifdi_estimators.pipeline import FdiConfig, FdiPipeline
 
-from .faults import MODES as FAULT_MODES
+from .plant.faults import MODES as FAULT_MODES
 from .scenario import GustSpec, TrialSpec, resolve_scenario_path
-from .simulation import Simulation
+from .plant.simulation import Simulation
 
 KIND_FAULTY, KIND_FREE = 1, 0
 SEED_STRIDE = 1_000_000
@@ -612,7 +612,7 @@ def main(argv=None) -> int:
 
     from .cli_common import Progress, parse_overrides, setup_logging
     from .report import write_json
-    from .simulation import merged_params
+    from .plant.simulation import merged_params
 
     args = build_parser().parse_args(argv)
     setup_logging(args.quiet)

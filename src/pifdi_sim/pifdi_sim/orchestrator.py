@@ -463,7 +463,7 @@ class Orchestrator:
         return p
 
     def _imu_rate(self, files) -> float:
-        from .sensors import SensorConfig
+        from .plant.sensors import SensorConfig
         return SensorConfig.from_params(self._params(files)).imu_rate_hz
 
     def _expected_samples(self, files, duration) -> int:

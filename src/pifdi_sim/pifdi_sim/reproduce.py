@@ -27,7 +27,7 @@ from .figures import complete_failure_figure, mc_figures, write_case1_figures
 from .montecarlo import McScenario, closed_loop_metrics, mc_metrics, metrics_table, run_case2, table2, write_csv
 from .report import results_table, write_json
 from .scenario import load_scenario
-from .simulation import merged_params, run_in_process
+from .plant.simulation import merged_params, run_in_process
 
 log = logging.getLogger("pifdi.report")
 

@@ -1,6 +1,6 @@
 """``pifdi-simulator``: one trial of a scenario, published as ROS 2 topics.
 
-Wraps :class:`pifdi_sim.simulation.Simulation` (plant, wind, faults, sensors, controller)
+Wraps :class:`pifdi_sim.plant.simulation.Simulation` (plant, wind, faults, sensors, controller)
 for one seed. Every IMU sample k is published with header stamp = its simulation time:
 ``/clock`` first, then ``imu``, ``odom``, ``cmd_wrench``, ``motor_commands`` (estimator
 inputs) and ``truth/wind``, ``truth/wind_moment``, ``truth/fault_moment``,
@@ -37,7 +37,7 @@ from pifdi_estimators.nodes import _common as c
 from pifdi_estimators.params import ParameterError
 
 from ..scenario import load_scenario
-from ..simulation import Simulation
+from ..plant.simulation import Simulation
 
 NODE_NAME = "simulator"
 
