@@ -42,7 +42,7 @@ def test_bag_opens_with_rosbags_and_mcap(recorded):
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
     from rosbags.highlevel import AnyReader
-    from pifdi_sim.bag import GRAPH_TOPICS, ros_class
+    from pifdi_sim.graph.bags import GRAPH_TOPICS, ros_class
     bag, _ = recorded
     n = {}
     with AnyReader([bag]) as r:
@@ -64,8 +64,8 @@ def test_bag_opens_with_rosbags_and_mcap(recorded):
 
 
 def test_in_process_replay_matches_live(recorded):
-    from pifdi_sim.bag import bag_run_info
-    from pifdi_sim.replay import analyse_bag, replay_params, results
+    from pifdi_sim.graph.bags import bag_run_info
+    from pifdi_sim.graph.replay import analyse_bag, replay_params, results
     bag, live = recorded
     params = replay_params(bag)
     m, text = results(analyse_bag(bag, params), params, bag_run_info(bag), "in-process")
@@ -95,7 +95,7 @@ def _flu_copy(src, dst, t0_s, native_dst):
     and the native window for comparison."""
     from rclpy.serialization import deserialize_message, serialize_message
     from pifdi_estimators.frames import flu_enu_to_frd_ned_quat, frd_to_flu
-    from pifdi_sim.bag import bag_run_info, read_bag, ros_class, write_bag
+    from pifdi_sim.graph.bags import bag_run_info, read_bag, ros_class, write_bag
     names = {"/imu": "/mavros/imu/data", "/odom": "/mavros/local_position/odom", "/cmd_wrench": "/fc/cmd_wrench",
              "/motor_commands": "/fc/motor_commands"}
     keep = list(names) + ["/truth/fault", "/truth/wind", "/truth/odometry", "/attitude_setpoint",
@@ -137,8 +137,8 @@ def _flu_copy(src, dst, t0_s, native_dst):
 
 
 def test_flu_enu_best_effort_bag_gives_the_same_diagnosis(recorded, tmp_path):
-    from pifdi_sim.bag import bag_run_info
-    from pifdi_sim.replay import analyse_bag, replay_params, results
+    from pifdi_sim.graph.bags import bag_run_info
+    from pifdi_sim.graph.replay import analyse_bag, replay_params, results
     bag, _ = recorded
     names = _flu_copy(bag, tmp_path / "flu_bag", 8.0, tmp_path / "native_bag")
     params = replay_params(tmp_path / "native_bag")
@@ -165,7 +165,7 @@ def _jittered_copy(src, dst, t0_s, native_dst, shift_ns=700_000):
     """The inputs from t0_s on with the odometry and command stamps shifted by shift_ns, as
     an autopilot's topics would be (each with its own stamp); and the native window."""
     from rclpy.serialization import deserialize_message, serialize_message
-    from pifdi_sim.bag import bag_run_info, read_bag, ros_class, write_bag
+    from pifdi_sim.graph.bags import bag_run_info, read_bag, ros_class, write_bag
     shifted = ("/odom", "/cmd_wrench", "/motor_commands")
     keep = ["/imu", *shifted, "/truth/fault", "/truth/wind", "/truth/odometry", "/attitude_setpoint",
             "/truth/wind_moment", "/truth/fault_moment"]
@@ -188,8 +188,8 @@ def _jittered_copy(src, dst, t0_s, native_dst, shift_ns=700_000):
 def test_latest_pairing_diagnoses_inputs_with_their_own_stamps(recorded, tmp_path):
     """Autopilot topics are not stamped together: exact pairing finds nothing, sync_mode=latest
     (odometry and commands held, within sync_max_age_s) gives the native diagnosis."""
-    from pifdi_sim.bag import bag_run_info
-    from pifdi_sim.replay import analyse_bag, replay_params, results
+    from pifdi_sim.graph.bags import bag_run_info
+    from pifdi_sim.graph.replay import analyse_bag, replay_params, results
     bag, _ = recorded
     _jittered_copy(bag, tmp_path / "jit_bag", 8.0, tmp_path / "native_bag")
     params = replay_params(tmp_path / "native_bag")
@@ -212,8 +212,8 @@ def test_latest_pairing_diagnoses_inputs_with_their_own_stamps(recorded, tmp_pat
 def test_per_motor_normalised_commands_give_the_same_diagnosis(recorded):
     """command_source=motors with normalised outputs through the thrust curve (what autopilots
     expose) instead of the torque/thrust wrench: the same diagnosis in-process."""
-    from pifdi_sim.bag import bag_run_info
-    from pifdi_sim.replay import analyse_bag, replay_params, results
+    from pifdi_sim.graph.bags import bag_run_info
+    from pifdi_sim.graph.replay import analyse_bag, replay_params, results
     bag, live = recorded
     params = replay_params(bag)
     opts = {"command_source": "motors", "motor_command_units": "normalized"}

@@ -237,7 +237,7 @@ def test_online_calibration_reports_its_convergence_on_diagnostics(tmp_path):
     WARN before it has learnt, then OK "converged" with the estimate 1.2 x nominal."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
-    from pifdi_sim.bag import read_bag
+    from pifdi_sim.graph.bags import read_bag
 
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     bag = tmp_path / "bag"

@@ -49,7 +49,7 @@ def test_watch_waits_for_the_writers_own_match(ctx):
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from geometry_msgs.msg import WrenchStamped
     from pifdi_estimators.nodes._common import OutputsReporter, data_qos, writers_matched
-    from pifdi_sim.graph_record import WriterMatchWatch
+    from pifdi_sim.graph.recording import WriterMatchWatch
     talker = Node("talker", context=ctx)
     pub = talker.create_publisher(WrenchStamped, "/w_test", data_qos())
     rep = OutputsReporter(talker, [pub], period_s=0.1)
@@ -90,10 +90,10 @@ def test_watch_waits_for_the_writers_own_match(ctx):
 
 
 def test_finish_ros_gives_up_on_a_shutdown_that_hangs():
-    """graph_record.finish_ros: a DDS teardown that never returns (seen once: the
+    """recording.finish_ros: a DDS teardown that never returns (seen once: the
     orchestrator done, then no exit for 150 s) is abandoned after its timeout."""
     import threading
-    from pifdi_sim.graph_record import finish_ros
+    from pifdi_sim.graph.recording import finish_ros
 
     class Stuck:
         released = threading.Event()

@@ -598,7 +598,7 @@ def outputs_status(node_name: str, pubs, hardware_id: str):
     This is the writer's own view (``Publisher.get_subscription_count``), which can lag
     the graph a subscriber sees: a reliable, volatile writer drops what it publishes
     before it has matched a reader. The orchestrator and pifdi-replay start the data only
-    when every writer has matched every reader they see (:class:`pifdi_sim.orchestrator.
+    when every writer has matched every reader they see (:class:`pifdi_sim.graph.recording.
     WriterMatchWatch`); a user can read it to see who listens to what."""
     counts = [(p.topic_name, p.get_subscription_count()) for p in pubs]
     idle = [t for t, n in counts if n == 0]
@@ -707,7 +707,7 @@ class EstimatorNodeBase:
 class Estimator:
     """An estimator node's logic without rclpy's Node: the edge (:class:`InputFrontEnd`),
     one core stage and its output messages. The node wraps it (:class:`EstimatorNodeBase`);
-    the in-process bag analysis (pifdi_sim.replay) chains the three directly.
+    the in-process bag analysis (pifdi_sim.graph.replay) chains the three directly.
 
     Subclasses set ``input_types`` {key: (topic, msg type)}, ``outputs`` {name: (topic,
     type)}, ``extractors`` {key: msg -> arrays} and implement ``step(ns, values)``."""

@@ -37,7 +37,7 @@ class BagPlayerNode(Node):
         from rclpy.serialization import deserialize_message
         from pifdi_msgs.msg import FaultStatus
         from std_srvs.srv import Trigger
-        from ..bag import INPUT_TOPICS, bag_topics, parse_topic_map, read_bag, ros_class
+        from ..graph.bags import INPUT_TOPICS, bag_topics, parse_topic_map, read_bag, ros_class
         self.bag = c.declare(self, "bag", "", "rosbag2 bag directory (or file) to play")
         topics = list(c.declare(self, "topics", list(INPUT_TOPICS), "bag topics to publish (names in the bag)"))
         tmap = list(c.declare(self, "topic_map", [""], "renames, FROM:=TO (bag name := published name)"))

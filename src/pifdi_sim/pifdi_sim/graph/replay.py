@@ -1,6 +1,6 @@
 """``pifdi-replay BAG``: feed a recorded bag into the estimators and print the results table.
 
-Two ways, same table (built like the live run's: :func:`graph_record.build_record` and
+Two ways, same table (built like the live run's: :func:`recording.build_record` and
 :func:`report.case1_metrics`):
 
 * through the node graph (default): starts pifdi-wind-ekf, pifdi-dob,
@@ -39,7 +39,7 @@ ESTIMATORS = (("wind_ekf", "pifdi-wind-ekf"), ("dob", "pifdi-dob"), ("fault_isol
 def replay_params(bag, extra_files=(), sets: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """config/ defaults, the bag's recorded params, extra files, overrides (flat dict)."""
     from pifdi_estimators.params import default_param_files, load_params
-    from .bag import bag_run_info
+    from .bags import bag_run_info
     p = load_params(default_param_files())
     p.update(bag_run_info(bag).get("params") or {})
     if extra_files:
@@ -50,7 +50,7 @@ def replay_params(bag, extra_files=(), sets: Mapping[str, Any] | None = None) ->
 
 def parse_sets(items) -> dict[str, Any]:
     """``--set NAME=VALUE`` items (values parsed as YAML), as for the other commands."""
-    from .cli_common import parse_overrides
+    from ..cli_common import parse_overrides
     return parse_overrides(items)
 
 
@@ -80,8 +80,8 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
     from pifdi_estimators.nodes.fault_isolator_node import IsolatorEstimator
     from pifdi_estimators.nodes.wind_ekf_node import WindEstimator
     from rclpy.serialization import deserialize_message
-    from .bag import read_bag, ros_class
-    from .graph_record import RECORDED_TOPICS, index_by_stamp
+    from .bags import read_bag, ros_class
+    from .recording import RECORDED_TOPICS, index_by_stamp
 
     o = edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands"))
     o.update(opts or {})
@@ -138,8 +138,8 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
 def results(msgs, params, run_info: Mapping[str, Any], title: str) -> tuple[dict, str]:
     """(metrics, text): the Case 1 table when the bag has the truth and phases, else a summary."""
     from pifdi_estimators.pipeline import FdiConfig
-    from .graph_record import build_record
-    from .report import case1_metrics, results_table
+    from .recording import build_record
+    from ..report import case1_metrics, results_table
     cfg = FdiConfig.from_params(params)
     rec, info = build_record(msgs, cfg)
     phases = {k: tuple(v) for k, v in (run_info.get("phases") or {}).items()}
@@ -185,7 +185,7 @@ class GraphReplay:
         from rclpy.signals import SignalHandlerOptions
         from std_srvs.srv import Trigger
         from pifdi_estimators.nodes._common import make_executor
-        from .graph_record import GraphRecorder, WriterMatchWatch
+        from .recording import GraphRecorder, WriterMatchWatch
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         node = GraphRecorder("pifdi_replay", topics=("fault_status", "fault_residual", "disturbance", "wind_moment",
                                                       "wind_velocity"))
@@ -249,7 +249,7 @@ class GraphReplay:
             raise
         finally:
             stop_children(self.children)
-            from .graph_record import finish_ros
+            from .recording import finish_ros
             finish_ros(node, log)
 
 
@@ -273,8 +273,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from .bag import INPUT_TOPICS, bag_run_info, bag_topics, parse_topic_map
-    from .report import write_json
+    from .bags import INPUT_TOPICS, bag_run_info, bag_topics, parse_topic_map
+    from ..report import write_json
     a = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if a.quiet else logging.INFO, stream=sys.stderr,
                         format="[%(levelname)s] [replay]: %(message)s")
@@ -323,8 +323,8 @@ def main(argv=None) -> int:
         except KeyboardInterrupt:
             log.warning("interrupted; the nodes are stopped")
             return EXIT_INTERRUPTED
-        from .graph_record import index_by_stamp
-        from .bag import decode_bag
+        from .recording import index_by_stamp
+        from .bags import decode_bag
         lost = _report_lost(msgs, lock_stamps)
         for t, lst in decode_bag(a.bag, [t for t in available if t.startswith("/truth/") or t == "/attitude_setpoint"]).items():
             msgs[t[1:]] = index_by_stamp(t, lst)
@@ -346,7 +346,7 @@ def _lock_stamps(bag, topic) -> list[int]:
     """Header stamps [ns] of the bag's lockstep topic (the samples the graph must answer)."""
     from rclpy.serialization import deserialize_message
     from pifdi_estimators.nodes._common import stamp_ns
-    from .bag import read_bag, ros_class
+    from .bags import read_bag, ros_class
     out, cls = [], None
     for _, msgtype, _, data in read_bag(bag, [topic]):
         cls = cls or ros_class(msgtype)
@@ -367,9 +367,9 @@ def _report_lost(msgs, stamps) -> dict[str, list[float]]:
 
 
 def cli() -> None:
-    """The ``pifdi-replay`` entry point: :func:`main`, then exit at once (graph_record.exit_now)."""
+    """The ``pifdi-replay`` entry point: :func:`main`, then exit at once (recording.exit_now)."""
     code = main()
-    from .graph_record import exit_now
+    from .recording import exit_now
     exit_now(code)
 
 

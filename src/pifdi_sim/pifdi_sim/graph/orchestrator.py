@@ -338,8 +338,8 @@ class Orchestrator:
     # ------------------------------------------------------------ run
     def run(self) -> int:
         a = self.args
-        from .scenario import load_scenario, resolve_scenario_path
-        from .cli_common import Progress
+        from ..scenario import load_scenario, resolve_scenario_path
+        from ..cli_common import Progress
         if a.record and Path(a.record).exists():
             log.error("--record %s: exists already", a.record)
             return EXIT_CONFIG
@@ -369,12 +369,12 @@ class Orchestrator:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
         from std_srvs.srv import Trigger
-        from .graph_record import GraphRecorder, WriterMatchWatch
+        from .recording import GraphRecorder, WriterMatchWatch
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         t_wall0 = time.monotonic()
         try:
             from pifdi_estimators.nodes._common import make_executor
-            from .graph_record import ALL_TOPICS, RECORDED_TOPICS
+            from .recording import ALL_TOPICS, RECORDED_TOPICS
             topics = ALL_TOPICS if a.record else RECORDED_TOPICS
             if a.no_truth:
                 topics = tuple(t for t in topics if not _is_truth(t))
@@ -450,7 +450,7 @@ class Orchestrator:
         try:
             return self.report(scenario, files, wall_run)
         finally:
-            from .graph_record import finish_ros
+            from .recording import finish_ros
             finish_ros(self.node, log)
 
     def _params(self, files):
@@ -463,14 +463,14 @@ class Orchestrator:
         return p
 
     def _imu_rate(self, files) -> float:
-        from .plant.sensors import SensorConfig
+        from ..plant.sensors import SensorConfig
         return SensorConfig.from_params(self._params(files)).imu_rate_hz
 
     def _expected_samples(self, files, duration) -> int:
         return int(round(duration * self._imu_rate(files))) + 1
 
     def write_bag(self, scenario, files) -> None:
-        from .bag import write_bag
+        from .bags import write_bag
         a = self.args
         run_info = dict(scenario=scenario.name, scenario_path=self.scenario_path,
                         phases={k: list(v) for k, v in scenario.phases.items()},
@@ -486,8 +486,8 @@ class Orchestrator:
     def report(self, scenario, files, wall_run: float) -> int:
         from pifdi_estimators.params import ParameterError
         from pifdi_estimators.pipeline import FdiConfig
-        from .graph_record import build_record
-        from .report import case1_metrics, results_table, write_json
+        from .recording import build_record
+        from ..report import case1_metrics, results_table, write_json
         import numpy as np
         a = self.args
         try:
@@ -530,7 +530,7 @@ class Orchestrator:
         print(f"\nsimulated {sim_t:.1f} s in {wall_run:.1f} s wall ({sim_t / max(wall_run, 1e-9):.2f}x real time); "
               f"{info['samples']}/{n_expected} fault_status samples recorded")
         if not a.no_figures and math.isfinite(info["fault_t_s"]):
-            from .figures import write_case1_figures
+            from ..figures import write_case1_figures
             paths = write_case1_figures(rec, scenario.phases, info["fault_t_s"], m["threshold_n_m"], a.figures,
                                         m["detection_time_s"])
             m["figures"] = paths
@@ -569,9 +569,9 @@ def main(argv=None) -> int:
 
 
 def cli() -> None:
-    """The ``pifdi-orchestrator`` entry point: :func:`main`, then exit at once (graph_record.exit_now)."""
+    """The ``pifdi-orchestrator`` entry point: :func:`main`, then exit at once (recording.exit_now)."""
     code = main()
-    from .graph_record import exit_now
+    from .recording import exit_now
     exit_now(code)
 
 

@@ -69,10 +69,10 @@ class GraphRecorder(Node):
         return [t for t, s in self.subs.items() if s.get_publisher_count() < 1]
 
     def bag_records(self):
-        """``(topic, msgtype, t_ns, cdr)`` of everything recorded, for :func:`pifdi_sim.bag.write_bag`;
+        """``(topic, msgtype, t_ns, cdr)`` of everything recorded, for :func:`pifdi_sim.graph.bags.write_bag`;
         t_ns = the header stamp (``/clock``: its value)."""
         from rclpy.serialization import deserialize_message
-        from .bag import message_time_ns
+        from .bags import message_time_ns
         for t, lst in self.raw.items():
             typ = self.msg_types[t]
             name = t if t.startswith("/") else "/" + t
