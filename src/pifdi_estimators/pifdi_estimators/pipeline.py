@@ -26,9 +26,9 @@ from .detection import CusumDetector, ThresholdDetector
 from .dob import DisturbanceObserver
 from .frames import quat_to_rotmat
 from .isolation import MixerIsolation, _row_norm, isolate
-from .params import ParameterError, get_choice, get_float, get_int, get_vector
+from .config import FdiConfig
 from .rotor import RotorLag
-from .wind_ekf import BACKENDS, MEASUREMENTS, WindEKF
+from .wind_ekf import WindEKF
 from .wind_moment import wind_moment
 
 
@@ -37,125 +37,6 @@ SATURATION_LEAD_S = 0.1         # inhibit_on_saturation: saturation must precede
 COMPLETE_SIGNATURE_SCORE = 0.95           # detector.saturation_exempt_complete: alignment with -m_i [-]
 COMPLETE_SIGNATURE_FRACTION = (0.9, 1.2)  # ... and loss fraction of the motor's commanded thrust [-]
 COMPLETE_IDLE_FRACTION = 0.05    # a motor commanded below this fraction of hover thrust counts as dropped [-]
-
-
-@dataclass(frozen=True)
-class FdiConfig:
-    """Estimator settings (config/fdi.yaml). Units in the names."""
-
-    rate_hz: float = 500.0                 # nominal estimator (IMU) rate
-    ekf_bandwidth_rad_s: float = 50.0
-    ekf_accel_noise_m_s2: float = 0.05
-    ekf_initial_std_m_s: float = 5.0
-    ekf_backend: str = "filterpy"
-    ekf_measurement: str = "body_xy"
-    ekf_vertical_bandwidth_rad_s: float = 5.0
-    ekf_publish_air_data: bool = False
-    dob_tau_s: float = 0.02
-    threshold_n_m: float = 0.08
-    debounce_samples: int = 5
-    arm_time_s: float = 1.0
-    smoothing_s: float = 0.01
-    severity_window_s: float = 1.0
-    severity_delay_s: float = 0.06
-    baseline_window_s: tuple[float, float] = (1.0, 3.0)
-    axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    sign_test: bool = False
-    online_calibration: bool = False
-    calibration_forgetting: float = 0.999
-    calibration_warmup_s: float = 3.0
-    calibration_freeze_fraction: float = 0.5
-    calibration_converged_std_fraction: float = 0.05
-    complete_failure_fraction: float = 0.9
-    complete_failure_lead: bool = False
-    complete_failure_min_loss_n: float = 0.0
-    isolation_method: str = "paper"
-    inhibit_on_saturation: bool = False
-    saturation_hold_s: float = 0.0
-    saturation_inhibit_max_ratio: float = 0.0
-    saturation_exempt_complete: bool = False
-    threshold_mode: str = "fixed"
-    sequential: str = "none"
-    cusum_drift: float = 0.6
-    cusum_limit_s: float = 0.2
-    schedule_airspeed_m_s: tuple = (0.0,)
-    schedule_threshold_n_m: tuple = (0.08,)
-
-    @property
-    def needs_air_data(self) -> bool:
-        """The isolator needs the wind stage's airspeed and thrust deficit (air_data)."""
-        return self.threshold_mode != "fixed" or self.sign_test
-
-    @classmethod
-    def from_params(cls, p: Mapping[str, Any]) -> "FdiConfig":
-        """Validate and collect the ``fdi.*``, ``wind_ekf.*``, ``dob.*``, ``detector.*``,
-        ``isolation.*`` and ``baseline.*`` parameters; bad values raise ParameterError."""
-        d = cls()
-        win = get_vector(p, "baseline.reference_window_s", 2, d.baseline_window_s, nonnegative=True)
-        if win[1] <= win[0]:
-            raise ParameterError("baseline.reference_window_s", "end must be after start")
-        weights = get_vector(p, "detector.axis_weights", 3, d.axis_weights, nonnegative=True)
-        if not weights.any():
-            raise ParameterError("detector.axis_weights", "at least one weight must be > 0")
-        mode = get_choice(p, "detector.threshold_mode", ("fixed", "airspeed_schedule"), d.threshold_mode)
-        sx = np.asarray(p.get("detector.schedule_airspeed_m_s", d.schedule_airspeed_m_s), dtype=float).reshape(-1)
-        sy = np.asarray(p.get("detector.schedule_threshold_n_m", d.schedule_threshold_n_m), dtype=float).reshape(-1)
-        if mode == "airspeed_schedule":
-            if sx.size != sy.size or sx.size < 1:
-                raise ParameterError("detector.schedule_threshold_n_m", "needs one value per schedule_airspeed_m_s entry")
-            if np.any(np.diff(sx) <= 0) or not np.all(np.isfinite(sx)):
-                raise ParameterError("detector.schedule_airspeed_m_s", "must be finite and strictly increasing")
-            if not np.all(np.isfinite(sy)) or np.any(sy <= 0):
-                raise ParameterError("detector.schedule_threshold_n_m", "must be finite and > 0")
-        from .params import get_bool
-        return cls(
-            ekf_publish_air_data=get_bool(p, "wind_ekf.publish_air_data", d.ekf_publish_air_data),
-            online_calibration=get_bool(p, "calibration.online", d.online_calibration),
-            calibration_forgetting=get_float(p, "calibration.forgetting", d.calibration_forgetting,
-                                             min_value=0.9, max_value=1.0),
-            calibration_warmup_s=get_float(p, "calibration.warmup_s", d.calibration_warmup_s, min_value=0.0),
-            calibration_freeze_fraction=get_float(p, "calibration.freeze_fraction", d.calibration_freeze_fraction,
-                                                  min_value=0.0, max_value=1.0),
-            calibration_converged_std_fraction=get_float(p, "calibration.converged_std_fraction",
-                                                         d.calibration_converged_std_fraction,
-                                                         strictly_positive=True),
-            sign_test=get_bool(p, "isolation.sign_test", d.sign_test),
-            inhibit_on_saturation=get_bool(p, "detector.inhibit_on_saturation", d.inhibit_on_saturation),
-            saturation_hold_s=get_float(p, "detector.saturation_hold_s", d.saturation_hold_s, min_value=0.0),
-            saturation_inhibit_max_ratio=get_float(p, "detector.saturation_inhibit_max_ratio",
-                                                   d.saturation_inhibit_max_ratio, min_value=0.0),
-            saturation_exempt_complete=get_bool(p, "detector.saturation_exempt_complete",
-                                                d.saturation_exempt_complete),
-            isolation_method=get_choice(p, "isolation.method", ISOLATION_METHODS, d.isolation_method),
-            complete_failure_fraction=get_float(p, "isolation.complete_failure_fraction", d.complete_failure_fraction,
-                                                min_value=0.0, max_value=1.0),
-            complete_failure_lead=get_bool(p, "isolation.complete_failure_lead", d.complete_failure_lead),
-            complete_failure_min_loss_n=get_float(p, "isolation.complete_failure_min_loss_n",
-                                                  d.complete_failure_min_loss_n, min_value=0.0),
-            axis_weights=tuple(float(x) for x in weights),
-            threshold_mode=mode,
-            sequential=get_choice(p, "detector.sequential", ("none", "cusum"), d.sequential),
-            cusum_drift=get_float(p, "detector.cusum_drift", d.cusum_drift, strictly_positive=True),
-            cusum_limit_s=get_float(p, "detector.cusum_limit_s", d.cusum_limit_s, strictly_positive=True),
-            schedule_airspeed_m_s=tuple(float(x) for x in sx),
-            schedule_threshold_n_m=tuple(float(x) for x in sy),
-            rate_hz=get_float(p, "fdi.rate_hz", d.rate_hz, strictly_positive=True),
-            ekf_bandwidth_rad_s=get_float(p, "wind_ekf.bandwidth_rad_s", d.ekf_bandwidth_rad_s, strictly_positive=True),
-            ekf_accel_noise_m_s2=get_float(p, "wind_ekf.accel_noise_m_s2", d.ekf_accel_noise_m_s2, strictly_positive=True),
-            ekf_initial_std_m_s=get_float(p, "wind_ekf.initial_std_m_s", d.ekf_initial_std_m_s, strictly_positive=True),
-            ekf_backend=get_choice(p, "wind_ekf.backend", BACKENDS, d.ekf_backend),
-            ekf_measurement=get_choice(p, "wind_ekf.measurement", MEASUREMENTS, d.ekf_measurement),
-            ekf_vertical_bandwidth_rad_s=get_float(p, "wind_ekf.vertical_bandwidth_rad_s",
-                                                   d.ekf_vertical_bandwidth_rad_s, strictly_positive=True),
-            dob_tau_s=get_float(p, "dob.tau_s", d.dob_tau_s, strictly_positive=True),
-            threshold_n_m=get_float(p, "detector.threshold_n_m", d.threshold_n_m, strictly_positive=True),
-            debounce_samples=get_int(p, "detector.debounce_samples", d.debounce_samples, min_value=1),
-            arm_time_s=get_float(p, "detector.arm_time_s", d.arm_time_s, min_value=0.0),
-            smoothing_s=get_float(p, "isolation.smoothing_s", d.smoothing_s, min_value=0.0),
-            severity_window_s=get_float(p, "isolation.severity_window_s", d.severity_window_s, min_value=0.0),
-            severity_delay_s=get_float(p, "isolation.severity_delay_s", d.severity_delay_s, min_value=0.0),
-            baseline_window_s=(float(win[0]), float(win[1])),
-        )
 
 
 class _Clock:
@@ -191,17 +72,17 @@ class WindStage:
 
     def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1):
         self.af, self.cfg, self.B = airframe, cfg, int(batch_size)
-        self.three_d = cfg.ekf_measurement == "body_3d"
+        self.three_d = cfg.wind_ekf.measurement == "body_3d"
         self.ekf = WindEKF(self.B, c_drag_n_s_m=airframe.c_drag_n_s_m, mass_kg=airframe.mass_kg,
-                           dt_nominal_s=1.0 / cfg.rate_hz, bandwidth_rad_s=cfg.ekf_bandwidth_rad_s,
-                           accel_noise_m_s2=cfg.ekf_accel_noise_m_s2,
-                           initial_std_m_s=cfg.ekf_initial_std_m_s, backend=cfg.ekf_backend,
+                           dt_nominal_s=1.0 / cfg.fdi.rate_hz, bandwidth_rad_s=cfg.wind_ekf.bandwidth_rad_s,
+                           accel_noise_m_s2=cfg.wind_ekf.accel_noise_m_s2,
+                           initial_std_m_s=cfg.wind_ekf.initial_std_m_s, backend=cfg.wind_ekf.backend,
                            dim=3 if self.three_d else 2,
-                           vertical_bandwidth_rad_s=cfg.ekf_vertical_bandwidth_rad_s)
+                           vertical_bandwidth_rad_s=cfg.wind_ekf.vertical_bandwidth_rad_s)
         self.reset()
 
     def reset(self) -> None:
-        self.clock = _Clock(1.0 / self.cfg.rate_hz)
+        self.clock = _Clock(1.0 / self.cfg.fdi.rate_hz)
         self.lag = RotorLag(self.B, 4, self.af.rotor_tau_s)
         self.ekf.reset()
         self._initialised = False
@@ -237,7 +118,7 @@ class WindStage:
                 off[:, 2] += np.where(known, lost, 0.0) / self.af.mass_kg     # T_true = T_model - lost
                 if freeze is not None:
                     freeze &= ~known
-        elif self.cfg.ekf_measurement == "body_xy":
+        elif self.cfg.wind_ekf.measurement == "body_xy":
             # z = f_b,xy = k [R^T (w - v)]_xy with w = [x, 0]: thrust-free
             RT = np.swapaxes(R, 1, 2)
             z = f_b[:, :2]
@@ -293,9 +174,9 @@ class DobStage:
         self.reset()
 
     def reset(self) -> None:
-        self.clock = _Clock(1.0 / self.cfg.rate_hz)
+        self.clock = _Clock(1.0 / self.cfg.fdi.rate_hz)
         self.lag = RotorLag(self.B, 4, self.af.rotor_tau_s)
-        self.dob = DisturbanceObserver(self.B, self.af.inertia_kg_m2, self.cfg.dob_tau_s)
+        self.dob = DisturbanceObserver(self.B, self.af.inertia_kg_m2, self.cfg.dob.tau_s)
 
     def step(self, t_s: float, omega_b_rad_s, wrench_cmd) -> np.ndarray:
         """Gyro (B,3) FRD [rad/s] and command wrench (B,4) -> d_total (B,3) FRD [N m]."""
@@ -369,20 +250,20 @@ class IsolatorStage:
 
     def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
         self.af, self.cfg, self.B = airframe, cfg, int(batch_size)
-        self.threshold_n_m = cfg.threshold_n_m if threshold_n_m is None else threshold_n_m
-        w = np.asarray(cfg.axis_weights, dtype=float)
+        self.threshold_n_m = cfg.detector.threshold_n_m if threshold_n_m is None else threshold_n_m
+        w = np.asarray(cfg.detector.axis_weights, dtype=float)
         self._weights = None if np.all(w == 1.0) else w
-        self._iso_weights = w if cfg.isolation_method == "weighted_projection" else None
+        self._iso_weights = w if cfg.isolation.method == "weighted_projection" else None
         self.reset()
 
     def reset(self) -> None:
-        self.clock = _Clock(1.0 / self.cfg.rate_hz)
+        self.clock = _Clock(1.0 / self.cfg.fdi.rate_hz)
         self.lag = RotorLag(self.B, self.af.n_motors, self.af.rotor_tau_s)
-        if self.cfg.sequential == "cusum":
-            self.detector = CusumDetector(self.B, self.threshold_n_m, self.cfg.debounce_samples,
-                                          drift=self.cfg.cusum_drift, limit_s=self.cfg.cusum_limit_s)
+        if self.cfg.detector.sequential == "cusum":
+            self.detector = CusumDetector(self.B, self.threshold_n_m, self.cfg.detector.debounce_samples,
+                                          drift=self.cfg.detector.cusum_drift, limit_s=self.cfg.detector.cusum_limit_s)
         else:
-            self.detector = ThresholdDetector(self.B, self.threshold_n_m, self.cfg.debounce_samples)
+            self.detector = ThresholdDetector(self.B, self.threshold_n_m, self.cfg.detector.debounce_samples)
         self.latched_motor = np.zeros(self.B, dtype=int)
         self.r_smooth = None
         self.r_sev = np.zeros((self.B, 3))
@@ -409,9 +290,9 @@ class IsolatorStage:
         self._thr_fixed = None
         self.rls = None
         self.calibration_learning = self._false             # (B,) did the RLS learn at the last step?
-        if self.cfg.online_calibration:
+        if self.cfg.calibration.online:
             from .calibration import MomentCoefficientRLS
-            self.rls = MomentCoefficientRLS(self.B, self.af.c_moment_n_s, forgetting=self.cfg.calibration_forgetting)
+            self.rls = MomentCoefficientRLS(self.B, self.af.c_moment_n_s, forgetting=self.cfg.calibration.forgetting)
 
     def counts_for_calibration(self, t_s: float) -> np.ndarray:
         """(B,) bool: may this sample's statistic set a calibrated threshold? All samples,
@@ -424,18 +305,18 @@ class IsolatorStage:
         ``saturation_inhibit_max_ratio`` a blocked sample can still declare above that
         multiple of the threshold: pifdi-calibrate keeps those samples below it separately
         (``stat_bin_max_blocked`` of the Monte Carlo summary)."""
-        if not self.cfg.inhibit_on_saturation:
+        if not self.cfg.detector.inhibit_on_saturation:
             return np.ones(self.B, dtype=bool)
         return ((t_s - self.sat_start_s) < SATURATION_LEAD_S - 1e-9) | self._exempt
 
     def threshold_for(self, airspeed_m_s=None) -> np.ndarray:
         """Threshold in force (B,) [N m] for the estimated horizontal airspeed (B,) [m/s]."""
-        if self.cfg.threshold_mode == "fixed" or airspeed_m_s is None:
+        if self.cfg.detector.threshold_mode == "fixed" or airspeed_m_s is None:
             src = self.threshold_n_m
             if self._thr_fixed is None or self._thr_fixed[0] is not src:
                 self._thr_fixed = (src, np.broadcast_to(np.asarray(src, float), (self.B,)))
             return self._thr_fixed[1]
-        return np.interp(airspeed_m_s, self.cfg.schedule_airspeed_m_s, self.cfg.schedule_threshold_n_m)
+        return np.interp(airspeed_m_s, self.cfg.detector.schedule_airspeed_m_s, self.cfg.detector.schedule_threshold_n_m)
 
     def step(self, t_s: float, d_total_n_m, d_wind_n_m, f_cmd_n=None, airspeed_m_s=None,
              thrust_deficit_n=None) -> IsolatorOutput:
@@ -455,32 +336,32 @@ class IsolatorStage:
             d_wind = self.rls.C * phi
         d_fault = d_total - d_wind                                   # eq. (4)
         norm = _row_norm(d_fault)
-        if self.cfg.complete_failure_lead:      # the last sample's, for the lead test's derivative
+        if self.cfg.isolation.complete_failure_lead:      # the last sample's, for the lead test's derivative
             self._r_smooth_prev = self.r_smooth
-        if self.r_smooth is None or self.cfg.smoothing_s <= 0:
+        if self.r_smooth is None or self.cfg.isolation.smoothing_s <= 0:
             self.r_smooth = d_fault.copy()
         else:
             a = self._smooth_alpha.get(dt)
             if a is None:
-                a = self._smooth_alpha[dt] = np.exp(-dt / self.cfg.smoothing_s)
+                a = self._smooth_alpha[dt] = np.exp(-dt / self.cfg.isolation.smoothing_s)
             self.r_smooth = a * self.r_smooth + (1 - a) * d_fault
         iso = self._isolation
         scores = iso.scores(self.r_smooth)                           # eq. (6)
         best = isolate(scores)
-        arm_time = self.cfg.arm_time_s + (self.cfg.calibration_warmup_s if self.rls is not None else 0.0)
+        arm_time = self.cfg.detector.arm_time_s + (self.cfg.calibration.warmup_s if self.rls is not None else 0.0)
         armed = (t - self.clock.t0) >= arm_time
         w_ax = self._weights
         stat = norm if w_ax is None else _row_norm(d_fault * w_ax)
         thr = self.threshold_for(airspeed_m_s)
         enabled = armed
-        if self.cfg.inhibit_on_saturation and f_cmd_n is not None:
+        if self.cfg.detector.inhibit_on_saturation and f_cmd_n is not None:
             # a motor at its limit since well before the residual rose (SATURATION_LEAD_S): the vehicle is at the edge of its
             # authority (wind beyond the envelope) and the residual floor calibrated in normal
             # flight does not hold, so no new declaration meanwhile. When the residual rose
             # first, the saturation is the controller answering a fault, and it is not inhibited.
             fc = np.asarray(f_cmd_n, dtype=float)
             sat = ((fc >= self.af.f_max_n * (1 - 1e-9)) | (fc <= self.af.f_min_n + 1e-9)).any(axis=1)
-            hold = self.cfg.saturation_hold_s
+            hold = self.cfg.detector.saturation_hold_s
             if hold > 0:     # a motor chattering at its limit is one saturation, which ends `hold` after the last
                 self.sat_last_s = np.where(sat, t, self.sat_last_s)
                 sat = t - self.sat_last_s <= hold + 1e-9
@@ -488,10 +369,10 @@ class IsolatorStage:
             self.sat_start_s = np.where(sat, np.minimum(self.sat_start_s, t), np.inf)
             self.above_start_s = np.where(stat > thr, np.minimum(self.above_start_s, t), np.inf)
             blocked = sat & (self.sat_start_s < self.above_start_s - SATURATION_LEAD_S)
-            rho = self.cfg.saturation_inhibit_max_ratio
+            rho = self.cfg.detector.saturation_inhibit_max_ratio
             if rho > 0:       # a statistic this far above the threshold is no saturation's doing
                 blocked &= stat < rho * thr
-            if self.cfg.saturation_exempt_complete and f_model is not None and blocked.any():
+            if self.cfg.detector.saturation_exempt_complete and f_model is not None and blocked.any():
                 # one motor's complete failure is no saturation's doing either (class docstring)
                 self._exempt = blocked & self._complete_signature(self.r_smooth, scores, best, f_model)
                 blocked &= ~self._exempt
@@ -500,7 +381,7 @@ class IsolatorStage:
             enabled = armed & ~blocked
         new = self.detector.step(t, stat, enabled, threshold_n_m=thr)
         if self.rls is not None:   # learn only while nothing is suspected
-            quiet = (~self.detector.detected) & ((stat < self.cfg.calibration_freeze_fraction * thr) | (not armed))
+            quiet = (~self.detector.detected) & ((stat < self.cfg.calibration.freeze_fraction * thr) | (not armed))
             self.rls.update(phi, d_total, quiet)
             self.calibration_learning = quiet
         det = self.detector.detected
@@ -508,12 +389,12 @@ class IsolatorStage:
         if any_det:
             self.latched_motor = np.where(new, best, self.latched_motor)
             # running mean of the residual since the detection (exponential once the window is full)
-            settled = det & (t >= self.detector.detection_time_s + self.cfg.severity_delay_s - 1e-9)
+            settled = det & (t >= self.detector.detection_time_s + self.cfg.isolation.severity_delay_s - 1e-9)
             any_settled = bool(settled.any())
         else:     # new is all False: latched_motor is unchanged
             settled, any_settled = self._false, False
         if any_settled:
-            n_max = max(1.0, self.cfg.severity_window_s / dt)
+            n_max = max(1.0, self.cfg.isolation.severity_window_s / dt)
             self.n_sev = np.where(settled, np.minimum(self.n_sev + 1, n_max), 0.0)
             w = np.where(settled, 1.0 / np.maximum(self.n_sev, 1.0), 0.0)[:, None]
             self.r_sev = np.where(settled[:, None], (1 - w) * self.r_sev + w * d_fault, 0.0)
@@ -525,7 +406,7 @@ class IsolatorStage:
             # once settled, the isolation is refined on the mean residual (more evidence, same rule)
             sc_settled = iso.scores(self.r_sev)
             refined = isolate(sc_settled)
-            if self.cfg.sign_test and thrust_deficit_n is not None:
+            if self.cfg.isolation.sign_test and thrust_deficit_n is not None:
                 # loss or gain? eq. 6 assumes a loss (direction -m_i); a thrust *gain* on motor j points
                 # along +m_j, and on mirror pairs (m_j = -m_i) the two are the same moment. The mean
                 # thrust deficit (> 0 loss, < 0 gain) decides; elsewhere the better-aligned hypothesis.
@@ -546,12 +427,12 @@ class IsolatorStage:
                 self.n_sev, self.r_sev = np.zeros(B), np.zeros((B, 3))
             r_for_sev = self.r_smooth
             f_for_sev = f_model
-            if self.cfg.sign_test and thrust_deficit_n is not None:
+            if self.cfg.isolation.sign_test and thrust_deficit_n is not None:
                 if self.deficit_sev.any():
                     self.deficit_sev = np.zeros(B)
                 if self.gain.any():
                     self.gain = np.zeros(B, dtype=bool)
-        if self.cfg.complete_failure_lead and any_det:
+        if self.cfg.isolation.complete_failure_lead and any_det:
             self._lead_test(dt, det & ~settled, f_model)
         motor = np.where(det, self.latched_motor, best) if any_det else best
         sev_n, frac = self._severity(r_for_sev, motor, f_for_sev)
@@ -604,7 +485,7 @@ class IsolatorStage:
         """(B,) bool: a loss of at least ``complete_failure_fraction`` of the motor's thrust
         and at least ``complete_failure_min_loss_n`` [N]: reported as a complete failure."""
         with np.errstate(invalid="ignore"):
-            return (frac >= self.cfg.complete_failure_fraction) & (sev_n >= self.cfg.complete_failure_min_loss_n)
+            return (frac >= self.cfg.isolation.complete_failure_fraction) & (sev_n >= self.cfg.isolation.complete_failure_min_loss_n)
 
     def _complete_signature(self, r, scores, best, f_model) -> np.ndarray:
         """(B,) bool: does residual r look like one motor's complete failure? Aligned with
@@ -617,7 +498,7 @@ class IsolatorStage:
         lo, hi = COMPLETE_SIGNATURE_FRACTION
         with np.errstate(invalid="ignore"):
             return ((align >= COMPLETE_SIGNATURE_SCORE) & (frac >= lo) & (frac <= hi)
-                    & (sev_n >= self.cfg.complete_failure_min_loss_n))
+                    & (sev_n >= self.cfg.isolation.complete_failure_min_loss_n))
 
     def _lead_test(self, dt: float, det: np.ndarray, f_model: np.ndarray | None) -> None:
         """The lead-compensated complete-failure test (class docstring) on the rows ``det``
@@ -626,13 +507,13 @@ class IsolatorStage:
         if f_model is None:
             return
         prev = self.r_smooth if self._r_smooth_prev is None else self._r_smooth_prev
-        r_lead = self.r_smooth + (self.cfg.dob_tau_s + self.cfg.smoothing_s) / dt * (self.r_smooth - prev)
+        r_lead = self.r_smooth + (self.cfg.dob.tau_s + self.cfg.isolation.smoothing_s) / dt * (self.r_smooth - prev)
         best = isolate(self._isolation.scores(r_lead))
         ok = (det & ~self.early_complete & self._is_complete(*self._severity(r_lead, best, f_model))
               & ((self._lead_count == 0) | (best == self._lead_motor)))
         self._lead_count = np.where(ok, self._lead_count + 1, 0)
         self._lead_motor = np.where(ok, best, -1)
-        new = self._lead_count >= self.cfg.debounce_samples
+        new = self._lead_count >= self.cfg.detector.debounce_samples
         if new.any():
             self.early_complete |= new
             self.latched_motor = np.where(new, best, self.latched_motor)
@@ -667,9 +548,9 @@ class StandardDobDetector:
 
     def __init__(self, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
         self.cfg, self.B = cfg, int(batch_size)
-        self.t0, self.t1 = cfg.baseline_window_s
-        self.detector = ThresholdDetector(self.B, cfg.threshold_n_m if threshold_n_m is None else threshold_n_m,
-                                          cfg.debounce_samples)
+        self.t0, self.t1 = cfg.baseline.reference_window_s
+        self.detector = ThresholdDetector(self.B, cfg.detector.threshold_n_m if threshold_n_m is None else threshold_n_m,
+                                          cfg.detector.debounce_samples)
         self._sum = np.zeros((self.B, 3))
         self._n = 0
         self._start: float | None = None
@@ -727,7 +608,7 @@ class FdiPipeline:
                                       lost_thrust_n=self._lost_thrust_n)
         d_total = self.dob.step(s.t_s, s.omega_b_rad_s, wrench_cmd)
         iso = self.isolator.step(s.t_s, d_total, d_wind, f_cmd, airspeed_m_s=self.wind.airspeed_m_s,
-                                 thrust_deficit_n=self.wind.thrust_deficit_n if self.cfg.sign_test else None)
+                                 thrust_deficit_n=self.wind.thrust_deficit_n if self.cfg.isolation.sign_test else None)
         if self.wind.three_d:    # (the other wind measurements do not use it)
             self._lost_thrust_n = lost_thrust(iso)
         base_r, base_new = self.baseline.step(s.t_s, d_total)
@@ -741,7 +622,3 @@ def lost_thrust(iso: IsolatorOutput) -> np.ndarray:
     wind stage freezes its vertical channel instead: the motor may be dropped from the
     allocation, so the command no longer includes it)."""
     return np.where(iso.detected & ((iso.fault_kind == 1) | (iso.fault_kind == 2)), iso.severity_n, np.nan)
-
-
-def fdi_config_from_params(params: Mapping[str, Any]) -> FdiConfig:
-    return FdiConfig.from_params(params)

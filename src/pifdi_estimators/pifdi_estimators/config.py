@@ -1,0 +1,68 @@
+"""The estimators' configuration, nested by section: ``cfg.detector.threshold_n_m``.
+
+Built from the parameter schema (:mod:`.schema`), which holds every default, type and
+range; :meth:`FdiConfig.from_params` adds the checks that span several parameters.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from .params import ParameterError
+from .schema import ESTIMATOR_SCHEMA, Section, make_section
+
+SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "baseline")
+
+
+@dataclass(frozen=True)
+class FdiConfig:
+    """Estimator settings, one :class:`~.schema.Section` per parameter section (units in the names)."""
+
+    fdi: Section
+    wind_ekf: Section
+    dob: Section
+    detector: Section
+    isolation: Section
+    calibration: Section
+    baseline: Section
+
+    @classmethod
+    def from_params(cls, p: Mapping[str, Any] | None = None) -> "FdiConfig":
+        """Validate and collect the estimator sections of the flat parameters ``p``
+        (defaults from the schema); a bad value raises :class:`ParameterError` naming it."""
+        p = {} if p is None else p
+        cfg = cls(**{s: make_section(ESTIMATOR_SCHEMA, p, s) for s in SECTIONS})
+        cfg._check()
+        return cfg
+
+    def _check(self) -> None:
+        win = self.baseline.reference_window_s
+        if win[1] <= win[0]:
+            raise ParameterError("baseline.reference_window_s", "end must be after start")
+        if not any(self.detector.axis_weights):
+            raise ParameterError("detector.axis_weights", "at least one weight must be > 0")
+        if self.detector.threshold_mode == "airspeed_schedule":
+            sx, sy = self.detector.schedule_airspeed_m_s, self.detector.schedule_threshold_n_m
+            if len(sx) != len(sy):
+                raise ParameterError("detector.schedule_threshold_n_m",
+                                     "needs one value per schedule_airspeed_m_s entry")
+            if np.any(np.diff(sx) <= 0):
+                raise ParameterError("detector.schedule_airspeed_m_s", "must be strictly increasing")
+
+    def replace(self, **changes: Any) -> "FdiConfig":
+        """A copy with some parameters changed, by dotted name: ``replace(**{"dob.tau_s": 0.03})``."""
+        flat = self.as_params()
+        flat.update(changes)
+        ESTIMATOR_SCHEMA.check_names(changes)
+        return FdiConfig.from_params(flat)
+
+    def as_params(self) -> dict[str, Any]:
+        """The flat ``{dotted.name: value}`` of every parameter of these sections."""
+        return {f"{s}.{k}": v for s in SECTIONS for k, v in getattr(self, s).as_dict().items()}
+
+    @property
+    def needs_air_data(self) -> bool:
+        """The isolator needs the wind stage's airspeed and thrust deficit (air_data)."""
+        return self.detector.threshold_mode != "fixed" or self.isolation.sign_test
