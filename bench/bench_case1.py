@@ -13,7 +13,7 @@ import argparse
 import statistics
 import time
 
-from pifdi_sim.scenario import load_scenario
+from pifdi_sim.experiments.scenario import load_scenario
 from pifdi_sim.plant.simulation import Simulation, merged_params, run_in_process
 
 

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from pifdi_sim import case1
+from pifdi_sim.experiments import case1
 
 
 @pytest.fixture(scope="module")

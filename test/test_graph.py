@@ -39,8 +39,8 @@ def _fail_msg(proc) -> str:
 def test_case1_graph_matches_in_process(tmp_path, preset):
     """Paper-faithful defaults, and the robust preset, whose isolator pairs the wind node's
     air_data (airspeed schedule, sign test) and whose wind node takes fault_status back."""
-    from pifdi_sim.case1 import metrics_for
-    from pifdi_sim.scenario import load_scenario
+    from pifdi_sim.experiments.case1 import metrics_for
+    from pifdi_sim.experiments.scenario import load_scenario
     from pifdi_sim.plant.simulation import merged_params, run_in_process
 
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex

@@ -8,8 +8,8 @@ import pytest
 
 from pifdi_estimators.airframe import build_airframe
 from pifdi_sim.plant.control import ReducedAllocation
-from pifdi_sim.montecarlo import run_summary
-from pifdi_sim.scenario import load_scenario
+from pifdi_sim.experiments.montecarlo import run_summary
+from pifdi_sim.experiments.scenario import load_scenario
 from pifdi_sim.plant.simulation import merged_params
 
 MOTORS = (2, 3, 5)          # the failures the remaining five motors can hold in Case 1's wind (see below)

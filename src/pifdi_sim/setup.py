@@ -25,10 +25,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "pifdi-case1 = pifdi_sim.case1:main",
-            "pifdi-calibrate = pifdi_sim.calibrate:main",
-            "pifdi-montecarlo = pifdi_sim.montecarlo:main",
-            "pifdi-report = pifdi_sim.reproduce:main",
+            "pifdi-case1 = pifdi_sim.experiments.case1:main",
+            "pifdi-calibrate = pifdi_sim.experiments.threshold_calibration:main",
+            "pifdi-montecarlo = pifdi_sim.experiments.montecarlo:main",
+            "pifdi-report = pifdi_sim.experiments.report:main",
             "pifdi-simulator = pifdi_sim.nodes.simulator_node:main",
             "pifdi-orchestrator = pifdi_sim.graph.orchestrator:cli",
             "pifdi-replay = pifdi_sim.graph.replay:cli",

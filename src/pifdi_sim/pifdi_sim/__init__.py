@@ -1,13 +1,12 @@
-"""pifdi_sim: the truth side of pifdi (numpy core, no rclpy outside ``nodes``/``orchestrator``).
+"""pifdi_sim: the truth side of pifdi (numpy core, no rclpy outside ``nodes``/``graph``).
 
-    dynamics    6-DOF rigid body, rotor lag, RK4 (NED/FRD, quaternion attitude)
-    wind/       Dryden turbulence (MIL-F-8785C), 1-cosine gust (eq. 8), wind field
-    control     position/attitude controller and allocation within thrust limits
-    faults      partial loss, complete failure, thrust bias
-    sensors     gyro, accelerometer, velocity, attitude with noise and bias
-    scenario    scenario files (config/scenarios/*.yaml)
-    simulation  batched closed-loop run: plant + controller + sensors + the FDI pipeline
-    case1       the Case 1 command (table, JSON, figures)
+    plant/        the simulated vehicle and its world: dynamics, wind, control, faults,
+                  sensors, noise, the batched closed-loop simulation
+    experiments/  the paper's experiments in process: scenarios, Case 1, the Monte Carlo
+                  (Case 2), threshold calibration, figures, the report
+    graph/        the ROS 2 node graph: orchestrator, recording, bags, replay
+    nodes/        the simulator and bag-player nodes (rclpy)
+    cli_common    command-line helpers of every command (params files, overrides, logging)
 """
 
 __version__ = "0.1.0"

@@ -338,7 +338,7 @@ class Orchestrator:
     # ------------------------------------------------------------ run
     def run(self) -> int:
         a = self.args
-        from ..scenario import load_scenario, resolve_scenario_path
+        from ..experiments.scenario import load_scenario, resolve_scenario_path
         from ..cli_common import Progress
         if a.record and Path(a.record).exists():
             log.error("--record %s: exists already", a.record)
@@ -487,7 +487,7 @@ class Orchestrator:
         from pifdi_estimators.params import ParameterError
         from pifdi_estimators.pipeline import FdiConfig
         from .recording import build_record
-        from ..report import case1_metrics, results_table, write_json
+        from ..experiments.case1_metrics import case1_metrics, results_table, write_json
         import numpy as np
         a = self.args
         try:
@@ -530,7 +530,7 @@ class Orchestrator:
         print(f"\nsimulated {sim_t:.1f} s in {wall_run:.1f} s wall ({sim_t / max(wall_run, 1e-9):.2f}x real time); "
               f"{info['samples']}/{n_expected} fault_status samples recorded")
         if not a.no_figures and math.isfinite(info["fault_t_s"]):
-            from ..figures import write_case1_figures
+            from ..experiments.figures import write_case1_figures
             paths = write_case1_figures(rec, scenario.phases, info["fault_t_s"], m["threshold_n_m"], a.figures,
                                         m["detection_time_s"])
             m["figures"] = paths

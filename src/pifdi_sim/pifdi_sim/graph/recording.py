@@ -5,8 +5,8 @@ estimators' outputs (``fault_status``, ``fault_residual``, ``disturbance``,
 ``wind_moment``, ``wind_velocity``) and to the simulator's truth topics, keeps the
 serialized messages (raw subscriptions: the callbacks stay cheap at 500 Hz) and
 decodes them at the end. :func:`build_record` aligns everything by header stamp into the
-per-trial dict that :func:`pifdi_sim.report.case1_metrics` and
-:func:`pifdi_sim.figures.write_case1_figures` take, with the standard-DOB baseline
+per-trial dict that :func:`pifdi_sim.experiments.case1_metrics.case1_metrics` and
+:func:`pifdi_sim.experiments.figures.write_case1_figures` take, with the standard-DOB baseline
 computed from the recorded ``disturbance`` (as the in-process run computes it from the
 DOB's output).
 """

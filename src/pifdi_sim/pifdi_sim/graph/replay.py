@@ -1,7 +1,7 @@
 """``pifdi-replay BAG``: feed a recorded bag into the estimators and print the results table.
 
 Two ways, same table (built like the live run's: :func:`recording.build_record` and
-:func:`report.case1_metrics`):
+:func:`case1_metrics.case1_metrics`):
 
 * through the node graph (default): starts pifdi-wind-ekf, pifdi-dob,
   pifdi-fault-isolator and pifdi-bag-player as processes on a private DDS domain
@@ -139,7 +139,7 @@ def results(msgs, params, run_info: Mapping[str, Any], title: str) -> tuple[dict
     """(metrics, text): the Case 1 table when the bag has the truth and phases, else a summary."""
     from pifdi_estimators.pipeline import FdiConfig
     from .recording import build_record
-    from ..report import case1_metrics, results_table
+    from ..experiments.case1_metrics import case1_metrics, results_table
     cfg = FdiConfig.from_params(params)
     rec, info = build_record(msgs, cfg)
     phases = {k: tuple(v) for k, v in (run_info.get("phases") or {}).items()}
@@ -274,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from .bags import INPUT_TOPICS, bag_run_info, bag_topics, parse_topic_map
-    from ..report import write_json
+    from ..experiments.case1_metrics import write_json
     a = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if a.quiet else logging.INFO, stream=sys.stderr,
                         format="[%(levelname)s] [replay]: %(message)s")

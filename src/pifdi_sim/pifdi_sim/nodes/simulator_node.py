@@ -36,7 +36,7 @@ from pifdi_estimators.nodes import _cdr
 from pifdi_estimators.nodes import _common as c
 from pifdi_estimators.params import ParameterError
 
-from ..scenario import load_scenario
+from ..experiments.scenario import load_scenario
 from ..plant.simulation import Simulation
 
 NODE_NAME = "simulator"

@@ -24,7 +24,7 @@ from .control import ControllerGains, FlightController, allocate_yaw_last
 from .dynamics import MultirotorPlant
 from .faults import FaultSet
 from .noise import TrialNoise
-from ..scenario import Scenario, TrialSpec
+from ..experiments.scenario import Scenario, TrialSpec
 from .sensors import SensorConfig, Sensors
 from .wind.dryden import DrydenTurbulence
 from .wind.field import WindField

@@ -20,10 +20,10 @@ import numpy as np
 from pifdi_estimators.params import ParameterError, config_dir
 from pifdi_estimators.pipeline import FdiConfig
 
-from .cli_common import Progress, add_params_args, parse_overrides, setup_logging
-from .report import write_json
+from ..cli_common import Progress, add_params_args, parse_overrides, setup_logging
+from .case1_metrics import write_json
 from .scenario import load_scenario
-from .plant.simulation import merged_params, run_in_process
+from ..plant.simulation import merged_params, run_in_process
 
 log = logging.getLogger("pifdi.calibrate")
 CALIBRATION_SEED_BASE = 1000

@@ -11,10 +11,10 @@ import numpy as np
 
 from pifdi_estimators.params import ParameterError
 
-from .cli_common import Progress, add_params_args, parse_overrides, setup_logging
-from .report import case1_metrics, results_table, write_json
+from ..cli_common import Progress, add_params_args, parse_overrides, setup_logging
+from .case1_metrics import case1_metrics, results_table, write_json
 from .scenario import load_scenario
-from .plant.simulation import merged_params, run_in_process
+from ..plant.simulation import merged_params, run_in_process
 
 log = logging.getLogger("pifdi.case1")
 
