@@ -5,7 +5,7 @@ import copy
 import numpy as np
 import pytest
 
-from pifdi_sim.experiments.montecarlo import McScenario, make_trials, mc_metrics, run_case2, run_trials
+from pifdi_sim.experiments.montecarlo.runner import McScenario, make_trials, mc_metrics, run_case2, run_trials
 from pifdi_sim.experiments.scenario import Scenario
 from pifdi_sim.plant.simulation import merged_params, run_in_process
 
@@ -104,7 +104,7 @@ def test_monte_carlo_reports_detection_by_severity_band_and_beats_the_baseline(f
 
 
 def test_blas_thread_limit_is_restored():
-    from pifdi_sim.experiments.montecarlo import _SingleThreadedBlas, _openblas_thread_controls
+    from pifdi_sim.experiments.montecarlo.runner import _SingleThreadedBlas, _openblas_thread_controls
     controls = _openblas_thread_controls()
     before = [get() for _, get in controls]
     with _SingleThreadedBlas():
@@ -139,7 +139,7 @@ def test_steady_wind_variant_draws_the_same_trials_without_turbulence_or_gust():
 
 
 def test_closed_loop_metrics_count_the_trials_held_within_the_tolerance():
-    from pifdi_sim.experiments.montecarlo import closed_loop_metrics
+    from pifdi_sim.experiments.montecarlo.runner import closed_loop_metrics
     nan = np.nan
     faulty = {"reconfigured_t": np.array([5.02, nan, 6.03]), "fault_t": np.array([5.0, 5.5, 6.0]),
               "det_t": np.array([5.01, 5.6, 6.01]), "det_motor": np.array([2, 3, 4]),

@@ -8,7 +8,7 @@ import pytest
 
 from pifdi_estimators.airframe import build_airframe
 from pifdi_sim.plant.control import ReducedAllocation
-from pifdi_sim.experiments.montecarlo import run_summary
+from pifdi_sim.experiments.montecarlo.runner import run_summary
 from pifdi_sim.experiments.scenario import load_scenario
 from pifdi_sim.plant.simulation import merged_params
 

@@ -63,7 +63,7 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     """Fault-free Monte Carlo trials drawn with the scenario's *calibration* seed."""
     from pifdi_estimators.airframe import build_airframe
 
-    from .montecarlo import make_trials, run_trials
+    from .montecarlo.runner import make_trials, run_trials
     trials = make_trials(mc, mc.calibration_seed, n_trials, False, build_airframe(params).n_motors)
     # nothing may be declared while calibrating: a declaration changes the estimators (the
     # body_3d wind freezes its vertical channel), so the detector is disabled in this pass
@@ -73,7 +73,7 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     # long enough that no declaration can start, see IsolatorStage.counts_for_calibration)
     per_trial = res["max_prefault_res_calib"]
     worst = float(per_trial.max())
-    from .montecarlo import AIRSPEED_BIN_EDGES_M_S
+    from .montecarlo.runner import AIRSPEED_BIN_EDGES_M_S
     from pifdi_estimators.pipeline import FdiConfig
     cfg = FdiConfig.from_params(params)
     counted = res["stat_bin_max"].max(axis=0)
@@ -186,7 +186,7 @@ def main(argv=None) -> int:
         return 2
     try:
         params = merged_params(args.params, parse_overrides(args.set))
-        from .montecarlo import McScenario
+        from .montecarlo.runner import McScenario
         try:
             mc = McScenario.load(args.scenario)
         except ValueError:

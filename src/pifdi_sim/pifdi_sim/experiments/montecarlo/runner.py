@@ -26,9 +26,9 @@ import yaml
 from pifdi_estimators.isolation import isolate, isolation_scores, severity
 from pifdi_estimators.pipeline import FdiConfig, FdiPipeline
 
-from ..plant.faults import MODES as FAULT_MODES
-from .scenario import GustSpec, TrialSpec, resolve_scenario_path
-from ..plant.simulation import Simulation
+from ...plant.faults import MODES as FAULT_MODES
+from ..scenario import GustSpec, TrialSpec, resolve_scenario_path
+from ...plant.simulation import Simulation
 
 KIND_FAULTY, KIND_FREE = 1, 0
 SEED_STRIDE = 1_000_000
@@ -584,7 +584,7 @@ def build_parser():
     ap.add_argument("--json", metavar="PATH", help="JSON summary path (default: OUT/case2.json)")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--quiet", action="store_true")
-    from ..cli_common import add_params_args
+    from ...cli_common import add_params_args
     add_params_args(ap)
     return ap
 
@@ -610,9 +610,9 @@ def main(argv=None) -> int:
     from pifdi_estimators.airframe import build_airframe
     from pifdi_estimators.params import ParameterError
 
-    from ..cli_common import Progress, parse_overrides, setup_logging
-    from .case1_metrics import write_json
-    from ..plant.simulation import merged_params
+    from ...cli_common import Progress, parse_overrides, setup_logging
+    from ..case1_metrics import write_json
+    from ...plant.simulation import merged_params
 
     args = build_parser().parse_args(argv)
     setup_logging(args.quiet)
@@ -664,7 +664,7 @@ def main(argv=None) -> int:
     print(f"\n{n_faulty + n_free} trials in {wall:.1f} s wall ({m['trials_per_s']:.1f} trials/s)")
     write_csv(out / "trials.csv", faulty, free)
     if not args.no_figures:
-        from .figures import mc_figures
+        from ..figures import mc_figures
         m["figures"] = mc_figures(faulty, m, af.mixer, out)
     jpath = args.json or str(out / "case2.json")
     write_json(jpath, m)

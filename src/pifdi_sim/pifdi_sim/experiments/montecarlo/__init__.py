@@ -1,0 +1,1 @@
+"""The Monte Carlo of the paper (Case 2): ``pifdi-montecarlo``."""
