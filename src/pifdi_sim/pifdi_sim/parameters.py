@@ -226,3 +226,19 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def run_params(extra_files=(), overrides=None, node_name: str | None = None) -> dict[str, Any]:
+    """The parameters of an in-process run: the schema's defaults, then each params file
+    (its ``/**`` section and ``node_name``'s), then ``overrides`` (``--set``), every name and
+    value checked against the schema: a misspelled name raises :class:`ParameterError` with
+    the closest known name."""
+    from pifdi_estimators.params import load_params
+    p = PROJECT_SCHEMA.defaults()
+    for f in extra_files:
+        validate_file(f)
+        p.update(load_params([f], node_name))
+    if overrides:
+        PROJECT_SCHEMA.validate(overrides, where="--set")
+        p.update(overrides)
+    return p

@@ -203,11 +203,10 @@ class Simulation:
 
 def merged_params(extra_files: Sequence[str] = (), overrides: Mapping[str, Any] | None = None,
                   node_name: str | None = None) -> dict[str, Any]:
-    """The project's params files (airframe, sim, fdi) + extra files + overrides."""
-    p = load_params([*default_param_files(), *extra_files], node_name)
-    if overrides:
-        p.update(overrides)
-    return p
+    """The schema's defaults + extra params files + overrides, names and values checked
+    (:func:`pifdi_sim.parameters.run_params`)."""
+    from ..parameters import run_params
+    return run_params(extra_files, overrides, node_name)
 
 
 RECORD_FIELDS = ("t_s", "p_n_m", "v_n_m_s", "euler_rad", "euler_des_rad", "omega_b_rad_s", "wind_n_m_s",
