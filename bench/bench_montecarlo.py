@@ -15,7 +15,8 @@ import os
 import statistics
 import time
 
-from pifdi_sim.experiments.montecarlo.runner import McScenario, make_trials, run_trials
+from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
+from pifdi_sim.experiments.montecarlo.runner import run_trials
 from pifdi_sim.experiments.scenario import Scenario
 from pifdi_sim.plant.simulation import merged_params, run_in_process
 

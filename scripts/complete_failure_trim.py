@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     from scipy.optimize import lsq_linear
     from pifdi_estimators.airframe import build_airframe
     from pifdi_estimators.wind_moment import wind_moment
-    from pifdi_sim.experiments.montecarlo.runner import McScenario, make_trials
+    from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
     from pifdi_sim.plant.simulation import merged_params
     from pifdi_sim.plant.wind.gust import gust_direction_ned
 

@@ -7,7 +7,9 @@ CORE = ["pifdi_estimators.params", "pifdi_estimators.airframe", "pifdi_estimator
         "pifdi_estimators.isolation", "pifdi_estimators.detection", "pifdi_estimators.pipeline",
         "pifdi_estimators.calibration", "pifdi_sim.plant.dynamics", "pifdi_sim.plant.wind", "pifdi_sim.plant.control",
         "pifdi_sim.plant.faults", "pifdi_sim.plant.sensors", "pifdi_sim.plant.simulation",
-        "pifdi_sim.experiments.montecarlo.runner"]
+        "pifdi_sim.experiments.montecarlo.draw", "pifdi_sim.experiments.montecarlo.runner",
+        "pifdi_sim.experiments.montecarlo.metrics", "pifdi_sim.experiments.montecarlo.tables",
+        "pifdi_sim.experiments.montecarlo.cli"]
 
 
 def test_core_modules_do_not_import_rclpy_and_estimators_do_not_import_the_sim():

@@ -64,7 +64,7 @@ def test_without_the_sign_test_a_gain_reads_as_the_mirror_motors_loss():
 
 # ---------------------------------------------------------------- thrust bias on the Monte Carlo
 def test_bias_trials_draw_case2s_trials_with_a_signed_bias():
-    from pifdi_sim.experiments.montecarlo.runner import McScenario, make_trials
+    from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
     loss, bias = McScenario.load("case2"), McScenario.load("case2_bias")
     a = make_trials(loss, 3, 40, True, 6)
     b = make_trials(bias, 3, 40, True, 6, hover_thrust_n=3.27)
@@ -83,7 +83,9 @@ def test_bias_trials_draw_case2s_trials_with_a_signed_bias():
 def test_bias_monte_carlo_isolates_motor_and_sign_and_sizes_the_bias():
     """12 case2_bias trials (robust preset, seed 3): every bias detected, the right motor
     with the right sign (gain or loss), sized in newtons; the metrics count the sign."""
-    from pifdi_sim.experiments.montecarlo.runner import McScenario, make_trials, mc_metrics, run_trials
+    from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
+    from pifdi_sim.experiments.montecarlo.metrics import mc_metrics
+    from pifdi_sim.experiments.montecarlo.runner import run_trials
     p = merged_params(["config/presets/robust.yaml"])
     sc = McScenario.load("case2_bias")
     af = build_airframe(p)
@@ -111,7 +113,7 @@ def test_a_complete_failure_while_another_motor_is_saturated_is_still_declared()
     with one motor's complete-failure signature through: declared 0.085 s after the
     failure, motor 1, complete. (On the 1000 fault-free trials of seed 3: 0 false alarms
     with it, C_moment nominal, x 1.2 and x 0.8 with online calibration.)"""
-    from pifdi_sim.experiments.montecarlo.runner import McScenario, make_trials
+    from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
     mc = McScenario.load("case2_complete")
     trial = make_trials(mc, 2, 7, True, 6)[6]
     assert trial.fault["mode"] == "complete_failure" and trial.fault["motor"] == 1
@@ -134,7 +136,7 @@ def test_a_bias_on_a_lightly_loaded_motor_is_not_taken_for_a_complete_failure():
     ``isolation.complete_failure_min_loss_n`` (2 N, above any bias of the Monte Carlo)
     keeps it a thrust loss, and the motor in use. (Every complete failure of
     case2_complete seeds 2, 5, 6, 7 is still reported complete: 240 / 240.)"""
-    from pifdi_sim.experiments.montecarlo.runner import McScenario, make_trials
+    from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
     mc = McScenario.load("case2_bias")
     af = build_airframe(merged_params())
     trial = make_trials(mc, 2, 181, True, 6, hover_thrust_n=af.hover_thrust_n)[180]

@@ -5,7 +5,9 @@ import copy
 import numpy as np
 import pytest
 
-from pifdi_sim.experiments.montecarlo.runner import McScenario, make_trials, mc_metrics, run_case2, run_trials
+from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
+from pifdi_sim.experiments.montecarlo.metrics import mc_metrics
+from pifdi_sim.experiments.montecarlo.runner import run_case2, run_trials
 from pifdi_sim.experiments.scenario import Scenario
 from pifdi_sim.plant.simulation import merged_params, run_in_process
 
@@ -139,7 +141,7 @@ def test_steady_wind_variant_draws_the_same_trials_without_turbulence_or_gust():
 
 
 def test_closed_loop_metrics_count_the_trials_held_within_the_tolerance():
-    from pifdi_sim.experiments.montecarlo.runner import closed_loop_metrics
+    from pifdi_sim.experiments.montecarlo.metrics import closed_loop_metrics
     nan = np.nan
     faulty = {"reconfigured_t": np.array([5.02, nan, 6.03]), "fault_t": np.array([5.0, 5.5, 6.0]),
               "det_t": np.array([5.01, 5.6, 6.01]), "det_motor": np.array([2, 3, 4]),

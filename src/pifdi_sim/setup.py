@@ -27,7 +27,7 @@ setup(
         "console_scripts": [
             "pifdi-case1 = pifdi_sim.experiments.case1:main",
             "pifdi-calibrate = pifdi_sim.experiments.threshold_calibration:main",
-            "pifdi-montecarlo = pifdi_sim.experiments.montecarlo.runner:main",
+            "pifdi-montecarlo = pifdi_sim.experiments.montecarlo.cli:main",
             "pifdi-report = pifdi_sim.experiments.report:main",
             "pifdi-simulator = pifdi_sim.nodes.simulator_node:main",
             "pifdi-orchestrator = pifdi_sim.graph.orchestrator:cli",

@@ -24,7 +24,10 @@ from pifdi_estimators.params import ParameterError
 from .case1 import metrics_for, trial_record
 from ..cli_common import Progress, add_params_args, parse_overrides, setup_logging
 from .figures import complete_failure_figure, mc_figures, write_case1_figures
-from .montecarlo.runner import McScenario, closed_loop_metrics, mc_metrics, metrics_table, run_case2, table2, write_csv
+from .montecarlo.draw import McScenario
+from .montecarlo.metrics import closed_loop_metrics, mc_metrics
+from .montecarlo.runner import run_case2
+from .montecarlo.tables import metrics_table, table2, write_csv
 from .case1_metrics import results_table, write_json
 from .scenario import load_scenario
 from ..plant.simulation import merged_params, run_in_process

@@ -63,7 +63,8 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     """Fault-free Monte Carlo trials drawn with the scenario's *calibration* seed."""
     from pifdi_estimators.airframe import build_airframe
 
-    from .montecarlo.runner import make_trials, run_trials
+    from .montecarlo.draw import make_trials
+    from .montecarlo.runner import run_trials
     trials = make_trials(mc, mc.calibration_seed, n_trials, False, build_airframe(params).n_motors)
     # nothing may be declared while calibrating: a declaration changes the estimators (the
     # body_3d wind freezes its vertical channel), so the detector is disabled in this pass
@@ -186,7 +187,7 @@ def main(argv=None) -> int:
         return 2
     try:
         params = merged_params(args.params, parse_overrides(args.set))
-        from .montecarlo.runner import McScenario
+        from .montecarlo.draw import McScenario
         try:
             mc = McScenario.load(args.scenario)
         except ValueError:

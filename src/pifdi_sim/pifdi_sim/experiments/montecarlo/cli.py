@@ -1,0 +1,110 @@
+"""``pifdi-montecarlo``: the Monte Carlo of the paper (Case 2) from the command line."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .draw import McScenario
+from .metrics import closed_loop_metrics, mc_metrics
+from .runner import run_case2
+from .tables import metrics_table, table2, write_csv
+
+
+def build_parser():
+    import argparse
+    ap = argparse.ArgumentParser(prog="pifdi-montecarlo", description=(
+        "Case 2: the Monte Carlo of the paper. Runs N faulty and N fault-free randomised trials "
+        "(config/scenarios/case2.yaml) on the batch axis over the machine's cores, prints the "
+        "metrics for PI-FDI and the standard-DOB baseline side by side and Table 2, writes a "
+        "per-trial CSV, a JSON summary and PNG figures."))
+    ap.add_argument("--scenario", default="case2", help="Monte Carlo scenario (default: case2)")
+    ap.add_argument("--trials", type=int, default=None, help="number of faulty trials (default: the scenario's)")
+    ap.add_argument("--fault-free", type=int, default=None, help="number of fault-free trials (default: the scenario's)")
+    ap.add_argument("--seed", type=int, default=None, help="master seed (default: the scenario's evaluation seed)")
+    ap.add_argument("--threshold", type=float, default=None,
+                    help="detector threshold [N m] (default: the scenario's calibrated threshold_n_m)")
+    ap.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    ap.add_argument("--chunk-size", type=int, default=150, help="trials per batch (fixed, so results do not depend on --workers)")
+    ap.add_argument("--out", default="out/case2", help="directory for CSV, JSON and figures (default: out/case2)")
+    ap.add_argument("--json", metavar="PATH", help="JSON summary path (default: OUT/case2.json)")
+    ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--quiet", action="store_true")
+    from ...cli_common import add_params_args
+    add_params_args(ap)
+    return ap
+
+
+def main(argv=None) -> int:
+    import logging
+    import sys
+    import time
+
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.params import ParameterError
+
+    from ...cli_common import Progress, parse_overrides, setup_logging
+    from ..case1_metrics import write_json
+    from ...plant.simulation import merged_params
+
+    args = build_parser().parse_args(argv)
+    setup_logging(args.quiet)
+    log = logging.getLogger("pifdi.montecarlo")
+    try:
+        params = merged_params(args.params, parse_overrides(args.set))
+        sc = McScenario.load(args.scenario)
+        thr = args.threshold if args.threshold is not None else sc.threshold_n_m
+        if thr is None or not np.isfinite(thr) or thr <= 0:
+            raise ValueError(f"no valid threshold: run `pifdi-calibrate --scenario {sc.name} --write` or pass --threshold")
+        n_faulty = sc.n_trials if args.trials is None else args.trials
+        n_free = sc.fault_free_trials if args.fault_free is None else args.fault_free
+        if n_faulty < 1 or n_free < 0:
+            raise ValueError("--trials must be >= 1 and --fault-free >= 0")
+        seed = sc.seed if args.seed is None else args.seed
+        if seed == sc.calibration_seed:
+            raise ValueError("the evaluation seed must differ from the calibration seed")
+        prog = Progress(f"{sc.name}: {n_faulty + n_free} trials", not args.quiet)
+        t0 = time.perf_counter()
+        faulty, free = run_case2(params, sc, n_faulty=n_faulty, n_free=n_free, seed=seed, threshold=thr,
+                                 workers=args.workers, chunk_size=args.chunk_size, progress=prog)
+        prog.done()
+        wall = time.perf_counter() - t0
+    except (ParameterError, ValueError, FileNotFoundError) as exc:
+        log.error("%s", exc)
+        return 2
+    af = build_airframe(params)
+    m = mc_metrics(faulty, free, sc, af.n_motors, thr)
+    closed = closed_loop_metrics(faulty)
+    if closed:
+        m["closed_loop"] = closed
+    from pifdi_estimators.pipeline import FdiConfig
+    fc = FdiConfig.from_params(params)
+    if fc.threshold_mode == "airspeed_schedule":
+        m["schedule"] = {"airspeed_m_s": list(fc.schedule_airspeed_m_s), "threshold_n_m": list(fc.schedule_threshold_n_m),
+                         "axis_weights": list(fc.axis_weights)}
+    m.update(wall_time_s=wall, seed=seed, workers=args.workers, chunk_size=args.chunk_size,
+             trials_per_s=(n_faulty + n_free) / wall)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(metrics_table(m))
+    case1_json = Path("out/case1/case1.json")
+    c1 = None
+    if case1_json.is_file():
+        import json
+        c1 = json.loads(case1_json.read_text())
+    print()
+    print(table2(m, c1))
+    print(f"\n{n_faulty + n_free} trials in {wall:.1f} s wall ({m['trials_per_s']:.1f} trials/s)")
+    write_csv(out / "trials.csv", faulty, free)
+    if not args.no_figures:
+        from ..figures import mc_figures
+        m["figures"] = mc_figures(faulty, m, af.mixer, out)
+    jpath = args.json or str(out / "case2.json")
+    write_json(jpath, m)
+    print(f"per-trial results: {out / 'trials.csv'}; summary: {jpath}")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())
