@@ -1,5 +1,5 @@
 """The estimator nodes read Imu, Odometry and WrenchStamped from their CDR bytes
-(nodes/_cdr.py); what they read must be what rclpy deserializes, field by field."""
+(ros/cdr.py); what they read must be what rclpy deserializes, field by field."""
 import random
 
 import pytest
@@ -8,7 +8,7 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu
 
-from pifdi_estimators.nodes import _cdr
+from pifdi_estimators.ros import cdr
 
 
 def _fill(msg, rng):
@@ -45,7 +45,7 @@ def _same(fast, ref, path="msg"):
 @pytest.mark.parametrize("typ", [Imu, Odometry, WrenchStamped])
 def test_fast_reader_reads_what_rclpy_deserializes(typ):
     rng = random.Random(7)
-    read = _cdr.reader_for(typ)
+    read = cdr.reader_for(typ)
     for _ in range(60):
         buf = serialize_message(_fill(typ(), rng))
         _same(read(buf), deserialize_message(buf, typ))
@@ -53,13 +53,13 @@ def test_fast_reader_reads_what_rclpy_deserializes(typ):
 
 def test_short_or_big_endian_bytes_fall_back_to_rclpy():
     got = []
-    cb = _cdr.raw_callback(Imu, got.append)
+    cb = cdr.raw_callback(Imu, got.append)
     buf = serialize_message(_fill(Imu(), random.Random(1)))
     cb(buf)
     assert isinstance(got[-1].angular_velocity.x, float)
     with pytest.raises(Exception):           # truncated: the fast reader gives up, rclpy raises
         cb(buf[:40])
-    assert _cdr.reader_for(str) is None
+    assert cdr.reader_for(str) is None
 
 
 def test_packed_outputs_deserialize_to_the_message():
@@ -74,13 +74,13 @@ def test_packed_outputs_deserialize_to_the_message():
         m.header.frame_id = frame
         m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = f
         m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = t
-        b = _cdr.wrench_stamped_bytes(ns, frame, f, t)
+        b = cdr.wrench_stamped_bytes(ns, frame, f, t)
         assert len(b) == len(serialize_message(m))       # same layout (rclpy leaves its padding bytes unset)
         _same(deserialize_message(b, WrenchStamped), m)
         v = Vector3Stamped()
         v.header = m.header
         v.vector.x, v.vector.y, v.vector.z = t
-        b = _cdr.vector3_stamped_bytes(ns, frame, t)
+        b = cdr.vector3_stamped_bytes(ns, frame, t)
         assert len(b) == len(serialize_message(v))
         _same(deserialize_message(b, Vector3Stamped), v)
 
@@ -93,6 +93,6 @@ def test_fault_status_head_reads_stamp_motor_and_kind():
                         fault_kind=rng.randint(0, 3), message="x" * rng.randint(0, 30))
         m.header.stamp.sec, m.header.stamp.nanosec = rng.randint(0, 10**6), rng.randint(0, 999_999_999)
         m.header.frame_id = "b" * rng.randint(0, 17)
-        h, motor, kind = _cdr.read_fault_status_head(serialize_message(m))
+        h, motor, kind = cdr.read_fault_status_head(serialize_message(m))
         assert (h.stamp.sec, h.stamp.nanosec, h.frame_id, motor, kind) == (
             m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id, m.faulty_motor, m.fault_kind)

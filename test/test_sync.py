@@ -1,5 +1,5 @@
 """Input pairing of the estimator nodes: exact stamps, and latest values for autopilot topics."""
-from pifdi_estimators.nodes._common import StampSync
+from pifdi_estimators.ros.runner import StampSync
 
 
 def _collect():

@@ -15,7 +15,7 @@ from rclpy.node import Node
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import DobStage, FdiConfig
 
-from . import _common as c
+from ..ros import runner as c
 from .wind_ekf_node import EDGE, input_topics as _wind_topics
 
 NODE_NAME = "dob"

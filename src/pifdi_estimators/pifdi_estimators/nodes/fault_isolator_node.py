@@ -33,8 +33,8 @@ from rclpy.node import Node
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
 
-from . import _common as c
-from ._common import ERROR, OK, STALE, WARN
+from ..ros import runner as c
+from ..ros.runner import ERROR, OK, STALE, WARN
 
 NODE_NAME = "fault_isolator"
 EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "motor_command_units", "thrust_curve.max_thrust_n", "thrust_curve.linear_fraction",

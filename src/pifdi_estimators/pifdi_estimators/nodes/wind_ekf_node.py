@@ -29,7 +29,7 @@ from rclpy.node import Node
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import FdiConfig, WindStage
 
-from . import _common as c
+from ..ros import runner as c
 
 NODE_NAME = "wind_ekf"
 EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "input_frame", "command_source", "motor_command_units", "thrust_curve.max_thrust_n",

@@ -373,7 +373,7 @@ class Orchestrator:
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         t_wall0 = time.monotonic()
         try:
-            from pifdi_estimators.nodes._common import make_executor
+            from pifdi_estimators.ros.runner import make_executor
             from .recording import ALL_TOPICS, RECORDED_TOPICS
             topics = ALL_TOPICS if a.record else RECORDED_TOPICS
             if a.no_truth:

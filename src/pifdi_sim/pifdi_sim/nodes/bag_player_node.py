@@ -24,7 +24,7 @@ import time
 
 from rclpy.node import Node
 
-from pifdi_estimators.nodes import _common as c
+from pifdi_estimators.ros import runner as c
 from pifdi_estimators.params import ParameterError
 
 NODE_NAME = "bag_player"

@@ -32,8 +32,8 @@ import numpy as np
 from rclpy.node import Node
 
 from pifdi_estimators.frames import euler_to_quat, quat_to_rotmat
-from pifdi_estimators.nodes import _cdr
-from pifdi_estimators.nodes import _common as c
+from pifdi_estimators.ros import cdr
+from pifdi_estimators.ros import runner as c
 from pifdi_estimators.params import ParameterError
 
 from ..experiments.scenario import load_scenario
@@ -89,7 +89,7 @@ class SimulatorNode(Node):
         from pifdi_msgs.msg import FaultStatus
         from std_srvs.srv import Trigger
         self.KIND_COMPLETE_FAILURE = FaultStatus.KIND_COMPLETE_FAILURE
-        # raw: only the stamp, motor and kind are read (_cdr; rclpy's full conversion of a
+        # raw: only the stamp, motor and kind are read (cdr; rclpy's full conversion of a
         # FaultStatus costs more than all the simulator's own work per sample)
         self.create_subscription(FaultStatus, "fault_status", self._on_status_bytes, c.data_qos(), raw=True)
         self.samples = None
@@ -264,7 +264,7 @@ class SimulatorNode(Node):
     # -------------------------------------------------------------- callbacks
     def _on_status_bytes(self, buf: bytes) -> None:
         try:
-            header, motor, kind = _cdr.read_fault_status_head(buf)
+            header, motor, kind = cdr.read_fault_status_head(buf)
         except (ValueError, IndexError, struct.error, UnicodeDecodeError):
             from pifdi_msgs.msg import FaultStatus
             from rclpy.serialization import deserialize_message

@@ -678,15 +678,15 @@ class EstimatorNodeBase:
         self.pubs = {name: self.create_publisher(typ, topic, data_qos()) for name, (topic, typ) in est.outputs.items()}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         est.emit = lambda name, msg: self.pubs[name].publish(msg)
-        from . import _cdr
+        from . import cdr
         pubs = self.pubs
         est.emit_wrench = lambda name, ns, frame, torque, force=(0.0, 0.0, 0.0): pubs[name].publish(
-            _cdr.wrench_stamped_bytes(ns, frame, force, torque))
-        est.emit_vector3 = lambda name, ns, frame, v: pubs[name].publish(_cdr.vector3_stamped_bytes(ns, frame, v))
+            cdr.wrench_stamped_bytes(ns, frame, force, torque))
+        est.emit_vector3 = lambda name, ns, frame, v: pubs[name].publish(cdr.vector3_stamped_bytes(ns, frame, v))
         for key, (topic, typ) in est.input_types.items():
             qos = input_qos(opts[qos_param(topic)])
-            if _cdr.reader_for(typ) is not None:     # read from the CDR bytes (see _cdr: rclpy's conversion costs more)
-                sub = self.create_subscription(typ, topic, _cdr.raw_callback(typ, est.handler(key)), qos, raw=True)
+            if cdr.reader_for(typ) is not None:     # read from the CDR bytes (see cdr: rclpy's conversion costs more)
+                sub = self.create_subscription(typ, topic, cdr.raw_callback(typ, est.handler(key)), qos, raw=True)
             else:
                 sub = self.create_subscription(typ, topic, est.handler(key), qos)
             est.front.set_topic(key, sub.topic_name)
@@ -728,11 +728,11 @@ class Estimator:
         return lambda msg: push(key, msg)
 
     def emit_wrench(self, name: str, ns: int, frame_id: str, torque, force=(0.0, 0.0, 0.0)) -> None:
-        """Emit a WrenchStamped output (the node publishes it as packed CDR, see _cdr)."""
+        """Emit a WrenchStamped output (the node publishes it as packed CDR, see cdr)."""
         self.emit(name, wrench_stamped(header(stamp_from_ns(ns), frame_id), torque, force))
 
     def emit_vector3(self, name: str, ns: int, frame_id: str, v) -> None:
-        """Emit a Vector3Stamped output (the node publishes it as packed CDR, see _cdr)."""
+        """Emit a Vector3Stamped output (the node publishes it as packed CDR, see cdr)."""
         from geometry_msgs.msg import Vector3Stamped
         m = Vector3Stamped(header=header(stamp_from_ns(ns), frame_id))
         vec_to_msg(v, m.vector)
