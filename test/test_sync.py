@@ -1,5 +1,5 @@
 """Input pairing of the estimator nodes: exact stamps, and latest values for autopilot topics."""
-from pifdi_estimators.ros.runner import StampSync
+from pifdi_estimators.ros.sync import StampSync
 
 
 def _collect():

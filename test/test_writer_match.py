@@ -37,7 +37,7 @@ def ctx(monkeypatch):
 
 
 def test_parse_outputs_status_ignores_other_statuses():
-    from pifdi_estimators.ros.runner import OK, diagnostic_status, parse_outputs_status
+    from pifdi_estimators.ros.diagnostics import OK, diagnostic_status, parse_outputs_status
     assert parse_outputs_status(diagnostic_status(OK, "dob: input /imu", "ok", [("rate_hz", "500")], "x")) is None
     got = parse_outputs_status(diagnostic_status(OK, "dob: outputs", "", [("/disturbance", 2)], "x"))
     assert got == ("dob", {"/disturbance": 2})
@@ -48,7 +48,8 @@ def test_watch_waits_for_the_writers_own_match(ctx):
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from geometry_msgs.msg import WrenchStamped
-    from pifdi_estimators.ros.runner import OutputsReporter, data_qos, writers_matched
+    from pifdi_estimators.ros.diagnostics import OutputsReporter, writers_matched
+    from pifdi_estimators.ros.qos import data_qos
     from pifdi_sim.graph.recording import WriterMatchWatch
     talker = Node("talker", context=ctx)
     pub = talker.create_publisher(WrenchStamped, "/w_test", data_qos())

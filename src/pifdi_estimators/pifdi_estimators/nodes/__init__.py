@@ -6,7 +6,7 @@ One node class per module, one console script per node:
     pifdi-dob             dob_node.DobNode                (DobStage)
     pifdi-fault-isolator  fault_isolator_node.FaultIsolatorNode (IsolatorStage)
 
-:mod:`._common` holds what every node shares: parameter declaration from the project's
-params files, exact-stamp pairing of input topics, message <-> array conversions, QoS
-and the main() wrapper. See docs/ros_graph.md.
+What every node shares (parameter declaration from the project's params files,
+exact-stamp pairing of input topics, message <-> array conversions, QoS, /diagnostics
+and the main() wrapper) is in :mod:`pifdi_estimators.ros`. See docs/ros_graph.md.
 """

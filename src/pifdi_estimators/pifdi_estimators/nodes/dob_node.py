@@ -15,7 +15,10 @@ from rclpy.node import Node
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import DobStage, FdiConfig
 
-from ..ros import runner as c
+from ..ros.conversions import (FRAME_BODY, imu_from_msg, motor_thrusts_from_msg, thrust_curve_from,
+                               wrench_cmd_from_msg_frame)
+from ..ros.parameters import declare_model_parameters, node_options
+from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 from .wind_ekf_node import EDGE, input_topics as _wind_topics
 
 NODE_NAME = "dob"
@@ -25,7 +28,7 @@ def input_topics(opts) -> tuple[str, ...]:
     return tuple(t for t in _wind_topics(opts) if t != "odom")
 
 
-class DobEstimator(c.Estimator):
+class DobEstimator(Estimator):
     node_name = NODE_NAME
 
     def __init__(self, params, opts, log, node_name=None):
@@ -37,14 +40,14 @@ class DobEstimator(c.Estimator):
         self.stage = DobStage(self.af, cfg, 1)
         frame = opts.get("input_frame", "frd_ned")
         self.input_types = {"imu": ("imu", Imu)}
-        self.extractors = {"imu": lambda m: c.imu_from_msg(m, frame)[0]}
+        self.extractors = {"imu": lambda m: imu_from_msg(m, frame)[0]}
         if opts.get("command_source", "wrench") == "wrench":
             self.input_types["cmd"] = ("cmd_wrench", WrenchStamped)
-            self.extractors["cmd"] = lambda m: c.wrench_cmd_from_msg_frame(m.wrench, frame)
+            self.extractors["cmd"] = lambda m: wrench_cmd_from_msg_frame(m.wrench, frame)
         else:
-            curve, units, A = c.thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"), self.af.allocation
+            curve, units, A = thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"), self.af.allocation
             self.input_types["cmd"] = ("motor_commands", MotorCommands)
-            self.extractors["cmd"] = lambda m: c.motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
+            self.extractors["cmd"] = lambda m: motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
         self.outputs = {"disturbance": ("disturbance", WrenchStamped)}
         super().__init__(opts, log, cfg.rate_hz, node_name)
 
@@ -53,14 +56,14 @@ class DobEstimator(c.Estimator):
 
     def step(self, ns, v) -> None:
         d = self.stage.step(ns * 1e-9, v["imu"], v["cmd"])
-        self.emit_wrench("disturbance", ns, c.FRAME_BODY, d[0])
+        self.emit_wrench("disturbance", ns, FRAME_BODY, d[0])
 
 
-class DobNode(Node, c.EstimatorNodeBase):
+class DobNode(Node, EstimatorNodeBase):
     def __init__(self):
         super().__init__(NODE_NAME)
-        params = c.declare_model_parameters(self, ("airframe", "fdi", "dob"))
-        opts = c.node_options(self, EDGE, input_topics)
+        params = declare_model_parameters(self, ("airframe", "fdi", "dob"))
+        opts = node_options(self, EDGE, input_topics)
         est = DobEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)
         self.get_logger().info(f"DOB ready (tau {est.stage.cfg.dob_tau_s} s; inputs {opts['input_frame']}, "
@@ -68,7 +71,7 @@ class DobNode(Node, c.EstimatorNodeBase):
 
 
 def main(args=None) -> int:
-    return c.run_node(NODE_NAME, DobNode, args)
+    return run_node(NODE_NAME, DobNode, args)
 
 
 if __name__ == "__main__":

@@ -33,8 +33,11 @@ from rclpy.node import Node
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
 
-from ..ros import runner as c
-from ..ros.runner import ERROR, OK, STALE, WARN
+from ..ros.conversions import (FRAME_BODY, header, motor_thrusts_from_msg, stamp_from_ns, stamp_s, thrust_curve_from,
+                               to_stamp, vec_from_msg, vec_to_msg)
+from ..ros.diagnostics import ERROR, OK, STALE, WARN, diagnostic_status
+from ..ros.parameters import declare_model_parameters, node_options
+from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 
 NODE_NAME = "fault_isolator"
 EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "motor_command_units", "thrust_curve.max_thrust_n", "thrust_curve.linear_fraction",
@@ -45,7 +48,7 @@ def input_topics(opts) -> tuple[str, ...]:
     return ("disturbance", "wind_moment", "motor_commands", "air_data")
 
 
-class IsolatorEstimator(c.Estimator):
+class IsolatorEstimator(Estimator):
     node_name = NODE_NAME
 
     def __init__(self, params, opts, log, node_name=None):
@@ -55,12 +58,12 @@ class IsolatorEstimator(c.Estimator):
         self.cfg = FdiConfig.from_params(params)
         self.stage = IsolatorStage(self.af, self.cfg, 1)
         self.FaultStatus = FaultStatus
-        curve, units = c.thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton")
+        curve, units = thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton")
         self.input_types = {"dist": ("disturbance", WrenchStamped), "wind": ("wind_moment", WrenchStamped),
                             "motors": ("motor_commands", MotorCommands)}
-        self.extractors = {"dist": lambda m: c.vec_from_msg(m.wrench.torque),
-                           "wind": lambda m: c.vec_from_msg(m.wrench.torque),
-                           "motors": lambda m: c.motor_thrusts_from_msg(m, units, curve, self.af.n_motors)}
+        self.extractors = {"dist": lambda m: vec_from_msg(m.wrench.torque),
+                           "wind": lambda m: vec_from_msg(m.wrench.torque),
+                           "motors": lambda m: motor_thrusts_from_msg(m, units, curve, self.af.n_motors)}
         if self.cfg.needs_air_data:
             self.input_types["air"] = ("air_data", AirData)
             self.extractors["air"] = lambda m: (float(m.airspeed_m_s), float(m.thrust_deficit_n))
@@ -86,13 +89,13 @@ class IsolatorEstimator(c.Estimator):
                                   thrust_deficit_n=np.array([air[1]]))
         self.samples += 1
         FaultStatus = self.FaultStatus
-        s = FaultStatus(header=c.header(c.stamp_from_ns(ns), c.FRAME_BODY))
+        s = FaultStatus(header=header(stamp_from_ns(ns), FRAME_BODY))
         detected = bool(iso.detected[0])
         s.detected = detected
         s.state = FaultStatus.STATE_FAULT if detected else (FaultStatus.STATE_OK if iso.armed
                                                             else FaultStatus.STATE_NO_DATA)
         s.isolation_scores = [float(x) for x in iso.scores[0]]
-        c.vec_to_msg(iso.d_fault_n_m[0], s.residual_n_m)
+        vec_to_msg(iso.d_fault_n_m[0], s.residual_n_m)
         s.residual_norm_n_m = float(iso.residual_norm_n_m[0])
         s.threshold_n_m = float(iso.threshold_n_m[0])          # the threshold in force (scheduled or fixed)
         s.fault_kind = int(iso.fault_kind[0])
@@ -100,7 +103,7 @@ class IsolatorEstimator(c.Estimator):
             s.faulty_motor = int(iso.motor_idx[0]) + 1
             s.severity_fraction = float(iso.severity_fraction[0])
             s.severity_n = float(iso.severity_n[0])
-            s.detection_time = c.to_stamp(float(iso.detection_time_s[0]))
+            s.detection_time = to_stamp(float(iso.detection_time_s[0]))
             what = {FaultStatus.KIND_GAIN: "thrust gain", FaultStatus.KIND_COMPLETE_FAILURE: "complete failure"}.get(
                 s.fault_kind, "thrust fault")
             s.message = (f"{what} on motor {s.faulty_motor}: {100 * s.severity_fraction:.1f} % "
@@ -111,7 +114,7 @@ class IsolatorEstimator(c.Estimator):
             s.message = "no fault"
         if bool(iso.new_detection[0]):
             self.log.error(s.message)
-        self.emit_wrench("fault_residual", ns, c.FRAME_BODY, iso.d_fault_n_m[0])
+        self.emit_wrench("fault_residual", ns, FRAME_BODY, iso.d_fault_n_m[0])
         self.emit("fault_status", s)
         self.last = s
         if self.fault_level(time.monotonic()) != self.level:
@@ -123,8 +126,8 @@ class IsolatorEstimator(c.Estimator):
         if not stale or not self.front.ever_received():
             return []
         FaultStatus = self.FaultStatus
-        s = FaultStatus(header=c.header(c.stamp_from_ns(max(st.last_ns or 0 for st in self.front.stats.values())),
-                                        c.FRAME_BODY))
+        s = FaultStatus(header=header(stamp_from_ns(max(st.last_ns or 0 for st in self.front.stats.values())),
+                                      FRAME_BODY))
         s.state = FaultStatus.STATE_NO_DATA
         s.detected = False
         s.threshold_n_m = float(self.stage.threshold_n_m)
@@ -166,15 +169,15 @@ class IsolatorEstimator(c.Estimator):
               ("severity_n", f"{s.severity_n:.4f}" if s else "0"),
               ("residual", f"{s.residual_norm_n_m:.4f}" if s else "nan"),
               ("threshold", f"{s.threshold_n_m:.4f}" if s else f"{self.stage.threshold_n_m:.4f}"),
-              ("detection_time", f"{c.stamp_s(s.detection_time):.4f}" if s and s.detected else "none"),
+              ("detection_time", f"{stamp_s(s.detection_time):.4f}" if s and s.detected else "none"),
               ("scores", " ".join(f"{x:+.3f}" for x in s.isolation_scores) if s else ""),
-              ("last_stamp", f"{c.stamp_s(s.header.stamp):.4f}" if s else "none"),
+              ("last_stamp", f"{stamp_s(s.header.stamp):.4f}" if s else "none"),
               ("samples", str(self.samples)),
               ("dropped_input_sets", str(self.front.sync.dropped)),
               ("resets", str(self.front.resets))]
         self.level = level
         self.dropped_reported = self.front.sync.dropped
-        out = [c.diagnostic_status(level, f"{self.node_name}: fault isolation", msg, kv, self.hardware_id)]
+        out = [diagnostic_status(level, f"{self.node_name}: fault isolation", msg, kv, self.hardware_id)]
         if self.stage.rls is not None:
             out.append(self.calibration_status())
         return out + super().diagnostics(now)
@@ -209,14 +212,14 @@ class IsolatorEstimator(c.Estimator):
               ("axes", " ".join(f"{a}:{'converged' if v else 'converging' if e else 'not excited'}"
                                 for a, e, v in zip(axes, excited, converged))),
               ("learning", "true" if learning else "false"), ("updates", str(int(rls.updates[0])))]
-        return c.diagnostic_status(level, f"{self.node_name}: wind-moment calibration", msg, kv, self.hardware_id)
+        return diagnostic_status(level, f"{self.node_name}: wind-moment calibration", msg, kv, self.hardware_id)
 
 
-class FaultIsolatorNode(Node, c.EstimatorNodeBase):
+class FaultIsolatorNode(Node, EstimatorNodeBase):
     def __init__(self):
         super().__init__(NODE_NAME)
-        params = c.declare_model_parameters(self, ("airframe", "fdi", "detector", "isolation", "calibration"))
-        opts = c.node_options(self, EDGE, input_topics)
+        params = declare_model_parameters(self, ("airframe", "fdi", "detector", "isolation", "calibration"))
+        opts = node_options(self, EDGE, input_topics)
         est = IsolatorEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)
         est.on_level_change = self.publish_diagnostics
@@ -228,7 +231,7 @@ class FaultIsolatorNode(Node, c.EstimatorNodeBase):
 
 
 def main(args=None) -> int:
-    return c.run_node(NODE_NAME, FaultIsolatorNode, args)
+    return run_node(NODE_NAME, FaultIsolatorNode, args)
 
 
 if __name__ == "__main__":

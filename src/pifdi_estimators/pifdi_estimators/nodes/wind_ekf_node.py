@@ -7,7 +7,7 @@ allocation matrix — pairs them by exact stamp, calls
 :class:`pifdi_estimators.pipeline.WindStage` and publishes ``wind_velocity``
 (geometry_msgs/Vector3Stamped, NED, m/s) and ``wind_moment`` (WrenchStamped, torque =
 d_wind FRD, N m), both with the input stamp. ``input_frame: flu_enu`` converts REP-103
-inputs at the edge; bad samples are rejected before the core (see _common.InputFrontEnd);
+inputs at the edge; bad samples are rejected before the core (see ros.sync.InputFrontEnd);
 /diagnostics has one status per input.
 
 With ``wind_ekf.measurement: body_3d`` the node also subscribes ``fault_status``
@@ -29,7 +29,11 @@ from rclpy.node import Node
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import FdiConfig, WindStage
 
-from ..ros import runner as c
+from ..ros.conversions import (FRAME_BODY, FRAME_WORLD, header, imu_from_msg, motor_thrusts_from_msg, stamp_from_ns,
+                               thrust_curve_from, vec_to_msg, velocity_ned_from_odom, wrench_cmd_from_msg_frame)
+from ..ros.parameters import declare_model_parameters, node_options
+from ..ros.qos import input_qos
+from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 
 NODE_NAME = "wind_ekf"
 EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "input_frame", "command_source", "motor_command_units", "thrust_curve.max_thrust_n",
@@ -41,7 +45,7 @@ def input_topics(opts) -> tuple[str, ...]:
     return ("imu", "odom", "cmd_wrench" if opts.get("command_source", "wrench") == "wrench" else "motor_commands")
 
 
-class WindEstimator(c.Estimator):
+class WindEstimator(Estimator):
     node_name = NODE_NAME
 
     def __init__(self, params, opts, log, node_name=None):
@@ -54,15 +58,15 @@ class WindEstimator(c.Estimator):
         self.stage = WindStage(self.af, cfg, 1)
         frame = opts.get("input_frame", "frd_ned")
         self.input_types = {"imu": ("imu", Imu), "odom": ("odom", Odometry)}
-        self.extractors = {"imu": lambda m: c.imu_from_msg(m, frame)[1:],
-                           "odom": lambda m: c.velocity_ned_from_odom(m, frame)}
+        self.extractors = {"imu": lambda m: imu_from_msg(m, frame)[1:],
+                           "odom": lambda m: velocity_ned_from_odom(m, frame)}
         if opts.get("command_source", "wrench") == "wrench":
             self.input_types["cmd"] = ("cmd_wrench", WrenchStamped)
-            self.extractors["cmd"] = lambda m: c.wrench_cmd_from_msg_frame(m.wrench, frame)
+            self.extractors["cmd"] = lambda m: wrench_cmd_from_msg_frame(m.wrench, frame)
         else:
-            curve, units, A = c.thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"), self.af.allocation
+            curve, units, A = thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"), self.af.allocation
             self.input_types["cmd"] = ("motor_commands", MotorCommands)
-            self.extractors["cmd"] = lambda m: c.motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
+            self.extractors["cmd"] = lambda m: motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
         self.outputs = {"wind_velocity": ("wind_velocity", Vector3Stamped), "wind_moment": ("wind_moment", WrenchStamped)}
         self.AirData = AirData if cfg.ekf_publish_air_data else None
         if self.AirData is not None:
@@ -89,33 +93,33 @@ class WindEstimator(c.Estimator):
         f_b, q = v["imu"]
         wind, d_wind = self.stage.step(ns * 1e-9, f_b, q, v["odom"], v["cmd"], fault_declared=self.fault_declared,
                                        lost_thrust_n=self.lost_thrust_n)
-        self.emit_vector3("wind_velocity", ns, c.FRAME_WORLD, wind[0])
-        self.emit_wrench("wind_moment", ns, c.FRAME_BODY, d_wind[0])
+        self.emit_vector3("wind_velocity", ns, FRAME_WORLD, wind[0])
+        self.emit_wrench("wind_moment", ns, FRAME_BODY, d_wind[0])
         if self.AirData is not None:
-            a = self.AirData(header=c.header(c.stamp_from_ns(ns), c.FRAME_WORLD), airspeed_m_s=float(self.stage.airspeed_m_s[0]),
+            a = self.AirData(header=header(stamp_from_ns(ns), FRAME_WORLD), airspeed_m_s=float(self.stage.airspeed_m_s[0]),
                              thrust_deficit_n=float(self.stage.thrust_deficit_n[0]),
                              vertical_frozen=bool(self.stage.three_d and self.fault_declared[0]
                                                   and not np.isfinite(self.lost_thrust_n[0])))
-            c.vec_to_msg(wind[0], a.wind_n_m_s)
+            vec_to_msg(wind[0], a.wind_n_m_s)
             self.emit("air_data", a)
 
 
-class WindEkfNode(Node, c.EstimatorNodeBase):
+class WindEkfNode(Node, EstimatorNodeBase):
     def __init__(self):
         super().__init__(NODE_NAME)
-        params = c.declare_model_parameters(self, ("airframe", "fdi", "wind_ekf"))
-        opts = c.node_options(self, EDGE, input_topics)
+        params = declare_model_parameters(self, ("airframe", "fdi", "wind_ekf"))
+        opts = node_options(self, EDGE, input_topics)
         est = WindEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)
         if est.needs_fault_status:
             from pifdi_msgs.msg import FaultStatus
-            self.create_subscription(FaultStatus, "fault_status", est.on_fault_status, c.input_qos("reliable", 10))
+            self.create_subscription(FaultStatus, "fault_status", est.on_fault_status, input_qos("reliable", 10))
         self.get_logger().info(f"wind EKF ready ({est.stage.cfg.ekf_backend}, {est.stage.cfg.ekf_measurement}; "
                                f"inputs {opts['input_frame']}, command from {opts['command_source']})")
 
 
 def main(args=None) -> int:
-    return c.run_node(NODE_NAME, WindEkfNode, args)
+    return run_node(NODE_NAME, WindEkfNode, args)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ nav_msgs/Odometry (two 36-element covariances), 53 us for a sensor_msgs/Imu, 43 
 geometry_msgs/WrenchStamped, against 1-3 us to unpack the same bytes with :mod:`struct`.
 At 500 Hz that is a fifth of a core for the graph. The nodes therefore subscribe these
 types raw and read them here into light objects with the attributes the extractors of
-:mod:`.runner` use (``header.stamp.sec``, ``angular_velocity.x``, ...), so the
+:mod:`.conversions` use (``header.stamp.sec``, ``angular_velocity.x``, ...), so the
 extractors, and what they compute, stay exactly the same. Likewise they publish their
 WrenchStamped and Vector3Stamped outputs as bytes packed here (building the message
 object and converting it costs about 25 us more each).

@@ -158,7 +158,7 @@ def decode_bag(path, topics: Iterable[str] | None = None) -> dict[str, list]:
 
 def message_time_ns(topic: str, msg) -> int | None:
     """The time a message is stored under: its header stamp (``/clock``: its clock)."""
-    from pifdi_estimators.ros.runner import stamp_ns
+    from pifdi_estimators.ros.conversions import stamp_ns
     if hasattr(msg, "header"):
         return stamp_ns(msg.header.stamp)
     if hasattr(msg, "clock"):

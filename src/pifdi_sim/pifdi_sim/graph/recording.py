@@ -19,7 +19,8 @@ import numpy as np
 from rclpy.node import Node
 
 from pifdi_estimators.frames import quat_to_euler, quat_to_rotmat
-from pifdi_estimators.ros.runner import data_qos, stamp_ns, stamp_s
+from pifdi_estimators.ros.conversions import stamp_ns, stamp_s
+from pifdi_estimators.ros.qos import data_qos
 from pifdi_estimators.pipeline import FdiConfig, StandardDobDetector
 
 
@@ -97,7 +98,7 @@ class WriterMatchWatch:
     writer in another process matches a reader only when *its* participant discovered
     it, and a reliable, volatile writer drops what it publishes before that. Every pifdi
     node reports its writers' own matched counts in a ``"<node>: outputs"`` status on
-    /diagnostics (:func:`pifdi_estimators.ros.runner.outputs_status`); this watch
+    /diagnostics (:func:`pifdi_estimators.ros.diagnostics.outputs_status`); this watch
     subscribes to /diagnostics on ``node`` and compares them with the harness's view."""
 
     def __init__(self, node: Node, nodes):
@@ -107,7 +108,7 @@ class WriterMatchWatch:
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, data_qos(100))
 
     def _on_diag(self, arr) -> None:
-        from pifdi_estimators.ros.runner import parse_outputs_status
+        from pifdi_estimators.ros.diagnostics import parse_outputs_status
         for st in arr.status:
             got = parse_outputs_status(st)
             if got is not None:

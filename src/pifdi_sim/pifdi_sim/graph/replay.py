@@ -75,7 +75,7 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
 
     Returns {topic: {stamp_ns: message}} like GraphRecorder.decode(): the estimators'
     outputs plus the bag's truth topics."""
-    from pifdi_estimators.ros.runner import edge_defaults, check_edge_options
+    from pifdi_estimators.ros.parameters import edge_defaults, check_edge_options
     from pifdi_estimators.nodes.dob_node import DobEstimator
     from pifdi_estimators.nodes.fault_isolator_node import IsolatorEstimator
     from pifdi_estimators.nodes.wind_ekf_node import WindEstimator
@@ -345,7 +345,7 @@ def main(argv=None) -> int:
 def _lock_stamps(bag, topic) -> list[int]:
     """Header stamps [ns] of the bag's lockstep topic (the samples the graph must answer)."""
     from rclpy.serialization import deserialize_message
-    from pifdi_estimators.ros.runner import stamp_ns
+    from pifdi_estimators.ros.conversions import stamp_ns
     from .bags import read_bag, ros_class
     out, cls = [], None
     for _, msgtype, _, data in read_bag(bag, [topic]):

@@ -24,8 +24,12 @@ import time
 
 from rclpy.node import Node
 
-from pifdi_estimators.ros import runner as c
 from pifdi_estimators.params import ParameterError
+from pifdi_estimators.ros.conversions import stamp_from_ns, stamp_ns
+from pifdi_estimators.ros.diagnostics import OutputsReporter, wait_for_writers
+from pifdi_estimators.ros.parameters import declare
+from pifdi_estimators.ros.qos import QOS_KINDS, data_qos, input_qos
+from pifdi_estimators.ros.runner import EXIT_OK, run_node
 
 NODE_NAME = "bag_player"
 
@@ -38,21 +42,21 @@ class BagPlayerNode(Node):
         from pifdi_msgs.msg import FaultStatus
         from std_srvs.srv import Trigger
         from ..graph.bags import INPUT_TOPICS, bag_topics, parse_topic_map, read_bag, ros_class
-        self.bag = c.declare(self, "bag", "", "rosbag2 bag directory (or file) to play")
-        topics = list(c.declare(self, "topics", list(INPUT_TOPICS), "bag topics to publish (names in the bag)"))
-        tmap = list(c.declare(self, "topic_map", [""], "renames, FROM:=TO (bag name := published name)"))
-        self.qos_kind = c.declare(self, "qos", "reliable", "QoS of the published topics: reliable | best_effort")
-        self.pacing = c.declare(self, "pacing", "lockstep", "lockstep | realtime")
-        self.rate = c.declare(self, "rate", 1.0, "realtime pacing: bag seconds per wall second [-]")
-        self.lock_topic = c.declare(self, "lockstep_topic", "/imu",
-                                    "lockstep: the (published) topic whose stamps are waited for on fault_status")
-        self.timeout_s = c.declare(self, "lockstep_timeout_s", 2.0,
-                                   "lockstep: move on when fault_status of a sample does not come within this [s]")
-        self.autostart = c.declare(self, "autostart", False, "start at once instead of waiting for ~/start")
+        self.bag = declare(self, "bag", "", "rosbag2 bag directory (or file) to play")
+        topics = list(declare(self, "topics", list(INPUT_TOPICS), "bag topics to publish (names in the bag)"))
+        tmap = list(declare(self, "topic_map", [""], "renames, FROM:=TO (bag name := published name)"))
+        self.qos_kind = declare(self, "qos", "reliable", "QoS of the published topics: reliable | best_effort")
+        self.pacing = declare(self, "pacing", "lockstep", "lockstep | realtime")
+        self.rate = declare(self, "rate", 1.0, "realtime pacing: bag seconds per wall second [-]")
+        self.lock_topic = declare(self, "lockstep_topic", "/imu",
+                                  "lockstep: the (published) topic whose stamps are waited for on fault_status")
+        self.timeout_s = declare(self, "lockstep_timeout_s", 2.0,
+                                 "lockstep: move on when fault_status of a sample does not come within this [s]")
+        self.autostart = declare(self, "autostart", False, "start at once instead of waiting for ~/start")
         if not self.bag:
             raise ParameterError("bag", "a bag path is required")
-        if self.qos_kind not in c.QOS_KINDS:
-            raise ParameterError("qos", f"must be one of {', '.join(c.QOS_KINDS)}, got {self.qos_kind!r}")
+        if self.qos_kind not in QOS_KINDS:
+            raise ParameterError("qos", f"must be one of {', '.join(QOS_KINDS)}, got {self.qos_kind!r}")
         if self.pacing not in ("lockstep", "realtime"):
             raise ParameterError("pacing", f"must be lockstep or realtime, got {self.pacing!r}")
         if not (isinstance(self.rate, (int, float)) and self.rate > 0):
@@ -65,7 +69,7 @@ class BagPlayerNode(Node):
         missing = [t for t in topics if t not in available]
         if missing:
             raise ParameterError("topics", f"not in the bag: {', '.join(missing)} (it has {', '.join(sorted(available))})")
-        qos = c.input_qos(self.qos_kind, 100)
+        qos = input_qos(self.qos_kind, 100)
         self.pubs = {}
         for t in topics:
             self.pubs[t] = self.create_publisher(ros_class(available[t]), mapping.get(t, t), qos)
@@ -79,21 +83,21 @@ class BagPlayerNode(Node):
             stamp = None
             if self.out_name[topic] == self.lock_topic:
                 lock_cls = lock_cls or ros_class(msgtype)
-                stamp = c.stamp_ns(deserialize_message(data, lock_cls).header.stamp)
+                stamp = stamp_ns(deserialize_message(data, lock_cls).header.stamp)
             self.items.append((topic, t_ns, data, stamp))
         self.status_ns = -1
         self.n_status = 0
-        self.create_subscription(FaultStatus, "fault_status", self._on_status, c.data_qos())
+        self.create_subscription(FaultStatus, "fault_status", self._on_status, data_qos())
         self.started = bool(self.autostart)
         self.create_service(Trigger, "~/start", self._on_start)
-        self.outputs_report = c.OutputsReporter(self, self.pubs.values())
+        self.outputs_report = OutputsReporter(self, self.pubs.values())
         self.get_logger().info(f"bag {self.bag}: {len(self.items)} messages on {', '.join(self.out_name.values())}; "
                                f"pacing {self.pacing}, QoS {self.qos_kind}")
 
     def _on_status(self, msg) -> None:
         if not msg.message.startswith("no data"):
             self.n_status += 1
-            self.status_ns = max(self.status_ns, c.stamp_ns(msg.header.stamp))
+            self.status_ns = max(self.status_ns, stamp_ns(msg.header.stamp))
 
     def _on_start(self, request, response):
         if self.started:
@@ -107,7 +111,7 @@ class BagPlayerNode(Node):
         log = self.get_logger()
         while not self.started:
             executor.spin_once(timeout_sec=0.1)
-        if not c.wait_for_writers(self, executor, list(self.pubs.values()), timeout_s=30.0):
+        if not wait_for_writers(self, executor, list(self.pubs.values()), timeout_s=30.0):
             log.warn("some of the bag's topics have no subscriber after 30 s; playing anyway")
         t_settle = time.monotonic() + 0.5
         while time.monotonic() < t_settle:
@@ -133,7 +137,7 @@ class BagPlayerNode(Node):
                 while (now := time.monotonic()) < target:
                     executor.spin_once(timeout_sec=target - now)
             if last_clock is None or t_ns > last_clock:
-                clk.clock = c.stamp_from_ns(t_ns)
+                clk.clock = stamp_from_ns(t_ns)
                 self.pub_clock.publish(clk)
                 last_clock = t_ns
             self.pubs[topic].publish(data)
@@ -146,11 +150,11 @@ class BagPlayerNode(Node):
         wall = time.monotonic() - wall0
         log.info(f"bag finished: {len(self.items)} messages in {wall:.2f} s wall, fault_status received "
                  f"{self.n_status}" + (f", lockstep timeouts {timeouts}" if timeouts else ""))
-        return c.EXIT_OK
+        return EXIT_OK
 
 
 def main(args=None) -> int:
-    return c.run_node(NODE_NAME, BagPlayerNode, args, spin=lambda node, ex: node.run(ex))
+    return run_node(NODE_NAME, BagPlayerNode, args, spin=lambda node, ex: node.run(ex))
 
 
 if __name__ == "__main__":

@@ -32,9 +32,13 @@ import numpy as np
 from rclpy.node import Node
 
 from pifdi_estimators.frames import euler_to_quat, quat_to_rotmat
-from pifdi_estimators.ros import cdr
-from pifdi_estimators.ros import runner as c
 from pifdi_estimators.params import ParameterError
+from pifdi_estimators.ros import cdr
+from pifdi_estimators.ros.conversions import FRAME_BODY, FRAME_WORLD, quat_to_msg, stamp_ns, to_stamp, vec_to_msg
+from pifdi_estimators.ros.diagnostics import OutputsReporter, wait_for_writers
+from pifdi_estimators.ros.parameters import declare, declare_model_parameters
+from pifdi_estimators.ros.qos import data_qos
+from pifdi_estimators.ros.runner import EXIT_ERROR, EXIT_OK, run_node
 
 from ..experiments.scenario import load_scenario
 from ..plant.simulation import Simulation
@@ -45,24 +49,24 @@ NODE_NAME = "simulator"
 class SimulatorNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
-        params = c.declare_model_parameters(self, ("airframe", "truth", "sim", "sensors", "controller"))
-        scen = c.declare(self, "scenario", "case1", "scenario name in config/scenarios or path to a scenario YAML")
-        seed = c.declare(self, "seed", -1, "trial seed; -1 = the scenario's own seed")
-        dur = c.declare(self, "duration_s", -1.0, "stop after this much simulated time [s]; <= 0 = the scenario's")
-        self.pacing = c.declare(self, "pacing", "lockstep", "lockstep | realtime")
-        self.factor = c.declare(self, "realtime_factor", 1.0, "realtime pacing: simulated seconds per wall second [-]")
-        self.timeout_s = c.declare(self, "lockstep_timeout_s", 10.0,
-                                   "lockstep: give up (exit 1) when fault_status of a sample does not arrive within this [s]")
-        self.autostart = c.declare(self, "autostart", False, "start at once instead of waiting for ~/start")
-        self.precompute = c.declare(self, "precompute", False,
-                                    "simulate the whole trial and serialize its messages before starting (the plant "
-                                    "does not depend on the estimators), so publication is not limited by the "
-                                    "plant's or the message conversion's cost")
-        self.publish_truth = c.declare(self, "publish_truth", True,
-                                       "publish the truth topics and attitude_setpoint (evaluation only); false = "
-                                       "only what an autopilot gives the estimators, as in deployment")
-        self.clock_rate_hz = c.declare(self, "clock_rate_hz", 0.0,
-                                       "publish /clock at most this often in simulated time [Hz]; 0 = every IMU sample")
+        params = declare_model_parameters(self, ("airframe", "truth", "sim", "sensors", "controller"))
+        scen = declare(self, "scenario", "case1", "scenario name in config/scenarios or path to a scenario YAML")
+        seed = declare(self, "seed", -1, "trial seed; -1 = the scenario's own seed")
+        dur = declare(self, "duration_s", -1.0, "stop after this much simulated time [s]; <= 0 = the scenario's")
+        self.pacing = declare(self, "pacing", "lockstep", "lockstep | realtime")
+        self.factor = declare(self, "realtime_factor", 1.0, "realtime pacing: simulated seconds per wall second [-]")
+        self.timeout_s = declare(self, "lockstep_timeout_s", 10.0,
+                                 "lockstep: give up (exit 1) when fault_status of a sample does not arrive within this [s]")
+        self.autostart = declare(self, "autostart", False, "start at once instead of waiting for ~/start")
+        self.precompute = declare(self, "precompute", False,
+                                  "simulate the whole trial and serialize its messages before starting (the plant "
+                                  "does not depend on the estimators), so publication is not limited by the "
+                                  "plant's or the message conversion's cost")
+        self.publish_truth = declare(self, "publish_truth", True,
+                                     "publish the truth topics and attitude_setpoint (evaluation only); false = "
+                                     "only what an autopilot gives the estimators, as in deployment")
+        self.clock_rate_hz = declare(self, "clock_rate_hz", 0.0,
+                                     "publish /clock at most this often in simulated time [Hz]; 0 = every IMU sample")
         if not isinstance(self.publish_truth, bool):
             raise ParameterError("publish_truth", f"expected true or false, got {self.publish_truth!r}")
         if not (isinstance(self.clock_rate_hz, (int, float)) and math.isfinite(self.clock_rate_hz)
@@ -91,7 +95,7 @@ class SimulatorNode(Node):
         self.KIND_COMPLETE_FAILURE = FaultStatus.KIND_COMPLETE_FAILURE
         # raw: only the stamp, motor and kind are read (cdr; rclpy's full conversion of a
         # FaultStatus costs more than all the simulator's own work per sample)
-        self.create_subscription(FaultStatus, "fault_status", self._on_status_bytes, c.data_qos(), raw=True)
+        self.create_subscription(FaultStatus, "fault_status", self._on_status_bytes, data_qos(), raw=True)
         self.samples = None
         if self.precompute and self.sim.controller.k.reconfigure_on_failure:
             self.get_logger().warn("precompute: the samples are computed before the run, so "
@@ -109,7 +113,7 @@ class SimulatorNode(Node):
             self.get_logger().info(f"precomputed and serialized {self.n_steps} samples in "
                                    f"{time.perf_counter() - t0:.1f} s")
         self.create_service(Trigger, "~/start", self._on_start)
-        self.outputs_report = c.OutputsReporter(self, self.pub.values())
+        self.outputs_report = OutputsReporter(self, self.pub.values())
         self.get_logger().info(
             f"scenario '{self.scenario.name}' seed {self.sim.trials[0].seed}: {self.n_steps} samples at "
             f"{1 / self.sim.dt_imu_s:.0f} Hz, pacing {self.pacing}"
@@ -123,7 +127,7 @@ class SimulatorNode(Node):
         from pifdi_msgs.msg import FaultTruth, MotorCommands
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Imu
-        qos = c.data_qos()
+        qos = data_qos()
         P = self.create_publisher
         self.pub = {
             "clock": P(Clock, "/clock", 10),
@@ -141,12 +145,12 @@ class SimulatorNode(Node):
         sc = self.sim.sensor_cfg
         self.m_clock = Clock()
         self.m_imu = Imu()
-        self.m_imu.header.frame_id = c.FRAME_BODY
+        self.m_imu.header.frame_id = FRAME_BODY
         self.m_imu.orientation_covariance = list(np.eye(3).ravel() * sc.attitude_noise_rad ** 2)
         self.m_imu.angular_velocity_covariance = list(np.eye(3).ravel() * sc.gyro_noise_rad_s ** 2)
         self.m_imu.linear_acceleration_covariance = list(np.eye(3).ravel() * sc.accel_noise_m_s2 ** 2)
         self.m_odom = Odometry()
-        self.m_odom.header.frame_id, self.m_odom.child_frame_id = c.FRAME_WORLD, c.FRAME_BODY
+        self.m_odom.header.frame_id, self.m_odom.child_frame_id = FRAME_WORLD, FRAME_BODY
         pc = np.zeros((6, 6))
         pc[3:, 3:] = np.eye(3) * sc.attitude_noise_rad ** 2      # position: truth (no position sensor modelled)
         tc = np.zeros((6, 6))
@@ -154,24 +158,24 @@ class SimulatorNode(Node):
         tc[3:, 3:] = np.eye(3) * sc.gyro_noise_rad_s ** 2
         self.m_odom.pose.covariance, self.m_odom.twist.covariance = list(pc.ravel()), list(tc.ravel())
         self.m_truth = Odometry()
-        self.m_truth.header.frame_id, self.m_truth.child_frame_id = c.FRAME_WORLD, c.FRAME_BODY
+        self.m_truth.header.frame_id, self.m_truth.child_frame_id = FRAME_WORLD, FRAME_BODY
         self.m_cmd = WrenchStamped()
-        self.m_cmd.header.frame_id = c.FRAME_BODY
+        self.m_cmd.header.frame_id = FRAME_BODY
         self.m_motors = MotorCommands()
-        self.m_motors.header.frame_id = c.FRAME_BODY
+        self.m_motors.header.frame_id = FRAME_BODY
         self.m_wind = Vector3Stamped()
-        self.m_wind.header.frame_id = c.FRAME_WORLD
+        self.m_wind.header.frame_id = FRAME_WORLD
         self.m_wmom = WrenchStamped()
-        self.m_wmom.header.frame_id = c.FRAME_BODY
+        self.m_wmom.header.frame_id = FRAME_BODY
         self.m_fmom = WrenchStamped()
-        self.m_fmom.header.frame_id = c.FRAME_BODY
+        self.m_fmom.header.frame_id = FRAME_BODY
         self.m_att = QuaternionStamped()
-        self.m_att.header.frame_id = c.FRAME_WORLD
+        self.m_att.header.frame_id = FRAME_WORLD
         f = self.sim.faults
         self.m_fault = FaultTruth(mode=int(f.mode[0]), motor=int(f.motor[0]), loss_fraction=float(f.fraction[0]),
                                   bias_n=float(f.bias_n[0]))
         if math.isfinite(float(f.t_start_s[0])) and f.mode[0] > 0:
-            self.m_fault.start_time = c.to_stamp(float(f.t_start_s[0]))
+            self.m_fault.start_time = to_stamp(float(f.t_start_s[0]))
         self.f_max_n = float(self.sim.af_nominal.f_max_n)
 
     def _clock_due(self, t_s: float) -> bool:
@@ -200,7 +204,7 @@ class SimulatorNode(Node):
             self._capture = None
 
     def publish_sample(self, s) -> None:
-        stamp = c.to_stamp(s.t_s)
+        stamp = to_stamp(s.t_s)
         if self._clock_due(s.t_s):
             self.m_clock.clock = stamp
             self._emit("clock", self.m_clock)
@@ -209,22 +213,22 @@ class SimulatorNode(Node):
         R = quat_to_rotmat(fdi.q_nb)[0]
         m = self.m_imu
         m.header.stamp = stamp
-        c.quat_to_msg(q, m.orientation)
-        c.vec_to_msg(fdi.omega_b_rad_s[0], m.angular_velocity)
-        c.vec_to_msg(fdi.f_b_m_s2[0], m.linear_acceleration)
+        quat_to_msg(q, m.orientation)
+        vec_to_msg(fdi.omega_b_rad_s[0], m.angular_velocity)
+        vec_to_msg(fdi.f_b_m_s2[0], m.linear_acceleration)
         self._emit("imu", m)
         o = self.m_odom
         o.header.stamp = stamp
-        c.vec_to_msg(s.p_n_m[0], o.pose.pose.position)
-        c.quat_to_msg(q, o.pose.pose.orientation)
-        c.vec_to_msg(R.T @ fdi.v_n_m_s[0], o.twist.twist.linear)        # body frame (child_frame_id)
-        c.vec_to_msg(fdi.omega_b_rad_s[0], o.twist.twist.angular)
+        vec_to_msg(s.p_n_m[0], o.pose.pose.position)
+        quat_to_msg(q, o.pose.pose.orientation)
+        vec_to_msg(R.T @ fdi.v_n_m_s[0], o.twist.twist.linear)        # body frame (child_frame_id)
+        vec_to_msg(fdi.omega_b_rad_s[0], o.twist.twist.angular)
         self._emit("odom", o)
         w = self.m_cmd
         w.header.stamp = stamp
         T = float(s.wrench_cmd[0, 0])
-        c.vec_to_msg((0.0, 0.0, -T), w.wrench.force)
-        c.vec_to_msg(s.wrench_cmd[0, 1:4], w.wrench.torque)
+        vec_to_msg((0.0, 0.0, -T), w.wrench.force)
+        vec_to_msg(s.wrench_cmd[0, 1:4], w.wrench.torque)
         self._emit("cmd_wrench", w)
         mc = self.m_motors
         mc.header.stamp = stamp
@@ -237,28 +241,28 @@ class SimulatorNode(Node):
         # ---- truth
         tw = self.m_wind
         tw.header.stamp = stamp
-        c.vec_to_msg(s.wind_n_m_s[0], tw.vector)
+        vec_to_msg(s.wind_n_m_s[0], tw.vector)
         self._emit("truth/wind", tw)
         self.m_wmom.header.stamp = stamp
-        c.vec_to_msg(s.wind_moment_n_m[0], self.m_wmom.wrench.torque)
+        vec_to_msg(s.wind_moment_n_m[0], self.m_wmom.wrench.torque)
         self._emit("truth/wind_moment", self.m_wmom)
         self.m_fmom.header.stamp = stamp
-        c.vec_to_msg(s.fault_moment_n_m[0], self.m_fmom.wrench.torque)
+        vec_to_msg(s.fault_moment_n_m[0], self.m_fmom.wrench.torque)
         self._emit("truth/fault_moment", self.m_fmom)
         self.m_fault.header.stamp = stamp
         self.m_fault.active = bool(s.fault_active[0])
         self._emit("truth/fault", self.m_fault)
         to = self.m_truth
         to.header.stamp = stamp
-        c.vec_to_msg(s.p_n_m[0], to.pose.pose.position)
-        c.quat_to_msg(s.q_nb[0], to.pose.pose.orientation)
-        c.vec_to_msg(quat_to_rotmat(s.q_nb)[0].T @ s.v_n_m_s[0], to.twist.twist.linear)
-        c.vec_to_msg(s.omega_b_rad_s[0], to.twist.twist.angular)
+        vec_to_msg(s.p_n_m[0], to.pose.pose.position)
+        quat_to_msg(s.q_nb[0], to.pose.pose.orientation)
+        vec_to_msg(quat_to_rotmat(s.q_nb)[0].T @ s.v_n_m_s[0], to.twist.twist.linear)
+        vec_to_msg(s.omega_b_rad_s[0], to.twist.twist.angular)
         self._emit("truth/odometry", to)
         a = self.m_att
         a.header.stamp = stamp
         e = s.euler_des_rad[0]
-        c.quat_to_msg(euler_to_quat(e[0], e[1], e[2]), a.quaternion)
+        quat_to_msg(euler_to_quat(e[0], e[1], e[2]), a.quaternion)
         self._emit("attitude_setpoint", a)
 
     # -------------------------------------------------------------- callbacks
@@ -274,7 +278,7 @@ class SimulatorNode(Node):
 
     def _on_status(self, header, faulty_motor: int, fault_kind: int) -> None:
         self.n_status += 1
-        self.status_ns = max(self.status_ns, c.stamp_ns(header.stamp))
+        self.status_ns = max(self.status_ns, stamp_ns(header.stamp))
         if fault_kind == self.KIND_COMPLETE_FAILURE and faulty_motor > 0 and self.samples is None:
             # controller.reconfigure_on_failure: drop the reported motor (applies from the next
             # sample the plant computes; a no-op when the parameter is off)
@@ -301,7 +305,7 @@ class SimulatorNode(Node):
         t_end = time.monotonic() + 30.0
         ins = ("imu", "odom", "cmd_wrench", "motor_commands")
         sub = next(s for s in self.subscriptions if s.topic_name.endswith("fault_status"))
-        ok = c.wait_for_writers(self, executor, [self.pub[k] for k in ins], timeout_s=30.0)
+        ok = wait_for_writers(self, executor, [self.pub[k] for k in ins], timeout_s=30.0)
         while ok and sub.get_publisher_count() == 0 and time.monotonic() < t_end:
             executor.spin_once(timeout_sec=0.05)
         if not ok or sub.get_publisher_count() == 0:
@@ -343,19 +347,19 @@ class SimulatorNode(Node):
             if k + 1 < self.n_steps:
                 nxt = self.samples[k + 1] if self.samples is not None else self.sim.step()
             if lockstep:
-                want = c.stamp_ns(c.to_stamp(s.t_s))
+                want = stamp_ns(to_stamp(s.t_s))
                 deadline = time.monotonic() + self.timeout_s
                 while self.status_ns < want:
                     if time.monotonic() > deadline:
                         log.error(f"lockstep: no fault_status for t={s.t_s:.4f} s within {self.timeout_s:g} s "
                                   f"(sample {k + 1}/{self.n_steps}); is the estimator chain running?")
-                        return c.EXIT_ERROR
+                        return EXIT_ERROR
                     executor.spin_once(timeout_sec=0.05)
             if k >= next_report:
                 log.info(f"t = {s.t_s:6.2f} s ({100 * k / self.n_steps:3.0f} %)")
                 next_report += max(1, self.n_steps // 10)
         # let the last statuses come back
-        want = c.stamp_ns(c.to_stamp((self.n_steps - 1) * dt))
+        want = stamp_ns(to_stamp((self.n_steps - 1) * dt))
         deadline = time.monotonic() + 2.0
         while self.status_ns < want and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
@@ -367,7 +371,7 @@ class SimulatorNode(Node):
                  + (f", late samples {late}" if not lockstep else ""))
         if lost and not lockstep:
             log.warn(f"{lost} fault_status messages never arrived")
-        return c.EXIT_OK
+        return EXIT_OK
 
 
 def _spin(node: SimulatorNode, executor) -> int:
@@ -375,7 +379,7 @@ def _spin(node: SimulatorNode, executor) -> int:
 
 
 def main(args=None) -> int:
-    return c.run_node(NODE_NAME, SimulatorNode, args, spin=_spin)
+    return run_node(NODE_NAME, SimulatorNode, args, spin=_spin)
 
 
 if __name__ == "__main__":
