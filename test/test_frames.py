@@ -69,6 +69,6 @@ def test_batched_fast_paths_give_the_numbers_of_the_generic_products(B):
     for _ in range(20):
         x = rng.standard_normal((B, 19)) * rng.choice([1e-3, 1.0, 30.0])
         q, p, a, b = x[:, 6:10], x[:, 0:4], x[:, 10:13], x[:, 3:6]
-        np.testing.assert_array_equal(F.quat_to_rotmat(q), (F._outer(q, q) @ F._KR).reshape(B, 3, 3))
-        np.testing.assert_array_equal(F.quat_mul(q, p), F._outer(q, p) @ F._KQ)
-        np.testing.assert_array_equal(F.cross(a, b), F._outer(a, b) @ F._KC)
+        np.testing.assert_array_equal(F.quat_to_rotmat(q), (F._outer(q, q) @ F.ROTMAT_TENSOR).reshape(B, 3, 3))
+        np.testing.assert_array_equal(F.quat_mul(q, p), F._outer(q, p) @ F.QUAT_MUL_TENSOR)
+        np.testing.assert_array_equal(F.cross(a, b), F._outer(a, b) @ F.CROSS_TENSOR)

@@ -46,7 +46,11 @@ def _bilinear_tensors():
     return KR.reshape(16, 9), KQ.reshape(16, 4), KC.reshape(9, 3)
 
 
-_KR, _KQ, _KC = _bilinear_tensors()
+# the coefficients of the bilinear forms above, public for the simulator's hot path:
+#   quat_to_rotmat(q).ravel() = outer(q, q) @ ROTMAT_TENSOR            (16, 9)
+#   quat_mul(a, b)            = outer(a, b) @ QUAT_MUL_TENSOR          (16, 4)
+#   cross(a, b)               = outer(a, b) @ CROSS_TENSOR             (9, 3)
+ROTMAT_TENSOR, QUAT_MUL_TENSOR, CROSS_TENSOR = _bilinear_tensors()
 
 
 def _outer(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -78,16 +82,16 @@ def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     """
     q = np.asarray(q, dtype=float)
     if _is_batch(q, 4):
-        return (_outer_rows(q) @ _KR).reshape(q.shape[0], 3, 3)
-    return (_outer(q, q) @ _KR).reshape(q.shape[:-1] + (3, 3))
+        return (_outer_rows(q) @ ROTMAT_TENSOR).reshape(q.shape[0], 3, 3)
+    return (_outer(q, q) @ ROTMAT_TENSOR).reshape(q.shape[:-1] + (3, 3))
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a (x) b, shapes (..., 4)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     if _is_batch(a, 4) and a.shape == b.shape:
-        return _outer_rows(a, b) @ _KQ
-    return _outer(a, b) @ _KQ
+        return _outer_rows(a, b) @ QUAT_MUL_TENSOR
+    return _outer(a, b) @ QUAT_MUL_TENSOR
 
 
 def quat_normalize(q: np.ndarray) -> np.ndarray:
@@ -149,8 +153,8 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Batched cross product of (..., 3) arrays (cheaper than np.cross for small B)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     if _is_batch(a, 3) and a.shape == b.shape:
-        return _outer_rows(a, b) @ _KC
-    return _outer(a, b) @ _KC
+        return _outer_rows(a, b) @ CROSS_TENSOR
+    return _outer(a, b) @ CROSS_TENSOR
 
 
 # ------------------------------------------------------------ REP-103 conversions

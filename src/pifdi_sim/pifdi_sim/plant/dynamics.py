@@ -61,11 +61,11 @@ class MultirotorPlant:
         self.g = np.array([0.0, 0.0, airframe.gravity_m_s2])
         self.state = self.hover_state()
         # constants of the hot path
-        from pifdi_estimators.frames import _KC, _KQ, _KR
-        self._KR = _KR
-        self._KZ = _KR.reshape(16, 3, 3)[:, :, 2].copy()
-        self._KQW = 0.5 * _KQ.reshape(4, 4, 4)[:, 1:, :].reshape(12, 4)
-        self._KC = _KC
+        from pifdi_estimators.frames import CROSS_TENSOR, QUAT_MUL_TENSOR, ROTMAT_TENSOR
+        self._KR = ROTMAT_TENSOR
+        self._KZ = ROTMAT_TENSOR.reshape(16, 3, 3)[:, :, 2].copy()
+        self._KQW = 0.5 * QUAT_MUL_TENSOR.reshape(4, 4, 4)[:, 1:, :].reshape(12, 4)
+        self._KC = CROSS_TENSOR
         self._thrust_moment = np.vstack([np.ones(airframe.n_motors), airframe.mixer]).T   # (N, 4)
         self._m_inv_neg = -1.0 / airframe.mass_kg
         self._cd_over_m = airframe.c_drag_n_s_m / airframe.mass_kg
