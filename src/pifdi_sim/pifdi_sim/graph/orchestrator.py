@@ -71,7 +71,7 @@ class NodeFailed(RuntimeError):
         super().__init__(f"node '{child.name}' ({child.script}, pid {child.pid}) {reason}")
 
 
-def _describe_exit(code: int) -> str:
+def describe_exit(code: int) -> str:
     if code < 0:
         try:
             return f"was killed by signal {signal.Signals(-code).name}"
@@ -265,7 +265,7 @@ class Orchestrator:
             if code == 0 and ch.name in finished_ok:
                 done = ch
                 continue
-            raise NodeFailed(ch, _describe_exit(code))
+            raise NodeFailed(ch, describe_exit(code))
         return done
 
     def spin(self, t: float = 0.05) -> None:

@@ -171,7 +171,7 @@ class GraphReplay:
         self.children = []
 
     def run(self, n_expected: int) -> dict[str, dict[int, Any]]:
-        from .orchestrator import (OWN_SUBSCRIBERS, Child, NodeFailed, _describe_exit, default_domain_id,
+        from .orchestrator import (OWN_SUBSCRIBERS, Child, NodeFailed, describe_exit, default_domain_id,
                                    node_command, stop_children)
         a = self.args
         from pifdi_estimators.params import default_param_files
@@ -209,7 +209,7 @@ class GraphReplay:
                     if code == 0 and ch.name == "bag_player":
                         done = True
                         continue
-                    raise NodeFailed(ch, _describe_exit(code))
+                    raise NodeFailed(ch, describe_exit(code))
                 return done
 
             t_end = time.monotonic() + 60

@@ -116,8 +116,8 @@ def _as_generator(seed: SeedLike) -> np.random.Generator:
         f"got {type(seed).__name__}")
 
 
-def _batch_param(name: str, value, batch_size: int, *, minimum: Optional[float] = None,
-                 strictly_positive: bool = False) -> np.ndarray:
+def batch_param(name: str, value, batch_size: int, *, minimum: Optional[float] = None,
+                strictly_positive: bool = False) -> np.ndarray:
     """Broadcast a scalar or (B,) parameter to a float (B,) array, with validation."""
     try:
         arr = np.asarray(value, dtype=float)
@@ -288,10 +288,10 @@ class DrydenTurbulence:
         if isinstance(w20_m_s, str):
             w20_m_s = w20_from_intensity(w20_m_s)
 
-        V = _batch_param("airspeed_m_s", airspeed_m_s, B, minimum=0.0)
-        h = _batch_param("altitude_m", altitude_m, B, minimum=0.0)
-        w20 = _batch_param("w20_m_s", w20_m_s, B, minimum=0.0)
-        psi = _batch_param("mean_dir_rad", mean_dir_rad, B)
+        V = batch_param("airspeed_m_s", airspeed_m_s, B, minimum=0.0)
+        h = batch_param("altitude_m", altitude_m, B, minimum=0.0)
+        w20 = batch_param("w20_m_s", w20_m_s, B, minimum=0.0)
+        psi = batch_param("mean_dir_rad", mean_dir_rad, B)
 
         self.batch_size = B
         self.dt_s = dt

@@ -12,7 +12,7 @@ from typing import NamedTuple, Optional, Sequence
 import numpy as np
 
 from .dryden import DrydenTurbulence
-from .dryden import _batch_param as _dryden_batch_param
+from .dryden import batch_param as _dryden_batch_param
 from .gust import DiscreteGust
 
 __all__ = ["WindComponents", "WindField", "mean_wind_ned"]
