@@ -5,7 +5,7 @@ import sys
 CORE = ["pifdi_estimators.params", "pifdi_estimators.airframe", "pifdi_estimators.frames", "pifdi_estimators.rotor",
         "pifdi_estimators.wind_ekf", "pifdi_estimators.wind_moment", "pifdi_estimators.dob",
         "pifdi_estimators.isolation", "pifdi_estimators.detection", "pifdi_estimators.pipeline",
-        "pifdi_estimators.calibration", "pifdi_sim.plant.dynamics", "pifdi_sim.plant.wind", "pifdi_sim.plant.control",
+        "pifdi_estimators.moment_rls", "pifdi_sim.plant.dynamics", "pifdi_sim.plant.wind", "pifdi_sim.plant.control",
         "pifdi_sim.plant.faults", "pifdi_sim.plant.sensors", "pifdi_sim.plant.simulation",
         "pifdi_sim.experiments.montecarlo.draw", "pifdi_sim.experiments.montecarlo.runner",
         "pifdi_sim.experiments.montecarlo.metrics", "pifdi_sim.experiments.montecarlo.tables",

@@ -1,7 +1,7 @@
 """Online calibration of the wind-moment coefficients (RLS), and its effect in the loop."""
 import numpy as np
 
-from pifdi_estimators.calibration import MomentCoefficientRLS
+from pifdi_estimators.moment_rls import MomentCoefficientRLS
 
 
 def test_rls_converges_to_the_true_coefficients_and_freezes_when_told():

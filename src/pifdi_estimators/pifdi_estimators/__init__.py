@@ -11,7 +11,10 @@ Core modules (importable without ROS):
     isolation   -- isolation scores (eq. 6) and severity (eq. 7)
     detection   -- threshold + debounce detector
     pipeline    -- one IMU sample in, residual and fault status out (eq. 1-7 chained)
-The ROS 2 nodes live in pifdi_estimators.nodes and are thin adapters over these.
+    moment_rls  -- online RLS estimate of the wind-moment coefficients C_moment
+The ROS 2 nodes live in pifdi_estimators.nodes and are thin adapters over these; what
+they share (QoS, conversions, input pairing, diagnostics, parameters, main) is in
+pifdi_estimators.ros.
 """
 
 __version__ = "0.1.0"
