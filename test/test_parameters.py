@@ -86,3 +86,48 @@ def test_a_default_must_pass_its_own_range():
 def test_node_specific_parameters_are_declared_per_node():
     assert "realtime_factor" in NODE_SCHEMAS["simulator"] and "bag" in NODE_SCHEMAS["bag_player"]
     assert "realtime_factor" not in PROJECT_SCHEMA
+
+
+def _ros_env():
+    import os
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID="163")
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    return env
+
+
+@pytest.mark.parametrize("exe,arg,expect", [
+    ("pifdi-fault-isolator", "detector.treshold_n_m:=0.01", "did you mean 'detector.threshold_n_m'"),
+    ("pifdi-wind-ekf", "wind_ekf.bandwith_rad_s:=20.0", "did you mean 'wind_ekf.bandwidth_rad_s'"),
+    ("pifdi-simulator", "realtime_factr:=2.0", "did you mean 'realtime_factor'"),
+    ("pifdi-fault-isolator", "detector.threshold_n_m:=-1.0", "out of range"),
+])
+def test_a_node_refuses_a_misspelled_or_invalid_p_by_name(exe, arg, expect):
+    """A real node process, started as `ros2 run` would: exit 2 and a FATAL naming the parameter."""
+    r = subprocess.run([str(Path(sys.executable).parent / exe), "--ros-args", "-p", arg], capture_output=True,
+                       text=True, env=_ros_env(), timeout=60)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    name = arg.split(":=")[0]
+    assert f"parameter '{name}'" in r.stderr and expect in r.stderr, r.stderr
+
+
+def test_nodes_declare_typed_read_only_parameters_with_ranges():
+    """What `ros2 param describe /fault_isolator detector.threshold_n_m` shows."""
+    import os
+    import rclpy
+    from rcl_interfaces.msg import ParameterType
+    from pifdi_estimators.nodes.fault_isolator_node import FaultIsolatorNode
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
+    rclpy.init(args=["fault_isolator", "--ros-args", "-p", "detector.debounce_samples:=3"])
+    try:
+        node = FaultIsolatorNode()
+        d = node.describe_parameter("detector.threshold_n_m")
+        assert d.type == ParameterType.PARAMETER_DOUBLE and d.read_only
+        assert d.floating_point_range[0].from_value == 0.0 and "[N m]" in d.description
+        i = node.describe_parameter("detector.debounce_samples")
+        assert i.type == ParameterType.PARAMETER_INTEGER and i.integer_range[0].from_value == 1
+        assert node.get_parameter("detector.debounce_samples").value == 3
+        m = node.describe_parameter("isolation.method")
+        assert m.additional_constraints == "paper | weighted_projection"
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

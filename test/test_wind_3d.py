@@ -47,7 +47,7 @@ def test_3d_ekf_filterpy_and_vectorized_agree_to_1e9_with_and_without_freeze():
 def stage():
     p = merged_params(["config/presets/robust.yaml"], {"wind_ekf.backend": "vectorized"})
     cfg = FdiConfig.from_params(p)
-    assert cfg.ekf_measurement == "body_3d"
+    assert cfg.wind_ekf.measurement == "body_3d"
     af = build_airframe(p)
     return WindStage(af, cfg, 1), af
 

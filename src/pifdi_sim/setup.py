@@ -33,6 +33,7 @@ setup(
             "pifdi-orchestrator = pifdi_sim.graph.orchestrator:cli",
             "pifdi-replay = pifdi_sim.graph.replay:cli",
             "pifdi-bag-player = pifdi_sim.nodes.bag_player_node:main",
+            "pifdi-params = pifdi_sim.parameters:main",
         ],
     },
 )

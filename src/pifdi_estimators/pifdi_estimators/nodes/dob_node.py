@@ -49,7 +49,7 @@ class DobEstimator(Estimator):
             self.input_types["cmd"] = ("motor_commands", MotorCommands)
             self.extractors["cmd"] = lambda m: motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
         self.outputs = {"disturbance": ("disturbance", WrenchStamped)}
-        super().__init__(opts, log, cfg.rate_hz, node_name)
+        super().__init__(opts, log, cfg.fdi.rate_hz, node_name)
 
     def reset(self) -> None:
         self.stage.reset()
@@ -66,7 +66,7 @@ class DobNode(Node, EstimatorNodeBase):
         opts = node_options(self, EDGE, input_topics)
         est = DobEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)
-        self.get_logger().info(f"DOB ready (tau {est.stage.cfg.dob_tau_s} s; inputs {opts['input_frame']}, "
+        self.get_logger().info(f"DOB ready (tau {est.stage.cfg.dob.tau_s} s; inputs {opts['input_frame']}, "
                                f"command from {opts['command_source']})")
 
 

@@ -69,7 +69,7 @@ class IsolatorEstimator(Estimator):
             self.extractors["air"] = lambda m: (float(m.airspeed_m_s), float(m.thrust_deficit_n))
         self.outputs = {"fault_residual": ("fault_residual", WrenchStamped), "fault_status": ("fault_status", FaultStatus)}
         self.on_level_change = lambda: None
-        super().__init__(opts, log, self.cfg.rate_hz, node_name)
+        super().__init__(opts, log, self.cfg.fdi.rate_hz, node_name)
         self.last = None              # last FaultStatus from data
         self.samples = 0
         self.dropped_reported = 0
@@ -186,7 +186,7 @@ class IsolatorEstimator(Estimator):
         """"<node>: wind-moment calibration" (online RLS of C_moment): OK once every excited
         axis has converged (1-sigma below calibration.converged_std_fraction of its nominal
         coefficient), WARN while one is still converging or none has been excited yet."""
-        rls, frac = self.stage.rls, self.cfg.calibration_converged_std_fraction
+        rls, frac = self.stage.rls, self.cfg.calibration.converged_std_fraction
         excited, converged = (a[0] for a in rls.convergence(frac))
         axes = "xyz"
         learning = bool(self.stage.calibration_learning[0])

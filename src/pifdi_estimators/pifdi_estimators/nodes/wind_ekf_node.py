@@ -68,12 +68,12 @@ class WindEstimator(Estimator):
             self.input_types["cmd"] = ("motor_commands", MotorCommands)
             self.extractors["cmd"] = lambda m: motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
         self.outputs = {"wind_velocity": ("wind_velocity", Vector3Stamped), "wind_moment": ("wind_moment", WrenchStamped)}
-        self.AirData = AirData if cfg.ekf_publish_air_data else None
+        self.AirData = AirData if cfg.wind_ekf.publish_air_data else None
         if self.AirData is not None:
             self.outputs["air_data"] = ("air_data", AirData)
         self.fault_declared = np.zeros(1, dtype=bool)     # last fault_status.detected (body_3d feedback)
         self.lost_thrust_n = np.full(1, np.nan)           # its severity_n for a loss or gain [N]
-        super().__init__(opts, log, cfg.rate_hz, node_name)
+        super().__init__(opts, log, cfg.fdi.rate_hz, node_name)
 
     @property
     def needs_fault_status(self) -> bool:
@@ -114,7 +114,7 @@ class WindEkfNode(Node, EstimatorNodeBase):
         if est.needs_fault_status:
             from pifdi_msgs.msg import FaultStatus
             self.create_subscription(FaultStatus, "fault_status", est.on_fault_status, input_qos("reliable", 10))
-        self.get_logger().info(f"wind EKF ready ({est.stage.cfg.ekf_backend}, {est.stage.cfg.ekf_measurement}; "
+        self.get_logger().info(f"wind EKF ready ({est.stage.cfg.wind_ekf.backend}, {est.stage.cfg.wind_ekf.measurement}; "
                                f"inputs {opts['input_frame']}, command from {opts['command_source']})")
 
 

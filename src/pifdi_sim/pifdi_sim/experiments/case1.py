@@ -41,8 +41,8 @@ def metrics_for(data: dict, scenario, params, b: int = 0) -> dict:
     cfg = FdiConfig.from_params(params)
     return case1_metrics(rec, phases=scenario.phases, fault_t_s=float(data["fault_t_start_s"][b]),
                          fault_motor=int(data["fault_motor"][b]), fault_fraction=float(data["fault_fraction"][b]),
-                         threshold_n_m=float(np.atleast_1d(data["threshold_n_m"])[0]), arm_time_s=cfg.arm_time_s,
-                         debounce=cfg.debounce_samples, settle_s=cfg.severity_delay_s + cfg.severity_window_s)
+                         threshold_n_m=float(np.atleast_1d(data["threshold_n_m"])[0]), arm_time_s=cfg.detector.arm_time_s,
+                         debounce=cfg.detector.debounce_samples, settle_s=cfg.isolation.severity_delay_s + cfg.isolation.severity_window_s)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -50,7 +50,7 @@ def calibrate(params, scenario, seeds, margin: float, progress=None) -> dict:
     p.update({"detector.threshold_mode": "fixed", "detector.sequential": "none"})   # nothing declared
     data = run_in_process(p, sc, seeds, threshold_n_m=1e9, progress=progress)
     t = data["t_s"]
-    m = t >= t[0] + cfg.arm_time_s
+    m = t >= t[0] + cfg.detector.arm_time_s
     per_trial = data["residual_norm_n_m"][m].max(axis=0)
     worst = float(per_trial.max())
     return {"scenario": sc.name, "seeds": [int(s) for s in seeds], "margin": margin,
@@ -78,18 +78,13 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     from pifdi_estimators.pipeline import FdiConfig
     cfg = FdiConfig.from_params(params)
     counted = res["stat_bin_max"].max(axis=0)
-    blocked = res["stat_bin_max_blocked"].max(axis=0)
-    if cfg.inhibit_on_saturation and cfg.saturation_inhibit_max_ratio > 0:
-        # a blocked sample still declares above saturation_inhibit_max_ratio x threshold:
-        # the threshold must keep it below that too
-        counted = np.maximum(counted, blocked / cfg.saturation_inhibit_max_ratio)
     env = np.maximum.accumulate(counted)     # upper envelope, non-decreasing
     seen = counted > 0
     last = int(np.nonzero(seen)[0].max()) + 1 if seen.any() else 1
     schedule = {"airspeed_m_s": [float(x) for x in AIRSPEED_BIN_EDGES_M_S[:last]],
                 "threshold_n_m": [float(max(x, 1e-3) * margin) for x in env[:last]]}
     max_cusum = 0.0
-    if cfg.sequential == "cusum":
+    if cfg.detector.sequential == "cusum":
         # the CUSUM runs on stat / threshold: a second pass with the thresholds just found
         p2 = dict(params, **{"detector.schedule_airspeed_m_s": schedule["airspeed_m_s"],
                              "detector.schedule_threshold_n_m": schedule["threshold_n_m"],
@@ -205,10 +200,10 @@ def main(argv=None) -> int:
             if args.write_preset:
                 from pifdi_estimators.pipeline import FdiConfig
                 fcfg = FdiConfig.from_params(params)
-                h = args.margin * res["max_cusum_s"] if fcfg.sequential == "cusum" else None
+                h = args.margin * res["max_cusum_s"] if fcfg.detector.sequential == "cusum" else None
                 if h is not None and h <= 0:
                     h = 1e-3   # the CUSUM never left 0 on fault-free data
-                write_schedule_preset(Path(args.write_preset), res["schedule"], fcfg.axis_weights, h)
+                write_schedule_preset(Path(args.write_preset), res["schedule"], fcfg.detector.axis_weights, h)
                 if h is not None:
                     print(f"wrote cusum_limit_s = {h:.4f} s (margin x largest fault-free CUSUM "
                           f"{res['max_cusum_s']:.4f} s) into {args.write_preset}")

@@ -511,7 +511,7 @@ class Orchestrator:
         try:
             m = case1_metrics(rec, phases=scenario.phases, fault_t_s=info["fault_t_s"],
                               fault_motor=info["fault_motor"], fault_fraction=info["fault_fraction"],
-                              threshold_n_m=rec["threshold_n_m"], arm_time_s=cfg.arm_time_s)
+                              threshold_n_m=rec["threshold_n_m"], arm_time_s=cfg.detector.arm_time_s)
         except (ValueError, IndexError) as exc:
             # e.g. a run cut before (or too soon after) the fault: no Case 1 table
             log.warning("no Case 1 table for this run (%s); summary only", exc)

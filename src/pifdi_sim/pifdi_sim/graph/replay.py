@@ -150,7 +150,7 @@ def results(msgs, params, run_info: Mapping[str, Any], title: str) -> tuple[dict
             raise ValueError("no truth / phases in the bag")
         m = case1_metrics(rec, phases=phases, fault_t_s=info["fault_t_s"], fault_motor=info["fault_motor"],
                           fault_fraction=info["fault_fraction"], threshold_n_m=rec["threshold_n_m"],
-                          arm_time_s=cfg.arm_time_s)
+                          arm_time_s=cfg.detector.arm_time_s)
         m.update(samples=info["samples"])
         return m, results_table(m, title)
     except (ValueError, IndexError, KeyError) as exc:

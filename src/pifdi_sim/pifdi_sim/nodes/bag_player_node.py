@@ -27,9 +27,11 @@ from rclpy.node import Node
 from pifdi_estimators.params import ParameterError
 from pifdi_estimators.ros.conversions import stamp_from_ns, stamp_ns
 from pifdi_estimators.ros.diagnostics import OutputsReporter, wait_for_writers
-from pifdi_estimators.ros.parameters import declare
-from pifdi_estimators.ros.qos import QOS_KINDS, data_qos, input_qos
+from pifdi_estimators.ros.parameters import declare_schema_parameters, refuse_unknown_parameters
+from pifdi_estimators.ros.qos import data_qos, input_qos
 from pifdi_estimators.ros.runner import EXIT_OK, run_node
+
+from ..schema import NODE_SCHEMAS, PROJECT_SCHEMA
 
 NODE_NAME = "bag_player"
 
@@ -42,25 +44,14 @@ class BagPlayerNode(Node):
         from pifdi_msgs.msg import FaultStatus
         from std_srvs.srv import Trigger
         from ..graph.bags import INPUT_TOPICS, bag_topics, parse_topic_map, read_bag, ros_class
-        self.bag = declare(self, "bag", "", "rosbag2 bag directory (or file) to play")
-        topics = list(declare(self, "topics", list(INPUT_TOPICS), "bag topics to publish (names in the bag)"))
-        tmap = list(declare(self, "topic_map", [""], "renames, FROM:=TO (bag name := published name)"))
-        self.qos_kind = declare(self, "qos", "reliable", "QoS of the published topics: reliable | best_effort")
-        self.pacing = declare(self, "pacing", "lockstep", "lockstep | realtime")
-        self.rate = declare(self, "rate", 1.0, "realtime pacing: bag seconds per wall second [-]")
-        self.lock_topic = declare(self, "lockstep_topic", "/imu",
-                                  "lockstep: the (published) topic whose stamps are waited for on fault_status")
-        self.timeout_s = declare(self, "lockstep_timeout_s", 2.0,
-                                 "lockstep: move on when fault_status of a sample does not come within this [s]")
-        self.autostart = declare(self, "autostart", False, "start at once instead of waiting for ~/start")
+        own = NODE_SCHEMAS[NODE_NAME]
+        refuse_unknown_parameters(self, PROJECT_SCHEMA + own)
+        v = declare_schema_parameters(self, own, names=list(own.params))
+        self.bag, topics, tmap = v["bag"], list(v["topics"]), list(v["topic_map"])
+        self.qos_kind, self.pacing, self.rate = v["qos"], v["pacing"], v["rate"]
+        self.lock_topic, self.timeout_s, self.autostart = v["lockstep_topic"], v["lockstep_timeout_s"], v["autostart"]
         if not self.bag:
             raise ParameterError("bag", "a bag path is required")
-        if self.qos_kind not in QOS_KINDS:
-            raise ParameterError("qos", f"must be one of {', '.join(QOS_KINDS)}, got {self.qos_kind!r}")
-        if self.pacing not in ("lockstep", "realtime"):
-            raise ParameterError("pacing", f"must be lockstep or realtime, got {self.pacing!r}")
-        if not (isinstance(self.rate, (int, float)) and self.rate > 0):
-            raise ParameterError("rate", f"must be > 0, got {self.rate!r}")
         try:
             mapping = parse_topic_map([t for t in tmap if t])
             available = bag_topics(self.bag)

@@ -36,12 +36,13 @@ from pifdi_estimators.params import ParameterError
 from pifdi_estimators.ros import cdr
 from pifdi_estimators.ros.conversions import FRAME_BODY, FRAME_WORLD, quat_to_msg, stamp_ns, to_stamp, vec_to_msg
 from pifdi_estimators.ros.diagnostics import OutputsReporter, wait_for_writers
-from pifdi_estimators.ros.parameters import declare, declare_model_parameters
+from pifdi_estimators.ros.parameters import declare_model_parameters, declare_schema_parameters
 from pifdi_estimators.ros.qos import data_qos
 from pifdi_estimators.ros.runner import EXIT_ERROR, EXIT_OK, run_node
 
 from ..experiments.scenario import load_scenario
 from ..plant.simulation import Simulation
+from ..schema import NODE_SCHEMAS, PROJECT_SCHEMA
 
 NODE_NAME = "simulator"
 
@@ -49,38 +50,15 @@ NODE_NAME = "simulator"
 class SimulatorNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
-        params = declare_model_parameters(self, ("airframe", "truth", "sim", "sensors", "controller"))
-        scen = declare(self, "scenario", "case1", "scenario name in config/scenarios or path to a scenario YAML")
-        seed = declare(self, "seed", -1, "trial seed; -1 = the scenario's own seed")
-        dur = declare(self, "duration_s", -1.0, "stop after this much simulated time [s]; <= 0 = the scenario's")
-        self.pacing = declare(self, "pacing", "lockstep", "lockstep | realtime")
-        self.factor = declare(self, "realtime_factor", 1.0, "realtime pacing: simulated seconds per wall second [-]")
-        self.timeout_s = declare(self, "lockstep_timeout_s", 10.0,
-                                 "lockstep: give up (exit 1) when fault_status of a sample does not arrive within this [s]")
-        self.autostart = declare(self, "autostart", False, "start at once instead of waiting for ~/start")
-        self.precompute = declare(self, "precompute", False,
-                                  "simulate the whole trial and serialize its messages before starting (the plant "
-                                  "does not depend on the estimators), so publication is not limited by the "
-                                  "plant's or the message conversion's cost")
-        self.publish_truth = declare(self, "publish_truth", True,
-                                     "publish the truth topics and attitude_setpoint (evaluation only); false = "
-                                     "only what an autopilot gives the estimators, as in deployment")
-        self.clock_rate_hz = declare(self, "clock_rate_hz", 0.0,
-                                     "publish /clock at most this often in simulated time [Hz]; 0 = every IMU sample")
-        if not isinstance(self.publish_truth, bool):
-            raise ParameterError("publish_truth", f"expected true or false, got {self.publish_truth!r}")
-        if not (isinstance(self.clock_rate_hz, (int, float)) and math.isfinite(self.clock_rate_hz)
-                and self.clock_rate_hz >= 0):
-            raise ParameterError("clock_rate_hz", f"must be >= 0 (0 = every sample), got {self.clock_rate_hz!r}")
+        known = PROJECT_SCHEMA + NODE_SCHEMAS[NODE_NAME]
+        params = declare_model_parameters(self, ("airframe", "truth", "sim", "sensors", "controller"),
+                                          schema=PROJECT_SCHEMA, known=known)
+        own = declare_schema_parameters(self, NODE_SCHEMAS[NODE_NAME], names=list(NODE_SCHEMAS[NODE_NAME].params))
+        scen, seed, dur = own["scenario"], own["seed"], own["duration_s"]
+        self.pacing, self.factor, self.timeout_s = own["pacing"], own["realtime_factor"], own["lockstep_timeout_s"]
+        self.autostart, self.precompute = own["autostart"], own["precompute"]
+        self.publish_truth, self.clock_rate_hz = own["publish_truth"], own["clock_rate_hz"]
         self._clock_tick = None
-        if self.pacing not in ("lockstep", "realtime"):
-            raise ParameterError("pacing", f"must be 'lockstep' or 'realtime', got {self.pacing!r}")
-        if not (isinstance(self.factor, (int, float)) and self.factor > 0 and math.isfinite(self.factor)):
-            raise ParameterError("realtime_factor", f"must be > 0, got {self.factor!r}")
-        if not (isinstance(self.timeout_s, (int, float)) and self.timeout_s > 0):
-            raise ParameterError("lockstep_timeout_s", f"must be > 0, got {self.timeout_s!r}")
-        if not isinstance(seed, int):
-            raise ParameterError("seed", f"expected an integer, got {seed!r}")
         self.scenario = load_scenario(str(scen))
         seeds = None if seed < 0 else [seed]
         self.sim = Simulation(params, self.scenario.trials(seeds))

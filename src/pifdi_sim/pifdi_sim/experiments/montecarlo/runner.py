@@ -43,7 +43,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     fdi = FdiPipeline(sim.af_nominal, cfg, B, threshold_n_m)
     af = sim.af_nominal
     t_fault = sim.faults.t_start_s
-    settle = cfg.severity_delay_s + cfg.severity_window_s
+    settle = cfg.isolation.severity_delay_s + cfg.isolation.severity_window_s
     n_steps = int(round(duration_s / sim.dt_imu_s)) + 1
     out = {k: np.full(B, np.nan) for k in SUMMARY_FIELDS}
     out["det_motor"][:] = 0
@@ -128,7 +128,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
         bdet = fdi.baseline.detector
         if bdet.detected.any():
             bt = bdet.detection_time_s
-            in_win = bdet.detected & (t >= bt + cfg.severity_delay_s - 1e-9) & (t < bt + settle - 1e-9)
+            in_win = bdet.detected & (t >= bt + cfg.isolation.severity_delay_s - 1e-9) & (t < bt + settle - 1e-9)
             if in_win.any():    # (adding 0.0 elsewhere leaves base_sum's values as they are)
                 base_sum += np.where(in_win[:, None], base_r, 0.0)
                 base_f_sum += np.where(in_win[:, None], fdi.isolator.lag.value, 0.0)
