@@ -61,29 +61,6 @@ def test_saturation_inhibit_blocks_only_when_the_saturation_came_first():
     assert out.detected.tolist() == [False, True]
 
 
-def test_saturation_inhibit_gives_way_to_a_residual_far_above_the_threshold():
-    """detector.saturation_inhibit_max_ratio: a motor saturated first still blocks a residual
-    of 4 x the threshold, but not one above 5 x (a complete failure while another motor is
-    at its limit; found undeclared in case2_complete seed 2, trial 6: 1.7-2 N m for 4 s)."""
-    from pifdi_estimators.airframe import build_airframe
-    from pifdi_estimators.pipeline import IsolatorStage
-    p = merged_params([], {"detector.inhibit_on_saturation": True, "detector.arm_time_s": 0.0,
-                           "detector.saturation_inhibit_max_ratio": 5.0})
-    af = build_airframe(p)
-    iso = IsolatorStage(af, FdiConfig.from_params(p), 2, threshold_n_m=0.05)
-    sat = np.full((2, 6), af.hover_thrust_n)
-    sat[:, 3] = af.f_max_n                                            # motor 4 at its limit throughout
-    u = -af.mixer[:, 0] / np.linalg.norm(af.mixer[:, 0])             # a loss on motor 1, unit size
-    d = np.stack([4.0 * 0.05 * u, 6.0 * 0.05 * u])                   # 4 x and 6 x the threshold
-    for k in range(100):
-        iso.step(DT * k, np.zeros((2, 3)), np.zeros((2, 3)), sat)
-    for k in range(100, 140):
-        out = iso.step(DT * k, d, np.zeros((2, 3)), sat)
-    assert out.detected.tolist() == [False, True]
-    with pytest.raises(ParameterError, match="saturation_inhibit_max_ratio"):
-        FdiConfig.from_params(dict(p, **{"detector.saturation_inhibit_max_ratio": -1.0}))
-
-
 def test_calibration_skips_only_the_samples_the_saturation_inhibit_blocks():
     """pifdi-calibrate with inhibit_on_saturation: a sample counts unless a motor has been at
     its limit for SATURATION_LEAD_S (no declaration can start there); the first 0.1 s of a

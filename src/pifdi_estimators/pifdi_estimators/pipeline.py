@@ -291,7 +291,7 @@ class IsolatorStage:
         self.rls = None
         self.calibration_learning = self._false             # (B,) did the RLS learn at the last step?
         if self.cfg.calibration.online:
-            from .calibration import MomentCoefficientRLS
+            from .moment_rls import MomentCoefficientRLS
             self.rls = MomentCoefficientRLS(self.B, self.af.c_moment_n_s, forgetting=self.cfg.calibration.forgetting)
 
     def counts_for_calibration(self, t_s: float) -> np.ndarray:
@@ -301,10 +301,7 @@ class IsolatorStage:
         (the statistic, still under the threshold, cannot have risen first), so they would
         only inflate it with what the vehicle does outside its authority. The first
         SATURATION_LEAD_S of a saturation and the samples after it still count, and so do
-        the samples ``saturation_exempt_complete`` exempts (they can declare). With
-        ``saturation_inhibit_max_ratio`` a blocked sample can still declare above that
-        multiple of the threshold: pifdi-calibrate keeps those samples below it separately
-        (``stat_bin_max_blocked`` of the Monte Carlo summary)."""
+        the samples ``saturation_exempt_complete`` exempts (they can declare)."""
         if not self.cfg.detector.inhibit_on_saturation:
             return np.ones(self.B, dtype=bool)
         return ((t_s - self.sat_start_s) < SATURATION_LEAD_S - 1e-9) | self._exempt
@@ -369,9 +366,6 @@ class IsolatorStage:
             self.sat_start_s = np.where(sat, np.minimum(self.sat_start_s, t), np.inf)
             self.above_start_s = np.where(stat > thr, np.minimum(self.above_start_s, t), np.inf)
             blocked = sat & (self.sat_start_s < self.above_start_s - SATURATION_LEAD_S)
-            rho = self.cfg.detector.saturation_inhibit_max_ratio
-            if rho > 0:       # a statistic this far above the threshold is no saturation's doing
-                blocked &= stat < rho * thr
             if self.cfg.detector.saturation_exempt_complete and f_model is not None and blocked.any():
                 # one motor's complete failure is no saturation's doing either (class docstring)
                 self._exempt = blocked & self._complete_signature(self.r_smooth, scores, best, f_model)
