@@ -1,4 +1,4 @@
-"""Threshold detector with debounce, batched.
+"""Threshold detector with debounce, and the CUSUM beside it, batched.
 
 A fault is declared at the ``n``-th consecutive sample whose residual norm exceeds the
 threshold (``n = debounce_samples``); the declaration is latched. The detection time is
@@ -88,3 +88,12 @@ class CusumDetector(ThresholdDetector):
         self.detected |= seq
         self.detection_time_s = np.where(seq, t_s, self.detection_time_s)
         return new | seq
+
+
+def make_detector(detector, batch_size: int, threshold_n_m) -> ThresholdDetector:
+    """The detector the ``detector`` config section asks for: the debounce test, or with
+    ``sequential: cusum`` the CUSUM beside it. ``threshold_n_m`` [N m] (scalar or (B,))."""
+    if detector.sequential == "cusum":
+        return CusumDetector(batch_size, threshold_n_m, detector.debounce_samples,
+                             drift=detector.cusum_drift, limit_s=detector.cusum_limit_s)
+    return ThresholdDetector(batch_size, threshold_n_m, detector.debounce_samples)

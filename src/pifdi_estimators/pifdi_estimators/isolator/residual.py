@@ -1,0 +1,136 @@
+r"""The fault residual of eq. 4, its optional online wind-moment calibration, its low-pass.
+
+Eq. 4, body FRD [N m]::
+
+    d_fault = d_total - d_wind
+
+with ``d_total`` the DOB output (eq. 3) and ``d_wind`` the wind moment (eq. 2). Both
+wind-moment laws have the form ``d_wind = C (.) phi``, a per-axis regressor ``phi`` [m/s]
+times ``C_moment`` [N s]. With ``calibration.online`` (:class:`OnlineWindMoment`) the
+nominal coefficients are replaced by an RLS estimate learnt in fault-free flight
+(:class:`~pifdi_estimators.moment_rls.MomentCoefficientRLS`)::
+
+    phi_a = d_wind,a / C_nominal,a        (0 on an axis with C_nominal,a = 0)
+    d_wind <- C_rls (.) phi
+
+and the RLS learns only while nothing is suspected: not detected, and the detector
+statistic below ``calibration.freeze_fraction`` x threshold (or the detector not armed
+yet); the detector arms ``calibration.warmup_s`` later. Without it
+(:class:`NominalWindMoment`) ``d_wind`` is used as it comes.
+
+Before a detection the scores (eq. 6) use the residual low-passed with the time constant
+``tau = isolation.smoothing_s`` [s] (:class:`ExponentialSmoother`)::
+
+    alpha_k  = exp(-dt_k / tau)
+    r_smooth = alpha_k r_smooth + (1 - alpha_k) d_fault       (r_smooth = d_fault at the first sample)
+
+``tau <= 0``: no low-pass (:class:`Unsmoothed`, ``r_smooth = d_fault``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..moment_rls import MomentCoefficientRLS
+
+
+class NominalWindMoment:
+    """``calibration.online`` off: the wind moment with the airframe's nominal C_moment."""
+
+    rls = None
+    warmup_s = 0.0
+
+    def __init__(self, c_nominal_n_s, batch_size: int):
+        self.c_yaw_nominal_n_s = float(np.asarray(c_nominal_n_s, dtype=float)[2])
+        self.B = int(batch_size)
+        self.learning = np.zeros(self.B, dtype=bool)     # (B,) never learns
+
+    def correct(self, d_wind_n_m: np.ndarray) -> np.ndarray:
+        """d_wind (B,3) [N m], unchanged."""
+        return d_wind_n_m
+
+    def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed) -> None:
+        """Nothing to learn."""
+
+    def c_yaw_n_s(self) -> np.ndarray:
+        """(B,) yaw coefficient C_z [N s] per vehicle: the nominal one."""
+        return np.full(self.B, self.c_yaw_nominal_n_s)
+
+
+class OnlineWindMoment:
+    """``calibration.online``: d_wind = C_rls (.) phi (module docstring). ``rls`` the
+    :class:`MomentCoefficientRLS`; ``learning`` (B,) bool: did it learn at the last sample?"""
+
+    def __init__(self, calibration, c_nominal_n_s, batch_size: int):
+        c_nom = np.asarray(c_nominal_n_s, dtype=float)
+        self.B = int(batch_size)
+        self.rls = MomentCoefficientRLS(self.B, c_nominal_n_s, forgetting=calibration.forgetting)
+        self.warmup_s = calibration.warmup_s
+        self.freeze_fraction = calibration.freeze_fraction
+        self._has_c = c_nom != 0
+        self._c_div = np.where(self._has_c, c_nom, 1.0)
+        self.phi = None                                   # regressor of the last sample (B,3) [m/s]
+        self.learning = np.zeros(self.B, dtype=bool)
+
+    def correct(self, d_wind_n_m: np.ndarray) -> np.ndarray:
+        """d_wind (B,3) [N m] with the nominal C replaced by the RLS estimate."""
+        self.phi = np.where(self._has_c, d_wind_n_m / self._c_div, 0.0)
+        return self.rls.C * self.phi
+
+    def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed) -> None:
+        """One RLS update on this sample's DOB output (B,3) [N m], where nothing is suspected."""
+        quiet = (~detected) & ((stat_n_m < self.freeze_fraction * threshold_n_m) | (not armed))
+        self.rls.update(self.phi, d_total_n_m, quiet)
+        self.learning = quiet
+
+    def c_yaw_n_s(self) -> np.ndarray:
+        """(B,) yaw coefficient C_z [N s] per vehicle: the RLS estimate."""
+        return self.rls.C[:, 2]
+
+
+def make_wind_moment(calibration, c_nominal_n_s, batch_size: int):
+    """The wind-moment correction ``calibration`` (its section) asks for."""
+    if calibration.online:
+        return OnlineWindMoment(calibration, c_nominal_n_s, batch_size)
+    return NominalWindMoment(c_nominal_n_s, batch_size)
+
+
+class ExponentialSmoother:
+    """First-order low-pass of d_fault, ``tau_s`` > 0 [s]. ``r`` (B,3) [N m] the smoothed
+    residual (None before the first sample), ``r_prev`` the previous sample's."""
+
+    def __init__(self, tau_s: float):
+        self.tau_s = tau_s
+        self.r: np.ndarray | None = None
+        self.r_prev: np.ndarray | None = None
+        self._alpha: dict[float, float] = {}        # exp(-dt / tau) per dt seen
+
+    def step(self, dt_s: float, d_fault_n_m: np.ndarray) -> np.ndarray:
+        """r_smooth after this sample (module docstring)."""
+        self.r_prev = self.r
+        if self.r is None:
+            self.r = d_fault_n_m.copy()
+            return self.r
+        a = self._alpha.get(dt_s)
+        if a is None:
+            a = self._alpha[dt_s] = np.exp(-dt_s / self.tau_s)
+        self.r = a * self.r + (1 - a) * d_fault_n_m
+        return self.r
+
+
+class Unsmoothed:
+    """``isolation.smoothing_s <= 0``: r_smooth = d_fault."""
+
+    def __init__(self):
+        self.r: np.ndarray | None = None
+        self.r_prev: np.ndarray | None = None
+
+    def step(self, dt_s: float, d_fault_n_m: np.ndarray) -> np.ndarray:
+        """A copy of d_fault (B,3) [N m]."""
+        self.r_prev = self.r
+        self.r = d_fault_n_m.copy()
+        return self.r
+
+
+def make_smoother(isolation):
+    """The residual low-pass of the ``isolation`` section (``smoothing_s``)."""
+    return ExponentialSmoother(isolation.smoothing_s) if isolation.smoothing_s > 0 else Unsmoothed()

@@ -1,0 +1,278 @@
+r"""The isolator stage: residual (eq. 4), isolation (eq. 6), severity (eq. 7), detection.
+
+One sample, body FRD, batch B, the components of this subpackage composed::
+
+    d_fault  = d_total - d_wind                        residual       (eq. 4; online C_moment optional)
+    r_smooth = low-pass(d_fault, smoothing_s)          residual
+    S, i*    = eq. 6 on r_smooth                       (the motor latched at the detection)
+    stat     = ||W d_fault|| vs thr                    threshold      (fixed or airspeed-scheduled)
+    enabled  = armed and not blocked                   saturation     (inhibit_on_saturation, optional)
+    declared = debounce or CUSUM on stat / thr         detector       (detection.py)
+    delta_f  = eq. 7 on r_bar (settled) or r_smooth    severity       (+ the refined isolation on r_bar)
+    gain?    = sign test on r_bar and the deficit      sign_test      (isolation.sign_test, optional)
+    kind     = none / loss / gain / complete           complete_failure (+ lead test, optional; + hold)
+
+A feature that is off is absent: its component is None (or a null object chosen here at
+construction), so the per-sample path tests no configuration flag.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._checks import batch_array
+from ..airframe import Airframe
+from ..config import FdiConfig
+from ..detection import make_detector
+from ..fault_kind import FaultKind
+from ..isolation import MixerIsolation, _row_norm, isolate
+from ..rotor import RotorLag
+from .clock import SampleClock
+from .complete_failure import CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
+from .residual import make_smoother, make_wind_moment
+from .saturation import CompleteSignatureExemption, SaturationGuard
+from .severity import SettledSeverity, loss_size_of
+from .sign_test import SignTest, corrected_deficit
+from .threshold import make_threshold
+
+
+@dataclass
+class IsolatorOutput:
+    """One isolator sample (arrays (B, ...)); motor indices are 0-based here."""
+
+    t_s: float
+    d_fault_n_m: np.ndarray
+    residual_norm_n_m: np.ndarray
+    scores: np.ndarray
+    motor_idx: np.ndarray
+    severity_n: np.ndarray
+    severity_fraction: np.ndarray
+    armed: bool
+    detected: np.ndarray
+    new_detection: np.ndarray
+    detection_time_s: np.ndarray
+    statistic_n_m: np.ndarray | None = None      # what the detector compares: ||W d_fault||
+    threshold_n_m: np.ndarray | None = None      # the threshold in force at this sample
+    fault_kind: np.ndarray | None = None         # FaultKind values (int64)
+
+
+class IsolatorStage:
+    """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector (module docstring).
+
+    Components (``None`` when their feature is off): ``moment`` (online C_moment or the
+    nominal one), ``smoother``, ``threshold``, ``saturation`` (with its ``exemption``),
+    ``detector``, ``severity``, ``sign_test``, ``complete_test``, ``lead``, ``hold``.
+    ``latched_motor`` (B,) is the motor reported once detected (0-based).
+    """
+
+    def __init__(self, airframe: Airframe, cfg: FdiConfig, batch_size: int = 1, threshold_n_m=None):
+        self.af, self.cfg, self.B = airframe, cfg, int(batch_size)
+        det = cfg.detector
+        self.threshold = make_threshold(det, det.threshold_n_m if threshold_n_m is None else threshold_n_m, self.B)
+        w = np.asarray(det.axis_weights, dtype=float)
+        self._weights = None if np.all(w == 1.0) else w            # W of ||W d_fault|| (None: the paper's norm)
+        self._iso_weights = w if cfg.isolation.method == "weighted_projection" else None
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the state before the first sample (every component rebuilt)."""
+        af, cfg, B = self.af, self.cfg, self.B
+        self.clock = SampleClock(1.0 / cfg.fdi.rate_hz)
+        self.lag = RotorLag(B, af.n_motors, af.rotor_tau_s)
+        self.detector = make_detector(cfg.detector, B, self.threshold.threshold_n_m)
+        self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
+        self.smoother = make_smoother(cfg.isolation)
+        self._isolation = iso = MixerIsolation(af.mixer, self._iso_weights)
+        self._loss_size = loss_size_of(iso)
+        self.complete_test = CompleteFailureTest(cfg.isolation)
+        self.saturation = self._make_saturation_guard()
+        self.severity = SettledSeverity(cfg.isolation, iso, B, af.n_motors)
+        self.sign_test = (SignTest(af.mixer, af.c_drag_n_s_m, B, signed_size=self._iso_weights is not None)
+                          if cfg.isolation.sign_test else None)
+        self.lead = (LeadCompensatedTest(cfg.isolation, cfg.dob.tau_s, cfg.detector.debounce_samples, B,
+                                         iso, self._loss_size, self.complete_test)
+                     if cfg.isolation.complete_failure_lead else None)
+        self.hold = CompleteFailureHold(af.hover_thrust_n, B)
+        self.latched_motor = np.zeros(B, dtype=int)
+        self._arm_time_s = cfg.detector.arm_time_s + self.moment.warmup_s
+        self._false = np.zeros(B, dtype=bool)
+
+    def _make_saturation_guard(self) -> SaturationGuard | None:
+        """The saturation guard (``detector.inhibit_on_saturation``) and its exemption."""
+        det = self.cfg.detector
+        if not det.inhibit_on_saturation:
+            return None
+        exemption = (CompleteSignatureExemption(self._loss_size, self.cfg.isolation.complete_failure_min_loss_n, self.B)
+                     if det.saturation_exempt_complete else None)
+        return SaturationGuard(det, self.af.f_min_n, self.af.f_max_n, self.B, exemption)
+
+    # ------------------------------------------------------------------ one sample
+    def step(self, t_s: float, d_total_n_m, d_wind_n_m, f_cmd_n=None, airspeed_m_s=None,
+             thrust_deficit_n=None) -> IsolatorOutput:
+        """DOB output and wind moment (B,3) FRD [N m], motor commands (B,N) [N], estimated
+        horizontal airspeed (B,) [m/s] and thrust deficit (B,) [N] -> one isolator sample."""
+        # Hot path of the Monte Carlo: the branches on "any vehicle of the batch ..." skip
+        # the work whose result is known (nothing settled, nothing detected, no complete
+        # failure); the arrays they leave are exactly those the full expressions give.
+        d_total = batch_array(d_total_n_m, "d_total_n_m", self.B, (3,))
+        d_wind = batch_array(d_wind_n_m, "d_wind_n_m", self.B, (3,))
+        dt = self.clock.tick(t_s)
+        t = float(t_s)
+        f_model = self.lag.step(dt, f_cmd_n) if f_cmd_n is not None else None
+        d_fault = d_total - self.moment.correct(d_wind)                # eq. (4)
+        norm = _row_norm(d_fault)
+        r_smooth = self.smoother.step(dt, d_fault)
+        scores = self._isolation.scores(r_smooth)                      # eq. (6)
+        best = isolate(scores)
+        armed = (t - self.clock.t0) >= self._arm_time_s
+        stat = norm if self._weights is None else _row_norm(d_fault * self._weights)
+        thr = self.threshold.at(airspeed_m_s)
+        enabled = armed
+        if self.saturation is not None and f_cmd_n is not None:
+            enabled = armed & ~self.saturation.blocked(t, f_cmd_n, stat, thr, r_smooth, scores, best, f_model)
+        new = self.detector.step(t, stat, enabled, threshold_n_m=thr)
+        self.moment.learn(d_total, self.detector.detected, stat, thr, armed)
+        det = self.detector.detected
+        any_det = bool(det.any())
+        motor, r_for_sev, f_for_sev = self._isolate(t, dt, det, any_det, new, best, d_fault, r_smooth, f_model,
+                                                    thrust_deficit_n)
+        kind, sev_n, frac, motor = self._classify(det, any_det, motor, r_for_sev, f_for_sev, f_model)
+        return IsolatorOutput(t, d_fault, norm, scores, motor, sev_n, frac, armed,
+                              det.copy(), new, self.detector.detection_time_s.copy(),
+                              stat, thr, kind)
+
+    def _isolate(self, t, dt, det, any_det, new, best, d_fault, r_smooth, f_model, thrust_deficit_n):
+        """The motor (B,) and the residual and thrusts eq. 7 uses: latch at the detection,
+        the settled mean and its refined isolation, the lead test before it settles."""
+        if any_det:
+            self.latched_motor = np.where(new, best, self.latched_motor)
+            settled = self.severity.settled(t, det, self.detector.detection_time_s)
+            any_settled = bool(settled.any())
+        else:     # new is all False: latched_motor is unchanged
+            settled, any_settled = self._false, False
+        sign_test = self.sign_test if thrust_deficit_n is not None else None
+        if any_settled:
+            r_for_sev, f_for_sev = self._settle(dt, settled, d_fault, r_smooth, f_model, sign_test, thrust_deficit_n)
+        else:
+            # nothing settled: the running mean, its scores and the loss/gain test are all zero
+            r_for_sev, f_for_sev = self.severity.clear(r_smooth, f_model)
+            if sign_test is not None:
+                sign_test.clear()
+        if self.lead is not None and any_det:
+            self.latched_motor = self.lead.step(dt, det & ~settled, r_smooth, self.smoother.r_prev, f_model,
+                                                self.latched_motor)
+        motor = np.where(det, self.latched_motor, best) if any_det else best
+        return motor, r_for_sev, f_for_sev
+
+    def _settle(self, dt, settled, d_fault, r_smooth, f_model, sign_test, thrust_deficit_n):
+        """The settled rows: running means, the isolation refined on r_bar (and the sign
+        test), the latched motor moved to it unless a complete failure is declared."""
+        r_for_sev, f_for_sev, w = self.severity.update(dt, settled, d_fault, r_smooth, f_model)
+        sc_settled, refined = self.severity.refine()
+        early = self.early_complete
+        if sign_test is not None:
+            refined = sign_test.decide(settled, w, sc_settled, refined, thrust_deficit_n, early,
+                                       self.severity.r_sev, self.moment.c_yaw_n_s())
+        self.latched_motor = np.where(settled & ~(self.hold.complete | early), refined, self.latched_motor)
+        return r_for_sev, f_for_sev
+
+    def _classify(self, det, any_det, motor, r_for_sev, f_for_sev, f_model):
+        """(kind, delta_f [N], fraction, motor) (B,) each: eq. 7, its sign, the kind."""
+        sev_n, frac = self._loss_size(r_for_sev, motor, f_for_sev)
+        gain = self._false
+        if self.sign_test is not None:
+            sev_n, frac = self.sign_test.sign(sev_n, frac)
+            gain = self.sign_test.gain
+        if any_det:
+            kind = np.where(~det, FaultKind.NONE,
+                            np.where(gain, FaultKind.GAIN,
+                                     np.where(self.complete_test(sev_n, frac), FaultKind.COMPLETE, FaultKind.LOSS)))
+            if self.lead is not None:
+                kind = self.lead.override(kind)
+        else:
+            kind = np.zeros(self.B, dtype=int)
+        self.hold.step(kind, motor, f_model, any_det)
+        return self.hold.apply(kind, sev_n, frac, motor, self.latched_motor)
+
+    # ------------------------------------------------------------------ queries
+    def counts_for_calibration(self, t_s: float) -> np.ndarray:
+        """(B,) bool: may this sample's statistic set a calibrated threshold? All samples,
+        except with ``inhibit_on_saturation`` those where a motor has been at its limit for
+        at least SATURATION_LEAD_S: no declaration can start there, whatever the threshold
+        (the statistic, still under the threshold, cannot have risen first), so they would
+        only inflate it with what the vehicle does outside its authority. The first
+        SATURATION_LEAD_S of a saturation and the samples after it still count, and so do
+        the samples ``saturation_exempt_complete`` exempts (they can declare)."""
+        if self.saturation is None:
+            return np.ones(self.B, dtype=bool)
+        return self.saturation.counts_for_calibration(t_s)
+
+    def threshold_for(self, airspeed_m_s=None) -> np.ndarray:
+        """Threshold in force (B,) [N m] for the estimated horizontal airspeed (B,) [m/s]."""
+        return self.threshold.at(airspeed_m_s)
+
+    def deficit_corrected(self, motor_idx: np.ndarray) -> np.ndarray:
+        """Mean thrust deficit [N] (B,) with the vertical-wind error taken out through the yaw
+        axis, for the loss hypothesis ``motor_idx`` (B,) (:mod:`.sign_test`)."""
+        return corrected_deficit(self.deficit_sev, self.severity.r_sev, self.af.mixer, motor_idx,
+                                 self.moment.c_yaw_n_s(), self.af.c_drag_n_s_m)
+
+    @property
+    def threshold_n_m(self):
+        """The configured (fixed) threshold [N m], scalar or (B,)."""
+        return self.threshold.threshold_n_m
+
+    @threshold_n_m.setter
+    def threshold_n_m(self, value) -> None:
+        self.threshold.threshold_n_m = value
+
+    @property
+    def rls(self):
+        """The online C_moment RLS (``calibration.online``), else None."""
+        return self.moment.rls
+
+    @property
+    def calibration_learning(self) -> np.ndarray:
+        """(B,) bool: did the RLS learn at the last step?"""
+        return self.moment.learning
+
+    @property
+    def r_smooth(self) -> np.ndarray | None:
+        """The smoothed residual (B,3) [N m] of the last step."""
+        return self.smoother.r
+
+    @property
+    def r_sev(self) -> np.ndarray:
+        """The settled mean residual r_bar (B,3) [N m] (0 where not settled)."""
+        return self.severity.r_sev
+
+    @property
+    def f_sev(self) -> np.ndarray:
+        """The mean modelled thrust f_bar (B,N) [N] over r_bar's window."""
+        return self.severity.f_sev
+
+    @property
+    def deficit_sev(self) -> np.ndarray:
+        """The mean thrust deficit (B,) [N] over r_bar's window (0 without the sign test)."""
+        return np.zeros(self.B) if self.sign_test is None else self.sign_test.deficit_sev
+
+    @property
+    def gain(self) -> np.ndarray:
+        """(B,) bool: a thrust gain is reported (never without the sign test)."""
+        return self._false if self.sign_test is None else self.sign_test.gain
+
+    @property
+    def complete(self) -> np.ndarray:
+        """(B,) bool: a complete failure is held (its motor no longer commanded)."""
+        return self.hold.complete
+
+    @property
+    def early_complete(self) -> np.ndarray:
+        """(B,) bool: a complete failure declared by the lead-compensated test (latched)."""
+        return self._false if self.lead is None else self.lead.early_complete
+
+    @property
+    def sat_start_s(self) -> np.ndarray:
+        """Start of the current saturation (B,) [s] (inf outside one, or without the guard)."""
+        return np.full(self.B, np.inf) if self.saturation is None else self.saturation.sat_start_s
