@@ -41,7 +41,7 @@ def main(argv=None) -> int:
                     help="the wind at the failure instant (mean + the gust's value then) instead of the mean wind")
     a = ap.parse_args(argv)
     from scipy.optimize import lsq_linear
-    from pifdi_estimators.airframe import build_airframe
+    from pifdi_sim.plant.truth import truth_airframe
     from pifdi_estimators.wind_moment import wind_moment
     from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
     from pifdi_sim.plant.simulation import merged_params
@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     if params.get("truth.wind_moment_law", "paper_eq2") != "paper_eq2":
         sys.exit("this analysis is for the paper's law (truth.wind_moment_law: paper_eq2)")
     mc = McScenario.load(a.scenario)
-    af = build_airframe(params, truth=True)
+    af = truth_airframe(params)
     trials = make_trials(mc, a.seed, mc.n_trials, True, af.n_motors)
     with open(a.csv) as f:
         rows = [r for r in csv.DictReader(f) if float(r["fault_motor"]) > 0]

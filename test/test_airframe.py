@@ -4,6 +4,7 @@ import pytest
 
 from pifdi_estimators.airframe import build_airframe, build_mixer, get_geometry, load_geometries
 from pifdi_estimators.params import ParameterError, default_param_files, load_params
+from pifdi_sim.plant.truth import truth_airframe
 
 PRESETS = ("hexa_x", "paper_eq5", "quad_x", "octo_x")
 
@@ -55,7 +56,7 @@ def test_every_preset_is_a_balanced_full_rank_geometry(params, preset):
 
 
 def test_truth_airframe_has_the_inertia_mismatch(params):
-    nominal, truth = build_airframe(params), build_airframe(params, truth=True)
+    nominal, truth = build_airframe(params), truth_airframe(params)
     np.testing.assert_allclose(truth.inertia_kg_m2, 1.1 * nominal.inertia_kg_m2)
     np.testing.assert_allclose(truth.mixer, nominal.mixer)     # same geometry, one builder
     assert truth.f_max_n == pytest.approx(2.0 * 2.0 * 9.81 / 6)  # thrust-to-weight 2

@@ -7,11 +7,12 @@ from pifdi_estimators.frames import quat_to_rotmat
 from pifdi_estimators.params import default_param_files, load_params
 from pifdi_sim.plant.dynamics import MultirotorPlant
 from pifdi_sim.plant.faults import FaultSet
+from pifdi_sim.plant.truth import truth_airframe
 
 
 @pytest.fixture(scope="module")
 def airframe():
-    return build_airframe(load_params(default_param_files()), truth=True)
+    return truth_airframe(load_params(default_param_files()))
 
 
 def test_hover_is_an_equilibrium(airframe):

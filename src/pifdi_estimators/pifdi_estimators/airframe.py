@@ -23,7 +23,8 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from .params import ParameterError, config_dir, get_choice, get_float, get_vector
+from .params import ParameterError, config_dir
+from .schema import ESTIMATOR_SCHEMA, make_section
 
 SPIN_SIGMA = {"CCW": 1.0, "CW": -1.0}
 WIND_MOMENT_LAWS = ("paper_eq2", "flapping")
@@ -143,43 +144,28 @@ def _assemble(**kw) -> Airframe:
     return Airframe(mixer=mixer, allocation=alloc, allocation_pinv=np.linalg.pinv(alloc), **kw)
 
 
-def build_airframe(params: Mapping[str, Any], *, truth: bool = False) -> Airframe:
-    """Build the airframe from ``airframe.*`` parameters (see config/airframe.yaml).
-
-    With ``truth=True`` the ``truth.*`` overrides (config/sim.yaml) are applied:
-    ``truth.inertia_scale`` (J_true = scale * J_n, paper: 1.1), ``truth.c_moment_scale``,
-    ``truth.wind_moment_law``, ``truth.rotor_time_constant_s``.
-    Invalid values raise :class:`ParameterError` naming the parameter.
-    """
-    geom_name = params.get("airframe.geometry", "hexa_x")
-    if not isinstance(geom_name, str):
-        raise ParameterError("airframe.geometry", f"expected a preset name, got {geom_name!r}")
-    geometry = get_geometry(geom_name, params.get("airframe.geometry_file") or None)
-    inertia = get_vector(params, "airframe.inertia_kg_m2", 3)
-    if np.any(inertia <= 0):
-        raise ParameterError("airframe.inertia_kg_m2", "must be > 0")
-    c_moment = get_vector(params, "airframe.c_moment_n_s", 3)
-    law = get_choice(params, "airframe.wind_moment_law", WIND_MOMENT_LAWS, "paper_eq2")
-    tau = get_float(params, "airframe.rotor_time_constant_s", 0.02, strictly_positive=True)
-    if truth:
-        inertia = inertia * get_float(params, "truth.inertia_scale", 1.0, strictly_positive=True)
-        c_moment = c_moment * get_float(params, "truth.c_moment_scale", 1.0, min_value=0.0)
-        law = get_choice(params, "truth.wind_moment_law", WIND_MOMENT_LAWS, law)
-        tau = get_float(params, "truth.rotor_time_constant_s", tau, strictly_positive=True)
+def build_airframe(params: Mapping[str, Any]) -> Airframe:
+    """Build the airframe, mixer and allocation from the ``airframe.*`` parameters (the
+    schema gives the defaults and ranges; docs/parameters.md). The simulator builds its
+    truth plant with the same function from the truth-scaled values
+    (``pifdi_sim.plant.truth.truth_airframe``). Invalid values raise
+    :class:`ParameterError` naming the parameter."""
+    a = make_section(ESTIMATOR_SCHEMA, params, "airframe")
+    geometry = get_geometry(a.geometry, a.geometry_file or None)
     af = _assemble(
         geometry=geometry,
-        mass_kg=get_float(params, "airframe.mass_kg", strictly_positive=True),
-        inertia_kg_m2=np.diag(inertia),
-        arm_length_m=get_float(params, "airframe.arm_length_m", strictly_positive=True),
-        k_thrust_n_s2=get_float(params, "airframe.k_thrust_n_s2", strictly_positive=True),
-        k_drag_n_m_s2=get_float(params, "airframe.k_drag_n_m_s2", min_value=0.0),
-        c_drag_n_s_m=get_float(params, "airframe.c_drag_n_s_m", min_value=0.0),
-        c_moment_n_s=c_moment,
-        wind_moment_law=law,
-        rotor_tau_s=tau,
-        thrust_to_weight=get_float(params, "airframe.thrust_to_weight", 2.0, min_value=1.0),
-        f_min_n=get_float(params, "airframe.min_thrust_n", 0.0, min_value=0.0),
-        gravity_m_s2=get_float(params, "airframe.gravity_m_s2", 9.81, strictly_positive=True),
+        mass_kg=a.mass_kg,
+        inertia_kg_m2=np.diag(np.asarray(a.inertia_kg_m2, dtype=float)),
+        arm_length_m=a.arm_length_m,
+        k_thrust_n_s2=a.k_thrust_n_s2,
+        k_drag_n_m_s2=a.k_drag_n_m_s2,
+        c_drag_n_s_m=a.c_drag_n_s_m,
+        c_moment_n_s=np.asarray(a.c_moment_n_s, dtype=float),
+        wind_moment_law=a.wind_moment_law,
+        rotor_tau_s=a.rotor_time_constant_s,
+        thrust_to_weight=a.thrust_to_weight,
+        f_min_n=a.min_thrust_n,
+        gravity_m_s2=a.gravity_m_s2,
     )
     if af.f_min_n >= af.f_max_n:
         raise ParameterError("airframe.min_thrust_n", "must be below the per-motor maximum thrust")

@@ -177,10 +177,10 @@ def main(argv=None) -> int:
         sev = lambda s: "-" if not s else f"{s['mean_abs']:.2f} / {s['p95_abs']:.2f} pp"
         lines += ["", f"## Paper-faithful against the robust preset (`{args.robust}`), same {n_f} + {n_0} trials", "",
                   f"Robust preset: detector threshold scheduled on the estimated airspeed "
-                  f"({', '.join(f'{x:.1f} m/s: {y:.3f}' for x, y in zip(fc.schedule_airspeed_m_s, fc.schedule_threshold_n_m))} N m), "
-                  f"residual axis weights {list(fc.axis_weights)}; wind EKF measurement `{fc.ekf_measurement}`, "
-                  f"isolation `{fc.isolation_method}`, sign test {'on' if fc.sign_test else 'off'}, "
-                  f"online calibration {'on' if fc.online_calibration else 'off'}.", "",
+                  f"({', '.join(f'{x:.1f} m/s: {y:.3f}' for x, y in zip(fc.detector.schedule_airspeed_m_s, fc.detector.schedule_threshold_n_m))} N m), "
+                  f"residual axis weights {list(fc.detector.axis_weights)}; wind EKF measurement `{fc.wind_ekf.measurement}`, "
+                  f"isolation `{fc.isolation.method}`, sign test {'on' if fc.isolation.sign_test else 'off'}, "
+                  f"online calibration {'on' if fc.calibration.online else 'off'}.", "",
                   "| metric | paper-faithful | robust |", "| --- | --- | --- |",
                   row("detection rate", _pct(a["detection_rate"]), _pct(r["detection_rate"]))]
         for i, lab in enumerate(m2["severity_bands"]):

@@ -58,7 +58,7 @@ Gains are per axis and live in config/sim.yaml (``controller.*``).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
@@ -66,9 +66,10 @@ import numpy as np
 from pifdi_estimators.airframe import Airframe
 from pifdi_estimators.frames import cross, quat_to_rotmat
 from pifdi_estimators.dob import DisturbanceObserver
-from pifdi_estimators.params import get_bool, get_choice, get_float, get_vector
+from pifdi_estimators.schema import make_section
 
-FAILURE_STRATEGIES = ("yaw_last", "weathervane", "drift")
+from ..schema import SIM_SCHEMA
+
 YAW_WEIGHT_MAX = 10.0                 # yaw weight of the reduced allocation at large yaw-rate errors [1/(N m)]
 YAW_WEIGHT_RAMP_RAD_S = (0.5, 2.0)    # yaw-rate error over which it rises from 0.1 to YAW_WEIGHT_MAX [rad/s]
 TURN_LATCH_RAD = np.deg2rad(20.0)     # heading error below which a turn ends (its direction is free again)
@@ -76,47 +77,31 @@ TURN_LATCH_RAD = np.deg2rad(20.0)     # heading error below which a turn ends (i
 
 @dataclass(frozen=True)
 class ControllerGains:
-    kp_pos: np.ndarray = field(default_factory=lambda: np.array([1.5, 1.5, 4.0]))       # [1/s^2]
-    kd_pos: np.ndarray = field(default_factory=lambda: np.array([2.2, 2.2, 4.0]))       # [1/s]
-    ki_pos: np.ndarray = field(default_factory=lambda: np.array([0.4, 0.4, 1.0]))       # [1/s^3]
-    kr_att: np.ndarray = field(default_factory=lambda: np.array([4.0, 4.0, 3.0]))       # [N m/rad]
-    kw_att: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.5, 0.6]))       # [N m s/rad]
-    ki_att: np.ndarray = field(default_factory=lambda: np.array([8.0, 8.0, 4.0]))       # [N m/(rad s)]
-    tilt_max_rad: float = np.deg2rad(40.0)
-    att_integral_limit_n_m: float = 2.0
-    dob_feedforward: bool = True
-    accel_filter_tau_s: float = 0.05
-    dob_tau_s: float = 0.02
-    reconfigure_on_failure: bool = False
-    failure_strategy: str = "drift"
-    failure_trim_margin_n_m: float = 0.4
-    failure_wind_tau_s: float = 0.5
-    failure_yaw_rate_max_rad_s: float = 1.5
+    """The ``controller.*`` parameters (pifdi_sim.schema: units, ranges, defaults); the tilt
+    limit in radians here (``controller.tilt_max_deg``)."""
+
+    kp_pos: np.ndarray                 # [1/s^2]
+    kd_pos: np.ndarray                 # [1/s]
+    ki_pos: np.ndarray                 # [1/s^3]
+    kr_att: np.ndarray                 # [N m/rad]
+    kw_att: np.ndarray                 # [N m s/rad]
+    ki_att: np.ndarray                 # [N m/(rad s)]
+    tilt_max_rad: float
+    att_integral_limit_n_m: float
+    dob_feedforward: bool
+    accel_filter_tau_s: float
+    dob_tau_s: float
+    reconfigure_on_failure: bool
+    failure_strategy: str
+    failure_trim_margin_n_m: float
+    failure_wind_tau_s: float
+    failure_yaw_rate_max_rad_s: float
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> "ControllerGains":
-        d = cls()
-        return cls(
-            kp_pos=get_vector(p, "controller.kp_pos", 3, d.kp_pos, nonnegative=True),
-            kd_pos=get_vector(p, "controller.kd_pos", 3, d.kd_pos, nonnegative=True),
-            ki_pos=get_vector(p, "controller.ki_pos", 3, d.ki_pos, nonnegative=True),
-            kr_att=get_vector(p, "controller.kr_att", 3, d.kr_att, nonnegative=True),
-            kw_att=get_vector(p, "controller.kw_att", 3, d.kw_att, nonnegative=True),
-            ki_att=get_vector(p, "controller.ki_att", 3, d.ki_att, nonnegative=True),
-            tilt_max_rad=np.deg2rad(get_float(p, "controller.tilt_max_deg", 40.0, min_value=1.0, max_value=80.0)),
-            att_integral_limit_n_m=get_float(p, "controller.att_integral_limit_n_m", 2.0, min_value=0.0),
-            accel_filter_tau_s=get_float(p, "controller.accel_filter_tau_s", d.accel_filter_tau_s, min_value=0.0),
-            dob_feedforward=get_bool(p, "controller.dob_feedforward", d.dob_feedforward),
-            dob_tau_s=get_float(p, "controller.dob_tau_s", d.dob_tau_s, strictly_positive=True),
-            reconfigure_on_failure=get_bool(p, "controller.reconfigure_on_failure", d.reconfigure_on_failure),
-            failure_strategy=get_choice(p, "controller.failure_strategy", FAILURE_STRATEGIES, d.failure_strategy),
-            failure_trim_margin_n_m=get_float(p, "controller.failure_trim_margin_n_m", d.failure_trim_margin_n_m,
-                                              min_value=0.0),
-            failure_wind_tau_s=get_float(p, "controller.failure_wind_tau_s", d.failure_wind_tau_s,
-                                         strictly_positive=True),
-            failure_yaw_rate_max_rad_s=get_float(p, "controller.failure_yaw_rate_max_rad_s",
-                                                 d.failure_yaw_rate_max_rad_s, strictly_positive=True),
-        )
+        s = make_section(SIM_SCHEMA, p, "controller").as_dict()
+        s["tilt_max_rad"] = np.deg2rad(s.pop("tilt_max_deg"))
+        return cls(**{k: (np.asarray(v, dtype=float) if isinstance(v, tuple) else v) for k, v in s.items()})
 
 
 def allocate_yaw_last(af: Airframe, wrench: np.ndarray) -> np.ndarray:

@@ -51,7 +51,7 @@ class PlantState:
 
 
 class MultirotorPlant:
-    """Truth plant. Build it from the *truth* airframe (``build_airframe(p, truth=True)``)."""
+    """Truth plant. Build it from the *truth* airframe (``pifdi_sim.plant.truth.truth_airframe(p)``)."""
 
     def __init__(self, airframe: Airframe, batch_size: int = 1):
         self.af = airframe

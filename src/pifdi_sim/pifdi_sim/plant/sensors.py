@@ -8,37 +8,33 @@ small rotation ``q_meas = q (x) exp(delta/2)`` with ``delta ~ N(0, sigma_att^2 I
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
 from pifdi_estimators.frames import quat_mul, quat_normalize
-from pifdi_estimators.params import get_float, get_vector
+from pifdi_estimators.schema import make_section
+
+from ..schema import SIM_SCHEMA
 
 
 @dataclass(frozen=True)
 class SensorConfig:
-    imu_rate_hz: float = 500.0
-    gyro_noise_rad_s: float = 0.003
-    gyro_bias_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    accel_noise_m_s2: float = 0.05
-    accel_bias_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    velocity_noise_m_s: float = 0.02
-    attitude_noise_rad: float = 0.001
+    """The ``sensors.*`` parameters (pifdi_sim.schema: units, ranges, defaults)."""
+
+    imu_rate_hz: float
+    gyro_noise_rad_s: float
+    gyro_bias_rad_s: np.ndarray
+    accel_noise_m_s2: float
+    accel_bias_m_s2: np.ndarray
+    velocity_noise_m_s: float
+    attitude_noise_rad: float
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> "SensorConfig":
-        d = cls()
-        return cls(
-            imu_rate_hz=get_float(p, "sensors.imu_rate_hz", d.imu_rate_hz, strictly_positive=True),
-            gyro_noise_rad_s=get_float(p, "sensors.gyro_noise_rad_s", d.gyro_noise_rad_s, min_value=0.0),
-            gyro_bias_rad_s=get_vector(p, "sensors.gyro_bias_rad_s", 3, d.gyro_bias_rad_s),
-            accel_noise_m_s2=get_float(p, "sensors.accel_noise_m_s2", d.accel_noise_m_s2, min_value=0.0),
-            accel_bias_m_s2=get_vector(p, "sensors.accel_bias_m_s2", 3, d.accel_bias_m_s2),
-            velocity_noise_m_s=get_float(p, "sensors.velocity_noise_m_s", d.velocity_noise_m_s, min_value=0.0),
-            attitude_noise_rad=get_float(p, "sensors.attitude_noise_rad", d.attitude_noise_rad, min_value=0.0),
-        )
+        s = make_section(SIM_SCHEMA, p, "sensors").as_dict()
+        return cls(**{k: (np.asarray(v, dtype=float) if isinstance(v, tuple) else v) for k, v in s.items()})
 
 
 class Sensors:

@@ -16,7 +16,8 @@ import numpy as np
 
 from pifdi_estimators.airframe import Airframe, build_airframe
 from pifdi_estimators.frames import quat_to_euler, quat_to_rotmat, rotmat_to_euler, rotmat_to_quat
-from pifdi_estimators.params import get_float, load_params, default_param_files
+from pifdi_estimators.params import load_params, default_param_files
+from pifdi_estimators.schema import make_section
 from pifdi_estimators.pipeline import FdiConfig, FdiPipeline, FdiSample
 from pifdi_estimators.wind_moment import wind_moment
 
@@ -26,6 +27,8 @@ from .faults import FaultSet
 from .noise import TrialNoise
 from ..experiments.scenario import Scenario, TrialSpec
 from .sensors import SensorConfig, Sensors
+from .truth import truth_airframe
+from ..schema import SIM_SCHEMA
 from .wind.dryden import DrydenTurbulence
 from .wind.field import WindField
 from .wind.gust import DiscreteGust, gust_direction_ned
@@ -59,10 +62,10 @@ class Simulation:
         B = self.B = len(self.trials)
         if B < 1:
             raise ValueError("a simulation needs at least one trial")
-        self.af_truth: Airframe = build_airframe(params, truth=True)
+        self.af_truth: Airframe = truth_airframe(params)
         self.af_nominal: Airframe = build_airframe(params)
         self.sensor_cfg = SensorConfig.from_params(params)
-        sim_rate = get_float(params, "sim.rate_hz", 1000.0, strictly_positive=True)
+        sim_rate = make_section(SIM_SCHEMA, params, "sim").rate_hz
         ratio = sim_rate / self.sensor_cfg.imu_rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             from pifdi_estimators.params import ParameterError

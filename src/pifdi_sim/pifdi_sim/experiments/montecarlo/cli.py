@@ -79,9 +79,9 @@ def main(argv=None) -> int:
         m["closed_loop"] = closed
     from pifdi_estimators.pipeline import FdiConfig
     fc = FdiConfig.from_params(params)
-    if fc.threshold_mode == "airspeed_schedule":
-        m["schedule"] = {"airspeed_m_s": list(fc.schedule_airspeed_m_s), "threshold_n_m": list(fc.schedule_threshold_n_m),
-                         "axis_weights": list(fc.axis_weights)}
+    if fc.detector.threshold_mode == "airspeed_schedule":
+        m["schedule"] = {"airspeed_m_s": list(fc.detector.schedule_airspeed_m_s), "threshold_n_m": list(fc.detector.schedule_threshold_n_m),
+                         "axis_weights": list(fc.detector.axis_weights)}
     m.update(wall_time_s=wall, seed=seed, workers=args.workers, chunk_size=args.chunk_size,
              trials_per_s=(n_faulty + n_free) / wall)
     out = Path(args.out)
