@@ -23,7 +23,7 @@ FAULTS = [  # (spec, expected motor, expected kind: 1 loss, 2 gain, 3 complete f
 @pytest.fixture(scope="module")
 def results():
     p = merged_params(["config/presets/robust.yaml"], {"wind_ekf.backend": "vectorized"})
-    assert FdiConfig.from_params(p).sign_test is True
+    assert FdiConfig.from_params(p).isolation.sign_test is True
     base = load_scenario("case1").trial
     trials = []
     for i, (f, _, _) in enumerate(FAULTS):

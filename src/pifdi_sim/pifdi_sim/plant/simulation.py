@@ -15,6 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from pifdi_estimators.airframe import Airframe, build_airframe
+from pifdi_estimators.fault_kind import FaultKind
 from pifdi_estimators.frames import quat_to_euler, quat_to_rotmat, rotmat_to_euler, rotmat_to_quat
 from pifdi_estimators.params import load_params, default_param_files
 from pifdi_estimators.schema import make_section
@@ -188,14 +189,14 @@ class Simulation:
 
     def apply_fault_report(self, fault_kind: np.ndarray, motor_idx: np.ndarray) -> np.ndarray:
         """Closing the loop: with ``controller.reconfigure_on_failure``, the trials whose FDI
-        reports a complete failure (``fault_kind`` 3, 0-based ``motor_idx``) drop that motor
+        reports a complete failure (``FaultKind.COMPLETE``, 0-based ``motor_idx``) drop that motor
         from the controller's allocation. Returns (B,) bool: newly reconfigured."""
         if not self.controller.k.reconfigure_on_failure:
             return np.zeros(self.B, dtype=bool)
         kind = np.asarray(fault_kind).reshape(self.B)
         idx = np.asarray(motor_idx, dtype=int).reshape(self.B)
         failed = np.zeros((self.B, self.af_nominal.n_motors), dtype=bool)
-        rows = np.nonzero(kind == 3)[0]
+        rows = np.nonzero(kind == FaultKind.COMPLETE)[0]
         failed[rows, idx[rows]] = True
         before = self.controller.failed
         new = failed.any(axis=1) if before is None else (failed & ~before).any(axis=1)

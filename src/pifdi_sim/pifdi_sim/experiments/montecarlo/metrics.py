@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 import numpy as np
+from pifdi_estimators.fault_kind import FaultKind
 
 from ...plant.faults import MODES as FAULT_MODES
 from .draw import McScenario
@@ -57,9 +58,9 @@ def mc_metrics(faulty: Mapping[str, np.ndarray], free: Mapping[str, np.ndarray],
         m: dict[str, Any] = {}
         correct = detected & (motor == true_motor)
         if bias.any():
-            if pre == "":      # the sign reported: gain (kind 2) for a positive bias, else a loss
+            if pre == "":      # the sign reported: gain (FaultKind.GAIN) for a positive bias, else a loss
                 kind = faulty["det_kind"].astype(int)
-                correct &= ~bias | ((kind == 2) == (size < 0))
+                correct &= ~bias | ((kind == FaultKind.GAIN) == (size < 0))
             m["n_thrust_bias"] = int(bias.sum())
         m["detection_rate"] = float(detected.mean())
         m["detection_rate_by_severity"] = [float(detected[sev_bin == b].mean()) if (sev_bin == b).any() else None
@@ -93,7 +94,7 @@ def mc_metrics(faulty: Mapping[str, np.ndarray], free: Mapping[str, np.ndarray],
 
 def closed_loop_metrics(faulty: Mapping[str, np.ndarray], tolerance_m: float = 1.0) -> dict[str, Any] | None:
     """Closing the loop (``controller.reconfigure_on_failure``): complete failures declared
-    (kind 3) on the right motor, the trials whose allocation dropped a motor, when, and how
+    (FaultKind.COMPLETE) on the right motor, the trials whose allocation dropped a motor, when, and how
     far the altitude strayed from its reference after the fault; None when no trial was
     reconfigured."""
     rc_t = np.asarray(faulty.get("reconfigured_t", []), dtype=float)
@@ -101,7 +102,7 @@ def closed_loop_metrics(faulty: Mapping[str, np.ndarray], tolerance_m: float = 1
         return None
     dev = np.asarray(faulty["max_alt_dev_after_fault_m"], dtype=float)
     det = np.isfinite(faulty["det_t"]) & (faulty["det_t"] >= faulty["fault_t"])
-    ok = det & (faulty["det_motor"] == faulty["fault_motor"]) & (faulty["det_kind"] == 3)
+    ok = det & (faulty["det_motor"] == faulty["fault_motor"]) & (faulty["det_kind"] == FaultKind.COMPLETE)
     return {"n": int(dev.size), "detected": int(det.sum()), "isolated_as_complete": int(ok.sum()),
             "reconfigured": int(np.isfinite(rc_t).sum()),
             "reconfiguration_latency_s": _stats(rc_t - faulty["fault_t"]),

@@ -18,6 +18,7 @@ import os
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+from pifdi_estimators.fault_kind import FaultKind
 
 from pifdi_estimators.isolation import isolate, isolation_scores, severity
 from pifdi_estimators.pipeline import FdiConfig, FdiPipeline
@@ -47,7 +48,7 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     n_steps = int(round(duration_s / sim.dt_imu_s)) + 1
     out = {k: np.full(B, np.nan) for k in SUMMARY_FIELDS}
     out["det_motor"][:] = 0
-    out["det_kind"][:] = 0
+    out["det_kind"][:] = FaultKind.NONE
     out["base_det_motor"][:] = 0
     out["settled"][:] = 0
     out["max_prefault_res"][:] = 0
