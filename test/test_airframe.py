@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from pifdi_estimators.airframe import build_airframe, build_mixer, get_geometry, load_geometries
-from pifdi_estimators.params import ParameterError, default_param_files, load_params
+from pifdi_estimators.params import ParameterError, load_params
+from pifdi_sim.config_paths import default_param_files
 from pifdi_sim.plant.truth import truth_airframe
 
 PRESETS = ("hexa_x", "paper_eq5", "quad_x", "octo_x")

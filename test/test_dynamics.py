@@ -4,7 +4,8 @@ import pytest
 
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.frames import quat_to_rotmat
-from pifdi_estimators.params import default_param_files, load_params
+from pifdi_estimators.params import load_params
+from pifdi_sim.config_paths import default_param_files
 from pifdi_sim.plant.dynamics import MultirotorPlant
 from pifdi_sim.plant.faults import FaultSet
 from pifdi_sim.plant.truth import truth_airframe

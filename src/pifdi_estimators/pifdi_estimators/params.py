@@ -31,29 +31,47 @@ class ParameterError(ValueError):
 
 
 def config_dir() -> Path:
-    """Directory that holds the project's config files.
+    """Directory of pifdi_estimators' own config files (airframe.yaml, fdi.yaml,
+    geometries.yaml, presets/).
 
-    Order: ``$PIFDI_CONFIG_DIR``; the repository's ``config/`` (source or editable
-    install); ``<prefix>/share/pifdi_estimators/config`` (colcon/pip install).
+    Order: ``$PIFDI_CONFIG_DIR``; the package's source folder ``<package>/config`` (a
+    source tree, an editable or a colcon ``--symlink-install``: the module file, resolved,
+    lies in the source folder); ``share/pifdi_estimators/config`` of the install prefix
+    (found through the ament index, else under ``sys.prefix``: colcon isolated or merged
+    install, pip install).
     """
     env = os.environ.get("PIFDI_CONFIG_DIR")
     if env:
         return Path(env)
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        cand = parent / "config" / "airframe.yaml"
-        if cand.is_file():
-            return cand.parent
+    return _package_config_dir("pifdi_estimators", Path(__file__), "airframe.yaml")
+
+
+def _package_config_dir(package: str, module_file: Path, marker: str) -> Path:
+    # config/ of `package`: in its source folder (module_file is <folder>/<package>/x.py),
+    # else in its share directory; `marker` is a file that config/ holds
+    import sys
+
+    folder = Path(module_file).resolve().parents[1]
+    cand = folder / "config"
+    if (folder / "package.xml").is_file() and (cand / marker).is_file():
+        return cand
+    tried = [str(cand)]
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        cand = Path(get_package_share_directory("pifdi_estimators")) / "config"
-        if cand.is_dir():
+        cand = Path(get_package_share_directory(package)) / "config"
+        if (cand / marker).is_file():
             return cand
-    except Exception:  # pragma: no cover - no ament index
-        pass
+        tried.append(str(cand))
+    except Exception:  # no ament index, or the package is not in it
+        tried.append(f"share/{package}/config of every AMENT_PREFIX_PATH entry")
+    cand = Path(sys.prefix) / "share" / package / "config"
+    if (cand / marker).is_file():
+        return cand
+    tried.append(str(cand))
     raise FileNotFoundError(
-        "cannot find the pifdi config directory; set PIFDI_CONFIG_DIR")
+        f"cannot find the config directory of {package} (no {marker} in: {', '.join(tried)}); "
+        "install the package (colcon build, pip install) or set PIFDI_CONFIG_DIR")
 
 
 def _flatten(prefix: str, value: Any, out: dict) -> None:
@@ -104,9 +122,12 @@ def load_params(paths: Iterable[str | os.PathLike], node_name: str | None = None
 
 
 def default_param_files() -> list[Path]:
-    """The project's params files, in override order."""
+    """pifdi_estimators' own params files, in override order: airframe.yaml, fdi.yaml.
+
+    (The simulator's list, with its sim.yaml between them, is
+    ``pifdi_sim.config_paths.default_param_files()``.)"""
     d = config_dir()
-    return [d / "airframe.yaml", d / "sim.yaml", d / "fdi.yaml"]
+    return [d / "airframe.yaml", d / "fdi.yaml"]
 
 
 # ---------------------------------------------------------------- value checks

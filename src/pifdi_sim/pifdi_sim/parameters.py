@@ -157,7 +157,11 @@ def repo_root() -> Path | None:
 
 
 def config_file(file: str) -> Path:
-    """Where the shared params file ``file`` lives in the source tree."""
+    """Where the shared params file ``file`` lives: airframe and fdi in pifdi_estimators'
+    config directory, sim in pifdi_sim's."""
+    if file == "sim":
+        from .config_paths import sim_config_dir
+        return sim_config_dir() / "sim.yaml"
     from pifdi_estimators.params import config_dir
     return config_dir() / f"{file}.yaml"
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from pifdi_estimators.params import config_dir
+from ..config_paths import scenarios_dir
 
 
 @dataclass
@@ -88,11 +88,12 @@ def resolve_scenario_path(name_or_path: str) -> Path:
     p = Path(name_or_path)
     if p.is_file():
         return p
-    cand = config_dir() / "scenarios" / (name_or_path if name_or_path.endswith(".yaml") else name_or_path + ".yaml")
+    d = scenarios_dir()
+    cand = d / (name_or_path if name_or_path.endswith(".yaml") else name_or_path + ".yaml")
     if cand.is_file():
         return cand
-    known = sorted(x.stem for x in (config_dir() / "scenarios").glob("*.yaml"))
-    raise FileNotFoundError(f"scenario {name_or_path!r} not found (known: {known})")
+    known = sorted(x.stem for x in d.glob("*.yaml"))
+    raise FileNotFoundError(f"scenario {name_or_path!r} not found (known, in {d}: {known})")
 
 
 def parse_scenario(data: dict[str, Any], where: str = "scenario") -> Scenario:

@@ -226,7 +226,7 @@ class Orchestrator:
 
     # ------------------------------------------------------------ set-up
     def param_files(self) -> list[str]:
-        from pifdi_estimators.params import default_param_files
+        from ..config_paths import default_param_files
         files = [str(p) for p in default_param_files()] + [str(Path(p).resolve()) for p in self.args.params]
         for f in files:
             if not Path(f).is_file():

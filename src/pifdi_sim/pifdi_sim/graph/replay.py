@@ -38,7 +38,9 @@ ESTIMATORS = (("wind_ekf", "pifdi-wind-ekf"), ("dob", "pifdi-dob"), ("fault_isol
 # ------------------------------------------------------------------ parameters
 def replay_params(bag, extra_files=(), sets: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """config/ defaults, the bag's recorded params, extra files, overrides (flat dict)."""
-    from pifdi_estimators.params import default_param_files, load_params
+    from pifdi_estimators.params import load_params
+
+    from ..config_paths import default_param_files
     from .bags import bag_run_info
     p = load_params(default_param_files())
     p.update(bag_run_info(bag).get("params") or {})
@@ -174,7 +176,7 @@ class GraphReplay:
         from .orchestrator import (OWN_SUBSCRIBERS, Child, NodeFailed, describe_exit, default_domain_id,
                                    node_command, stop_children)
         a = self.args
-        from pifdi_estimators.params import default_param_files
+        from ..config_paths import default_param_files
         files = [str(p) for p in default_param_files()] + [str(self.params_file)]
         domain = default_domain_id() if a.domain_id is None else a.domain_id
         env = dict(os.environ)

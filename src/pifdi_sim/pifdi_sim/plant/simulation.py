@@ -17,7 +17,6 @@ import numpy as np
 from pifdi_estimators.airframe import Airframe, build_airframe
 from pifdi_estimators.fault_kind import FaultKind
 from pifdi_estimators.frames import quat_to_euler, quat_to_rotmat, rotmat_to_euler, rotmat_to_quat
-from pifdi_estimators.params import load_params, default_param_files
 from pifdi_estimators.schema import make_section
 from pifdi_estimators.pipeline import FdiConfig, FdiPipeline, FdiSample
 from pifdi_estimators.wind_moment import wind_moment
