@@ -35,17 +35,27 @@ SUMMARY_FIELDS = ("det_t", "det_motor", "det_kind", "sev_frac", "sev_n", "settle
                   "base_res_pitch", "base_res_yaw", "base_max_prefault_res")
 
 
-def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_s: float,
-                threshold_n_m: float, progress=None) -> dict[str, np.ndarray]:
-    """Run a batch of trials through plant + PI-FDI; return per-trial summary arrays."""
-    sim = Simulation(params, trials)
-    cfg = FdiConfig.from_params(params)
-    B = sim.B
-    fdi = FdiPipeline(sim.af_nominal, cfg, B, threshold_n_m)
-    af = sim.af_nominal
-    t_fault = sim.faults.t_start_s
-    settle = cfg.isolation.severity_delay_s + cfg.isolation.severity_window_s
-    n_steps = int(round(duration_s / sim.dt_imu_s)) + 1
+class _Tally:
+    """The loop accumulators of :func:`run_summary` besides its summary dict ``out``."""
+
+    __slots__ = ("captured", "bin_max", "bin_max_blocked", "rows", "base_sum", "base_n", "base_f_sum",
+                 "no_capture")
+
+    def __init__(self, B: int, n_motors: int):
+        """Zeroed accumulators for a batch of ``B`` vehicles with ``n_motors`` motors."""
+        self.captured = np.zeros(B, dtype=bool)
+        nb = AIRSPEED_BIN_EDGES_M_S.size
+        self.bin_max = np.zeros((B, nb))          # max detector statistic per estimated-airspeed bin, pre-fault
+        self.bin_max_blocked = np.zeros((B, nb))  # the same over the samples the saturation inhibit blocks
+        self.rows = np.arange(B)
+        self.base_sum = np.zeros((B, 3))
+        self.base_n = np.zeros(B)
+        self.base_f_sum = np.zeros((B, n_motors))    # modelled thrusts over the same window [N]
+        self.no_capture = np.zeros(B, dtype=bool)
+
+
+def _new_summary(B: int) -> dict[str, np.ndarray]:
+    """The per-trial summary arrays of a batch of ``B``, at their values before any sample."""
     out = {k: np.full(B, np.nan) for k in SUMMARY_FIELDS}
     out["det_motor"][:] = 0
     out["det_kind"][:] = FaultKind.NONE
@@ -57,87 +67,74 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     out["max_prefault_cusum"] = np.zeros(B)     # largest CUSUM statistic g before the fault [s] (0 without CUSUM)
     out["max_alt_dev_after_fault_m"] = np.zeros(B)   # largest |altitude - reference| after the fault [m]
     out["reconfigured_t"] = np.full(B, np.nan)  # when the allocation dropped the reported motor [s]
-    captured = np.zeros(B, dtype=bool)
+    return out
+
+
+def _track_altitude_after_fault(out, sim, t, t_fault) -> None:
+    """Update the largest altitude deviation of the trials past their fault."""
+    dev = np.abs(sim.plant.state.x[:, 2] - sim.p_ref_n_m[:, 2])
+    out["max_alt_dev_after_fault_m"] = np.where(t >= t_fault, np.maximum(out["max_alt_dev_after_fault_m"], dev),
+                                                out["max_alt_dev_after_fault_m"])
+
+
+def _track_prefault_pifdi(out, tally: _Tally, fdi, iso, t, pre) -> None:
+    """Update PI-FDI's pre-fault maxima: residual, calibration residual, airspeed bins, CUSUM."""
+    out["max_prefault_res"] = np.where(pre, np.maximum(out["max_prefault_res"], iso.residual_norm_n_m),
+                                       out["max_prefault_res"])
+    # calibration: not the samples the saturation inhibit blocks (IsolatorStage.counts_for_calibration)
+    cnt = pre & fdi.isolator.counts_for_calibration(t)
+    out["max_prefault_res_calib"] = np.where(cnt, np.maximum(out["max_prefault_res_calib"],
+                                                             iso.residual_norm_n_m),
+                                             out["max_prefault_res_calib"])
     nb = AIRSPEED_BIN_EDGES_M_S.size
-    bin_max = np.zeros((B, nb))          # max detector statistic per estimated-airspeed bin, pre-fault
-    bin_max_blocked = np.zeros((B, nb))  # the same over the samples the saturation inhibit blocks
-    rows = np.arange(B)
-    base_sum = np.zeros((B, 3))
-    base_n = np.zeros(B)
-    base_f_sum = np.zeros((B, af.n_motors))    # modelled thrusts over the same window [N]
-    # the first and last fault start of the batch (inf / -inf when none): before the first,
-    # no trial is past its fault; from the last on, every trial is
-    t_fault_min = float(np.min(t_fault))
-    t_fault_max = float(np.max(t_fault))
-    no_capture = np.zeros(B, dtype=bool)
-    for k in range(n_steps):
-        s = sim.step(truth=False)
-        o = fdi.step(s.fdi)
-        iso = o["iso"]
-        new_rc = sim.apply_fault_report(iso.fault_kind, iso.motor_idx)      # closes the loop if configured
-        t = s.t_s
-        # (the "any" tests below skip updates that would leave every value unchanged)
-        if new_rc.any():
-            out["reconfigured_t"] = np.where(new_rc, t, out["reconfigured_t"])
-        if t >= t_fault_min:
-            dev = np.abs(sim.plant.state.x[:, 2] - sim.p_ref_n_m[:, 2])
-            out["max_alt_dev_after_fault_m"] = np.where(t >= t_fault, np.maximum(out["max_alt_dev_after_fault_m"], dev),
-                                                        out["max_alt_dev_after_fault_m"])
-        pre = t < t_fault
-        any_pre = t < t_fault_max
-        if iso.armed and any_pre:
-            out["max_prefault_res"] = np.where(pre, np.maximum(out["max_prefault_res"], iso.residual_norm_n_m),
-                                               out["max_prefault_res"])
-            # calibration: not the samples the saturation inhibit blocks (IsolatorStage.counts_for_calibration)
-            cnt = pre & fdi.isolator.counts_for_calibration(t)
-            out["max_prefault_res_calib"] = np.where(cnt, np.maximum(out["max_prefault_res_calib"],
-                                                                     iso.residual_norm_n_m),
-                                                     out["max_prefault_res_calib"])
-            b = np.searchsorted(AIRSPEED_BIN_EDGES_M_S, fdi.wind.airspeed_m_s, side="right") - 1
-            b = np.minimum(np.maximum(b, 0), nb - 1)
-            cur = bin_max[rows, b]
-            bin_max[rows, b] = np.where(cnt, np.maximum(cur, iso.statistic_n_m), cur)
-            blk = pre & ~cnt
-            if blk.any():
-                cur = bin_max_blocked[rows, b]
-                bin_max_blocked[rows, b] = np.where(blk, np.maximum(cur, iso.statistic_n_m), cur)
-            g = getattr(fdi.isolator.detector, "g", None)
-            if g is not None:
-                out["max_prefault_cusum"] = np.where(pre, np.maximum(out["max_prefault_cusum"], g),
-                                                     out["max_prefault_cusum"])
-        base_r = o["baseline_residual_n_m"]
-        if fdi.baseline.reference is not None and any_pre:
-            bn = fdi.baseline.residual_norm_n_m           # np.linalg.norm(base_r, axis=1)
-            out["base_max_prefault_res"] = np.where(pre, np.maximum(out["base_max_prefault_res"], bn),
-                                                    out["base_max_prefault_res"])
-        # PI-FDI: capture the reported diagnosis `settle` seconds after the detection
-        det_t = iso.detection_time_s
-        cap = iso.detected & ~captured & (t >= det_t + settle - 1e-9) if iso.detected.any() else no_capture
-        if cap.any() or k == n_steps - 1:
-            if k == n_steps - 1:
-                cap = iso.detected & ~captured
-            r = np.where(iso.detected[:, None], fdi.isolator.r_sev, iso.d_fault_n_m)
-            out["sev_frac"] = np.where(cap, iso.severity_fraction, out["sev_frac"])
-            out["sev_n"] = np.where(cap, iso.severity_n, out["sev_n"])
-            out["det_motor"] = np.where(cap, iso.motor_idx + 1, out["det_motor"])
-            out["det_kind"] = np.where(cap, iso.fault_kind, out["det_kind"])
-            out["settled"] = np.where(cap, (t >= det_t + settle - 1e-9).astype(float), out["settled"])
-            for j, name in enumerate(("res_roll", "res_pitch", "res_yaw")):
-                out[name] = np.where(cap, r[:, j], out[name])
-            captured |= cap
-        # baseline: same detector on the raw DOB change; diagnosis from its mean residual
-        bdet = fdi.baseline.detector
-        if bdet.detected.any():
-            bt = bdet.detection_time_s
-            in_win = bdet.detected & (t >= bt + cfg.isolation.severity_delay_s - 1e-9) & (t < bt + settle - 1e-9)
-            if in_win.any():    # (adding 0.0 elsewhere leaves base_sum's values as they are)
-                base_sum += np.where(in_win[:, None], base_r, 0.0)
-                base_f_sum += np.where(in_win[:, None], fdi.isolator.lag.value, 0.0)
-                base_n += in_win
-        if progress is not None and k % 250 == 0:
-            progress(k, n_steps)
-    out["det_t"] = fdi.isolator.detector.detection_time_s.copy()
-    out["base_det_t"] = fdi.baseline.detector.detection_time_s.copy()
+    rows = tally.rows
+    b = np.searchsorted(AIRSPEED_BIN_EDGES_M_S, fdi.wind.airspeed_m_s, side="right") - 1
+    b = np.minimum(np.maximum(b, 0), nb - 1)
+    cur = tally.bin_max[rows, b]
+    tally.bin_max[rows, b] = np.where(cnt, np.maximum(cur, iso.statistic_n_m), cur)
+    blk = pre & ~cnt
+    if blk.any():
+        cur = tally.bin_max_blocked[rows, b]
+        tally.bin_max_blocked[rows, b] = np.where(blk, np.maximum(cur, iso.statistic_n_m), cur)
+    g = getattr(fdi.isolator.detector, "g", None)
+    if g is not None:
+        out["max_prefault_cusum"] = np.where(pre, np.maximum(out["max_prefault_cusum"], g),
+                                             out["max_prefault_cusum"])
+
+
+def _track_prefault_baseline(out, fdi, pre) -> None:
+    """Update the standard-DOB baseline's largest pre-fault residual."""
+    bn = fdi.baseline.residual_norm_n_m           # np.linalg.norm(base_r, axis=1)
+    out["base_max_prefault_res"] = np.where(pre, np.maximum(out["base_max_prefault_res"], bn),
+                                            out["base_max_prefault_res"])
+
+
+def _capture_diagnosis(out, tally: _Tally, fdi, iso, t, det_t, settle, cap) -> None:
+    """Record the reported diagnosis of the trials in ``cap`` (B,) bool."""
+    r = np.where(iso.detected[:, None], fdi.isolator.r_sev, iso.d_fault_n_m)
+    out["sev_frac"] = np.where(cap, iso.severity_fraction, out["sev_frac"])
+    out["sev_n"] = np.where(cap, iso.severity_n, out["sev_n"])
+    out["det_motor"] = np.where(cap, iso.motor_idx + 1, out["det_motor"])
+    out["det_kind"] = np.where(cap, iso.fault_kind, out["det_kind"])
+    out["settled"] = np.where(cap, (t >= det_t + settle - 1e-9).astype(float), out["settled"])
+    for j, name in enumerate(("res_roll", "res_pitch", "res_yaw")):
+        out[name] = np.where(cap, r[:, j], out[name])
+    tally.captured |= cap
+
+
+def _accumulate_baseline(tally: _Tally, fdi, bdet, base_r, t, delay_s, settle) -> None:
+    """Add this sample to the baseline's mean residual and thrust over its diagnosis window."""
+    bt = bdet.detection_time_s
+    in_win = bdet.detected & (t >= bt + delay_s - 1e-9) & (t < bt + settle - 1e-9)
+    if in_win.any():    # (adding 0.0 elsewhere leaves base_sum's values as they are)
+        tally.base_sum += np.where(in_win[:, None], base_r, 0.0)
+        tally.base_f_sum += np.where(in_win[:, None], fdi.isolator.lag.value, 0.0)
+        tally.base_n += in_win
+
+
+def _finish_baseline(out, tally: _Tally, af) -> None:
+    """The standard-DOB baseline's diagnosis from its mean residual over the window."""
+    base_sum, base_n, base_f_sum = tally.base_sum, tally.base_n, tally.base_f_sum
     has = base_n > 0
     r_base = np.where(has[:, None], base_sum / np.maximum(base_n, 1)[:, None], 0.0)
     bm = isolate(isolation_scores(r_base, af.mixer))
@@ -149,8 +146,12 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     out["base_sev_n"] = np.where(has, sev_n, np.nan)
     for j, name in enumerate(("base_res_roll", "base_res_pitch", "base_res_yaw")):
         out[name] = np.where(has, r_base[:, j], np.nan)
-    # the truth of each trial
-    out["fault_t"] = t_fault.copy()
+
+
+def _add_truth(out, sim, trials, af) -> None:
+    """Add the truth of each trial (fault, wind, gust, seed) to the summary."""
+    B = sim.B
+    out["fault_t"] = sim.faults.t_start_s.copy()
     out["fault_motor"] = sim.faults.motor.astype(float)
     out["fault_fraction"] = sim.faults.fraction.copy()
     out["fault_mode"] = sim.faults.mode.astype(float)
@@ -165,8 +166,62 @@ def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration
     out["gust_peak_s"] = np.array([tr.gusts[0].t_start_s + tr.gusts[0].duration_s / 2 if tr.gusts else np.nan
                                    for tr in trials])
     out["seed"] = np.array([tr.seed for tr in trials], dtype=float)
-    out["stat_bin_max"] = bin_max
-    out["stat_bin_max_blocked"] = bin_max_blocked
+
+
+def run_summary(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_s: float,
+                threshold_n_m: float, progress=None) -> dict[str, np.ndarray]:
+    """Run a batch of trials through plant + PI-FDI; return per-trial summary arrays."""
+    sim = Simulation(params, trials)
+    cfg = FdiConfig.from_params(params)
+    B = sim.B
+    fdi = FdiPipeline(sim.af_nominal, cfg, B, threshold_n_m)
+    af = sim.af_nominal
+    t_fault = sim.faults.t_start_s
+    settle = cfg.isolation.severity_delay_s + cfg.isolation.severity_window_s
+    n_steps = int(round(duration_s / sim.dt_imu_s)) + 1
+    out = _new_summary(B)
+    tally = _Tally(B, af.n_motors)
+    # the first and last fault start of the batch (inf / -inf when none): before the first,
+    # no trial is past its fault; from the last on, every trial is
+    t_fault_min = float(np.min(t_fault))
+    t_fault_max = float(np.max(t_fault))
+    for k in range(n_steps):
+        s = sim.step(truth=False)
+        o = fdi.step(s.fdi)
+        iso = o["iso"]
+        new_rc = sim.apply_fault_report(iso.fault_kind, iso.motor_idx)      # closes the loop if configured
+        t = s.t_s
+        # (the "any" tests below skip updates that would leave every value unchanged)
+        if new_rc.any():
+            out["reconfigured_t"] = np.where(new_rc, t, out["reconfigured_t"])
+        if t >= t_fault_min:
+            _track_altitude_after_fault(out, sim, t, t_fault)
+        pre = t < t_fault
+        any_pre = t < t_fault_max
+        if iso.armed and any_pre:
+            _track_prefault_pifdi(out, tally, fdi, iso, t, pre)
+        base_r = o["baseline_residual_n_m"]
+        if fdi.baseline.reference is not None and any_pre:
+            _track_prefault_baseline(out, fdi, pre)
+        # PI-FDI: capture the reported diagnosis `settle` seconds after the detection
+        det_t = iso.detection_time_s
+        cap = iso.detected & ~tally.captured & (t >= det_t + settle - 1e-9) if iso.detected.any() else tally.no_capture
+        if cap.any() or k == n_steps - 1:
+            if k == n_steps - 1:
+                cap = iso.detected & ~tally.captured
+            _capture_diagnosis(out, tally, fdi, iso, t, det_t, settle, cap)
+        # baseline: same detector on the raw DOB change; diagnosis from its mean residual
+        bdet = fdi.baseline.detector
+        if bdet.detected.any():
+            _accumulate_baseline(tally, fdi, bdet, base_r, t, cfg.isolation.severity_delay_s, settle)
+        if progress is not None and k % 250 == 0:
+            progress(k, n_steps)
+    out["det_t"] = fdi.isolator.detector.detection_time_s.copy()
+    out["base_det_t"] = fdi.baseline.detector.detection_time_s.copy()
+    _finish_baseline(out, tally, af)
+    _add_truth(out, sim, trials, af)
+    out["stat_bin_max"] = tally.bin_max
+    out["stat_bin_max_blocked"] = tally.bin_max_blocked
     return out
 
 
