@@ -9,17 +9,25 @@
   <maintainer email="pifdi@example.org">pifdi developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- every package the code imports (grep '^\s*(from|import) ' pifdi_sim/) -->
   <exec_depend>pifdi_estimators</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>pifdi_msgs</exec_depend>
+  <!-- sim_config_dir(): share/pifdi_sim/config through the ament index -->
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- rosbags (bag writing/reading, pifdi-replay, pifdi-bag-player) has no rosdep key:
+       install it with pip (pip install rosbags), see docs/colcon.md -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,4 +1,8 @@
-"""ament_python package pifdi_sim: simulator, Case 1 runner, calibration, orchestrator."""
+"""ament_python package pifdi_sim: simulator, Case 1 runner, calibration, orchestrator.
+
+Its config (config/sim.yaml, config/scenarios/*.yaml) is installed into
+share/pifdi_sim/config, where pifdi_sim.config_paths.sim_config_dir() finds it.
+"""
 from glob import glob
 import os
 
@@ -6,18 +10,25 @@ from setuptools import find_packages, setup
 
 package_name = "pifdi_sim"
 here = os.path.dirname(os.path.abspath(__file__))
-scenarios = [os.path.relpath(p, here) for p in glob(os.path.join(here, "..", "..", "config", "scenarios", "*.yaml"))]
+
+
+def package_files(pattern):
+    """Files under this package folder matching pattern, relative to setup.py's folder."""
+    return sorted(os.path.relpath(p, here) for p in glob(os.path.join(here, pattern)))
+
 
 setup(
     name=package_name,
     version="0.1.0",
-    packages=find_packages(exclude=["test"]),
+    packages=find_packages(exclude=["test", "test.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/pifdi_estimators/config/scenarios", scenarios),
+        ("share/" + package_name + "/config", package_files("config/*.yaml")),
+        ("share/" + package_name + "/config/scenarios", package_files("config/scenarios/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "PyYAML", "matplotlib", "pifdi_estimators"],
+    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "matplotlib", "rosbags", "pifdi_estimators"],
+    tests_require=["pytest"],
     zip_safe=True,
     maintainer="pifdi developers",
     maintainer_email="pifdi@example.org",
