@@ -1,7 +1,10 @@
-"""Shared test set-up: headless plotting, project paths."""
+"""Shared test set-up: headless plotting, project paths, and the two test tiers."""
 import os
 import sys
+import warnings
 from pathlib import Path
+
+import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 REPO = Path(__file__).resolve().parents[1]
@@ -9,3 +12,84 @@ for sub in ("src/pifdi_estimators", "src/pifdi_sim"):
     p = str(REPO / sub)
     if p not in sys.path:
         sys.path.insert(0, p)
+
+
+# --- Test tiers ----------------------------------------------------------------------------
+# The fast tier is everything not listed below: core and unit tests, in-process, no DDS
+# traffic; a plain `pytest` runs it (pytest.ini: -m "not full"). The full tier is marked
+# `full` here (not in the test files): tests that start ROS node processes over DDS, run
+# Monte Carlo batches, replay bags, or take more than ~4 s on their own (one exception: the
+# in-process Case 1 of test_case1.py, ~10 s for six tests, the core's acceptance test, stays
+# fast). Run the full tier with `pytest -m full`, both with `pytest -m ""` or scripts/test.sh
+# (CI). Times: the test with its module fixtures, on the 2-core machine, others idle.
+# A new slow test goes here, by module or by test function name (parameters left out).
+
+FULL_MODULES = {
+    "test_graph": "the node graph as processes over DDS (5-25 s a test)",
+    "test_bad_input": "estimator node processes fed by a publisher process over DDS (~15 s a test)",
+    "test_bag_replay": "records Case 1 through the graph into a bag and replays it (~90 s)",
+    "test_report": "pifdi-report runs Case 1 and Monte Carlo batches of Case 2",
+}
+
+FULL_TESTS = {
+    "test_case1": {
+        "test_the_flapping_law_works_when_estimator_and_plant_match": "another Case 1 run, flapping law (~5 s)",
+    },
+    "test_montecarlo": {
+        "test_same_seed_same_results_on_one_core_and_two": "Monte Carlo batches in 1 and 2 workers (~8 s)",
+        "test_a_trial_alone_matches_the_same_trial_in_a_batch": "uses the same Monte Carlo batches",
+        "test_an_invalid_parameter_in_a_worker_process_is_raised_not_hung":
+            "a Monte Carlo batch in a worker pool (it once hung the pool)",
+        "test_monte_carlo_isolation_accuracy_of_detected_faults_at_least_99_percent":
+            "the full 300 + 300 trial Monte Carlo",
+        "test_monte_carlo_zero_false_alarms_with_the_calibrated_threshold": "the full Monte Carlo",
+        "test_monte_carlo_reports_detection_by_severity_band_and_beats_the_baseline": "the full Monte Carlo",
+    },
+    "test_fault_modes": {
+        "test_bias_monte_carlo_isolates_motor_and_sign_and_sizes_the_bias": "a Monte Carlo batch (~5 s)",
+        "test_a_complete_failure_while_another_motor_is_saturated_is_still_declared": "slow simulation (~10 s)",
+        "test_a_bias_on_a_lightly_loaded_motor_is_not_taken_for_a_complete_failure": "slow simulation (~8 s)",
+    },
+    "test_reconfiguration": {
+        "test_complete_failure_is_reported_and_the_reconfigured_vehicle_holds_altitude":
+            "closed-loop failure runs (~14 s fixture)",
+        "test_without_reconfiguration_the_same_failures_do_worse": "the same closed-loop runs, and more",
+        "test_weathervaning_holds_the_failures_that_yaw_last_loses": "closed-loop runs, flapping law (~17 s)",
+        "test_drifting_with_the_wind_holds_every_failure_even_without_a_hover_trim":
+            "closed-loop runs (~21 s)",
+        "test_lead_compensated_test_reports_a_complete_failure_sooner_and_not_a_partial_loss":
+            "closed-loop runs (~10 s)",
+    },
+    "test_wind": {
+        "test_stationary_covariance_is_exact_and_dt_independent": "long turbulence statistics (~20 s)",
+    },
+    "test_msgs": {
+        "test_pub_sub_across_processes": "publishes the messages from another process over DDS",
+    },
+    "test_writer_match": {
+        "test_watch_waits_for_the_writers_own_match": "rclpy nodes matching over DDS, waits on discovery (~3 s)",
+    },
+}
+
+
+def _full_reason(item):
+    module = item.path.stem
+    return FULL_MODULES.get(module) or FULL_TESTS.get(module, {}).get(getattr(item, "originalname", item.name))
+
+
+@pytest.hookimpl(tryfirst=True)      # before -m deselects by marker
+def pytest_collection_modifyitems(config, items):
+    seen = {}
+    for item in items:
+        seen.setdefault(item.path.stem, set()).add(getattr(item, "originalname", item.name))
+        if _full_reason(item):
+            item.add_marker(pytest.mark.full)
+    # A renamed slow test would silently land in the fast tier: name the stale entries
+    # (only when whole modules were collected, not single tests).
+    if any("::" in a for a in config.args):
+        return
+    for module, tests in FULL_TESTS.items():
+        if module in seen:
+            for name in sorted(set(tests) - seen[module]):
+                warnings.warn(pytest.PytestWarning(
+                    f"test/conftest.py FULL_TESTS: no test {module}::{name} (renamed? its tier is lost)"))
