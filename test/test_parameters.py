@@ -99,7 +99,8 @@ def _ros_env():
     ("pifdi-fault-isolator", "detector.treshold_n_m:=0.01", "did you mean 'detector.threshold_n_m'"),
     ("pifdi-wind-ekf", "wind_ekf.bandwith_rad_s:=20.0", "did you mean 'wind_ekf.bandwidth_rad_s'"),
     ("pifdi-simulator", "realtime_factr:=2.0", "did you mean 'realtime_factor'"),
-    ("pifdi-fault-isolator", "detector.threshold_n_m:=-1.0", "out of range"),
+    ("pifdi-fault-isolator", "detector.threshold_n_m:=-1.0", "must be > 0, got -1.0"),
+    ("pifdi-fault-isolator", "detector.threshold_n_m:=1", "expected a double, got the integer 1"),
 ])
 def test_a_node_refuses_a_misspelled_or_invalid_p_by_name(exe, arg, expect):
     """A real node process, started as `ros2 run` would: exit 2 and a FATAL naming the parameter."""

@@ -78,13 +78,14 @@ class Param:
         hi = "inf" if self.max is None else _num(self.max)
         return f"{'(' if self.min_open or self.min is None else '['}{lo}, {hi}{')' if self.max_open or self.max is None else ']'}"
 
-    def _check_number(self, v: float, what: str) -> None:
+    def _check_number(self, raw, what: str) -> None:
+        v = float(raw)
         if not math.isfinite(v):
             raise ParameterError(self.name, f"{what}must be finite, got {v}")
         if self.min is not None and (v <= self.min if self.min_open else v < self.min):
-            raise ParameterError(self.name, f"{what}must be {'>' if self.min_open else '>='} {_num(self.min)}, got {v}")
+            raise ParameterError(self.name, f"{what}must be {'>' if self.min_open else '>='} {_num(self.min)}, got {raw}")
         if self.max is not None and (v >= self.max if self.max_open else v > self.max):
-            raise ParameterError(self.name, f"{what}must be {'<' if self.max_open else '<='} {_num(self.max)}, got {v}")
+            raise ParameterError(self.name, f"{what}must be {'<' if self.max_open else '<='} {_num(self.max)}, got {raw}")
 
     def check(self, value: Any) -> Any:
         """Validate one value; returns it (ints are accepted for doubles). Raises ParameterError."""
@@ -97,7 +98,7 @@ class Param:
                 raise ParameterError(self.name, f"expected {'an integer' if t == 'int' else 'a number'}, got {value!r}")
             if t == "int" and not isinstance(value, (int, np.integer)):
                 raise ParameterError(self.name, f"expected an integer, got {value!r}")
-            self._check_number(float(value), "")
+            self._check_number(value, "")
         elif t == "string":
             if not isinstance(value, str):
                 raise ParameterError(self.name, f"expected a string, got {value!r}")
@@ -118,7 +119,7 @@ class Param:
             if n < 1:
                 raise ParameterError(self.name, "expected at least one number")
             for i, x in enumerate(value):
-                self._check_number(float(x), f"element {i} ")
+                self._check_number(x, f"element {i} ")
         return value
 
 

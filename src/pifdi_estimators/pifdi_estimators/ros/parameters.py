@@ -74,12 +74,15 @@ def declare_param(node, p: Param) -> Any:
     d = descriptor_for(p)
     try:
         value = node.declare_parameter(p.name, default, d).value
-    except InvalidParameterTypeException as exc:
-        given = getattr(exc, "parameter", None)
-        hint = " (write a double with a decimal point, e.g. 1.0)" if p.type in ("double", "double_array") else ""
-        raise ParameterError(p.name, f"expected type {p.type}{hint}: {exc}") from None
-    except InvalidParameterValueException as exc:
-        raise ParameterError(p.name, f"out of range {p.range_text()}: {exc}") from None
+    except InvalidParameterTypeException:
+        given = _given(node, p.name)
+        if p.type == "double" and isinstance(given, int) and not isinstance(given, bool):
+            p.check(float(given))     # out of range: say so first
+            raise ParameterError(p.name, f"expected a double, got the integer {given} (write {given}.0)") from None
+        raise ParameterError(p.name, f"expected type {p.type}, got {given!r}") from None
+    except InvalidParameterValueException:
+        p.check(_given(node, p.name))     # raises the schema's message ("must be > 0, got -1.0")
+        raise ParameterError(p.name, f"must be in {p.range_text()}") from None
     if hasattr(value, "tolist"):
         value = value.tolist()
     elif isinstance(value, tuple):
@@ -87,6 +90,12 @@ def declare_param(node, p: Param) -> Any:
     p.check(value)
     _record_declaration(p.name, value, d.description + (f" {p.range_text()}" if p.range_text() else ""))
     return value
+
+
+def _given(node, name: str) -> Any:
+    """The value given to the node for ``name`` (-p, --params-file), None if none."""
+    given = getattr(node, "_parameter_overrides", {}).get(name)    # rclpy: no public accessor
+    return None if given is None else given.value
 
 
 def declare_schema_parameters(node, schema: Schema, sections: Sequence[str] = (), names: Sequence[str] = ()):
