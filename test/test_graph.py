@@ -313,6 +313,8 @@ def test_ctrl_c_stops_everything(tmp_path):
 
 
 def test_invalid_parameter_is_rejected_by_name(tmp_path):
+    """Checked against the schema before any node starts (a node given it refuses it too:
+    test_parameters)."""
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    dob:\n      tau_s: -1\n")
@@ -320,6 +322,6 @@ def test_invalid_parameter_is_rejected_by_name(tmp_path):
     proc = gh.run_orchestrator("--params", str(bad), "--no-figures", domain=domain, tag=tag, timeout=90)
     text = proc.stdout + proc.stderr
     assert proc.returncode == 2, _fail_msg(proc)
-    assert "node 'dob'" in text and "parameter 'dob.tau_s'" in text and "must be > 0" in text, text
+    assert "parameter 'dob.tau_s'" in text and "must be > 0" in text, text
     assert time.monotonic() - t0 < 60
     assert gh.wait_gone(tag, 10.0) == []

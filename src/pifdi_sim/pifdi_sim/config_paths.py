@@ -62,3 +62,19 @@ def default_param_files() -> list[Path]:
     fdi.yaml (the first and last from pifdi_estimators, sim.yaml from pifdi_sim)."""
     est = config_dir()
     return [est / "airframe.yaml", sim_config_dir() / "sim.yaml", est / "fdi.yaml"]
+
+
+def find_params_file(name: str | os.PathLike) -> Path:
+    """A params file given on a command line: the path as given if it exists, else a
+    preset of the installed config by path or by name (``config/presets/robust.yaml`` or
+    ``robust`` -> ``<pifdi_estimators config>/presets/robust.yaml``), so the commands run
+    from any directory of an installed workspace. Raises FileNotFoundError."""
+    p = Path(name)
+    if p.is_file():
+        return p
+    stem = p.name if p.suffix == ".yaml" else f"{p.name}.yaml"
+    for cand in (config_dir() / "presets" / stem, config_dir() / stem, sim_config_dir() / stem):
+        if cand.is_file():
+            return cand
+    raise FileNotFoundError(f"params file not found: {name} (nor a preset of that name in "
+                            f"{config_dir() / 'presets'})")

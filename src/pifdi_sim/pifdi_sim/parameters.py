@@ -239,7 +239,9 @@ def run_params(extra_files=(), overrides=None, node_name: str | None = None) -> 
     the closest known name."""
     from pifdi_estimators.params import load_params
     p = PROJECT_SCHEMA.defaults()
+    from .config_paths import find_params_file
     for f in extra_files:
+        f = find_params_file(f)
         validate_file(f)
         p.update(load_params([f], node_name))
     if overrides:

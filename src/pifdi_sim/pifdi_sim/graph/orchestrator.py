@@ -226,8 +226,8 @@ class Orchestrator:
 
     # ------------------------------------------------------------ set-up
     def param_files(self) -> list[str]:
-        from ..config_paths import default_param_files
-        files = [str(p) for p in default_param_files()] + [str(Path(p).resolve()) for p in self.args.params]
+        from ..config_paths import default_param_files, find_params_file
+        files = [str(p) for p in default_param_files()] + [str(find_params_file(p).resolve()) for p in self.args.params]
         for f in files:
             if not Path(f).is_file():
                 raise FileNotFoundError(f"params file not found: {f}")
@@ -347,6 +347,7 @@ class Orchestrator:
             self.scenario_path = str(resolve_scenario_path(a.scenario).resolve())
             scenario = load_scenario(self.scenario_path)
             files = self.param_files()
+            self._params(files)          # names and values checked before any node starts
         except (FileNotFoundError, ValueError) as exc:
             log.error("%s", exc)
             return EXIT_CONFIG
@@ -454,13 +455,10 @@ class Orchestrator:
             finish_ros(self.node, log)
 
     def _params(self, files):
-        from pifdi_estimators.params import load_params
-        import yaml
-        p = load_params(files)
-        for s in self.args.set:
-            k, v = s.split("=", 1)
-            p[k.strip()] = yaml.safe_load(v)
-        return p
+        """The run's parameters, every file and --set checked against the schema."""
+        from ..cli_common import parse_overrides
+        from ..parameters import run_params
+        return run_params(files, parse_overrides(self.args.set))
 
     def _imu_rate(self, files) -> float:
         from ..plant.sensors import SensorConfig
