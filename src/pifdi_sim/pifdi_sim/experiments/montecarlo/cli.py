@@ -20,12 +20,14 @@ def build_parser():
         "per-trial CSV, a JSON summary and PNG figures."))
     ap.add_argument("--scenario", default="case2", help="Monte Carlo scenario (default: case2)")
     ap.add_argument("--trials", type=int, default=None, help="number of faulty trials (default: the scenario's)")
-    ap.add_argument("--fault-free", type=int, default=None, help="number of fault-free trials (default: the scenario's)")
+    ap.add_argument("--fault-free", type=int, default=None,
+                    help="number of fault-free trials (default: the scenario's)")
     ap.add_argument("--seed", type=int, default=None, help="master seed (default: the scenario's evaluation seed)")
     ap.add_argument("--threshold", type=float, default=None,
                     help="detector threshold [N m] (default: the scenario's calibrated threshold_n_m)")
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
-    ap.add_argument("--chunk-size", type=int, default=150, help="trials per batch (fixed, so results do not depend on --workers)")
+    ap.add_argument("--chunk-size", type=int, default=150,
+                    help="trials per batch (fixed, so results do not depend on --workers)")
     ap.add_argument("--out", default="out/case2", help="directory for CSV, JSON and figures (default: out/case2)")
     ap.add_argument("--json", metavar="PATH", help="JSON summary path (default: OUT/case2.json)")
     ap.add_argument("--no-figures", action="store_true")
@@ -35,57 +37,53 @@ def build_parser():
     return ap
 
 
-def main(argv=None) -> int:
-    import logging
-    import sys
+def _run(args):
+    """Load the parameters and the scenario, check the run's settings and run the trials."""
     import time
 
-    from pifdi_estimators.airframe import build_airframe
-    from pifdi_estimators.params import ParameterError
-
-    from ...cli_common import Progress, parse_overrides, setup_logging
-    from ..case1_metrics import write_json
+    from ...cli_common import Progress, parse_overrides
     from ...plant.simulation import merged_params
 
-    args = build_parser().parse_args(argv)
-    setup_logging(args.quiet)
-    log = logging.getLogger("pifdi.montecarlo")
-    try:
-        params = merged_params(args.params, parse_overrides(args.set))
-        sc = McScenario.load(args.scenario)
-        thr = args.threshold if args.threshold is not None else sc.threshold_n_m
-        if thr is None or not np.isfinite(thr) or thr <= 0:
-            raise ValueError(f"no valid threshold: run `pifdi-calibrate --scenario {sc.name} --write` or pass --threshold")
-        n_faulty = sc.n_trials if args.trials is None else args.trials
-        n_free = sc.fault_free_trials if args.fault_free is None else args.fault_free
-        if n_faulty < 1 or n_free < 0:
-            raise ValueError("--trials must be >= 1 and --fault-free >= 0")
-        seed = sc.seed if args.seed is None else args.seed
-        if seed == sc.calibration_seed:
-            raise ValueError("the evaluation seed must differ from the calibration seed")
-        prog = Progress(f"{sc.name}: {n_faulty + n_free} trials", not args.quiet)
-        t0 = time.perf_counter()
-        faulty, free = run_case2(params, sc, n_faulty=n_faulty, n_free=n_free, seed=seed, threshold=thr,
-                                 workers=args.workers, chunk_size=args.chunk_size, progress=prog)
-        prog.done()
-        wall = time.perf_counter() - t0
-    except (ParameterError, ValueError, FileNotFoundError) as exc:
-        log.error("%s", exc)
-        return 2
-    af = build_airframe(params)
-    m = mc_metrics(faulty, free, sc, af.n_motors, thr)
+    params = merged_params(args.params, parse_overrides(args.set))
+    sc = McScenario.load(args.scenario)
+    thr = args.threshold if args.threshold is not None else sc.threshold_n_m
+    if thr is None or not np.isfinite(thr) or thr <= 0:
+        raise ValueError(f"no valid threshold: run `pifdi-calibrate --scenario {sc.name} --write` or pass --threshold")
+    n_faulty = sc.n_trials if args.trials is None else args.trials
+    n_free = sc.fault_free_trials if args.fault_free is None else args.fault_free
+    if n_faulty < 1 or n_free < 0:
+        raise ValueError("--trials must be >= 1 and --fault-free >= 0")
+    seed = sc.seed if args.seed is None else args.seed
+    if seed == sc.calibration_seed:
+        raise ValueError("the evaluation seed must differ from the calibration seed")
+    prog = Progress(f"{sc.name}: {n_faulty + n_free} trials", not args.quiet)
+    t0 = time.perf_counter()
+    faulty, free = run_case2(params, sc, n_faulty=n_faulty, n_free=n_free, seed=seed, threshold=thr,
+                             workers=args.workers, chunk_size=args.chunk_size, progress=prog)
+    prog.done()
+    wall = time.perf_counter() - t0
+    return params, sc, thr, seed, n_faulty, n_free, faulty, free, wall
+
+
+def _summary(args, params, sc, thr, seed, n_trials, faulty, free, wall, n_motors):
+    """The run's metrics, closed-loop metrics, threshold schedule and run facts."""
+    m = mc_metrics(faulty, free, sc, n_motors, thr)
     closed = closed_loop_metrics(faulty)
     if closed:
         m["closed_loop"] = closed
     from pifdi_estimators.pipeline import FdiConfig
     fc = FdiConfig.from_params(params)
     if fc.detector.threshold_mode == "airspeed_schedule":
-        m["schedule"] = {"airspeed_m_s": list(fc.detector.schedule_airspeed_m_s), "threshold_n_m": list(fc.detector.schedule_threshold_n_m),
+        m["schedule"] = {"airspeed_m_s": list(fc.detector.schedule_airspeed_m_s),
+                         "threshold_n_m": list(fc.detector.schedule_threshold_n_m),
                          "axis_weights": list(fc.detector.axis_weights)}
     m.update(wall_time_s=wall, seed=seed, workers=args.workers, chunk_size=args.chunk_size,
-             trials_per_s=(n_faulty + n_free) / wall)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+             trials_per_s=n_trials / wall)
+    return m
+
+
+def _print_tables(m, n_trials: int, wall: float) -> None:
+    """Print the metrics table and Table 2 (with Case 1's results when out/case1 has them)."""
     print(metrics_table(m))
     case1_json = Path("out/case1/case1.json")
     c1 = None
@@ -94,7 +92,32 @@ def main(argv=None) -> int:
         c1 = json.loads(case1_json.read_text())
     print()
     print(table2(m, c1))
-    print(f"\n{n_faulty + n_free} trials in {wall:.1f} s wall ({m['trials_per_s']:.1f} trials/s)")
+    print(f"\n{n_trials} trials in {wall:.1f} s wall ({m['trials_per_s']:.1f} trials/s)")
+
+
+def main(argv=None) -> int:
+    """``pifdi-montecarlo``: run, print the tables, write the CSV, figures and JSON."""
+    import logging
+
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.params import ParameterError
+
+    from ...cli_common import setup_logging
+    from ..case1_metrics import write_json
+
+    args = build_parser().parse_args(argv)
+    setup_logging(args.quiet)
+    log = logging.getLogger("pifdi.montecarlo")
+    try:
+        params, sc, thr, seed, n_faulty, n_free, faulty, free, wall = _run(args)
+    except (ParameterError, ValueError, FileNotFoundError) as exc:
+        log.error("%s", exc)
+        return 2
+    af = build_airframe(params)
+    m = _summary(args, params, sc, thr, seed, n_faulty + n_free, faulty, free, wall, af.n_motors)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    _print_tables(m, n_faulty + n_free, wall)
     write_csv(out / "trials.csv", faulty, free)
     if not args.no_figures:
         from ..figures import mc_figures
