@@ -147,44 +147,51 @@ def write_case1_figures(rec, phases, fault_t, threshold, out_dir, t_det=None) ->
 
 
 # ------------------------------------------------------------------ Monte Carlo figures
-def mc_figures(faulty, metrics, mixer, out_dir) -> list[str]:
-    """Fig. 6 (residuals on the roll-pitch plane with the -m_i directions), the confusion
-    matrices, latency against severity, detection rate against wind speed."""
-    plt = _plt()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+def _save(plt, fig, path: Path) -> str:
+    """Lay out, write (110 dpi) and close ``fig``; return its path as a string."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
+
+
+def _residual_panel(ax, x, y, true, mixer, colours, title) -> None:
+    """One Fig. 6 panel: residuals (x, y) coloured by the true motor, with the -m_i directions."""
     N = mixer.shape[1]
-    paths = []
+    lim = np.nanpercentile(np.abs(np.concatenate([x, y])), 99) if np.isfinite(x).any() else 1.0
+    lim = max(lim, 0.1) * 1.15
+    for i in range(N):
+        sel = (true == i + 1) & np.isfinite(x)
+        ax.scatter(x[sel], y[sel], s=10, color=colours[i], label=f"motor {i + 1}")
+        d = -mixer[:2, i] / np.linalg.norm(mixer[:2, i]) * lim * 0.95
+        ax.plot([0, d[0]], [0, d[1]], color=colours[i], lw=1.5, ls="--")
+        ax.text(d[0] * 1.02, d[1] * 1.02, f"-m{i + 1}", color=colours[i], fontsize=8)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.axvline(0, color="k", lw=0.5)
+    ax.set_xlabel("roll moment [N m]")
+    ax.set_ylabel("pitch moment [N m]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+
+
+def _fig6_residual_clusters(plt, faulty, mixer, out: Path) -> str:
+    """Fig. 6: settled residuals on the roll-pitch plane, PI-FDI and the standard DOB."""
+    N = mixer.shape[1]
     colours = plt.cm.tab10(np.arange(N) % 10)
     true = faulty["fault_motor"].astype(int)
     fig, axs = plt.subplots(1, 2, figsize=(13, 6))
     for ax, pre, title in ((axs[0], "", "PI-FDI decoupled residual"), (axs[1], "base_", "standard DOB (raw change)")):
-        x, y = faulty[pre + "res_roll"], faulty[pre + "res_pitch"]
-        lim = np.nanpercentile(np.abs(np.concatenate([x, y])), 99) if np.isfinite(x).any() else 1.0
-        lim = max(lim, 0.1) * 1.15
-        for i in range(N):
-            sel = (true == i + 1) & np.isfinite(x)
-            ax.scatter(x[sel], y[sel], s=10, color=colours[i], label=f"motor {i + 1}")
-            d = -mixer[:2, i] / np.linalg.norm(mixer[:2, i]) * lim * 0.95
-            ax.plot([0, d[0]], [0, d[1]], color=colours[i], lw=1.5, ls="--")
-            ax.text(d[0] * 1.02, d[1] * 1.02, f"-m{i + 1}", color=colours[i], fontsize=8)
-        ax.set_xlim(-lim, lim)
-        ax.set_ylim(-lim, lim)
-        ax.set_aspect("equal")
-        ax.axhline(0, color="k", lw=0.5)
-        ax.axvline(0, color="k", lw=0.5)
-        ax.set_xlabel("roll moment [N m]")
-        ax.set_ylabel("pitch moment [N m]")
-        ax.set_title(title)
-        ax.grid(alpha=0.3)
+        _residual_panel(ax, faulty[pre + "res_roll"], faulty[pre + "res_pitch"], true, mixer, colours, title)
     axs[0].legend(fontsize=7, loc="lower right")
     fig.suptitle("Fig. 6 (pifdi): settled residuals of detected faults, coloured by the true motor")
-    fig.tight_layout()
-    p = out / "fig6_residual_clusters.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(str(p))
+    return _save(plt, fig, out / "fig6_residual_clusters.png")
 
+
+def _fig_confusion(plt, metrics, N: int, out: Path) -> str:
+    """The isolation confusion matrices of PI-FDI and the standard DOB."""
     fig, axs = plt.subplots(1, 2, figsize=(12, 5))
     for ax, key, title in ((axs[0], "pifdi", "PI-FDI"), (axs[1], "standard_dob", "standard DOB")):
         c = np.array(metrics[key]["confusion"])
@@ -197,12 +204,11 @@ def mc_figures(faulty, metrics, mixer, out_dir) -> list[str]:
         ax.set_xlabel("isolated motor")
         ax.set_ylabel("true motor")
         ax.set_title(f"{title}: isolation of detected faults")
-    fig.tight_layout()
-    p = out / "confusion_matrix.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(str(p))
+    return _save(plt, fig, out / "confusion_matrix.png")
 
+
+def _fig_latency_vs_severity(plt, faulty, out: Path) -> str:
+    """Detection latency against the injected fault's size, both methods."""
     fig, ax = plt.subplots(figsize=(7, 5))
     size = np.abs(faulty.get("fault_size_frac", faulty["fault_fraction"]))    # a bias: its size / hover thrust
     for pre, lab, mk in (("", "PI-FDI", "o"), ("base_", "standard DOB", "x")):
@@ -216,12 +222,11 @@ def mc_figures(faulty, metrics, mixer, out_dir) -> list[str]:
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     ax.set_title("Detection latency against severity")
-    fig.tight_layout()
-    p = out / "latency_vs_severity.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(str(p))
+    return _save(plt, fig, out / "latency_vs_severity.png")
 
+
+def _fig_detection_vs_wind(plt, faulty, out: Path) -> str:
+    """Detection rate against the mean wind speed, both methods."""
     fig, ax = plt.subplots(figsize=(7, 5))
     edges = np.arange(0, 16.0, 2.5)
     centres = 0.5 * (edges[:-1] + edges[1:])
@@ -238,12 +243,20 @@ def mc_figures(faulty, metrics, mixer, out_dir) -> list[str]:
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title("Detection rate against wind speed (5-40 % losses)")
-    fig.tight_layout()
-    p = out / "detection_vs_wind.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(str(p))
-    return paths
+    return _save(plt, fig, out / "detection_vs_wind.png")
+
+
+def mc_figures(faulty, metrics, mixer, out_dir) -> list[str]:
+    """Fig. 6 (residuals on the roll-pitch plane with the -m_i directions), the confusion
+    matrices, latency against severity, detection rate against wind speed."""
+    plt = _plt()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    N = mixer.shape[1]
+    return [_fig6_residual_clusters(plt, faulty, mixer, out),
+            _fig_confusion(plt, metrics, N, out),
+            _fig_latency_vs_severity(plt, faulty, out),
+            _fig_detection_vs_wind(plt, faulty, out)]
 
 
 def complete_failure_figure(runs: Mapping[str, Mapping[str, np.ndarray]], out_dir, tolerance_m: float = 1.0) -> str:
