@@ -58,27 +58,8 @@ def _fmt(v, nd=3):
     return str(v)
 
 
-def case1_metrics(rec: Mapping[str, Any], *, phases: Mapping[str, tuple], fault_t_s: float,
-                  fault_motor: int, fault_fraction: float, threshold_n_m: float,
-                  arm_time_s: float = 1.0, debounce: int = 5, settle_s: float = SETTLE_S) -> dict[str, Any]:
-    """All Case 1 figures as a JSON-friendly dict (see module docstring for ``rec``)."""
-    t = np.asarray(rec["t_s"], dtype=float)
-    res = np.asarray(rec["residual_norm_n_m"], dtype=float)
-    t_start = t[0] + arm_time_s
-    p1 = phases.get("P1", (0.0, fault_t_s / 2))
-    p2 = phases.get("P2", (fault_t_s / 2, fault_t_s))
-    m1 = _phase_mask(t, max(p1[0], t_start), p1[1])
-    m2 = _phase_mask(t, p2[0], p2[1])
-    out: dict[str, Any] = {
-        "threshold_n_m": float(threshold_n_m),
-        "p1_max_residual_n_m": float(res[m1].max()) if m1.any() else float("nan"),
-        "p2_max_residual_n_m": float(res[m2].max()) if m2.any() else float("nan"),
-    }
-    base = np.linalg.norm(np.asarray(rec["baseline_residual_n_m"], float), axis=1)
-    out["p2_raw_dob_max_n_m"] = float(base[m2].max()) if m2.any() else float("nan")
-    d_tot = np.linalg.norm(np.asarray(rec["d_total_n_m"], float), axis=1)
-    out["p2_raw_dob_abs_max_n_m"] = float(d_tot[m2].max()) if m2.any() else float("nan")
-
+def _add_detection(out: dict, rec, t, fault_t_s, fault_motor, fault_fraction, settle_s) -> None:
+    """PI-FDI's detection, isolation and severity (at detection and ``settle_s`` after)."""
     t_det = float(rec["detection_time_s"])
     motor = int(rec["detected_motor"])
     out["detection_time_s"] = t_det
@@ -102,6 +83,9 @@ def case1_metrics(rec: Mapping[str, Any], *, phases: Mapping[str, tuple], fault_
     out["severity_error_pp"] = 100.0 * (out["severity_fraction"] - fault_fraction) \
         if math.isfinite(out["severity_fraction"]) else float("nan")
 
+
+def _add_baseline(out: dict, rec, t, base, phases, fault_t_s, threshold_n_m, debounce) -> None:
+    """The standard-DOB baseline's detection and the phases where its alarm holds."""
     t_bd = float(rec["baseline_detection_time_s"])
     out["baseline_detection_time_s"] = t_bd
     out["baseline_false_alarm"] = bool(math.isfinite(t_bd) and t_bd < fault_t_s)
@@ -112,38 +96,71 @@ def case1_metrics(rec: Mapping[str, Any], *, phases: Mapping[str, tuple], fault_
                                     if _debounced_any(above & _phase_mask(t, a, b), debounce)]
     out["baseline_false_alarm_in_p2"] = "P2" in out["baseline_alarm_phases"]
 
+
+def _add_fault_response(out: dict, t, w, wn, post, before, p, fault_t_s) -> None:
+    """Rate spike, recovery time and altitude loss after the fault (run past the fault)."""
+    out["rate_spike_deg_s"] = float(np.abs(w[post, 0]).max())
+    out["rate_spike_pitch_deg_s"] = float(np.abs(w[post, 1]).max())
+    level = float(wn[before].max())
+    out["prefault_rate_level_deg_s"] = level
+    k_peak = np.nonzero(post)[0][np.argmax(wn[post])]
+    for k in range(k_peak, t.size):
+        if wn[k] <= level:
+            win = (t >= t[k]) & (t < t[k] + 0.2)
+            if np.all(wn[win] <= level):
+                out["recovery_s"] = float(t[k] - fault_t_s)
+                break
+    alt = -p[:, 2]
+    out["altitude_loss_after_fault_m"] = float(alt[t < fault_t_s][-1] - alt[t >= fault_t_s].min())
+
+
+def _add_flight(out: dict, rec, t, t_start, fault_t_s) -> None:
+    """The flight figures from the truth: attitude error, fault response, position error."""
+    eu = np.asarray(rec["euler_rad"], float)
+    ed = np.asarray(rec["euler_des_rad"], float)
+    m = t >= t_start
+    err = np.rad2deg(np.abs(eu[m, :2] - ed[m, :2]))
+    out["attitude_error_max_deg"] = float(err.max())
+    pre = m & (t < fault_t_s)
+    out["attitude_error_max_prefault_deg"] = float(np.rad2deg(np.abs(eu[pre, :2] - ed[pre, :2])).max())
+    w = np.rad2deg(np.asarray(rec["omega_b_rad_s"], float))
+    wn = np.linalg.norm(w[:, :2], axis=1)
+    post = (t >= fault_t_s) & (t < fault_t_s + 2.0)
+    before = (t >= fault_t_s - 2.0) & (t < fault_t_s)
+    p = np.asarray(rec["p_n_m"], float)
+    nan = float("nan")
+    out.update(rate_spike_deg_s=nan, rate_spike_pitch_deg_s=nan, prefault_rate_level_deg_s=nan,
+               recovery_s=nan, altitude_loss_after_fault_m=nan)
+    if post.any() and before.any():        # the run reaches past the fault
+        _add_fault_response(out, t, w, wn, post, before, p, fault_t_s)
+    hold = p[0]
+    out["max_position_error_m"] = float(np.linalg.norm(p[t >= t_start] - hold, axis=1).max())
+
+
+def case1_metrics(rec: Mapping[str, Any], *, phases: Mapping[str, tuple], fault_t_s: float,
+                  fault_motor: int, fault_fraction: float, threshold_n_m: float,
+                  arm_time_s: float = 1.0, debounce: int = 5, settle_s: float = SETTLE_S) -> dict[str, Any]:
+    """All Case 1 figures as a JSON-friendly dict (see module docstring for ``rec``)."""
+    t = np.asarray(rec["t_s"], dtype=float)
+    res = np.asarray(rec["residual_norm_n_m"], dtype=float)
+    t_start = t[0] + arm_time_s
+    p1 = phases.get("P1", (0.0, fault_t_s / 2))
+    p2 = phases.get("P2", (fault_t_s / 2, fault_t_s))
+    m1 = _phase_mask(t, max(p1[0], t_start), p1[1])
+    m2 = _phase_mask(t, p2[0], p2[1])
+    out: dict[str, Any] = {
+        "threshold_n_m": float(threshold_n_m),
+        "p1_max_residual_n_m": float(res[m1].max()) if m1.any() else float("nan"),
+        "p2_max_residual_n_m": float(res[m2].max()) if m2.any() else float("nan"),
+    }
+    base = np.linalg.norm(np.asarray(rec["baseline_residual_n_m"], float), axis=1)
+    out["p2_raw_dob_max_n_m"] = float(base[m2].max()) if m2.any() else float("nan")
+    d_tot = np.linalg.norm(np.asarray(rec["d_total_n_m"], float), axis=1)
+    out["p2_raw_dob_abs_max_n_m"] = float(d_tot[m2].max()) if m2.any() else float("nan")
+    _add_detection(out, rec, t, fault_t_s, fault_motor, fault_fraction, settle_s)
+    _add_baseline(out, rec, t, base, phases, fault_t_s, threshold_n_m, debounce)
     if "euler_rad" in rec and rec["euler_rad"] is not None:
-        eu = np.asarray(rec["euler_rad"], float)
-        ed = np.asarray(rec["euler_des_rad"], float)
-        m = t >= t_start
-        err = np.rad2deg(np.abs(eu[m, :2] - ed[m, :2]))
-        out["attitude_error_max_deg"] = float(err.max())
-        pre = m & (t < fault_t_s)
-        out["attitude_error_max_prefault_deg"] = float(np.rad2deg(np.abs(eu[pre, :2] - ed[pre, :2])).max())
-        w = np.rad2deg(np.asarray(rec["omega_b_rad_s"], float))
-        wn = np.linalg.norm(w[:, :2], axis=1)
-        post = (t >= fault_t_s) & (t < fault_t_s + 2.0)
-        before = (t >= fault_t_s - 2.0) & (t < fault_t_s)
-        p = np.asarray(rec["p_n_m"], float)
-        nan = float("nan")
-        out.update(rate_spike_deg_s=nan, rate_spike_pitch_deg_s=nan, prefault_rate_level_deg_s=nan,
-                   recovery_s=nan, altitude_loss_after_fault_m=nan)
-        if post.any() and before.any():        # the run reaches past the fault
-            out["rate_spike_deg_s"] = float(np.abs(w[post, 0]).max())
-            out["rate_spike_pitch_deg_s"] = float(np.abs(w[post, 1]).max())
-            level = float(wn[before].max())
-            out["prefault_rate_level_deg_s"] = level
-            k_peak = np.nonzero(post)[0][np.argmax(wn[post])]
-            for k in range(k_peak, t.size):
-                if wn[k] <= level:
-                    win = (t >= t[k]) & (t < t[k] + 0.2)
-                    if np.all(wn[win] <= level):
-                        out["recovery_s"] = float(t[k] - fault_t_s)
-                        break
-            alt = -p[:, 2]
-            out["altitude_loss_after_fault_m"] = float(alt[t < fault_t_s][-1] - alt[t >= fault_t_s].min())
-        hold = p[0]
-        out["max_position_error_m"] = float(np.linalg.norm(p[t >= t_start] - hold, axis=1).max())
+        _add_flight(out, rec, t, t_start, fault_t_s)
     return out
 
 
