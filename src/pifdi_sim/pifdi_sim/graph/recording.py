@@ -154,6 +154,100 @@ def index_by_stamp(topic: str, messages) -> dict[int, Any]:
     return d
 
 
+def _column(d: dict[int, Any], keys, fn, width: int) -> np.ndarray:
+    """(K, width) of ``fn(message)`` at each stamp of ``keys`` (NaN where ``d`` has none)."""
+    out = np.full((len(keys), width), np.nan)
+    for i, k in enumerate(keys):
+        m = d.get(k)
+        if m is not None:
+            out[i] = fn(m)
+    return out
+
+
+def _torque(m):
+    """A WrenchStamped's torque (x, y, z)."""
+    w = m.wrench.torque
+    return (w.x, w.y, w.z)
+
+
+def _vec(m):
+    """A Vector3Stamped's vector (x, y, z)."""
+    v = m.vector
+    return (v.x, v.y, v.z)
+
+
+def _q_of(q):
+    """A Quaternion as (w, x, y, z)."""
+    return (q.w, q.x, q.y, q.z)
+
+
+def _add_status(rec: dict[str, Any], S) -> None:
+    """The per-sample fields of the fault_status messages ``S``."""
+    rec["residual_norm_n_m"] = np.array([s.residual_norm_n_m for s in S])
+    rec["scores"] = np.array([list(s.isolation_scores) for s in S])
+    rec["severity_fraction"] = np.array([s.severity_fraction for s in S])
+    rec["severity_n"] = np.array([s.severity_n for s in S])
+    rec["detected"] = np.array([s.detected for s in S])
+    rec["motor_idx"] = np.array([s.faulty_motor - 1 for s in S])
+
+
+def _add_baseline(rec: dict[str, Any], cfg: FdiConfig, t, n: int) -> None:
+    """The Table 2 baseline (standard DOB) on the recorded DOB output."""
+    base = StandardDobDetector(cfg, 1, rec["threshold_n_m"])
+    br = np.zeros((n, 3))
+    d_tot = np.nan_to_num(rec["d_total_n_m"])
+    for i in range(n):
+        r, _ = base.step(float(t[i]), d_tot[i][None])
+        br[i] = r[0]
+    rec["baseline_residual_n_m"] = br
+    rec["baseline_detection_time_s"] = float(base.detector.detection_time_s[0])
+
+
+def _add_odometry_truth(rec: dict[str, Any], d: dict[int, Any], keys) -> None:
+    """Attitude, body rates, position and velocity from the truth/odometry messages ``d``."""
+    q = _column(d, keys, lambda m: _q_of(m.pose.pose.orientation), 4)
+    ok = np.all(np.isfinite(q), axis=1)
+    q[~ok] = (1.0, 0.0, 0.0, 0.0)
+    rec["euler_rad"] = quat_to_euler(q)
+    rec["omega_b_rad_s"] = _column(d, keys, lambda m: (m.twist.twist.angular.x, m.twist.twist.angular.y,
+                                                       m.twist.twist.angular.z), 3)
+    p = _column(d, keys, lambda m: (m.pose.pose.position.x, m.pose.pose.position.y,
+                                    m.pose.pose.position.z), 3)
+    rec["p_n_m"] = p
+    v_b = _column(d, keys, lambda m: (m.twist.twist.linear.x, m.twist.twist.linear.y,
+                                      m.twist.twist.linear.z), 3)
+    rec["v_n_m_s"] = (quat_to_rotmat(q) @ v_b[:, :, None])[:, :, 0]
+
+
+def _add_truth(rec: dict[str, Any], msgs: dict[str, dict[int, Any]], keys) -> None:
+    """The truth topics that were recorded: odometry, attitude set-point, wind, moments."""
+    if msgs.get("truth/odometry"):
+        _add_odometry_truth(rec, msgs["truth/odometry"], keys)
+    if msgs.get("attitude_setpoint"):
+        qd = _column(msgs["attitude_setpoint"], keys, lambda m: _q_of(m.quaternion), 4)
+        qd[~np.all(np.isfinite(qd), axis=1)] = (1.0, 0.0, 0.0, 0.0)
+        rec["euler_des_rad"] = quat_to_euler(qd)
+    if msgs.get("truth/wind"):
+        rec["wind_n_m_s"] = _column(msgs["truth/wind"], keys, _vec, 3)
+    if msgs.get("truth/wind_moment"):
+        rec["wind_moment_n_m"] = _column(msgs["truth/wind_moment"], keys, _torque, 3)
+        rec["fault_moment_n_m"] = (_column(msgs["truth/fault_moment"], keys, _torque, 3)
+                                   if msgs.get("truth/fault_moment") else np.zeros((len(keys), 3)))
+
+
+def _add_fault_truth(rec: dict[str, Any], info: dict[str, Any], ft: dict[int, Any], keys) -> None:
+    """The injected fault from the truth/fault messages ``ft`` (none: no fault)."""
+    if ft:
+        f = ft[max(ft)]
+        rec["fault_active"] = _column(ft, keys, lambda m: (float(m.active),), 1)[:, 0] > 0.5
+        info["fault_t_s"] = stamp_s(f.start_time) if f.mode else float("inf")
+        info["fault_motor"] = int(f.motor)
+        info["fault_fraction"] = float(f.loss_fraction)
+        info["fault_mode"] = int(f.mode)
+    else:
+        info.update(fault_t_s=float("inf"), fault_motor=0, fault_fraction=0.0, fault_mode=0)
+
+
 def build_record(msgs: dict[str, dict[int, Any]], cfg: FdiConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Align the decoded topics on the fault_status stamps.
 
@@ -167,87 +261,21 @@ def build_record(msgs: dict[str, dict[int, Any]], cfg: FdiConfig) -> tuple[dict[
     missing = {t: sum(1 for k in keys if k not in d) for t, d in msgs.items()}
     info: dict[str, Any] = {"samples": len(keys), "counts": {t: len(d) for t, d in msgs.items()},
                             "missing": {t: n for t, n in missing.items() if n}}
-
-    def col(topic, fn, width):
-        d = msgs.get(topic, {})
-        out = np.full((len(keys), width), np.nan)
-        for i, k in enumerate(keys):
-            m = d.get(k)
-            if m is not None:
-                out[i] = fn(m)
-        return out
-
-    def torque(m):
-        w = m.wrench.torque
-        return (w.x, w.y, w.z)
-
-    def vec(m):
-        v = m.vector
-        return (v.x, v.y, v.z)
-
-    def q_of(q):
-        return (q.w, q.x, q.y, q.z)
-
     t = np.array([k * 1e-9 for k in keys])
     S = [status[k] for k in keys]
     rec: dict[str, Any] = {"t_s": t}
-    rec["residual_norm_n_m"] = np.array([s.residual_norm_n_m for s in S])
-    rec["scores"] = np.array([list(s.isolation_scores) for s in S])
-    rec["severity_fraction"] = np.array([s.severity_fraction for s in S])
-    rec["severity_n"] = np.array([s.severity_n for s in S])
-    rec["detected"] = np.array([s.detected for s in S])
-    rec["motor_idx"] = np.array([s.faulty_motor - 1 for s in S])
-    rec["d_fault_n_m"] = col("fault_residual", torque, 3)
-    rec["d_total_n_m"] = col("disturbance", torque, 3)
-    rec["d_wind_n_m"] = col("wind_moment", torque, 3)
-    rec["wind_est_n_m_s"] = col("wind_velocity", vec, 3)
+    _add_status(rec, S)
+    rec["d_fault_n_m"] = _column(msgs.get("fault_residual", {}), keys, _torque, 3)
+    rec["d_total_n_m"] = _column(msgs.get("disturbance", {}), keys, _torque, 3)
+    rec["d_wind_n_m"] = _column(msgs.get("wind_moment", {}), keys, _torque, 3)
+    rec["wind_est_n_m_s"] = _column(msgs.get("wind_velocity", {}), keys, _vec, 3)
     last = S[-1]
     rec["detection_time_s"] = stamp_s(last.detection_time) if last.detected else float("inf")
     rec["detected_motor"] = int(last.faulty_motor) if last.detected else 0
     rec["threshold_n_m"] = float(last.threshold_n_m)
-    # the Table 2 baseline on the recorded DOB output
-    base = StandardDobDetector(cfg, 1, rec["threshold_n_m"])
-    br = np.zeros((len(keys), 3))
-    d_tot = np.nan_to_num(rec["d_total_n_m"])
-    for i in range(len(keys)):
-        r, _ = base.step(float(t[i]), d_tot[i][None])
-        br[i] = r[0]
-    rec["baseline_residual_n_m"] = br
-    rec["baseline_detection_time_s"] = float(base.detector.detection_time_s[0])
-    # truth
-    if msgs.get("truth/odometry"):
-        q = col("truth/odometry", lambda m: q_of(m.pose.pose.orientation), 4)
-        ok = np.all(np.isfinite(q), axis=1)
-        q[~ok] = (1.0, 0.0, 0.0, 0.0)
-        rec["euler_rad"] = quat_to_euler(q)
-        rec["omega_b_rad_s"] = col("truth/odometry", lambda m: (m.twist.twist.angular.x, m.twist.twist.angular.y,
-                                                               m.twist.twist.angular.z), 3)
-        p = col("truth/odometry", lambda m: (m.pose.pose.position.x, m.pose.pose.position.y,
-                                                      m.pose.pose.position.z), 3)
-        rec["p_n_m"] = p
-        v_b = col("truth/odometry", lambda m: (m.twist.twist.linear.x, m.twist.twist.linear.y,
-                                               m.twist.twist.linear.z), 3)
-        rec["v_n_m_s"] = (quat_to_rotmat(q) @ v_b[:, :, None])[:, :, 0]
-    if msgs.get("attitude_setpoint"):
-        qd = col("attitude_setpoint", lambda m: q_of(m.quaternion), 4)
-        qd[~np.all(np.isfinite(qd), axis=1)] = (1.0, 0.0, 0.0, 0.0)
-        rec["euler_des_rad"] = quat_to_euler(qd)
-    if msgs.get("truth/wind"):
-        rec["wind_n_m_s"] = col("truth/wind", vec, 3)
-    if msgs.get("truth/wind_moment"):
-        rec["wind_moment_n_m"] = col("truth/wind_moment", torque, 3)
-        rec["fault_moment_n_m"] = (col("truth/fault_moment", torque, 3) if msgs.get("truth/fault_moment")
-                                   else np.zeros((len(keys), 3)))
-    ft = msgs.get("truth/fault") or {}
-    if ft:
-        f = ft[max(ft)]
-        rec["fault_active"] = col("truth/fault", lambda m: (float(m.active),), 1)[:, 0] > 0.5
-        info["fault_t_s"] = stamp_s(f.start_time) if f.mode else float("inf")
-        info["fault_motor"] = int(f.motor)
-        info["fault_fraction"] = float(f.loss_fraction)
-        info["fault_mode"] = int(f.mode)
-    else:
-        info.update(fault_t_s=float("inf"), fault_motor=0, fault_fraction=0.0, fault_mode=0)
+    _add_baseline(rec, cfg, t, len(keys))
+    _add_truth(rec, msgs, keys)
+    _add_fault_truth(rec, info, msgs.get("truth/fault") or {}, keys)
     return rec, info
 
 
