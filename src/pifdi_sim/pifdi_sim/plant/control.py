@@ -180,9 +180,30 @@ class ReducedAllocation:
         hit = self._trim.get(key)
         if hit is not None:
             return hit
-        af, A = self.af, self.af.allocation
         keep = np.nonzero(~np.asarray(failed_row, bool))[0]
-        n, K = keep.size, int(n_dirs)
+        nv, A_eq, b_eq, A_ub, b_ub, bounds = self._trim_constraints(keep, thrust_n, int(n_dirs))
+        c = np.zeros(nv)
+        c[2] = -1.0
+        widest = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds)
+        if not widest.success:               # no yaw-balanced hover at all: trim at zero torque
+            out = np.zeros(2)
+        else:
+            a = np.zeros(nv)
+            a[2] = -1.0
+            A_ub.append(a)
+            b_ub.append(-min(margin_n_m, 0.8 * widest.x[2]))
+            c = np.zeros(nv)
+            c[nv - 2:] = 1.0
+            res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds)
+            out = res.x[:2].copy() if res.success else widest.x[:2].copy()
+        self._trim[key] = out
+        return out
+
+    def _trim_constraints(self, keep: np.ndarray, thrust_n: float, K: int):
+        """The linear programme of :meth:`yaw_balanced_trim` over ``K`` directions, motors ``keep``:
+        (number of variables, A_eq, b_eq, A_ub, b_ub, bounds), the constraints as lists."""
+        af, A = self.af, self.af.allocation
+        n = keep.size
         ang = 2 * np.pi * np.arange(K) / K
         U = np.stack([np.cos(ang), np.sin(ang)], axis=1)
         nv = 3 + K * n + 2                   # c (2), r, f_k (K n), |c| bounds (2)
@@ -207,22 +228,7 @@ class ReducedAllocation:
                 A_ub.append(a)
                 b_ub.append(0.0)
         bounds = [(None, None)] * 2 + [(0.0, None)] + [(af.f_min_n, af.f_max_n)] * (K * n) + [(0.0, None)] * 2
-        c = np.zeros(nv)
-        c[2] = -1.0
-        widest = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds)
-        if not widest.success:               # no yaw-balanced hover at all: trim at zero torque
-            out = np.zeros(2)
-        else:
-            a = np.zeros(nv)
-            a[2] = -1.0
-            A_ub.append(a)
-            b_ub.append(-min(margin_n_m, 0.8 * widest.x[2]))
-            c = np.zeros(nv)
-            c[nv - 2:] = 1.0
-            res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds)
-            out = res.x[:2].copy() if res.success else widest.x[:2].copy()
-        self._trim[key] = out
-        return out
+        return nv, A_eq, b_eq, A_ub, b_ub, bounds
 
     def shortfall(self, wrench: np.ndarray, failed: np.ndarray) -> float:
         """Smallest ||[T, tau_x, tau_y] error|| the remaining motors can reach within their
@@ -267,26 +273,57 @@ class FlightController:
 
     def update(self, dt_s: float, p_ref_n_m, yaw_ref_rad, p_n_m, v_n_m_s, q_nb, omega_b_rad_s):
         """Returns (f_cmd_n (B,N) clipped thrust commands, wrench_cmd (B,4) requested)."""
-        af, k = self.af, self.k
-        e_p = p_ref_n_m - p_n_m
-        self.i_pos = np.clip(self.i_pos + e_p * dt_s, -20.0, 20.0)
-        a_des = k.kp_pos * e_p - k.kd_pos * v_n_m_s + k.ki_pos * self.i_pos
+        k = self.k
+        a_des = self._position_accel(dt_s, p_ref_n_m, p_n_m, v_n_m_s)
         R = quat_to_rotmat(q_nb)
         yaw = np.broadcast_to(np.asarray(yaw_ref_rad, float), (self.B,))
         psi_des = f_rows = psi = None
-        rows_f = None             # (B,) bool: trials flying the drift strategy with a motor dropped
+        rows_f = self._drift_level(a_des)   # (B,) bool: trials flying the drift strategy with a motor dropped
+        if (k.reconfigure_on_failure and k.failure_strategy in ("weathervane", "drift")
+                and self.dob is not None):
+            psi, psi_des, f_rows, yaw = self._failure_heading(dt_s, R, yaw)
+        a_des = self._shape_accel(dt_s, a_des)
+        F, T = self._thrust(a_des, R, rows_f)
+        Rd = self._desired_attitude(F, yaw)
+        w = omega_b_rad_s
+        tau = self._attitude_torque(dt_s, Rd, R, w)
+        yaw_weight = None
+        if f_rows is not None and f_rows.size:
+            tau, yaw_weight = self._heading_loop(tau, psi_des, f_rows, psi, w)
+        f_cmd, wrench = self._allocate(T, tau, yaw_weight)
+        self.f_cmd_prev = f_cmd
+        return f_cmd, wrench
+
+    def _position_accel(self, dt_s, p_ref_n_m, p_n_m, v_n_m_s):
+        """Position PID: the acceleration wanted (B, 3) [m/s^2]; updates its integrator."""
+        k = self.k
+        e_p = p_ref_n_m - p_n_m
+        self.i_pos = np.clip(self.i_pos + e_p * dt_s, -20.0, 20.0)
+        return k.kp_pos * e_p - k.kd_pos * v_n_m_s + k.ki_pos * self.i_pos
+
+    def _drift_level(self, a_des):
+        """``drift``: level ``a_des`` (in place) of the rows with a motor dropped; those rows, or None."""
+        k = self.k
+        rows_f = None
         if k.reconfigure_on_failure and k.failure_strategy == "drift" and self.failed is not None:
             rows_f = self.failed.any(axis=1)
             if rows_f.any():      # level: the drag carries the vehicle with the wind, airspeed -> 0
                 a_des[rows_f, :2] = 0.0
                 self.i_pos[rows_f, :2] = 0.0
-        if (k.reconfigure_on_failure and k.failure_strategy in ("weathervane", "drift")
-                and self.dob is not None):
-            psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])          # measured heading [rad]
-            psi_des, f_rows = self._weathervane(dt_s, psi)
-            if f_rows.size:               # tilt about the current heading; the heading has its own loop below
-                yaw = yaw.copy()
-                yaw[f_rows] = psi[f_rows]
+        return rows_f
+
+    def _failure_heading(self, dt_s, R, yaw):
+        """Measured heading, wanted heading, rows with a motor dropped, and the yaw to tilt about."""
+        psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])          # measured heading [rad]
+        psi_des, f_rows = self._weathervane(dt_s, psi)
+        if f_rows.size:               # tilt about the current heading; the heading has its own loop below
+            yaw = yaw.copy()
+            yaw[f_rows] = psi[f_rows]
+        return psi, psi_des, f_rows, yaw
+
+    def _shape_accel(self, dt_s, a_des):
+        """Limit the tilt (in place) and low-pass the wanted acceleration."""
+        k = self.k
         a_xy = np.sqrt(a_des[:, 0] ** 2 + a_des[:, 1] ** 2)
         if np.any(a_xy > self._a_lim):
             a_des[:, :2] *= np.minimum(1.0, self._a_lim / np.maximum(a_xy, 1e-9))[:, None]
@@ -297,13 +334,21 @@ class FlightController:
                 a = self._alpha(dt_s, k.accel_filter_tau_s)
                 self.a_des_f = a * self.a_des_f + (1 - a) * a_des
             a_des = self.a_des_f
-        F = af.mass_kg * (a_des - self._g_vec)
+        return a_des
+
+    def _thrust(self, a_des, R, rows_f):
+        """The force wanted F (B, 3) [N] and the collective thrust T (B,) [N]."""
+        F = self.af.mass_kg * (a_des - self._g_vec)
         T = np.maximum(0.0, -(F * R[:, :, 2]).sum(axis=1))
         if rows_f is not None and rows_f.any():
             # drift: the horizontal is given up, so the thrust holds the vertical force whatever
             # the tilt the spinning vehicle is thrown to: T = -F_z / cos(tilt), tilt <= tilt_max
             cos_tilt = np.maximum(R[rows_f, 2, 2], self._cos_tilt_max)
             T[rows_f] = np.maximum(T[rows_f], -F[rows_f, 2] / cos_tilt)
+        return F, T
+
+    def _desired_attitude(self, F, yaw):
+        """R_des (B, 3, 3): body z along -F, heading ``yaw``; kept in :attr:`R_des`."""
         zb = F * (-1.0 / np.sqrt((F * F).sum(axis=1)))[:, None]
         xc = np.zeros((self.B, 3))
         xc[:, 0], xc[:, 1] = np.cos(yaw), np.sin(yaw)
@@ -313,12 +358,16 @@ class FlightController:
         Rd = np.empty((self.B, 3, 3))
         Rd[:, :, 0], Rd[:, :, 1], Rd[:, :, 2] = xb, yb, zb
         self.R_des = Rd
+        return Rd
+
+    def _attitude_torque(self, dt_s, Rd, R, w):
+        """Geometric attitude PID torque (B, 3) [N m], minus the DOB estimate when fed forward."""
+        af, k = self.af, self.k
         RdT_R = np.swapaxes(Rd, 1, 2) @ R
         # vee(Rd^T R - R^T Rd) / 2: R^T Rd is the transpose of Rd^T R
         e_R = 0.5 * np.stack([RdT_R[:, 2, 1] - RdT_R[:, 1, 2], RdT_R[:, 0, 2] - RdT_R[:, 2, 0],
                               RdT_R[:, 1, 0] - RdT_R[:, 0, 1]], axis=1)
         self.i_att = np.clip(self.i_att + e_R * dt_s, -self._i_att_lim, self._i_att_lim)
-        w = omega_b_rad_s
         tau = (-k.kr_att * e_R - k.kw_att * w - k.ki_att * self.i_att
                + cross(w, w @ af.inertia_kg_m2.T))
         if self.dob is not None:
@@ -328,9 +377,11 @@ class FlightController:
                 a = self._alpha(dt_s, af.rotor_tau_s)
                 self.f_model = a * self.f_model + (1 - a) * self.f_cmd_prev
             tau = tau - self.dob.step(dt_s, w, self.f_model @ af.mixer.T)
-        yaw_weight = None
-        if f_rows is not None and f_rows.size:
-            tau, yaw_weight = self._heading_loop(tau, psi_des, f_rows, psi, w)
+        return tau
+
+    def _allocate(self, T, tau, yaw_weight):
+        """Thrust commands (B, N) [N] and the wrench (B, 4) [T, tau]; dropped motors left out."""
+        af = self.af
         wrench = np.empty((self.B, 4))
         wrench[:, 0], wrench[:, 1:] = T, tau
         if self.failed is None or not self.failed.any():
@@ -340,7 +391,6 @@ class FlightController:
             rows = self.failed.any(axis=1)
             f_cmd[rows] = self._reduced(wrench[rows], self.failed[rows],
                                         None if yaw_weight is None else yaw_weight[rows])
-        self.f_cmd_prev = f_cmd
         return f_cmd, wrench
 
     def _weathervane(self, dt_s, psi):
