@@ -274,17 +274,7 @@ class DrydenTurbulence:
 
     def __init__(self, batch_size: int, dt_s: float, airspeed_m_s, altitude_m, w20_m_s,
                  mean_dir_rad=0.0, variant: str = "mil_f_8785c", seed: SeedLike = None):
-        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
-        B = int(batch_size)
-        try:
-            dt = float(dt_s)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"dt_s must be a positive finite float [s], got {dt_s!r}") from exc
-        if not math.isfinite(dt) or dt <= 0.0:
-            raise ValueError(f"dt_s must be a positive finite float [s], got {dt_s!r}")
-        if not isinstance(variant, str) or variant not in VARIANTS:
-            raise ValueError(f"unknown Dryden variant {variant!r}; expected one of {VARIANTS}")
+        B, dt = self._check_settings(batch_size, dt_s, variant)
         if isinstance(w20_m_s, str):
             w20_m_s = w20_from_intensity(w20_m_s)
 
@@ -303,6 +293,30 @@ class DrydenTurbulence:
         self.airspeed_used_m_s = np.maximum(V, MIN_AIRSPEED_M_S)
         self.L_m, self.sigma_m_s, self.altitude_used_m = dryden_low_altitude_params(h, w20, variant)
 
+        self._discretise(variant, dt)
+        self._output_map(B, psi)
+
+        self._rng = _as_generator(seed)
+        self.reset()
+
+    @staticmethod
+    def _check_settings(batch_size, dt_s, variant) -> tuple[int, float]:
+        """Validate the batch size, step and variant; returns (B, dt [s])."""
+        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
+            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+        B = int(batch_size)
+        try:
+            dt = float(dt_s)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"dt_s must be a positive finite float [s], got {dt_s!r}") from exc
+        if not math.isfinite(dt) or dt <= 0.0:
+            raise ValueError(f"dt_s must be a positive finite float [s], got {dt_s!r}")
+        if not isinstance(variant, str) or variant not in VARIANTS:
+            raise ValueError(f"unknown Dryden variant {variant!r}; expected one of {VARIANTS}")
+        return B, dt
+
+    def _discretise(self, variant: str, dt: float) -> None:
+        """Forming filters, their exact discretisation for ``dt`` [s] and stationary covariance."""
         Vu = self.airspeed_used_m_s
         # Effective length in the forming filter: the handbook writes 2 L_v, 2 L_w.
         L_eff = self.L_m.copy()
@@ -326,6 +340,8 @@ class DrydenTurbulence:
         self.P_inf = _lyapunov_continuous(A, Qc) * mask
         self._S_inf = _psd_sqrt(self.P_inf) * mask
 
+    def _output_map(self, B: int, psi: np.ndarray) -> None:
+        """The mean-wind frame -> NED rotation and the per-step matrices, subnormals flushed."""
         # Rotation mean-wind frame (u, v, w) -> NED: columns are the u, v, w axes.
         c, s = np.cos(psi), np.sin(psi)
         R = np.zeros((B, 3, 3))
@@ -333,13 +349,10 @@ class DrydenTurbulence:
         R[:, 0, 1], R[:, 1, 1] = -s, c         # v: to the right of u (NED z down)
         R[:, 2, 2] = 1.0                       # w: down
         self.R_ned_from_uvw = R
-        self._M_out = R @ C                    # (B,3,5): NED turbulence = M x
+        self._M_out = R @ self.C               # (B,3,5): NED turbulence = M x
         self._AdSd = np.concatenate([self.Ad, self.Sd], axis=2)   # (B,5,10) for one contraction
         for arr in (self._AdSd, self._M_out, self._S_inf):
             arr[np.abs(arr) < 1e-250] = 0.0    # flush (near-)subnormals: they slow every step
-
-        self._rng = _as_generator(seed)
-        self.reset()
 
     # ------------------------------------------------------------------ set-up
     @classmethod
