@@ -182,10 +182,18 @@ class SimulatorNode(Node):
             self._capture = None
 
     def publish_sample(self, s) -> None:
+        """Publish one sample: /clock when due, the estimator inputs, then the truth topics."""
         stamp = to_stamp(s.t_s)
         if self._clock_due(s.t_s):
             self.m_clock.clock = stamp
             self._emit("clock", self.m_clock)
+        self._publish_inputs(s, stamp)
+        if not self.publish_truth:
+            return
+        self._publish_truth(s, stamp)
+
+    def _publish_inputs(self, s, stamp) -> None:
+        """The estimator inputs of one sample: imu, odom, cmd_wrench, motor_commands."""
         fdi = s.fdi
         q = fdi.q_nb[0]
         R = quat_to_rotmat(fdi.q_nb)[0]
@@ -214,9 +222,9 @@ class SimulatorNode(Node):
         mc.thrust_n = [float(x) for x in f_cmd]
         mc.normalized = [float(x) for x in f_cmd / self.f_max_n]
         self._emit("motor_commands", mc)
-        if not self.publish_truth:
-            return
-        # ---- truth
+
+    def _publish_truth(self, s, stamp) -> None:
+        """The truth topics of one sample (evaluation only)."""
         tw = self.m_wind
         tw.header.stamp = stamp
         vec_to_msg(s.wind_n_m_s[0], tw.vector)
