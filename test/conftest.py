@@ -29,6 +29,7 @@ FULL_MODULES = {
     "test_bad_input": "estimator node processes fed by a publisher process over DDS (~15 s a test)",
     "test_bag_replay": "records Case 1 through the graph into a bag and replays it (~90 s)",
     "test_report": "pifdi-report runs Case 1 and Monte Carlo batches of Case 2",
+    "test_threshold_calibration": "pifdi-calibrate runs Case 1 and a Monte Carlo batch (~30 s)",
 }
 
 FULL_TESTS = {

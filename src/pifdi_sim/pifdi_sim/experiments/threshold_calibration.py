@@ -3,8 +3,10 @@
 Runs the scenario with its fault removed for a batch of calibration seeds (distinct
 from the evaluation seeds: the scenarios use seeds below 1000, calibration uses 1000 and
 up), takes the largest residual norm ``||d_fault||`` seen after the detector's arm time
-in any run, and proposes ``threshold = margin x max``. With ``--write`` the value
-replaces ``detector.threshold_n_m`` in config/fdi.yaml (comments kept).
+in any run, and proposes ``threshold = margin x max``. ``--write-preset FILE`` writes it
+as a params file (``detector.threshold_n_m``; for a Monte Carlo scenario the airspeed
+schedule) to run with ``--params FILE``. The shipped default (config/fdi.yaml) is generated
+from the parameter schema, where it was set from this command's Case 1 result.
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pifdi_estimators.params import ParameterError, config_dir
+from pifdi_estimators.params import ParameterError
 from pifdi_estimators.pipeline import FdiConfig
 
 from ..cli_common import Progress, add_params_args, parse_overrides, setup_logging
@@ -78,6 +80,7 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
     from pifdi_estimators.pipeline import FdiConfig
     cfg = FdiConfig.from_params(params)
     counted = res["stat_bin_max"].max(axis=0)
+    blocked = res["stat_bin_max_blocked"].max(axis=0)     # reported: what the saturation inhibit kept out
     env = np.maximum.accumulate(counted)     # upper envelope, non-decreasing
     seen = counted > 0
     last = int(np.nonzero(seen)[0].max()) + 1 if seen.any() else 1
@@ -146,6 +149,13 @@ def write_schedule_preset(path: Path, schedule: dict, weights, cusum_limit_s: fl
 
 
 def write_threshold(path: Path, value: float) -> None:
+    """Replace the first ``threshold_n_m:`` value of ``path`` (a scenario or a params file);
+    a params file that does not exist yet is created with ``detector.threshold_n_m`` alone."""
+    if not path.exists() and path.suffix == ".yaml":
+        path.write_text("# Detector threshold written by pifdi-calibrate; use it with --params (nodes:\n"
+                        "# --params-file).\n/**:\n  ros__parameters:\n    detector:\n"
+                        f"      threshold_n_m: {value:.4f}\n")
+        return
     text = path.read_text()
     new, n = re.subn(r"(^\s*threshold_n_m:\s*)([0-9.eE+-]+)", lambda mm: f"{mm.group(1)}{value:.4f}", text,
                      count=1, flags=re.M)
@@ -162,12 +172,13 @@ def main(argv=None) -> int:
                     help="calibration seeds, e.g. 1000-1019 or 1000,1001 (must be >= 1000)")
     ap.add_argument("--margin", type=float, default=1.25, help="threshold = margin x max fault-free residual (default 1.25)")
     ap.add_argument("--write", action="store_true",
-                    help="write the threshold into config/fdi.yaml (Case 1) or into the Monte Carlo scenario file")
+                    help="Monte Carlo scenarios: write the threshold into the scenario file (Case 1: use --write-preset)")
     ap.add_argument("--trials", type=int, default=None,
                     help="Monte Carlo scenarios: number of fault-free calibration trials (default: the scenario's fault_free_trials)")
     ap.add_argument("--workers", type=int, default=None, help="Monte Carlo scenarios: worker processes (default: all cores)")
     ap.add_argument("--write-preset", metavar="FILE", default=None,
-                    help="Monte Carlo scenarios: write an airspeed-scheduled threshold preset (params file) to FILE")
+                    help="write the result as a params file: Monte Carlo scenarios an airspeed-scheduled threshold "
+                         "preset, Case 1 detector.threshold_n_m (config/fdi.yaml is generated from the schema)")
     add_params_args(ap)
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     ap.add_argument("--quiet", action="store_true")
@@ -215,6 +226,11 @@ def main(argv=None) -> int:
             if args.json:
                 write_json(args.json, res)
             return 0
+        if args.write:
+            log.error("--write: config/fdi.yaml is generated from the parameter schema; write a params file "
+                      "with --write-preset FILE and run with --params FILE (or change the default in "
+                      "pifdi_estimators/schema.py and run pifdi-params --write)")
+            return 2
         scenario = load_scenario(args.scenario)
         prog = Progress(f"calibration ({len(seeds)} fault-free runs)", not args.quiet)
         t0 = time.perf_counter()
@@ -227,10 +243,9 @@ def main(argv=None) -> int:
     print(f"fault-free {scenario.name}: {len(seeds)} runs (seeds {seeds[0]}..{seeds[-1]}), "
           f"max ||d_fault|| = {res['max_residual_n_m']:.4f} N m (p95 of per-run maxima "
           f"{res['p95_of_trial_max_n_m']:.4f}); threshold = {args.margin} x max = {res['threshold_n_m']:.4f} N m")
-    if args.write:
-        path = config_dir() / "fdi.yaml"
-        write_threshold(path, res["threshold_n_m"])
-        print(f"wrote detector.threshold_n_m = {res['threshold_n_m']:.4f} into {path}")
+    if args.write_preset:
+        write_threshold(Path(args.write_preset), res["threshold_n_m"])
+        print(f"wrote detector.threshold_n_m = {res['threshold_n_m']:.4f} into {args.write_preset}")
     if args.json:
         write_json(args.json, res)
     return 0
