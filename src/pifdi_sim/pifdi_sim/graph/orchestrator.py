@@ -338,98 +338,20 @@ class Orchestrator:
     # ------------------------------------------------------------ run
     def run(self) -> int:
         a = self.args
-        from ..experiments.scenario import load_scenario, resolve_scenario_path
-        from ..cli_common import Progress
         if a.record and Path(a.record).exists():
             log.error("--record %s: exists already", a.record)
             return EXIT_CONFIG
         try:
-            self.scenario_path = str(resolve_scenario_path(a.scenario).resolve())
-            scenario = load_scenario(self.scenario_path)
-            files = self.param_files()
-            self._params(files)          # names and values checked before any node starts
+            scenario, files = self._load_config()
         except (FileNotFoundError, ValueError) as exc:
             log.error("%s", exc)
             return EXIT_CONFIG
-        domain = default_domain_id() if a.domain_id is None else a.domain_id
-        env = dict(os.environ)
-        env.update(ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0",
-                   RCUTILS_LOGGING_BUFFERED_STREAM="0")
-        if a.discovery_range == "SYSTEM_DEFAULT":
-            env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = a.discovery_range
-        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID",)})
-        if "ROS_AUTOMATIC_DISCOVERY_RANGE" in env:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
-        else:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        log.info("scenario %s, pacing %s, ROS_DOMAIN_ID=%d, discovery %s", scenario.name, a.pacing, domain,
-                 a.discovery_range)
-
+        env = self._ros_environment(scenario)
         import rclpy
         from rclpy.signals import SignalHandlerOptions
-        from std_srvs.srv import Trigger
-        from .recording import GraphRecorder, WriterMatchWatch
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-        t_wall0 = time.monotonic()
         try:
-            from pifdi_estimators.ros.runner import make_executor
-            from .recording import ALL_TOPICS, RECORDED_TOPICS
-            topics = ALL_TOPICS if a.record else RECORDED_TOPICS
-            if a.no_truth:
-                topics = tuple(t for t in topics if not _is_truth(t))
-            self.node = GraphRecorder(topics=topics)
-            self.watch = WriterMatchWatch(self.node, [name for name, _, _ in NODES])
-            self.executor = make_executor()
-            self.executor.add_node(self.node)
-            client = self.node.create_client(Trigger, "/simulator/start")
-            self.start_nodes(env, files)
-            self.wait_connected(client)
-            log.info("graph connected after %.1f s; starting the simulator", time.monotonic() - t_wall0)
-            self.call_start(client)
-            t_run0 = time.monotonic()
-            duration = a.duration if a.duration is not None else scenario.duration_s
-            # the simulator's sample count (same arithmetic)
-            dt = None
-            prog = Progress(f"{scenario.name} graph ({a.pacing})", not a.quiet)
-            sim_done = None
-            while sim_done is None:
-                sim_done = self.check_children()
-                t_check = time.monotonic() + 0.05      # dispatch for 50 ms between checks: at 500 Hz a
-                self.spin(0.05)                          # check per message cost a tenth of a core
-                while time.monotonic() < t_check:
-                    self.spin(max(0.0, t_check - time.monotonic()))
-                n = self.node.count("fault_status")
-                if dt is None and n > 1:
-                    dt = 1.0 / self._imu_rate(files)
-                if dt:
-                    prog(n, int(round(duration / dt)) + 1)
-            wall_run = time.monotonic() - t_run0
-            # drain what is still queued for the recorder
-            n_expected = self._expected_samples(files, duration)
-            # (until every topic is complete, or nothing new arrived for QUIET_S: longer than a
-            # reliable writer's repair of a lost sample, and in a complete run nothing more comes,
-            # so the estimators' "no data" statuses, due stale_timeout_s later, are not recorded)
-            t_end = time.monotonic() + 10.0
-            last_total, t_last_new = -1, time.monotonic()
-            while time.monotonic() < t_end:
-                self.check_children()
-                counts = {t: self.node.count(t) for t in self.node.raw if t != "/diagnostics"}
-                if all(c >= n_expected for c in counts.values()):
-                    break
-                total = sum(counts.values())
-                if total != last_total:
-                    last_total, t_last_new = total, time.monotonic()
-                elif time.monotonic() - t_last_new > QUIET_S:
-                    short = {t: c for t, c in counts.items() if c < n_expected}
-                    log.warning("recording incomplete after the run (expected %d each): %s", n_expected, short)
-                    break
-                self.spin(0.05)
-            prog.done()
-            t_stop = time.monotonic()
-            stop_children(self.children)
-            log.info("run %.1f s, nodes stopped in %.1f s", wall_run, time.monotonic() - t_stop)
+            wall_run = self._run_graph(scenario, files, env)
         except NodeFailed as exc:
             ch = exc.child
             log.error("%s; stopping the other nodes", exc)
@@ -453,6 +375,110 @@ class Orchestrator:
         finally:
             from .recording import finish_ros
             finish_ros(self.node, log)
+
+    def _load_config(self):
+        """(scenario, params files) of the run; every name and value checked before any node starts."""
+        from ..experiments.scenario import load_scenario, resolve_scenario_path
+        self.scenario_path = str(resolve_scenario_path(self.args.scenario).resolve())
+        scenario = load_scenario(self.scenario_path)
+        files = self.param_files()
+        self._params(files)          # names and values checked before any node starts
+        return scenario, files
+
+    def _ros_environment(self, scenario) -> dict:
+        """The children's environment (private domain, discovery range); also set in this process."""
+        a = self.args
+        domain = default_domain_id() if a.domain_id is None else a.domain_id
+        env = dict(os.environ)
+        env.update(ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0",
+                   RCUTILS_LOGGING_BUFFERED_STREAM="0")
+        if a.discovery_range == "SYSTEM_DEFAULT":
+            env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = a.discovery_range
+        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID",)})
+        if "ROS_AUTOMATIC_DISCOVERY_RANGE" in env:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        else:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        log.info("scenario %s, pacing %s, ROS_DOMAIN_ID=%d, discovery %s", scenario.name, a.pacing, domain,
+                 a.discovery_range)
+        return env
+
+    def _run_graph(self, scenario, files, env) -> float:
+        """Start, connect and run the graph, drain the recording, stop the nodes; the run's wall time [s]."""
+        from ..cli_common import Progress
+        a = self.args
+        t_wall0 = time.monotonic()
+        client = self._start_graph(env, files)
+        self.wait_connected(client)
+        log.info("graph connected after %.1f s; starting the simulator", time.monotonic() - t_wall0)
+        self.call_start(client)
+        t_run0 = time.monotonic()
+        duration = a.duration if a.duration is not None else scenario.duration_s
+        prog = Progress(f"{scenario.name} graph ({a.pacing})", not a.quiet)
+        self._follow_run(prog, files, duration)
+        wall_run = time.monotonic() - t_run0
+        self._drain_recording(self._expected_samples(files, duration))
+        prog.done()
+        t_stop = time.monotonic()
+        stop_children(self.children)
+        log.info("run %.1f s, nodes stopped in %.1f s", wall_run, time.monotonic() - t_stop)
+        return wall_run
+
+    def _start_graph(self, env, files):
+        """The recorder node, its executor and the nodes' processes; the client of the simulator's ~/start."""
+        from std_srvs.srv import Trigger
+        from pifdi_estimators.ros.runner import make_executor
+        from .recording import ALL_TOPICS, RECORDED_TOPICS, GraphRecorder, WriterMatchWatch
+        a = self.args
+        topics = ALL_TOPICS if a.record else RECORDED_TOPICS
+        if a.no_truth:
+            topics = tuple(t for t in topics if not _is_truth(t))
+        self.node = GraphRecorder(topics=topics)
+        self.watch = WriterMatchWatch(self.node, [name for name, _, _ in NODES])
+        self.executor = make_executor()
+        self.executor.add_node(self.node)
+        client = self.node.create_client(Trigger, "/simulator/start")
+        self.start_nodes(env, files)
+        return client
+
+    def _follow_run(self, prog, files, duration) -> None:
+        """Dispatch the recorder's messages and show progress until the simulator exits 0."""
+        dt = None    # the simulator's sample count (same arithmetic)
+        sim_done = None
+        while sim_done is None:
+            sim_done = self.check_children()
+            t_check = time.monotonic() + 0.05      # dispatch for 50 ms between checks: at 500 Hz a
+            self.spin(0.05)                          # check per message cost a tenth of a core
+            while time.monotonic() < t_check:
+                self.spin(max(0.0, t_check - time.monotonic()))
+            n = self.node.count("fault_status")
+            if dt is None and n > 1:
+                dt = 1.0 / self._imu_rate(files)
+            if dt:
+                prog(n, int(round(duration / dt)) + 1)
+
+    def _drain_recording(self, n_expected: int) -> None:
+        """Dispatch what is still queued for the recorder, until every topic has ``n_expected``."""
+        # (until every topic is complete, or nothing new arrived for QUIET_S: longer than a
+        # reliable writer's repair of a lost sample, and in a complete run nothing more comes,
+        # so the estimators' "no data" statuses, due stale_timeout_s later, are not recorded)
+        t_end = time.monotonic() + 10.0
+        last_total, t_last_new = -1, time.monotonic()
+        while time.monotonic() < t_end:
+            self.check_children()
+            counts = {t: self.node.count(t) for t in self.node.raw if t != "/diagnostics"}
+            if all(c >= n_expected for c in counts.values()):
+                break
+            total = sum(counts.values())
+            if total != last_total:
+                last_total, t_last_new = total, time.monotonic()
+            elif time.monotonic() - t_last_new > QUIET_S:
+                short = {t: c for t, c in counts.items() if c < n_expected}
+                log.warning("recording incomplete after the run (expected %d each): %s", n_expected, short)
+                break
+            self.spin(0.05)
 
     def _params(self, files):
         """The run's parameters, every file and --set checked against the schema."""
