@@ -78,19 +78,25 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
     Returns {topic: {stamp_ns: message}} like GraphRecorder.decode(): the estimators'
     outputs plus the bag's truth topics."""
     from pifdi_estimators.ros.parameters import edge_defaults, check_edge_options
-    from pifdi_estimators.nodes.dob_node import DobEstimator
-    from pifdi_estimators.nodes.fault_isolator_node import IsolatorEstimator
-    from pifdi_estimators.nodes.wind_ekf_node import WindEstimator
-    from rclpy.serialization import deserialize_message
-    from .bags import read_bag, ros_class
     from .recording import RECORDED_TOPICS, index_by_stamp
 
     o = edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands"))
     o.update(opts or {})
     check_edge_options(o)
+    out: dict[str, list] = {t: [] for t in RECORDED_TOPICS}
+    route = _estimator_routes(params, o, out)
+    truth = {"/" + t for t in RECORDED_TOPICS if t.startswith("truth/") or t == "attitude_setpoint"}
+    _feed_bag(bag, dict(topic_map or {}), route, truth, out)
+    return {t: index_by_stamp(t, lst) for t, lst in out.items()}
+
+
+def _estimator_routes(params, o, out: dict[str, list]) -> dict[str, list]:
+    """The three estimators wired as in the graph (outputs into ``out``); {input topic: handlers}."""
+    from pifdi_estimators.nodes.dob_node import DobEstimator
+    from pifdi_estimators.nodes.fault_isolator_node import IsolatorEstimator
+    from pifdi_estimators.nodes.wind_ekf_node import WindEstimator
     elog = logging.getLogger("pifdi.replay.estimators")
     wind, dob, iso = WindEstimator(params, o, elog), DobEstimator(params, o, elog), IsolatorEstimator(params, o, elog)
-    out: dict[str, list] = {t: [] for t in RECORDED_TOPICS}
     h_iso_wind, h_iso_dist = iso.handler("wind"), iso.handler("dist")
 
     h_iso_air = iso.handler("air") if "air" in iso.input_types else None
@@ -109,6 +115,7 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
         h_iso_dist(m)
 
     wind.emit, dob.emit = wind_emit, dob_emit
+
     def iso_emit(name, m):
         out[name].append(m)
         if name == "fault_status" and wind.needs_fault_status:
@@ -119,8 +126,14 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
     route: dict[str, list] = {"/imu": [wind.handler("imu"), dob.handler("imu")], "/odom": [wind.handler("odom")],
                               cmd_topic: [wind.handler("cmd"), dob.handler("cmd")]}
     route.setdefault("/motor_commands", []).append(iso.handler("motors"))
-    tmap = dict(topic_map or {})
-    truth = {"/" + t for t in RECORDED_TOPICS if t.startswith("truth/") or t == "attitude_setpoint"}
+    return route
+
+
+def _feed_bag(bag, tmap: Mapping[str, str], route: Mapping[str, list], truth: set[str],
+              out: dict[str, list]) -> None:
+    """Read the bag in order: inputs (renamed by ``tmap``) to their handlers, truth topics into ``out``."""
+    from rclpy.serialization import deserialize_message
+    from .bags import read_bag, ros_class
     classes: dict[str, Any] = {}
     for topic, msgtype, _, data in read_bag(bag):
         name = tmap.get(topic, topic)
@@ -133,7 +146,6 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
         else:
             for h in route[name]:
                 h(m)
-    return {t: index_by_stamp(t, lst) for t, lst in out.items()}
 
 
 # ------------------------------------------------------------------ table
@@ -173,77 +185,15 @@ class GraphReplay:
         self.children = []
 
     def run(self, n_expected: int) -> dict[str, dict[int, Any]]:
-        from .orchestrator import (OWN_SUBSCRIBERS, Child, NodeFailed, describe_exit, default_domain_id,
-                                   node_command, stop_children)
-        a = self.args
+        from .orchestrator import NodeFailed, stop_children
         from ..config_paths import default_param_files
         files = [str(p) for p in default_param_files()] + [str(self.params_file)]
-        domain = default_domain_id() if a.domain_id is None else a.domain_id
-        env = dict(os.environ)
-        env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
-                   RCUTILS_COLORIZED_OUTPUT="0", RCUTILS_LOGGING_BUFFERED_STREAM="0")
-        os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"], ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-        import rclpy
-        from rclpy.signals import SignalHandlerOptions
-        from std_srvs.srv import Trigger
-        from pifdi_estimators.ros.runner import make_executor
-        from .recording import GraphRecorder, WriterMatchWatch
-        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-        node = GraphRecorder("pifdi_replay", topics=("fault_status", "fault_residual", "disturbance", "wind_moment",
-                                                      "wind_velocity"))
-        watch = WriterMatchWatch(node, [name for name, _ in ESTIMATORS] + ["bag_player"])
-        ex = make_executor()
-        ex.add_node(node)
+        env = self._environment()
+        node, watch, ex = self._init_ros()
         try:
-            for name, script in ESTIMATORS:
-                cmd = node_command(script, name, True, files, [], [])
-                self.children.append(Child(name, script, cmd, env, a.node_output))
-            cmd = node_command("pifdi-bag-player", "bag_player", False, files + [str(self.player_file)], [], [])
-            self.children.append(Child("bag_player", "pifdi-bag-player", cmd, env, a.node_output))
-            client = node.create_client(Trigger, "/bag_player/start")
-
-            def check():
-                done = False
-                for ch in self.children:
-                    code = ch.poll()
-                    if code is None:
-                        continue
-                    if code == 0 and ch.name == "bag_player":
-                        done = True
-                        continue
-                    raise NodeFailed(ch, describe_exit(code))
-                return done
-
-            t_end = time.monotonic() + 60
-            links = (("/imu", 1, 2), ("/odom", 1, 1), ("/cmd_wrench", 1, 2), ("/motor_commands", 1, 1),
-                     ("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2))
-
-            # the graph's own readers per topic: the orchestrator's, the bag player in the simulator's
-            # place (the writers must match these; others, for a while)
-            required = OWN_SUBSCRIBERS
-
-            def missing():
-                # the readers this node sees, then every writer's own matched count (/diagnostics)
-                return (node.unmatched() + [t for t, p, s in links
-                                            if node.count_publishers(t) < p or node.count_subscribers(t) < s]
-                        or watch.unmatched(required))
-            while missing() or not client.service_is_ready():
-                check()
-                if time.monotonic() > t_end:
-                    raise TimeoutError(f"replay graph not connected: {missing()}")
-                ex.spin_once(timeout_sec=0.05)
-            watch.wait_for_the_rest(lambda: ex.spin_once(timeout_sec=0.05), check, log)
-            fut = client.call_async(Trigger.Request())
-            while not fut.done():
-                check()
-                ex.spin_once(timeout_sec=0.05)
-            t0 = time.monotonic()
-            while not check():
-                ex.spin_once(timeout_sec=0.05)
-            t_end = time.monotonic() + 5.0
-            while time.monotonic() < t_end and any(node.count(t) < n_expected for t in node.raw):
-                ex.spin_once(timeout_sec=0.05)
-            self.wall_s = time.monotonic() - t0
+            client = self._start_children(node, files, env)
+            self._wait_connected(node, watch, ex, client)
+            self._play(node, ex, client, n_expected)
             stop_children(self.children)
             return node.decode()
         except NodeFailed as exc:
@@ -253,6 +203,95 @@ class GraphReplay:
             stop_children(self.children)
             from .recording import finish_ros
             finish_ros(node, log)
+
+    def _environment(self) -> dict:
+        """The children's environment (private domain, localhost discovery); also set in this process."""
+        from .orchestrator import default_domain_id
+        a = self.args
+        domain = default_domain_id() if a.domain_id is None else a.domain_id
+        env = dict(os.environ)
+        env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
+                   RCUTILS_COLORIZED_OUTPUT="0", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+        os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"], ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        return env
+
+    def _init_ros(self):
+        """rclpy, the recorder of the estimators' outputs, its writer-match watch and its executor."""
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from pifdi_estimators.ros.runner import make_executor
+        from .recording import GraphRecorder, WriterMatchWatch
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        node = GraphRecorder("pifdi_replay", topics=("fault_status", "fault_residual", "disturbance", "wind_moment",
+                                                      "wind_velocity"))
+        watch = WriterMatchWatch(node, [name for name, _ in ESTIMATORS] + ["bag_player"])
+        ex = make_executor()
+        ex.add_node(node)
+        return node, watch, ex
+
+    def _start_children(self, node, files, env):
+        """Start the estimators and the bag player; the client of the player's ~/start."""
+        from std_srvs.srv import Trigger
+        from .orchestrator import Child, node_command
+        a = self.args
+        for name, script in ESTIMATORS:
+            cmd = node_command(script, name, True, files, [], [])
+            self.children.append(Child(name, script, cmd, env, a.node_output))
+        cmd = node_command("pifdi-bag-player", "bag_player", False, files + [str(self.player_file)], [], [])
+        self.children.append(Child("bag_player", "pifdi-bag-player", cmd, env, a.node_output))
+        return node.create_client(Trigger, "/bag_player/start")
+
+    def _check(self) -> bool:
+        """Raise NodeFailed for a child that died; True when the bag player exited 0."""
+        from .orchestrator import NodeFailed, describe_exit
+        done = False
+        for ch in self.children:
+            code = ch.poll()
+            if code is None:
+                continue
+            if code == 0 and ch.name == "bag_player":
+                done = True
+                continue
+            raise NodeFailed(ch, describe_exit(code))
+        return done
+
+    def _wait_connected(self, node, watch, ex, client) -> None:
+        """Wait (60 s at most) until every link of the graph is matched and the player's ~/start is ready."""
+        from .orchestrator import OWN_SUBSCRIBERS
+        t_end = time.monotonic() + 60
+        links = (("/imu", 1, 2), ("/odom", 1, 1), ("/cmd_wrench", 1, 2), ("/motor_commands", 1, 1),
+                 ("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2))
+
+        # the graph's own readers per topic: the orchestrator's, the bag player in the simulator's
+        # place (the writers must match these; others, for a while)
+        required = OWN_SUBSCRIBERS
+
+        def missing():
+            # the readers this node sees, then every writer's own matched count (/diagnostics)
+            return (node.unmatched() + [t for t, p, s in links
+                                        if node.count_publishers(t) < p or node.count_subscribers(t) < s]
+                    or watch.unmatched(required))
+        while missing() or not client.service_is_ready():
+            self._check()
+            if time.monotonic() > t_end:
+                raise TimeoutError(f"replay graph not connected: {missing()}")
+            ex.spin_once(timeout_sec=0.05)
+        watch.wait_for_the_rest(lambda: ex.spin_once(timeout_sec=0.05), self._check, log)
+
+    def _play(self, node, ex, client, n_expected: int) -> None:
+        """Start the player, spin until it exits 0, then (5 s at most) until every output is complete."""
+        from std_srvs.srv import Trigger
+        fut = client.call_async(Trigger.Request())
+        while not fut.done():
+            self._check()
+            ex.spin_once(timeout_sec=0.05)
+        t0 = time.monotonic()
+        while not self._check():
+            ex.spin_once(timeout_sec=0.05)
+        t_end = time.monotonic() + 5.0
+        while time.monotonic() < t_end and any(node.count(t) < n_expected for t in node.raw):
+            ex.spin_once(timeout_sec=0.05)
+        self.wall_s = time.monotonic() - t0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -274,9 +313,16 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+class _ExitCode(Exception):
+    """A replay step failed (already logged): :func:`main` returns ``code``."""
+
+    def __init__(self, code: int):
+        super().__init__(code)
+        self.code = code
+
+
 def main(argv=None) -> int:
-    from .bags import INPUT_TOPICS, bag_run_info, bag_topics, parse_topic_map
-    from ..experiments.case1_metrics import write_json
+    from .bags import bag_run_info, parse_topic_map
     a = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if a.quiet else logging.INFO, stream=sys.stderr,
                         format="[%(levelname)s] [replay]: %(message)s")
@@ -293,46 +339,71 @@ def main(argv=None) -> int:
     run_info = bag_run_info(a.bag)
     name = run_info.get("scenario", Path(a.bag).name)
     t0 = time.monotonic()
-    if a.in_process:
-        edge = {k: v for k, v in sets.items() if "." not in k or k.startswith(("input_qos.", "thrust_curve."))}
-        from pifdi_estimators.params import ParameterError
-        try:
-            msgs = analyse_bag(a.bag, params, tmap, edge)
-        except ParameterError as exc:
-            log.error("%s", exc)
-            return 2
-        mode = "in-process replay"
-    else:
-        available = bag_topics(a.bag)
-        inv = {v: k for k, v in tmap.items()}
-        play = [inv.get(t, t) for t in INPUT_TOPICS if inv.get(t, t) in available]
-        tmp = Path(tempfile.mkdtemp(prefix="pifdi-replay-"))
-        pf = write_params_file(tmp / "params.yaml", params)
-        import yaml
-        (tmp / "player.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-            "bag": str(Path(a.bag).resolve()), "topics": play,
-            "topic_map": [f"{k}:={v}" for k, v in tmap.items()] or [""], "qos": a.player_qos}}}))
-        lock_stamps = _lock_stamps(a.bag, inv.get("/imu", "/imu"))
-        n_expected = len(lock_stamps)
-        from .orchestrator import NodeFailed
-        from .orchestrator import EXIT_INTERRUPTED, install_stop_signals
-        install_stop_signals()     # Ctrl-C / SIGTERM: GraphReplay.run's finally stops the nodes, exit 130
-        try:
-            msgs = GraphReplay(a, pf, tmp / "player.yaml").run(n_expected)
-        except (NodeFailed, TimeoutError) as exc:
-            log.error("%s", exc)
-            return 2 if isinstance(exc, NodeFailed) and exc.child.poll() == 2 else 1
-        except KeyboardInterrupt:
-            log.warning("interrupted; the nodes are stopped")
-            return EXIT_INTERRUPTED
-        from .recording import index_by_stamp
-        from .bags import decode_bag
-        lost = _report_lost(msgs, lock_stamps)
-        for t, lst in decode_bag(a.bag, [t for t in available if t.startswith("/truth/") or t == "/attitude_setpoint"]).items():
-            msgs[t[1:]] = index_by_stamp(t, lst)
-        mode = "ROS 2 graph replay"
+    try:
+        if a.in_process:
+            mode, msgs, lost = "in-process replay", _replay_in_process(a, params, tmap, sets), None
+        else:
+            mode, (msgs, lost) = "ROS 2 graph replay", _replay_through_graph(a, params, tmap)
+    except _ExitCode as exc:
+        return exc.code
     wall = time.monotonic() - t0
     m, text = results(msgs, params, run_info, f"{name} ({mode} of {Path(a.bag).name})")
+    _write_results(a, m, text, mode, wall, lost)
+    return 0
+
+
+def _replay_in_process(a, params, tmap, sets) -> dict[str, dict[int, Any]]:
+    """The bag through the estimator classes (edge options from ``--set``); _ExitCode(2) on bad ones."""
+    edge = {k: v for k, v in sets.items() if "." not in k or k.startswith(("input_qos.", "thrust_curve."))}
+    from pifdi_estimators.params import ParameterError
+    try:
+        return analyse_bag(a.bag, params, tmap, edge)
+    except ParameterError as exc:
+        log.error("%s", exc)
+        raise _ExitCode(2) from None
+
+
+def _replay_through_graph(a, params, tmap) -> tuple[dict[str, dict[int, Any]], dict[str, list[float]]]:
+    """The bag through the node graph: (outputs plus the bag's truth topics, lost samples per output)."""
+    from .bags import INPUT_TOPICS, bag_topics, decode_bag
+    from .orchestrator import EXIT_INTERRUPTED, NodeFailed, install_stop_signals
+    from .recording import index_by_stamp
+    available = bag_topics(a.bag)
+    inv = {v: k for k, v in tmap.items()}
+    play = [inv.get(t, t) for t in INPUT_TOPICS if inv.get(t, t) in available]
+    params_file, player_file = _write_run_files(a, params, tmap, play)
+    lock_stamps = _lock_stamps(a.bag, inv.get("/imu", "/imu"))
+    n_expected = len(lock_stamps)
+    install_stop_signals()     # Ctrl-C / SIGTERM: GraphReplay.run's finally stops the nodes, exit 130
+    try:
+        msgs = GraphReplay(a, params_file, player_file).run(n_expected)
+    except (NodeFailed, TimeoutError) as exc:
+        log.error("%s", exc)
+        raise _ExitCode(2 if isinstance(exc, NodeFailed) and exc.child.poll() == 2 else 1) from None
+    except KeyboardInterrupt:
+        log.warning("interrupted; the nodes are stopped")
+        raise _ExitCode(EXIT_INTERRUPTED) from None
+    lost = _report_lost(msgs, lock_stamps)
+    truth = [t for t in available if t.startswith("/truth/") or t == "/attitude_setpoint"]
+    for t, lst in decode_bag(a.bag, truth).items():
+        msgs[t[1:]] = index_by_stamp(t, lst)
+    return msgs, lost
+
+
+def _write_run_files(a, params, tmap, play) -> tuple[Path, Path]:
+    """(estimators' params file, bag player's params file), in a new temporary directory."""
+    tmp = Path(tempfile.mkdtemp(prefix="pifdi-replay-"))
+    pf = write_params_file(tmp / "params.yaml", params)
+    import yaml
+    (tmp / "player.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": {
+        "bag": str(Path(a.bag).resolve()), "topics": play,
+        "topic_map": [f"{k}:={v}" for k, v in tmap.items()] or [""], "qos": a.player_qos}}}))
+    return pf, tmp / "player.yaml"
+
+
+def _write_results(a, m: dict, text: str, mode: str, wall: float, lost) -> None:
+    """Print the table (or summary) and the timing line; write the JSON with ``--json``."""
+    from ..experiments.case1_metrics import write_json
     m.update(mode=mode, wall_time_s=wall, bag=str(a.bag))
     if not a.in_process:
         m.update(lost=lost)
@@ -341,7 +412,6 @@ def main(argv=None) -> int:
     if a.json:
         Path(a.json).parent.mkdir(parents=True, exist_ok=True)
         write_json(a.json, m)
-    return 0
 
 
 def _lock_stamps(bag, topic) -> list[int]:
