@@ -164,7 +164,8 @@ def write_threshold(path: Path, value: float) -> None:
     path.write_text(new)
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The ``pifdi-calibrate`` argument parser."""
     ap = argparse.ArgumentParser(prog="pifdi-calibrate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="case1", help="scenario whose fault-free variant is run (default: case1)")
@@ -182,7 +183,11 @@ def main(argv=None) -> int:
     add_params_args(ap)
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     ap.add_argument("--quiet", action="store_true")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
     setup_logging(args.quiet)
     seeds = parse_seeds(args.seeds)
     if not seeds or min(seeds) < CALIBRATION_SEED_BASE:
@@ -193,39 +198,9 @@ def main(argv=None) -> int:
         return 2
     try:
         params = merged_params(args.params, parse_overrides(args.set))
-        from .montecarlo.draw import McScenario
-        try:
-            mc = McScenario.load(args.scenario)
-        except ValueError:
-            mc = None
+        mc = _load_montecarlo_scenario(args.scenario)
         if mc is not None:
-            n = args.trials or mc.fault_free_trials
-            prog = Progress(f"calibration ({n} fault-free Monte Carlo trials, seed {mc.calibration_seed})", not args.quiet)
-            t0 = time.perf_counter()
-            res = calibrate_montecarlo(params, mc, n, args.margin, args.workers, prog)
-            prog.done()
-            res["wall_time_s"] = time.perf_counter() - t0
-            print(f"fault-free {mc.name}: {n} trials (calibration seed {mc.calibration_seed}), max ||d_fault|| = "
-                  f"{res['max_residual_n_m']:.4f} N m (p95 of per-trial maxima {res['p95_of_trial_max_n_m']:.4f}); "
-                  f"threshold = {args.margin} x max = {res['threshold_n_m']:.4f} N m")
-            if args.write_preset:
-                from pifdi_estimators.pipeline import FdiConfig
-                fcfg = FdiConfig.from_params(params)
-                h = args.margin * res["max_cusum_s"] if fcfg.detector.sequential == "cusum" else None
-                if h is not None and h <= 0:
-                    h = 1e-3   # the CUSUM never left 0 on fault-free data
-                write_schedule_preset(Path(args.write_preset), res["schedule"], fcfg.detector.axis_weights, h)
-                if h is not None:
-                    print(f"wrote cusum_limit_s = {h:.4f} s (margin x largest fault-free CUSUM "
-                          f"{res['max_cusum_s']:.4f} s) into {args.write_preset}")
-                print(f"wrote the airspeed schedule {res['schedule']} into {args.write_preset}")
-            if args.write:
-                path = Path(mc.path)
-                write_threshold(path, res["threshold_n_m"])
-                print(f"wrote threshold_n_m = {res['threshold_n_m']:.4f} into {path}")
-            if args.json:
-                write_json(args.json, res)
-            return 0
+            return _main_montecarlo(args, params, mc)
         if args.write:
             log.error("--write: config/fdi.yaml is generated from the parameter schema; write a params file "
                       "with --write-preset FILE and run with --params FILE (or change the default in "
@@ -240,6 +215,56 @@ def main(argv=None) -> int:
         log.error("%s", exc)
         return 2
     res["wall_time_s"] = time.perf_counter() - t0
+    _report_fault_free(args, scenario, seeds, res)
+    return 0
+
+
+def _load_montecarlo_scenario(name):
+    """The Monte Carlo scenario ``name``, or None when it is not one (a Case 1 style scenario)."""
+    from .montecarlo.draw import McScenario
+    try:
+        return McScenario.load(name)
+    except ValueError:
+        return None
+
+
+def _main_montecarlo(args, params, mc) -> int:
+    """Calibrate on fault-free Monte Carlo trials; print, write (``--write-preset``, ``--write``, ``--json``)."""
+    n = args.trials or mc.fault_free_trials
+    prog = Progress(f"calibration ({n} fault-free Monte Carlo trials, seed {mc.calibration_seed})", not args.quiet)
+    t0 = time.perf_counter()
+    res = calibrate_montecarlo(params, mc, n, args.margin, args.workers, prog)
+    prog.done()
+    res["wall_time_s"] = time.perf_counter() - t0
+    print(f"fault-free {mc.name}: {n} trials (calibration seed {mc.calibration_seed}), max ||d_fault|| = "
+          f"{res['max_residual_n_m']:.4f} N m (p95 of per-trial maxima {res['p95_of_trial_max_n_m']:.4f}); "
+          f"threshold = {args.margin} x max = {res['threshold_n_m']:.4f} N m")
+    if args.write_preset:
+        _write_montecarlo_preset(args, params, res)
+    if args.write:
+        path = Path(mc.path)
+        write_threshold(path, res["threshold_n_m"])
+        print(f"wrote threshold_n_m = {res['threshold_n_m']:.4f} into {path}")
+    if args.json:
+        write_json(args.json, res)
+    return 0
+
+
+def _write_montecarlo_preset(args, params, res: dict) -> None:
+    """Write the airspeed schedule (and, for the CUSUM detector, its limit) into ``--write-preset``."""
+    fcfg = FdiConfig.from_params(params)
+    h = args.margin * res["max_cusum_s"] if fcfg.detector.sequential == "cusum" else None
+    if h is not None and h <= 0:
+        h = 1e-3   # the CUSUM never left 0 on fault-free data
+    write_schedule_preset(Path(args.write_preset), res["schedule"], fcfg.detector.axis_weights, h)
+    if h is not None:
+        print(f"wrote cusum_limit_s = {h:.4f} s (margin x largest fault-free CUSUM "
+              f"{res['max_cusum_s']:.4f} s) into {args.write_preset}")
+    print(f"wrote the airspeed schedule {res['schedule']} into {args.write_preset}")
+
+
+def _report_fault_free(args, scenario, seeds, res: dict) -> None:
+    """Print the fault-free runs' result; write ``--write-preset`` and ``--json``."""
     print(f"fault-free {scenario.name}: {len(seeds)} runs (seeds {seeds[0]}..{seeds[-1]}), "
           f"max ||d_fault|| = {res['max_residual_n_m']:.4f} N m (p95 of per-run maxima "
           f"{res['p95_of_trial_max_n_m']:.4f}); threshold = {args.margin} x max = {res['threshold_n_m']:.4f} N m")
@@ -248,7 +273,6 @@ def main(argv=None) -> int:
         print(f"wrote detector.threshold_n_m = {res['threshold_n_m']:.4f} into {args.write_preset}")
     if args.json:
         write_json(args.json, res)
-    return 0
 
 
 if __name__ == "__main__":
