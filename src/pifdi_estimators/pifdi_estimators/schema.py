@@ -76,16 +76,19 @@ class Param:
             return ""
         lo = "-inf" if self.min is None else _num(self.min)
         hi = "inf" if self.max is None else _num(self.max)
-        return f"{'(' if self.min_open or self.min is None else '['}{lo}, {hi}{')' if self.max_open or self.max is None else ']'}"
+        return (f"{'(' if self.min_open or self.min is None else '['}{lo}, "
+                f"{hi}{')' if self.max_open or self.max is None else ']'}")
 
     def _check_number(self, raw, what: str) -> None:
         v = float(raw)
         if not math.isfinite(v):
             raise ParameterError(self.name, f"{what}must be finite, got {v}")
         if self.min is not None and (v <= self.min if self.min_open else v < self.min):
-            raise ParameterError(self.name, f"{what}must be {'>' if self.min_open else '>='} {_num(self.min)}, got {raw}")
+            raise ParameterError(self.name,
+                                 f"{what}must be {'>' if self.min_open else '>='} {_num(self.min)}, got {raw}")
         if self.max is not None and (v >= self.max if self.max_open else v > self.max):
-            raise ParameterError(self.name, f"{what}must be {'<' if self.max_open else '<='} {_num(self.max)}, got {raw}")
+            raise ParameterError(self.name,
+                                 f"{what}must be {'<' if self.max_open else '<='} {_num(self.max)}, got {raw}")
 
     def check(self, value: Any) -> Any:
         """Validate one value; returns it (ints are accepted for doubles). Raises ParameterError."""
@@ -106,7 +109,8 @@ class Param:
                 hint = _suggest(value, self.choices)
                 raise ParameterError(self.name, f"must be one of {', '.join(self.choices)}, got {value!r}{hint}")
         elif t == "string_array":
-            if isinstance(value, str) or not isinstance(value, (list, tuple)) or not all(isinstance(x, str) for x in value):
+            if (isinstance(value, str) or not isinstance(value, (list, tuple))
+                    or not all(isinstance(x, str) for x in value)):
                 raise ParameterError(self.name, f"expected a list of strings, got {value!r}")
         else:   # double_array
             if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
@@ -271,7 +275,8 @@ EDGE = [
 WIND_EKF = [
     _f("wind_ekf.bandwidth_rad_s", 50.0, "rad/s", "closed-loop bandwidth of the wind EKF, matched to the DOB's "
        "(1 / dob.tau_s); sets the random-walk process noise", min=0.0, min_open=True),
-    _f("wind_ekf.accel_noise_m_s2", 0.05, "m/s^2", "measurement noise std of the accelerometer", min=0.0, min_open=True),
+    _f("wind_ekf.accel_noise_m_s2", 0.05, "m/s^2", "measurement noise std of the accelerometer",
+       min=0.0, min_open=True),
     _f("wind_ekf.initial_std_m_s", 5.0, "m/s", "initial wind uncertainty (1 sigma)", min=0.0, min_open=True),
     _s("wind_ekf.backend", "filterpy", "filterpy (an ExtendedKalmanFilter per vehicle) or vectorized (the batched "
        "twin, equal to 1e-9; the Monte Carlo uses it for speed)", ("filterpy", "vectorized"), experimental=True),

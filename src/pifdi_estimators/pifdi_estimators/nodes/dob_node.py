@@ -45,7 +45,8 @@ class DobEstimator(Estimator):
             self.input_types["cmd"] = ("cmd_wrench", WrenchStamped)
             self.extractors["cmd"] = lambda m: wrench_cmd_from_msg_frame(m.wrench, frame)
         else:
-            curve, units, A = thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"), self.af.allocation
+            curve, units, A = (thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"),
+                               self.af.allocation)
             self.input_types["cmd"] = ("motor_commands", MotorCommands)
             self.extractors["cmd"] = lambda m: motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
         self.outputs = {"disturbance": ("disturbance", WrenchStamped)}

@@ -40,8 +40,9 @@ from ..ros.parameters import declare_model_parameters, node_options
 from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 
 NODE_NAME = "fault_isolator"
-EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "motor_command_units", "thrust_curve.max_thrust_n", "thrust_curve.linear_fraction",
-        "stamp_reset_jump_s", "stale_timeout_s", "diagnostic_period_s", "rate_tolerance", "hardware_id")
+EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "motor_command_units", "thrust_curve.max_thrust_n",
+        "thrust_curve.linear_fraction", "stamp_reset_jump_s", "stale_timeout_s", "diagnostic_period_s",
+        "rate_tolerance", "hardware_id")
 
 
 def input_topics(opts) -> tuple[str, ...]:
@@ -67,7 +68,8 @@ class IsolatorEstimator(Estimator):
         if self.cfg.needs_air_data:
             self.input_types["air"] = ("air_data", AirData)
             self.extractors["air"] = lambda m: (float(m.airspeed_m_s), float(m.thrust_deficit_n))
-        self.outputs = {"fault_residual": ("fault_residual", WrenchStamped), "fault_status": ("fault_status", FaultStatus)}
+        self.outputs = {"fault_residual": ("fault_residual", WrenchStamped),
+                        "fault_status": ("fault_status", FaultStatus)}
         self.on_level_change = lambda: None
         super().__init__(opts, log, self.cfg.fdi.rate_hz, node_name)
         self.last = None              # last FaultStatus from data
@@ -202,9 +204,12 @@ class IsolatorEstimator(Estimator):
         elif (converged == excited).all():
             level, msg = OK, f"converged on {', '.join(a for a, e in zip(axes, excited) if e)} ({state})"
         else:
-            level, msg = WARN, (f"converging: {', '.join(a for a, e, v in zip(axes, excited, converged) if e and not v)}"
+            level, msg = WARN, ("converging: "
+                                f"{', '.join(a for a, e, v in zip(axes, excited, converged) if e and not v)}"
                                 f" ({state})")
-        f3 = lambda v: " ".join(f"{x:.5f}" for x in v)
+
+        def f3(v):
+            return " ".join(f"{x:.5f}" for x in v)
         kv = [("c_moment_n_s", f3(rls.C[0])), ("c_nominal_n_s", f3(rls.c_nominal[0])),
               ("c_over_nominal", " ".join(f"{x:.3f}" if n else "-" for x, n in zip(rls.C[0] / np.where(
                   rls.c_nominal[0] != 0, rls.c_nominal[0], 1.0), rls.c_nominal[0]))),

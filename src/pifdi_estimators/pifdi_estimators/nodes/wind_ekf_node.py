@@ -36,9 +36,9 @@ from ..ros.qos import input_qos
 from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 
 NODE_NAME = "wind_ekf"
-EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "input_frame", "command_source", "motor_command_units", "thrust_curve.max_thrust_n",
-        "thrust_curve.linear_fraction", "stamp_reset_jump_s", "stale_timeout_s", "diagnostic_period_s",
-        "rate_tolerance", "hardware_id")
+EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "input_frame", "command_source", "motor_command_units",
+        "thrust_curve.max_thrust_n", "thrust_curve.linear_fraction", "stamp_reset_jump_s", "stale_timeout_s",
+        "diagnostic_period_s", "rate_tolerance", "hardware_id")
 
 
 def input_topics(opts) -> tuple[str, ...]:
@@ -64,10 +64,12 @@ class WindEstimator(Estimator):
             self.input_types["cmd"] = ("cmd_wrench", WrenchStamped)
             self.extractors["cmd"] = lambda m: wrench_cmd_from_msg_frame(m.wrench, frame)
         else:
-            curve, units, A = thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"), self.af.allocation
+            curve, units, A = (thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"),
+                               self.af.allocation)
             self.input_types["cmd"] = ("motor_commands", MotorCommands)
             self.extractors["cmd"] = lambda m: motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
-        self.outputs = {"wind_velocity": ("wind_velocity", Vector3Stamped), "wind_moment": ("wind_moment", WrenchStamped)}
+        self.outputs = {"wind_velocity": ("wind_velocity", Vector3Stamped),
+                        "wind_moment": ("wind_moment", WrenchStamped)}
         self.AirData = AirData if cfg.wind_ekf.publish_air_data else None
         if self.AirData is not None:
             self.outputs["air_data"] = ("air_data", AirData)
@@ -96,7 +98,8 @@ class WindEstimator(Estimator):
         self.emit_vector3("wind_velocity", ns, FRAME_WORLD, wind[0])
         self.emit_wrench("wind_moment", ns, FRAME_BODY, d_wind[0])
         if self.AirData is not None:
-            a = self.AirData(header=header(stamp_from_ns(ns), FRAME_WORLD), airspeed_m_s=float(self.stage.airspeed_m_s[0]),
+            a = self.AirData(header=header(stamp_from_ns(ns), FRAME_WORLD),
+                             airspeed_m_s=float(self.stage.airspeed_m_s[0]),
                              thrust_deficit_n=float(self.stage.thrust_deficit_n[0]),
                              vertical_frozen=bool(self.stage.three_d and self.fault_declared[0]
                                                   and not np.isfinite(self.lost_thrust_n[0])))
@@ -114,7 +117,8 @@ class WindEkfNode(Node, EstimatorNodeBase):
         if est.needs_fault_status:
             from pifdi_msgs.msg import FaultStatus
             self.create_subscription(FaultStatus, "fault_status", est.on_fault_status, input_qos("reliable", 10))
-        self.get_logger().info(f"wind EKF ready ({est.stage.cfg.wind_ekf.backend}, {est.stage.cfg.wind_ekf.measurement}; "
+        self.get_logger().info(f"wind EKF ready ({est.stage.cfg.wind_ekf.backend}, "
+                               f"{est.stage.cfg.wind_ekf.measurement}; "
                                f"inputs {opts['input_frame']}, command from {opts['command_source']})")
 
 
