@@ -41,19 +41,22 @@ def metrics_for(data: dict, scenario, params, b: int = 0) -> dict:
     cfg = FdiConfig.from_params(params)
     return case1_metrics(rec, phases=scenario.phases, fault_t_s=float(data["fault_t_start_s"][b]),
                          fault_motor=int(data["fault_motor"][b]), fault_fraction=float(data["fault_fraction"][b]),
-                         threshold_n_m=float(np.atleast_1d(data["threshold_n_m"])[0]), arm_time_s=cfg.detector.arm_time_s,
-                         debounce=cfg.detector.debounce_samples, settle_s=cfg.isolation.severity_delay_s + cfg.isolation.severity_window_s)
+                         threshold_n_m=float(np.atleast_1d(data["threshold_n_m"])[0]),
+                         arm_time_s=cfg.detector.arm_time_s, debounce=cfg.detector.debounce_samples,
+                         settle_s=cfg.isolation.severity_delay_s + cfg.isolation.severity_window_s)
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="pifdi-case1", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenario", default="case1", help="scenario name in config/scenarios or a YAML path (default: case1)")
+    ap.add_argument("--scenario", default="case1",
+                    help="scenario name in config/scenarios or a YAML path (default: case1)")
     ap.add_argument("--seed", type=int, default=None, help="trial seed (default: the scenario's)")
     ap.add_argument("--duration", type=float, default=None, help="override the scenario duration [s]")
     add_params_args(ap)
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
-    ap.add_argument("--figures", metavar="DIR", default="out/case1", help="directory for the PNG figures (default: out/case1)")
+    ap.add_argument("--figures", metavar="DIR", default="out/case1",
+                    help="directory for the PNG figures (default: out/case1)")
     ap.add_argument("--no-figures", action="store_true", help="do not write figures")
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     return ap

@@ -33,7 +33,8 @@ PAPER_CASE1 = {
     "baseline": "false alarm in P2",
 }
 
-SETTLE_S = 1.06  # default read-out time after the detection = isolation.severity_delay_s + severity_window_s (0.06 + 1.0 s)
+# default read-out time after the detection = isolation.severity_delay_s + severity_window_s (0.06 + 1.0 s)
+SETTLE_S = 1.06
 
 
 def _phase_mask(t, a, b):
@@ -180,14 +181,16 @@ def results_table(m: Mapping[str, Any], title: str = "Case 1") -> str:
         row("detection time [s]", _fmt(m["detection_time_s"]) + fa, PAPER_CASE1["detection_time_s"]),
         row("detection latency [s]", _fmt(m["latency_s"]), PAPER_CASE1["latency_s"]),
         row("isolated motor (true)", f"{m['isolated_motor']} ({m['true_motor']})", PAPER_CASE1["isolated_motor"]),
-        row("scores at detection", " ".join(f"{s:+.2f}" for s in (m.get("scores_at_detection") or [])) or "-", "S_1 ~ 1"),
+        row("scores at detection", " ".join(f"{s:+.2f}" for s in (m.get("scores_at_detection") or [])) or "-",
+            "S_1 ~ 1"),
         row(f"severity {m.get('severity_reported_after_s', SETTLE_S):.2f} s after detection [-]",
             f"{_fmt(m['severity_fraction'])} ({_fmt(m['severity_n'], 3)} N)", PAPER_CASE1["severity_fraction"]),
         row("severity error [percentage points]", _fmt(m["severity_error_pp"], 2), "-"),
     ]
     if "attitude_error_max_deg" in m:
         lines += [
-            row("attitude tracking error max, pre-fault [deg]", _fmt(m["attitude_error_max_prefault_deg"], 2), PAPER_CASE1["attitude_error_max_deg"]),
+            row("attitude tracking error max, pre-fault [deg]", _fmt(m["attitude_error_max_prefault_deg"], 2),
+                PAPER_CASE1["attitude_error_max_deg"]),
             row("attitude tracking error max, whole run [deg]", _fmt(m["attitude_error_max_deg"], 2), "-"),
             row("roll-rate spike after fault [deg/s]", _fmt(m["rate_spike_deg_s"], 2), PAPER_CASE1["rate_spike_deg_s"]),
             row("rates back to pre-fault level after [s]", _fmt(m["recovery_s"], 3), PAPER_CASE1["recovery_s"]),

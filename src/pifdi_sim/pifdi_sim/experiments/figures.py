@@ -267,7 +267,8 @@ def complete_failure_figure(runs: Mapping[str, Mapping[str, np.ndarray]], out_di
     for name, r in runs.items():
         dev = np.sort(np.asarray(r["max_alt_dev_after_fault_m"], dtype=float))
         held = int((dev <= tolerance_m).sum())
-        ax.plot(np.arange(1, dev.size + 1), np.maximum(dev, 1e-3), marker=".", label=f"{name}: {held} / {dev.size} held")
+        ax.plot(np.arange(1, dev.size + 1), np.maximum(dev, 1e-3), marker=".",
+                label=f"{name}: {held} / {dev.size} held")
     ax.axhline(tolerance_m, color="k", lw=0.8, ls="--")
     ax.set_yscale("log")
     ax.set_xlabel("trials, sorted by deviation")

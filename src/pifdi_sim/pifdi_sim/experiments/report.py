@@ -10,13 +10,10 @@ position (weathervane) and drifting with the wind (drift), in its gusty wind and
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
 
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.params import ParameterError
@@ -50,8 +47,10 @@ def verdicts(c1: dict, mc: dict) -> list[str]:
     out.append(f"**Case 1 gust phase: max residual {c1['p2_max_residual_n_m']:.3f} N m (paper < 0.2), raw DOB change "
                f"{c1['p2_raw_dob_max_n_m']:.2f} N m (paper ~0.8); the standard DOB false-alarms at "
                f"{c1['baseline_detection_time_s']:.2f} s**, as the paper says it does.")
-    out.append(f"**Severity in Case 1: {100 * c1['severity_fraction']:.1f} % for 20 % injected.** Across the Monte Carlo "
-               f"the severity error of correctly isolated faults is {a['severity_error_pp']['mean_abs']:.2f} pp on average "
+    out.append(f"**Severity in Case 1: {100 * c1['severity_fraction']:.1f} % for 20 % injected.** "
+               "Across the Monte Carlo "
+               "the severity error of correctly isolated faults is "
+               f"{a['severity_error_pp']['mean_abs']:.2f} pp on average "
                f"(p95 {a['severity_error_pp']['p95_abs']:.2f} pp)." if a["severity_error_pp"] else
                "No severity error could be computed (no correct isolation).")
     iso = a["isolation_accuracy_detected"]

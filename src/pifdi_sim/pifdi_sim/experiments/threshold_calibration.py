@@ -94,7 +94,8 @@ def calibrate_montecarlo(params, mc, n_trials: int, margin: float, workers=None,
                              "detector.cusum_limit_s": 1e9})     # the CUSUM itself must not declare
         res2 = run_trials(p2, trials, mc.duration_s, worst * margin, workers=workers, progress=progress)
         max_cusum = float(res2["max_prefault_cusum"].max())
-    return {"schedule": schedule, "max_cusum_s": max_cusum, "scenario": mc.name, "calibration_seed": mc.calibration_seed, "n_trials": n_trials, "margin": margin,
+    return {"schedule": schedule, "max_cusum_s": max_cusum, "scenario": mc.name,
+            "calibration_seed": mc.calibration_seed, "n_trials": n_trials, "margin": margin,
             "max_residual_n_m": worst, "p95_of_trial_max_n_m": float(np.percentile(per_trial, 95)),
             "threshold_n_m": worst * margin,
             "max_blocked_statistic_per_bin_n_m": [float(x) for x in blocked[:last]],
@@ -134,7 +135,8 @@ def write_schedule_preset(path: Path, schedule: dict, weights, cusum_limit_s: fl
   ros__parameters:
     wind_ekf:
       measurement: body_3d          # 3-D wind from all three accelerometer axes (thrust from the command)
-      vertical_bandwidth_rad_s: 20.0   # bandwidth of the vertical wind channel; frozen while a fault is declared [rad/s]
+      vertical_bandwidth_rad_s: 20.0   # bandwidth of the vertical wind channel; frozen while a fault is \
+declared [rad/s]
     detector:
       threshold_mode: airspeed_schedule   # fixed | airspeed_schedule
       axis_weights: [{ws}]   # weights of roll, pitch, yaw in the detector's residual norm [-]
@@ -142,9 +144,12 @@ def write_schedule_preset(path: Path, schedule: dict, weights, cusum_limit_s: fl
       schedule_threshold_n_m: [{ys}]   # threshold at each breakpoint, linear in between [N m]
     isolation:
       sign_test: true              # loss or gain: decide mirror-pair ties with the thrust deficit (accelerometer z)
-      complete_failure_fraction: 0.75  # a loss of at least this fraction is reported as a complete failure: a complete failure reads 0.75-1.0 in saturated flight (10 % inertia error), a 40 % loss at most 0.5 [-]
-      complete_failure_lead: true       # complete failure also from the lead-compensated residual, which undoes the DOB and smoothing lags: reported ~20 ms after the failure instead of ~80-180 ms
-      complete_failure_min_loss_n: 2.0  # ... and only with at least this much thrust lost: a 1.3 N bias (40 % of hover) on a lightly loaded motor is, for a moment, most of its thrust [N]
+      complete_failure_fraction: 0.75  # a loss of at least this fraction is reported as a complete failure: \
+a complete failure reads 0.75-1.0 in saturated flight (10 % inertia error), a 40 % loss at most 0.5 [-]
+      complete_failure_lead: true       # complete failure also from the lead-compensated residual, which undoes \
+the DOB and smoothing lags: reported ~20 ms after the failure instead of ~80-180 ms
+      complete_failure_min_loss_n: 2.0  # ... and only with at least this much thrust lost: a 1.3 N bias (40 % of \
+hover) on a lightly loaded motor is, for a moment, most of its thrust [N]
 """)
 
 
@@ -171,12 +176,16 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--scenario", default="case1", help="scenario whose fault-free variant is run (default: case1)")
     ap.add_argument("--seeds", default=f"{CALIBRATION_SEED_BASE}-{CALIBRATION_SEED_BASE + 19}",
                     help="calibration seeds, e.g. 1000-1019 or 1000,1001 (must be >= 1000)")
-    ap.add_argument("--margin", type=float, default=1.25, help="threshold = margin x max fault-free residual (default 1.25)")
+    ap.add_argument("--margin", type=float, default=1.25,
+                    help="threshold = margin x max fault-free residual (default 1.25)")
     ap.add_argument("--write", action="store_true",
-                    help="Monte Carlo scenarios: write the threshold into the scenario file (Case 1: use --write-preset)")
+                    help="Monte Carlo scenarios: write the threshold into the scenario file "
+                         "(Case 1: use --write-preset)")
     ap.add_argument("--trials", type=int, default=None,
-                    help="Monte Carlo scenarios: number of fault-free calibration trials (default: the scenario's fault_free_trials)")
-    ap.add_argument("--workers", type=int, default=None, help="Monte Carlo scenarios: worker processes (default: all cores)")
+                    help="Monte Carlo scenarios: number of fault-free calibration trials "
+                         "(default: the scenario's fault_free_trials)")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="Monte Carlo scenarios: worker processes (default: all cores)")
     ap.add_argument("--write-preset", metavar="FILE", default=None,
                     help="write the result as a params file: Monte Carlo scenarios an airspeed-scheduled threshold "
                          "preset, Case 1 detector.threshold_n_m (config/fdi.yaml is generated from the schema)")

@@ -160,7 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
                "  pifdi-orchestrator                         # Case 1, lockstep, table + figures in out/case1_graph\n"
                "  pifdi-orchestrator --pacing realtime --realtime-factor 0.5 --json out/graph.json\n"
                "  pifdi-orchestrator --scenario my.yaml --seed 7 --no-figures --set detector.threshold_n_m=0.1\n")
-    ap.add_argument("--scenario", default="case1", help="scenario name in config/scenarios or a YAML path (default: case1)")
+    ap.add_argument("--scenario", default="case1",
+                    help="scenario name in config/scenarios or a YAML path (default: case1)")
     ap.add_argument("--seed", type=int, default=None, help="trial seed (default: the scenario's)")
     ap.add_argument("--duration", type=float, default=None, metavar="S",
                     help="simulate only the first S seconds (default: the scenario's duration)")
@@ -170,10 +171,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--realtime-factor", type=float, default=1.0, metavar="X",
                     help="realtime pacing: simulated seconds per wall second (default 1.0)")
     ap.add_argument("--params", action="append", default=[], metavar="FILE",
-                    help="extra ROS 2 params file given to every node after config/{airframe,sim,fdi}.yaml (repeatable)")
+                    help="extra ROS 2 params file given to every node after config/{airframe,sim,fdi}.yaml "
+                         "(repeatable)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override one parameter in every node, e.g. --set detector.threshold_n_m=0.1 (repeatable)")
-    ap.add_argument("--figures", metavar="DIR", default="out/case1_graph", help="directory for the PNG figures (default: out/case1_graph)")
+    ap.add_argument("--figures", metavar="DIR", default="out/case1_graph",
+                    help="directory for the PNG figures (default: out/case1_graph)")
     ap.add_argument("--no-figures", action="store_true", help="do not write figures")
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     ap.add_argument("--domain-id", type=int, default=None, metavar="N",
@@ -197,7 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn",
                     help="which lines of the nodes' output to show (default: warnings and errors)")
     ap.add_argument("--record", metavar="DIR",
-                    help="record every topic of the run into a rosbag2 bag DIR (must not exist); replay it with pifdi-replay")
+                    help="record every topic of the run into a rosbag2 bag DIR (must not exist); "
+                         "replay it with pifdi-replay")
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                     help="storage of the --record bag (default: mcap)")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress output")

@@ -43,7 +43,7 @@ class BagPlayerNode(Node):
         from rclpy.serialization import deserialize_message
         from pifdi_msgs.msg import FaultStatus
         from std_srvs.srv import Trigger
-        from ..graph.bags import INPUT_TOPICS, bag_topics, parse_topic_map, read_bag, ros_class
+        from ..graph.bags import bag_topics, parse_topic_map, read_bag, ros_class
         own = NODE_SCHEMAS[NODE_NAME]
         refuse_unknown_parameters(self, PROJECT_SCHEMA + own)
         v = declare_schema_parameters(self, own, names=list(own.params))
@@ -59,7 +59,8 @@ class BagPlayerNode(Node):
             raise ParameterError("topic_map" if isinstance(exc, ValueError) else "bag", str(exc))
         missing = [t for t in topics if t not in available]
         if missing:
-            raise ParameterError("topics", f"not in the bag: {', '.join(missing)} (it has {', '.join(sorted(available))})")
+            raise ParameterError("topics", f"not in the bag: {', '.join(missing)} "
+                                           f"(it has {', '.join(sorted(available))})")
         qos = input_qos(self.qos_kind, 100)
         self.pubs = {}
         for t in topics:

@@ -32,7 +32,6 @@ import numpy as np
 from rclpy.node import Node
 
 from pifdi_estimators.frames import euler_to_quat, quat_to_rotmat
-from pifdi_estimators.params import ParameterError
 from pifdi_estimators.ros import cdr
 from pifdi_estimators.ros.conversions import FRAME_BODY, FRAME_WORLD, quat_to_msg, stamp_ns, to_stamp, vec_to_msg
 from pifdi_estimators.ros.diagnostics import OutputsReporter, wait_for_writers
@@ -110,7 +109,8 @@ class SimulatorNode(Node):
         self.pub = {
             "clock": P(Clock, "/clock", 10),
             "imu": P(Imu, "imu", qos), "odom": P(Odometry, "odom", qos),
-            "cmd_wrench": P(WrenchStamped, "cmd_wrench", qos), "motor_commands": P(MotorCommands, "motor_commands", qos),
+            "cmd_wrench": P(WrenchStamped, "cmd_wrench", qos),
+            "motor_commands": P(MotorCommands, "motor_commands", qos),
         }
         if self.publish_truth:
             self.pub.update({

@@ -21,12 +21,10 @@ The quaternion is renormalised after each step.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from pifdi_estimators.airframe import Airframe
-from pifdi_estimators.frames import cross, quat_mul, quat_normalize, quat_to_rotmat
+from pifdi_estimators.frames import quat_to_rotmat
 from pifdi_estimators.wind_moment import wind_moment
 
 _c = np.ascontiguousarray      # a BLAS operand in C order: the generic path's call, same numbers

@@ -50,7 +50,9 @@ def metrics_table(m: Mapping[str, Any]) -> str:
     def sev(s):
         return "-" if not s else f"{s['mean_abs']:.2f} / {s['p95_abs']:.2f}"
     lines.append(row("severity error mean / p95 [pp]", sev(a["severity_error_pp"]), sev(b["severity_error_pp"])))
-    n3 = lambda x: "-" if x is None else f"{x:.3f}"          # None: no fault-free trials
+
+    def n3(x):
+        return "-" if x is None else f"{x:.3f}"          # None: no fault-free trials
     lines.append(row("max residual, fault-free trials [N m]", n3(a["max_residual_fault_free_n_m"]),
                      n3(b["max_residual_fault_free_n_m"])))
     c = m.get("closed_loop")
@@ -79,8 +81,11 @@ def table2(m: Mapping[str, Any], case1: Mapping[str, Any] | None = None) -> str:
     if case1:
         lines.append(row("max residual, wind only (Case 1 P2)", f"{case1['p2_raw_dob_max_n_m']:.2f} N m",
                          f"{case1['p2_max_residual_n_m']:.2f} N m", "0.8 N m", "0.2 N m"))
-        lines.append(row("detection latency (Case 1, 20 %)", lat_b, f"{case1['latency_s']:.3f} s", "N/A (false alarm)", "0.18 s"))
-    nm = lambda x: "-" if x is None else f"{x:.2f} N m"        # None: no fault-free trials
+        lines.append(row("detection latency (Case 1, 20 %)", lat_b, f"{case1['latency_s']:.3f} s",
+                         "N/A (false alarm)", "0.18 s"))
+
+    def nm(x):
+        return "-" if x is None else f"{x:.2f} N m"        # None: no fault-free trials
     lines.append(row("max residual, fault-free MC trials", nm(b["max_residual_fault_free_n_m"]),
                      nm(a["max_residual_fault_free_n_m"]), "-", "-"))
     s20a, s20b = a["latency_s_20pct"], b["latency_s_20pct"]
