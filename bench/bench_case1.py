@@ -48,7 +48,8 @@ def main() -> None:
           f"simulated/wall = {sc.duration_s / mf:.2f}")
     print(f"  baseline, simulator alone:                                   {mb:.2f} s wall, "
           f"simulated/wall = {sc.duration_s / mb:.2f}")
-    print(f"  ratio full / simulator alone: {mf / mb:.2f} (PI-FDI chain and recording: {100 * (mf - mb) / mf:.0f} % of the run)")
+    print(f"  ratio full / simulator alone: {mf / mb:.2f} "
+          f"(PI-FDI chain and recording: {100 * (mf - mb) / mf:.0f} % of the run)")
 
 
 if __name__ == "__main__":

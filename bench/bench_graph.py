@@ -60,8 +60,8 @@ def _orchestrate(domain: int, *args: str, timeout: float = 600) -> tuple[dict, f
 # ------------------------------------------------------------------ 1. sustained rate
 def rate_run(rate: int, duration: float, domain: int) -> dict:
     r, _, p = _orchestrate(domain, "--pacing", "realtime", "--realtime-factor", "1.0", "--precompute",
-                           "--node-output", "all", "--duration", str(duration), "--set", f"sensors.imu_rate_hz={float(rate)}",
-                           "--set", f"fdi.rate_hz={float(rate)}")
+                           "--node-output", "all", "--duration", str(duration),
+                           "--set", f"sensors.imu_rate_hz={float(rate)}", "--set", f"fdi.rate_hz={float(rate)}")
     lost = sum(r["messages_missing"].values()) if r["messages_missing"] else 0
     # the simulator's own account: publication speed and samples published late
     m = re.search(r"\(([\d.]+)x real time\).*?late samples (\d+)", p.stderr)
@@ -155,7 +155,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs per measurement; medians are printed (default 1)")
     ap.add_argument("--quick", action="store_true", help="skip the Case 1 lockstep vs in-process comparison")
     ap.add_argument("--latency-rates", default="250,500",
-                    help="IMU rates of the latency measurement [Hz] (default 250,500: one the graph sustains, and the target)")
+                    help="IMU rates of the latency measurement [Hz] "
+                         "(default 250,500: one the graph sustains, and the target)")
     a = ap.parse_args(argv)
     med = statistics.median
     i = 0
@@ -175,7 +176,8 @@ def main(argv=None) -> int:
             best = rate
     print(f"  highest sustained IMU rate: {best or 'none'}{' Hz' if best else ''}")
     for rate in [int(x) for x in a.latency_rates.split(",") if x.strip()]:
-        print(f"== 2. end-to-end latency, IMU publication -> fault_status ({rate} Hz, real time; target at 500 Hz: p99 <= 10 ms)")
+        print(f"== 2. end-to-end latency, IMU publication -> fault_status ({rate} Hz, real time; "
+              "target at 500 Hz: p99 <= 10 ms)")
         for label, extra in (("full graph (11 simulator topics, /clock per sample)", ()),
                              ("deployment inputs (--no-truth --clock-rate 100)", DEPLOY)):
             lats = []

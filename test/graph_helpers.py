@@ -148,7 +148,8 @@ def listen(out_path: str, duration_s: float) -> None:
         pkg, _msg, cls = typ.split("/")
         T = getattr(importlib.import_module(f"{pkg}.msg"), cls)
         raw = topic not in ("/fault_status", "/diagnostics")
-        qos = QoSProfile(depth=1000) if topic != "/clock" else QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        qos = (QoSProfile(depth=1000) if topic != "/clock"
+               else QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         node.create_subscription(T, topic, counter(topic), qos, raw=raw)
     ex = EventsExecutor()
     ex.add_node(node)

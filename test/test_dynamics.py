@@ -2,7 +2,6 @@
 import numpy as np
 import pytest
 
-from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.frames import quat_to_rotmat
 from pifdi_estimators.params import load_params
 from pifdi_sim.config_paths import default_param_files

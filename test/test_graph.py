@@ -198,8 +198,8 @@ def test_a_foreign_reader_that_never_matches_delays_the_start_with_a_warning(tmp
         reader.kill()
         reader.wait(timeout=10)
     assert proc.returncode == 0, _fail_msg(proc)
-    assert "not every subscriber is matched" in proc.stderr and "/imu (simulator's writer matched 2 of 3" in proc.stderr, \
-        _fail_msg(proc)
+    assert ("not every subscriber is matched" in proc.stderr
+            and "/imu (simulator's writer matched 2 of 3" in proc.stderr), _fail_msg(proc)
     r = json.loads(out.read_text())
     assert r["samples"] == r["samples_expected"] == 501 and not r["messages_missing"]
 
@@ -278,7 +278,8 @@ def test_closing_the_loop_through_the_graph_holds_a_failure_position_hold_cannot
                                domain=domain, tag=tag)
     assert proc.returncode == 0, _fail_msg(proc)
     g = json.loads(out.read_text())
-    print(f"motor {g['isolated_motor']} at {g['detection_time_s']} s, altitude loss {g['altitude_loss_after_fault_m']:.3f} m, "
+    print(f"motor {g['isolated_motor']} at {g['detection_time_s']} s, "
+          f"altitude loss {g['altitude_loss_after_fault_m']:.3f} m, "
           f"{g['max_position_error_m']:.1f} m from the hold point")
     assert g["isolated_motor"] == 6 and 4.0 <= g["detection_time_s"] < 4.05
     assert "allocation reconfigured without it" in proc.stdout + proc.stderr, _fail_msg(proc)

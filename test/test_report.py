@@ -1,5 +1,6 @@
 """``pifdi-report``: one command runs Case 1 and Case 2 (paper-faithful and robust preset on
-the same trials, partial losses and thrust biases) and writes one Markdown report whose figures exist and whose numbers are
+the same trials, partial losses and thrust biases) and writes one Markdown report whose figures exist and \
+whose numbers are
 those of the JSON summaries written beside it."""
 import json
 import re

@@ -95,7 +95,8 @@ def test_autocorrelation_time_scale():
 
     r_u = rho(y[:, :, 0], k)
     r_v = rho(y[:, :, 1], k)
-    print(f"rho_u(L_u/V) = {r_u:.4f} (e^-1 = {math.exp(-1):.4f}); rho_v = {r_v:.4f} (0.5 e^-1 = {0.5*math.exp(-1):.4f})")
+    print(f"rho_u(L_u/V) = {r_u:.4f} (e^-1 = {math.exp(-1):.4f}); "
+          f"rho_v = {r_v:.4f} (0.5 e^-1 = {0.5*math.exp(-1):.4f})")
     assert abs(r_u - math.exp(-1.0)) < 0.05
     # v (L_v = L_u at low altitude): R(xi)/sigma^2 = (1 - xi/(2L)) exp(-xi/L)
     assert abs(r_v - 0.5 * math.exp(-1.0)) < 0.05
