@@ -22,3 +22,26 @@ octo_x:
   description: "ArduPilot Octa-X numbering."
   azimuth_deg: [22.5, -157.5, 67.5, 157.5, -22.5, -112.5, -67.5, 112.5]
   spin: [CW, CW, CCW, CCW, CCW, CCW, CW, CW]
+# ArduPilot frame layouts (AP_MotorsMatrix setup_quad/hexa/octa_matrix: motor n = index n-1,
+# angle from the nose, yaw factor CCW = +1 = CCW here); pifdi-import picks them from
+# FRAME_CLASS / FRAME_TYPE.
+quad_plus:
+  description: "ArduPilot QUAD/PLUS (FRAME_CLASS 1, FRAME_TYPE 0): motor 1 right, 2 left, 3 front, 4 back."
+  azimuth_deg: [90.0, -90.0, 0.0, 180.0]
+  spin: [CCW, CCW, CW, CW]
+quad_cw_x:
+  description: "ArduPilot QUAD/CW_X (FRAME_CLASS 1, FRAME_TYPE 14): motors numbered clockwise from front right."
+  azimuth_deg: [45.0, 135.0, -135.0, -45.0]
+  spin: [CCW, CW, CCW, CW]
+hexa_plus:
+  description: "ArduPilot HEXA/PLUS (FRAME_CLASS 2, FRAME_TYPE 0): motor 1 on the nose."
+  azimuth_deg: [0.0, 180.0, -120.0, 60.0, -60.0, 120.0]
+  spin: [CW, CCW, CW, CCW, CCW, CW]
+hexa_cw_x:
+  description: "ArduPilot HEXA/CW_X (FRAME_CLASS 2, FRAME_TYPE 14): motors numbered clockwise from front right (30 deg)."
+  azimuth_deg: [30.0, 90.0, 150.0, -150.0, -90.0, -30.0]
+  spin: [CCW, CW, CCW, CW, CCW, CW]
+octo_plus:
+  description: "ArduPilot OCTA/PLUS (FRAME_CLASS 3, FRAME_TYPE 0): motor 1 on the nose."
+  azimuth_deg: [0.0, 180.0, 45.0, 135.0, -45.0, -135.0, -90.0, 90.0]
+  spin: [CW, CW, CCW, CCW, CCW, CCW, CW, CW]
