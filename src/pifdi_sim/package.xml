@@ -28,6 +28,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosbags (bag writing/reading, pifdi-replay, pifdi-bag-player) has no rosdep key:
        install it with pip (pip install rosbags), see docs/colcon.md -->
+  <!-- pifdi-import reads autopilot logs with pymavlink (ArduPilot DataFlash) and pyulog (PX4
+       ULog); neither has a rosdep key: pip install pymavlink pyulog (versions in requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -27,7 +27,8 @@ setup(
         ("share/" + package_name + "/config", package_files("config/*.yaml")),
         ("share/" + package_name + "/config/scenarios", package_files("config/scenarios/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "matplotlib", "rosbags", "pifdi_estimators"],
+    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "matplotlib", "rosbags", "pymavlink", "pyulog",
+                      "pifdi_estimators"],
     tests_require=["pytest"],
     zip_safe=True,
     maintainer="pifdi developers",
@@ -45,6 +46,7 @@ setup(
             "pifdi-replay = pifdi_sim.graph.replay:cli",
             "pifdi-bag-player = pifdi_sim.nodes.bag_player_node:main",
             "pifdi-params = pifdi_sim.parameters:main",
+            "pifdi-import = pifdi_sim.logs.importer:cli",
         ],
     },
 )
