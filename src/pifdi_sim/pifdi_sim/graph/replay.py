@@ -353,8 +353,12 @@ def main(argv=None) -> int:
 
 
 def _replay_in_process(a, params, tmap, sets) -> dict[str, dict[int, Any]]:
-    """The bag through the estimator classes (edge options from ``--set``); _ExitCode(2) on bad ones."""
-    edge = {k: v for k, v in sets.items() if "." not in k or k.startswith(("input_qos.", "thrust_curve."))}
+    """The bag through the estimator classes; _ExitCode(2) on bad edge options. The edge options
+    come from the merged parameters (config, the bag's, ``--params``, ``--set``), as the graph's."""
+    from pifdi_estimators.ros.parameters import edge_defaults
+    known = edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands"))
+    edge = {k: v for k, v in params.items() if k in known}
+    edge.update({k: v for k, v in sets.items() if "." not in k or k.startswith(("input_qos.", "thrust_curve."))})
     from pifdi_estimators.params import ParameterError
     try:
         return analyse_bag(a.bag, params, tmap, edge)
