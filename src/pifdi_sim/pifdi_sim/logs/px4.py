@@ -125,13 +125,21 @@ def _changes(d, key, label, names, level="info"):
 
 
 def _injection_changes(d, name):
-    """An event at each change of a fault-injection topic's fields."""
-    keys = [k for k in d if k not in ("timestamp",)]
+    """An event at each change of a fault-injection topic's fields (arrays as name=[...])."""
+    keys = [k for k in d if k != "timestamp"]
     out, last = [], None
     for i, t in enumerate(d["timestamp"]):
         row = tuple(float(d[k][i]) for k in keys)
         if row != last:
-            text = ", ".join(f"{k}={v:g}" for k, v in zip(keys, row))
-            out.append((int(t), "warn" if last is not None else "info", name, f"fault injection: {text}"))
+            out.append((int(t), "warn" if last is not None else "info", name,
+                        "fault injection: " + _fields_text(keys, row)))
             last = row
     return out
+
+
+def _fields_text(keys, values) -> str:
+    """'a=1, b=[0, 1, 1]' from flattened ULog fields ('b[0]', 'b[1]', ...)."""
+    groups: dict[str, list[str]] = {}
+    for k, v in zip(keys, values):
+        groups.setdefault(k.split("[")[0], []).append(f"{v:.10g}")
+    return ", ".join(f"{k}={v[0]}" if len(v) == 1 else f"{k}=[{', '.join(v)}]" for k, v in groups.items())

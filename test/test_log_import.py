@@ -1,0 +1,250 @@
+"""pifdi-import on the public logs of ../shared/logs (skipped, saying why, when absent).
+
+What is checked on real logs: message counts and rates, the geometry and motor order
+chosen from the log's parameters, normalised commands within [0, 1], the SITL
+passthrough injection found at the README's times, the log's events, the params file
+validating, and the bag's frames read back the way the estimators read them.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pifdi_sim.logs import importer
+from pifdi_sim.logs.common import LogImportError
+from pifdi_sim.logs.passthrough import find_passthrough, rebuild_command
+
+LOGS = Path(__file__).resolve().parents[1].parent / "shared" / "logs"
+SITL = LOGS / "ardupilot_sitl"
+REAL = LOGS / "ardupilot_real_quad"
+PX4 = LOGS / "px4_rflymad"
+
+
+def need(path: Path) -> Path:
+    if not path.is_file():
+        pytest.skip(f"public log {path} not found (the logs live outside the repository in ../shared/logs)")
+    return path
+
+
+@pytest.fixture(scope="module")
+def hexa1(tmp_path_factory):
+    """hexa-x_m1.bin imported once: (Imported, bag, params file, message count)."""
+    log = need(SITL / "hexa-x_m1.bin")
+    out = tmp_path_factory.mktemp("hexa1")
+    imp = importer.import_log(log)
+    bag, params = out / "hexa1", out / "hexa1_vehicle.yaml"
+    n = importer.write_outputs(imp, bag, params)
+    return imp, bag, params, n
+
+
+def test_hexa_log_counts_rates_geometry_and_order(hexa1):
+    imp, _, _, _ = hexa1
+    log, cmap = imp.log, imp.cmap
+    r = log.rates_hz()
+    assert len(log.imu_t_us) == 884 and r["imu"] == pytest.approx(25.0, abs=0.1)
+    assert len(log.vel_t_us) == 354 and r["velocity"] == pytest.approx(10.0, abs=0.05)
+    assert len(log.out_t_us) == 354 and r["outputs"] == pytest.approx(10.0, abs=0.05)
+    assert log.sources == {"imu": "IMU[I=0]", "attitude": "XKQ[C=0]", "velocity": "XKF1[C=0]", "outputs": "RCOU"}
+    assert cmap.geometry == "hexa_cw_x"                 # FRAME_CLASS 2, FRAME_TYPE 14
+    assert cmap.channels == [0, 1, 2, 3, 4, 5]          # SERVOn_FUNCTION 33..38
+    assert (cmap.pwm_min[0], cmap.pwm_max[0]) == (1000.0, 2000.0)
+    assert cmap.linear_fraction == pytest.approx(0.35, abs=1e-6)   # 1 - MOT_THST_EXPO 0.65
+    assert imp.u.shape == (354, 6) and imp.u.min() >= 0.0 and imp.u.max() <= 1.0
+    hover = imp.u[(log.out_t_us > 78.8e6) & (log.out_t_us < 79.0e6)]
+    assert np.ptp(hover) < 0.01 and 0.55 < hover.mean() < 0.65     # six equal commands in steady flight
+
+
+def test_hexa_cw_x_preset_is_arducopters_layout():
+    from pifdi_estimators.airframe import get_geometry
+    g = get_geometry("hexa_cw_x")
+    np.testing.assert_allclose(np.rad2deg(g.azimuth_rad), [30.0, 90.0, 150.0, -150.0, -90.0, -30.0])
+    assert g.sigma.tolist() == [1.0, -1.0, 1.0, -1.0, 1.0, -1.0]   # CCW, CW, ... from motor 1
+
+
+def test_hexa_passthrough_found_at_the_readme_time_and_rebuilt(hexa1):
+    imp, _, _, _ = hexa1
+    assert len(imp.passthrough) == 1
+    pt = imp.passthrough[0]
+    assert (pt.motor, pt.channel, pt.t_off_us) == (1, 1, None)
+    assert pt.t_on_us * 1e-6 == pytest.approx(79.847, abs=0.1)
+    logged = imp.cmap.normalize(imp.log.outputs)[:, 0]
+    after = imp.log.out_t_us > 81.0e6                   # the motor is off (1000 PWM) in the log ...
+    assert np.all(logged[after] == 0.0)
+    assert np.median(imp.u[after, 0]) > 0.5             # ... while the mixer asks for more
+    before = imp.log.out_t_us < pt.t_on_us
+    assert np.array_equal(imp.u[before, 0], logged[before])
+    assert any("passthrough: SERVO1_FUNCTION set to 1" in s and "motor 1" in s for s in imp.lines)
+
+
+def test_hexa_events_hold_the_thrust_loss_message(hexa1):
+    imp, _, _, _ = hexa1
+    texts = {(round(t * 1e-6, 3), src, text) for t, _, src, text in imp.log.events}
+    assert (83.564, "MSG", "Potential Thrust Loss (1)") in texts
+    assert (83.564, "ERR", "THRUST_LOSS_CHECK code 1") in texts
+    assert (79.847, "PARM", "SERVO1_FUNCTION set to 1") in texts
+    assert any(src == "MODE" and "GUIDED" in text for _, src, text in texts)
+
+
+def test_hexa_bag_topics_counts_and_frames(hexa1):
+    from pifdi_estimators.ros.conversions import imu_from_msg, stamp_ns, velocity_ned_from_odom
+    from pifdi_sim.graph.bags import bag_run_info, bag_topics, decode_bag
+    imp, bag, _, n = hexa1
+    assert bag_topics(bag) == {"/imu": "sensor_msgs/msg/Imu", "/odom": "nav_msgs/msg/Odometry",
+                               "/motor_commands": "pifdi_msgs/msg/MotorCommands",
+                               "/log_events": "diagnostic_msgs/msg/DiagnosticArray"}
+    msgs = decode_bag(bag)
+    assert {t: len(v) for t, v in msgs.items()} == {"/imu": 884, "/odom": 354, "/motor_commands": 354,
+                                                    "/log_events": 26}
+    assert n == 884 + 354 + 354 + 26
+    assert stamp_ns(msgs["/imu"][0].header.stamp) == imp.log.imu_t_us[0] * 1000      # the log's own stamps
+    _, f, q = imu_from_msg(msgs["/imu"][0])
+    assert f[0, 2] == pytest.approx(-9.81, abs=0.05)    # on the ground: specific force -g along FRD z
+    assert np.linalg.norm(q) == pytest.approx(1.0)
+    k = 200
+    v = velocity_ned_from_odom(msgs["/odom"][k])       # body-frame twist, rotated back as wind_ekf does
+    np.testing.assert_allclose(v[0], imp.log.vel_ned[k], atol=1e-6)
+    assert list(msgs["/motor_commands"][0].normalized) == pytest.approx(list(imp.u[0]))
+    assert bag_run_info(bag)["params"]["airframe.geometry"] == "hexa_cw_x"
+
+
+def test_hexa_params_file_validates_with_the_replay_options(hexa1):
+    from pifdi_estimators.params import load_params
+    from pifdi_sim.parameters import validate_file
+    imp, _, params_file, _ = hexa1
+    validate_file(str(params_file))
+    p = load_params([params_file])
+    assert p["airframe.geometry"] == "hexa_cw_x"
+    assert (p["command_source"], p["motor_command_units"], p["sync_mode"]) == ("motors", "normalized", "latest")
+    assert 0.1 < p["sync_max_age_s"] <= 0.2             # the 10 Hz odometry and commands
+    assert p["fdi.rate_hz"] == pytest.approx(25.0, abs=0.1)
+    assert p["thrust_curve.linear_fraction"] == pytest.approx(0.35)
+    assert p["airframe.mass_kg"] == 3.0 and p["airframe.arm_length_m"] == 0.35     # stated guesses
+    assert set(imp.guessed) == {"airframe.mass_kg", "airframe.arm_length_m", "airframe.inertia_kg_m2"}
+    assert 1.5 < p["airframe.thrust_to_weight"] < 3.0
+
+
+def test_hexa_m5_and_quad_passthrough_times():
+    for name, motor, t_on, geometry in (("hexa-x_m5.bin", 5, 72.951, "hexa_cw_x"),
+                                        ("quad-x_m1.bin", 1, 70.768, "quad_x")):
+        imp = importer.import_log(need(SITL / name))
+        assert imp.cmap.geometry == geometry
+        assert [p.motor for p in imp.passthrough] == [motor]
+        assert imp.passthrough[0].t_on_us * 1e-6 == pytest.approx(t_on, abs=0.1)
+        assert any(f"Potential Thrust Loss ({motor})" in e[3] for e in imp.log.events)
+        assert imp.u.min() >= 0.0 and imp.u.max() <= 1.0
+
+
+def test_real_quad_uses_rc3_range_when_mot_pwm_is_zero():
+    imp = importer.import_log(need(REAL / "hover_good_1.bin"))
+    c = imp.cmap
+    assert c.geometry == "quad_x" and c.channels == [0, 1, 2, 3]
+    assert (c.pwm_min[0], c.pwm_max[0]) == (999.0, 2000.0)
+    assert (c.spin_min, c.spin_max) == pytest.approx((0.15, 0.95))
+    assert imp.passthrough == []
+    assert imp.log.rates_hz()["outputs"] == pytest.approx(9.8, abs=0.1)
+    assert any("RC3_MIN/MAX" in s for s in c.notes)
+
+
+def test_px4_log_rates_order_and_events(tmp_path):
+    imp = importer.import_log(need(PX4 / "TestCase_1_1000000000.ulg"))
+    log, c = imp.log, imp.cmap
+    r = log.rates_hz()
+    assert r["imu"] == pytest.approx(250.0, abs=1.0) and len(log.imu_t_us) > 6000
+    assert r["attitude"] == pytest.approx(20.0, abs=1.0) and r["outputs"] == pytest.approx(10.0, abs=0.1)
+    assert c.geometry == "quad_x" and c.channels == [0, 1, 2, 3]   # no CA_ROTOR*: PX4's quad-X order
+    assert c.kind == "pwm" and c.linear_fraction == 1.0           # 1 - THR_MDL_FAC (0)
+    assert imp.u.min() >= 0.0 and imp.u.max() <= 1.0
+    texts = [(t * 1e-6, text) for t, _, _, text in log.events]
+    assert any("Takeoff detected" in x for _, x in texts)
+    inj = [t for t, x in texts if x.startswith("fault injection: index=1000000000")]
+    assert inj and inj[0] == pytest.approx(34.25, abs=0.05)
+    params = tmp_path / "px4_vehicle.yaml"
+    importer.write_outputs(imp, tmp_path / "px4", params)
+    from pifdi_sim.parameters import validate_file
+    validate_file(str(params))
+
+
+def test_vehicle_file_replaces_the_guesses(tmp_path):
+    own = tmp_path / "mine.yaml"
+    own.write_text("/**:\n  ros__parameters:\n    airframe:\n      mass_kg: 2.5\n      arm_length_m: 0.3\n")
+    imp = importer.import_log(need(REAL / "hover_good_1.bin"), own)
+    assert imp.params["airframe.mass_kg"] == 2.5 and imp.params["airframe.arm_length_m"] == 0.3
+    assert imp.guessed == ["airframe.inertia_kg_m2"]
+
+
+# ------------------------------------------------------------------ errors: one line, exit 2
+def test_unsupported_file_is_one_line_exit_2(tmp_path, capsys):
+    f = tmp_path / "flight.tlog"
+    f.write_bytes(b"\xfe\x09not a dataflash log")
+    assert importer.main([str(f), "-o", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "not an ArduPilot DataFlash (.bin) or PX4 ULog (.ulg) log" in err
+
+
+def test_missing_message_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
+    from pifdi_sim.logs import ardupilot
+    real = ardupilot._collect
+
+    def without_rcou(path):
+        rows = real(path)
+        rows["RCOU"] = []
+        return rows
+    monkeypatch.setattr(ardupilot, "_collect", without_rcou)
+    assert importer.main([str(need(REAL / "hover_good_1.bin")), "-o", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "no RCOU messages (motor outputs)" in err
+
+
+def test_unsupported_frame_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
+    from pifdi_sim.logs import ardupilot
+    real = ardupilot._params
+
+    def h_frame(parm):
+        params, changes = real(parm)
+        params["FRAME_TYPE"] = 3.0                      # QUAD/H: no preset
+        return params, changes
+    monkeypatch.setattr(ardupilot, "_params", h_frame)
+    assert importer.main([str(need(REAL / "hover_good_1.bin")), "-o", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "frame QUAD/H (FRAME_CLASS 1, FRAME_TYPE 3) is not supported" in err
+
+
+def test_existing_bag_is_refused_without_force(hexa1, capsys):
+    _, bag, _, _ = hexa1
+    assert importer.main([str(need(SITL / "hexa-x_m1.bin")), "-o", str(bag)]) == 2
+    assert "exists (use --force" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ the rebuild, on synthetic commands
+@pytest.mark.parametrize("geometry", ["hexa_cw_x", "quad_x", "octo_x"])
+def test_rebuild_recovers_a_mixer_command_from_the_other_motors(geometry):
+    from pifdi_estimators.airframe import build_airframe
+    alloc = build_airframe({"airframe.geometry": geometry}).allocation
+    p = np.linalg.pinv(alloc)
+    rng = np.random.default_rng(3)
+    n = 50
+    n_m = alloc.shape[1]                                # w: collective [N] and moments [N m]; yaw steady
+    w = np.column_stack([np.full(n, 0.5 * n_m), rng.normal(0, 0.01, (n, 2)), np.full(n, 0.003)])
+    frac = w @ p.T
+    assert 0.1 < frac.min() and frac.max() < 0.9
+    t_us = np.arange(n) * 100_000
+    broken = frac.copy()
+    broken[20:, 0] = 0.0                                # the log holds what the motor did
+    out, mask = rebuild_command(t_us, broken, 1, int(t_us[20]), None, alloc)
+    assert mask.sum() == 30
+    np.testing.assert_allclose(out[:, 0], frac[:, 0], atol=1e-9)
+
+
+def test_passthrough_interval_ends_when_the_motor_function_is_restored():
+    params = {"SERVO2_FUNCTION": 34.0}
+    changes = [(5_000_000, "SERVO2_FUNCTION", 1.0), (9_000_000, "SERVO2_FUNCTION", 34.0),
+               (9_500_000, "SERVO7_FUNCTION", 1.0)]      # not a motor channel
+    pts = find_passthrough(params, changes, [0, 1, 2, 3])
+    assert [(p.motor, p.channel, p.t_on_us, p.t_off_us) for p in pts] == [(2, 2, 5_000_000, 9_000_000)]
+
+
+def test_a_frame_without_preset_raises():
+    from pifdi_sim.logs.vehicle import ardupilot_geometry
+    with pytest.raises(LogImportError, match="HEXA/H"):
+        ardupilot_geometry({"FRAME_CLASS": 2.0, "FRAME_TYPE": 3.0})
+    assert ardupilot_geometry({"FRAME_CLASS": 3.0, "FRAME_TYPE": 0.0}) == "octo_plus"
