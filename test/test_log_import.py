@@ -248,3 +248,34 @@ def test_a_frame_without_preset_raises():
     with pytest.raises(LogImportError, match="HEXA/H"):
         ardupilot_geometry({"FRAME_CLASS": 2.0, "FRAME_TYPE": 3.0})
     assert ardupilot_geometry({"FRAME_CLASS": 3.0, "FRAME_TYPE": 0.0}) == "octo_plus"
+
+
+def test_px4_ca_rotor_layout_picks_a_preset_or_writes_a_geometry_file(tmp_path):
+    """PX4 >= 1.13 logs CA_ROTOR*: a layout matching a preset uses it, another one is written to a file."""
+    from types import SimpleNamespace
+
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.params import load_params
+    from pifdi_sim.logs.vehicle import px4_map
+
+    def ca(pos, km):
+        p = {"CA_ROTOR_COUNT": float(len(pos)), "THR_MDL_FAC": 0.3}
+        for i, ((x, y), k) in enumerate(zip(pos, km)):
+            p.update({f"CA_ROTOR{i}_PX": x, f"CA_ROTOR{i}_PY": y, f"CA_ROTOR{i}_KM": k})
+        return SimpleNamespace(params=p, outputs=np.zeros((3, 8)), output_kind="normalized")
+    d = 0.2 / np.sqrt(2)
+    quad = ca([(d, d), (-d, -d), (d, -d), (-d, d)], [0.05, 0.05, -0.05, -0.05])    # PX4 quad-X
+    m = px4_map(quad)
+    assert (m.geometry, m.azimuth_deg, m.linear_fraction) == ("quad_x", None, 1.0)  # actuator_motors: a = 1
+    assert m.logged["arm_length_m"] == pytest.approx(0.2)
+    wide = ca([(0.13, 0.22), (-0.13, -0.22), (0.13, -0.22), (-0.13, 0.22)], [0.05, 0.05, -0.05, -0.05])
+    m = px4_map(wide)
+    assert m.geometry == "px4_ca_rotors" and m.azimuth_deg[0] == pytest.approx(59.42, abs=0.01)
+    assert m.spin == ["CCW", "CCW", "CW", "CW"]
+    imp = importer.Imported(log=SimpleNamespace(path=Path("x.ulg"), version="PX4 test", autopilot="px4"),
+                            cmap=m, u=np.zeros((3, 4)), params={"airframe.geometry": m.geometry}, guessed=[])
+    importer.write_params(imp, tmp_path / "v.yaml")
+    p = load_params([tmp_path / "v.yaml"])
+    assert Path(p["airframe.geometry_file"]).is_file()
+    af = build_airframe(p)
+    np.testing.assert_allclose(np.rad2deg(af.geometry.azimuth_rad), [59.42, -120.58, -59.42, 120.58], atol=0.01)

@@ -186,10 +186,10 @@ def px4_map(log: FlightLog) -> CommandMap:
     if rotors is not None:
         az, spin, arm = rotors
         logged.update(CA_ROTOR_COUNT=len(az), arm_length_m=round(arm, 4))
+        notes.append(f"geometry from CA_ROTOR0..{len(az) - 1}: azimuths {az} deg, spins {spin}")
         geom = matching_preset(az, spin) or "px4_ca_rotors"
         if geom != "px4_ca_rotors":
             az = spin = None
-        notes.append(f"geometry from CA_ROTOR0..{len(az or spin or [0] * int(p['CA_ROTOR_COUNT'])) - 1}: {geom}")
     else:
         mav = int(p.get("MAV_TYPE", 2))
         if mav not in PX4_MAV_TYPES:
