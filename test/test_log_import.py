@@ -279,3 +279,10 @@ def test_px4_ca_rotor_layout_picks_a_preset_or_writes_a_geometry_file(tmp_path):
     assert Path(p["airframe.geometry_file"]).is_file()
     af = build_airframe(p)
     np.testing.assert_allclose(np.rad2deg(af.geometry.azimuth_rad), [59.42, -120.58, -59.42, 120.58], atol=0.01)
+
+
+def test_no_rebuild_keeps_the_logged_output_and_says_so():
+    imp = importer.import_log(need(SITL / "quad-x_m1.bin"), rebuild=False)
+    np.testing.assert_array_equal(imp.u, imp.cmap.normalize(imp.log.outputs))
+    assert [p.motor for p in imp.passthrough] == [1]
+    assert any("kept as logged (--no-rebuild)" in s for s in imp.lines)

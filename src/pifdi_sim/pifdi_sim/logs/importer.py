@@ -57,19 +57,20 @@ def read_log(path) -> FlightLog:
                          "(telemetry .tlog and text .log are not supported)")
 
 
-def import_log(path, vehicle_file=None) -> Imported:
-    """Read the log and derive the commands and the vehicle params (nothing written)."""
+def import_log(path, vehicle_file=None, rebuild: bool = True) -> Imported:
+    """Read the log and derive the commands and the vehicle params (nothing written).
+    ``rebuild=False`` reports a passthrough injection but keeps the logged outputs."""
     log = read_log(path)
     cmap = command_map(log)
     imp = Imported(log=log, cmap=cmap, u=cmap.normalize(log.outputs), params={}, guessed=[])
     if log.autopilot == "ardupilot":
-        _rebuild_passthrough(imp)
+        _rebuild_passthrough(imp, rebuild)
     t_end = min([p.t_on_us for p in imp.passthrough], default=None)
     imp.params, imp.guessed = vehicle_params(log, cmap, vehicle_file, thrust_to_weight(log, cmap, imp.u, t_end))
     return imp
 
 
-def _rebuild_passthrough(imp: Imported) -> None:
+def _rebuild_passthrough(imp: Imported, rebuild: bool = True) -> None:
     """Find SITL's RC-passthrough injection and rebuild the failed motor's command (passthrough.py)."""
     from pifdi_estimators.airframe import build_airframe
     from .passthrough import find_passthrough, rebuild_command
@@ -78,13 +79,16 @@ def _rebuild_passthrough(imp: Imported) -> None:
     for pt in find_passthrough(log.params, log.param_changes, cmap.channels):
         frac, mask = rebuild_command(log.out_t_us, cmap.thrust_fraction(imp.u), pt.motor, pt.t_on_us, pt.t_off_us,
                                      alloc)
-        imp.u[mask, pt.motor - 1] = cmap.command_from_fraction(frac[mask, pt.motor - 1])
         end = f"{pt.t_off_us * 1e-6:.3f} s" if pt.t_off_us is not None else "the end of the log"
         imp.passthrough.append(pt)
+        what = (f"its command is rebuilt from the other {cmap.n_motors - 1} motors (passthrough.py) from "
+                f"{pt.t_on_us * 1e-6:.3f} s to {end}, {int(mask.sum())} samples" if rebuild
+                else "kept as logged (--no-rebuild)")
+        if rebuild:
+            imp.u[mask, pt.motor - 1] = cmap.command_from_fraction(frac[mask, pt.motor - 1])
         imp.lines.append(f"passthrough: SERVO{pt.channel}_FUNCTION set to 1 (RC passthrough) at "
                          f"{pt.t_on_us * 1e-6:.3f} s: motor {pt.motor}'s logged output is the RC input, not the "
-                         f"mixer's command; its command is rebuilt from the other {cmap.n_motors - 1} motors "
-                         f"(passthrough.py) from {pt.t_on_us * 1e-6:.3f} s to {end}, {int(mask.sum())} samples")
+                         f"mixer's command; {what}")
 
 
 def _airframe_only(params: dict[str, Any]) -> dict[str, Any]:
@@ -242,6 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--vehicle", metavar="FILE",
                     help="params file with what the log lacks (airframe.mass_kg, inertia_kg_m2, arm_length_m ...)")
     ap.add_argument("--force", action="store_true", help="overwrite an existing bag")
+    ap.add_argument("--no-rebuild", action="store_true",
+                    help="keep a passthrough-injected motor's logged output (what it got) instead of rebuilding "
+                         "the mixer's command")
     return ap
 
 
@@ -250,7 +257,7 @@ def main(argv=None) -> int:
     bag = Path(a.output) if a.output else Path.cwd() / Path(a.log).stem
     params_out = Path(a.params_out) if a.params_out else bag.with_name(bag.name + "_vehicle.yaml")
     try:
-        imp = import_log(a.log, a.vehicle)
+        imp = import_log(a.log, a.vehicle, rebuild=not a.no_rebuild)
         n = write_outputs(imp, bag, params_out, a.force)
     except LogImportError as exc:
         print(f"pifdi-import: error: {exc}", file=sys.stderr)
