@@ -41,7 +41,7 @@ def test_hexa_log_counts_rates_geometry_and_order(hexa1):
     imp, _, _, _ = hexa1
     log, cmap = imp.log, imp.cmap
     r = log.rates_hz()
-    assert len(log.imu_t_us) == 884 and r["imu"] == pytest.approx(25.0, abs=0.1)
+    assert len(log.imu_t_us) == 883 and r["imu"] == pytest.approx(25.0, abs=0.1)
     assert len(log.vel_t_us) == 354 and r["velocity"] == pytest.approx(10.0, abs=0.05)
     assert len(log.out_t_us) == 354 and r["outputs"] == pytest.approx(10.0, abs=0.05)
     assert log.sources == {"imu": "IMU[I=0]", "attitude": "XKQ[C=0]", "velocity": "XKF1[C=0]", "outputs": "RCOU"}
@@ -93,9 +93,9 @@ def test_hexa_bag_topics_counts_and_frames(hexa1):
                                "/motor_commands": "pifdi_msgs/msg/MotorCommands",
                                "/log_events": "diagnostic_msgs/msg/DiagnosticArray"}
     msgs = decode_bag(bag)
-    assert {t: len(v) for t, v in msgs.items()} == {"/imu": 884, "/odom": 354, "/motor_commands": 354,
+    assert {t: len(v) for t, v in msgs.items()} == {"/imu": 883, "/odom": 354, "/motor_commands": 354,
                                                     "/log_events": 26}
-    assert n == 884 + 354 + 354 + 26
+    assert n == 883 + 354 + 354 + 26
     assert stamp_ns(msgs["/imu"][0].header.stamp) == imp.log.imu_t_us[0] * 1000      # the log's own stamps
     _, f, q = imu_from_msg(msgs["/imu"][0])
     assert f[0, 2] == pytest.approx(-9.81, abs=0.05)    # on the ground: specific force -g along FRD z
@@ -149,7 +149,7 @@ def test_px4_log_rates_order_and_events(tmp_path):
     imp = importer.import_log(need(PX4 / "TestCase_1_1000000000.ulg"))
     log, c = imp.log, imp.cmap
     r = log.rates_hz()
-    assert r["imu"] == pytest.approx(250.0, abs=1.0) and len(log.imu_t_us) > 6000
+    assert r["imu"] == pytest.approx(250.0, abs=1.0) and len(log.imu_t_us) > 5900
     assert r["attitude"] == pytest.approx(20.0, abs=1.0) and r["outputs"] == pytest.approx(10.0, abs=0.1)
     assert c.geometry == "quad_x" and c.channels == [0, 1, 2, 3]   # no CA_ROTOR*: PX4's quad-X order
     assert c.kind == "pwm" and c.linear_fraction == 1.0           # 1 - THR_MDL_FAC (0)

@@ -46,6 +46,22 @@ class FlightLog:
                                              ("velocity", self.vel_t_us), ("outputs", self.out_t_us))}
 
 
+def trim_to_attitude(log: FlightLog) -> int:
+    """Drop the IMU and velocity samples outside the attitude's time span (no extrapolated
+    attitude); returns how many were dropped."""
+    lo, hi = log.att_t_us[0], log.att_t_us[-1]
+    n = 0
+    keep = (log.imu_t_us >= lo) & (log.imu_t_us <= hi)
+    n += int((~keep).sum())
+    log.imu_t_us, log.gyro, log.accel = log.imu_t_us[keep], log.gyro[keep], log.accel[keep]
+    keep = (log.vel_t_us >= lo) & (log.vel_t_us <= hi)
+    n += int((~keep).sum())
+    log.vel_t_us, log.vel_ned, log.pos_ned = log.vel_t_us[keep], log.vel_ned[keep], log.pos_ned[keep]
+    if len(log.imu_t_us) < 2 or len(log.vel_t_us) < 2:
+        raise LogImportError(f"{log.path}: the IMU or velocity samples do not overlap the attitude's")
+    return n
+
+
 def rate_hz(t_us: np.ndarray) -> float:
     """1 / the median sample interval [Hz] (nan with fewer than two samples)."""
     if len(t_us) < 2:

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from .common import FlightLog, LogImportError, interval_quantile_s
+from .common import FlightLog, LogImportError, interval_quantile_s, trim_to_attitude
 from .vehicle import DEFAULT_VEHICLE, CommandMap, command_map
 
 GEOMETRY_FILE_NAME = "px4_ca_rotors"
@@ -61,8 +61,12 @@ def import_log(path, vehicle_file=None, rebuild: bool = True) -> Imported:
     """Read the log and derive the commands and the vehicle params (nothing written).
     ``rebuild=False`` reports a passthrough injection but keeps the logged outputs."""
     log = read_log(path)
+    dropped = trim_to_attitude(log)
     cmap = command_map(log)
     imp = Imported(log=log, cmap=cmap, u=cmap.normalize(log.outputs), params={}, guessed=[])
+    if dropped:
+        imp.lines.append(f"{dropped} IMU / velocity samples outside the attitude's span "
+                         f"({log.att_t_us[0] * 1e-6:.3f}-{log.att_t_us[-1] * 1e-6:.3f} s) dropped")
     if log.autopilot == "ardupilot":
         _rebuild_passthrough(imp, rebuild)
     t_end = min([p.t_on_us for p in imp.passthrough], default=None)
