@@ -1,0 +1,50 @@
+"""pifdi-import then pifdi-replay --in-process on the public failure logs (../shared/logs;
+skipped, saying why, when absent).
+
+The drag and wind-moment coefficients are not identified yet (issue 15 item 2): with the
+schema's defaults the wind EKF reads the SITL vehicle's body drag as wind and the residual
+passes 3 N m before the injection. These tests replay with the coefficients the issue
+fitted by hand (c_drag 1.40 N s/m, C_moment 0 on ArduPilot SITL; C_moment 0 on PX4), so
+what they check is the import: frames, motor order, normalisation, the rebuilt command.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pifdi_sim.logs import importer
+
+LOGS = Path(__file__).resolve().parents[1].parent / "shared" / "logs"
+HAND_FIT_SITL = {"airframe.c_drag_n_s_m": 1.4, "airframe.c_moment_n_s": [0.0, 0.0, 0.0]}
+
+
+def declarations(log: Path, tmp_path: Path, sets: dict, rebuild: bool = True):
+    """Import ``log`` and replay it in-process: (times [s], 1-based motors) of each new declaration."""
+    from pifdi_estimators.pipeline import FdiConfig
+    from pifdi_sim.graph.recording import build_record
+    from pifdi_sim.graph.replay import analyse_bag, replay_params
+    from pifdi_estimators.ros.parameters import edge_defaults
+    if not log.is_file():
+        pytest.skip(f"public log {log} not found (the logs live outside the repository in ../shared/logs)")
+    bag, pfile = tmp_path / "bag", tmp_path / "bag_vehicle.yaml"
+    importer.write_outputs(importer.import_log(log, rebuild=rebuild), bag, pfile)
+    p = replay_params(bag, [pfile], sets)
+    known = edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands"))
+    rec, _ = build_record(analyse_bag(bag, p, None, {k: v for k, v in p.items() if k in known}),
+                          FdiConfig.from_params(p))
+    t, det = np.asarray(rec["t_s"]), np.asarray(rec["detected"]).astype(int)
+    starts = np.flatnonzero(np.diff(np.r_[0, det]) > 0)
+    return t[starts], np.asarray(rec["motor_idx"])[starts] + 1
+
+
+@pytest.mark.parametrize("name, motor, t_inj", [("hexa-x_m1.bin", 1, 79.847)])
+def test_sitl_hexa_failure_declared_on_the_right_motor_within_a_quarter_second(tmp_path, name, motor, t_inj):
+    t, m = declarations(LOGS / "ardupilot_sitl" / name, tmp_path, HAND_FIT_SITL)
+    assert t.size and t[0] > t_inj, f"alarm before the injection at {t_inj} s: {t[:3]}"
+    assert m[0] == motor
+    assert t[0] - t_inj < 0.25                          # 25 Hz IMU: measured +0.193 s
+
+
+def test_without_the_rebuild_the_same_failure_is_declared_seconds_later(tmp_path):
+    t, _ = declarations(LOGS / "ardupilot_sitl" / "hexa-x_m1.bin", tmp_path, HAND_FIT_SITL, rebuild=False)
+    assert t.size and t[0] - 79.847 > 2.0               # measured +4.6 s: the log shows what the motor got
