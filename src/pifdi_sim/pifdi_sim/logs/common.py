@@ -46,19 +46,21 @@ class FlightLog:
                                              ("velocity", self.vel_t_us), ("outputs", self.out_t_us))}
 
 
-def trim_to_attitude(log: FlightLog) -> int:
-    """Drop the IMU and velocity samples outside the attitude's time span (no extrapolated
-    attitude); returns how many were dropped."""
+def trim_to_inputs(log: FlightLog) -> int:
+    """Keep the IMU samples from the first velocity and output sample on (before them a latest-
+    value pairing has nothing to pair them with) and, with the velocity samples, within the
+    attitude's time span (no extrapolated attitude); returns how many were dropped."""
     lo, hi = log.att_t_us[0], log.att_t_us[-1]
-    n = 0
-    keep = (log.imu_t_us >= lo) & (log.imu_t_us <= hi)
+    keep = (log.vel_t_us >= lo) & (log.vel_t_us <= hi)
+    n = int((~keep).sum())
+    log.vel_t_us, log.vel_ned, log.pos_ned = log.vel_t_us[keep], log.vel_ned[keep], log.pos_ned[keep]
+    if len(log.vel_t_us) < 2:
+        raise LogImportError(f"{log.path}: the velocity and attitude samples do not overlap")
+    keep = (log.imu_t_us >= max(lo, log.vel_t_us[0], log.out_t_us[0])) & (log.imu_t_us <= hi)
     n += int((~keep).sum())
     log.imu_t_us, log.gyro, log.accel = log.imu_t_us[keep], log.gyro[keep], log.accel[keep]
-    keep = (log.vel_t_us >= lo) & (log.vel_t_us <= hi)
-    n += int((~keep).sum())
-    log.vel_t_us, log.vel_ned, log.pos_ned = log.vel_t_us[keep], log.vel_ned[keep], log.pos_ned[keep]
-    if len(log.imu_t_us) < 2 or len(log.vel_t_us) < 2:
-        raise LogImportError(f"{log.path}: the IMU or velocity samples do not overlap the attitude's")
+    if len(log.imu_t_us) < 2:
+        raise LogImportError(f"{log.path}: the IMU, velocity and attitude samples do not overlap")
     return n
 
 

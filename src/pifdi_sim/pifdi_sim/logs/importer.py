@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from .common import FlightLog, LogImportError, interval_quantile_s, trim_to_attitude
+from .common import FlightLog, LogImportError, interval_quantile_s, trim_to_inputs
 from .vehicle import DEFAULT_VEHICLE, CommandMap, command_map
 
 GEOMETRY_FILE_NAME = "px4_ca_rotors"
@@ -61,12 +61,13 @@ def import_log(path, vehicle_file=None, rebuild: bool = True) -> Imported:
     """Read the log and derive the commands and the vehicle params (nothing written).
     ``rebuild=False`` reports a passthrough injection but keeps the logged outputs."""
     log = read_log(path)
-    dropped = trim_to_attitude(log)
+    dropped = trim_to_inputs(log)
     cmap = command_map(log)
     imp = Imported(log=log, cmap=cmap, u=cmap.normalize(log.outputs), params={}, guessed=[])
     if dropped:
-        imp.lines.append(f"{dropped} IMU / velocity samples outside the attitude's span "
-                         f"({log.att_t_us[0] * 1e-6:.3f}-{log.att_t_us[-1] * 1e-6:.3f} s) dropped")
+        imp.lines.append(f"{dropped} IMU / velocity samples dropped: before the first velocity and output "
+                         f"sample or outside the attitude's span ({log.att_t_us[0] * 1e-6:.3f}-"
+                         f"{log.att_t_us[-1] * 1e-6:.3f} s)")
     if log.autopilot == "ardupilot":
         _rebuild_passthrough(imp, rebuild)
     t_end = min([p.t_on_us for p in imp.passthrough], default=None)
@@ -163,7 +164,8 @@ def write_outputs(imp: Imported, bag: Path, params_out: Path, force: bool = Fals
     write_params(imp, params_out)
     f_max = max_thrust_n(imp.params)
     thrust = f_max * imp.cmap.thrust_fraction(imp.u)
-    records = [*imu_records(imp.log), *odom_records(imp.log), *motor_records(imp.log.out_t_us, imp.u, thrust),
+    # held inputs first: at an equal stamp the bag gives odometry and commands before the IMU sample
+    records = [*odom_records(imp.log), *motor_records(imp.log.out_t_us, imp.u, thrust), *imu_records(imp.log),
                *event_records(imp.log)]
     run_info = {"scenario": imp.log.path.stem, "params": imp.params,
                 "source": {"log": str(imp.log.path.resolve()), "autopilot": imp.log.autopilot,
