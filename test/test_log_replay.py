@@ -37,12 +37,19 @@ def declarations(log: Path, tmp_path: Path, sets: dict, rebuild: bool = True):
     return t[starts], np.asarray(rec["motor_idx"])[starts] + 1
 
 
-@pytest.mark.parametrize("name, motor, t_inj", [("hexa-x_m1.bin", 1, 79.847)])
-def test_sitl_hexa_failure_declared_on_the_right_motor_within_a_quarter_second(tmp_path, name, motor, t_inj):
+@pytest.mark.parametrize("name, motor, t_inj", [("hexa-x_m1.bin", 1, 79.847), ("quad-x_m1.bin", 1, 70.768)])
+def test_sitl_failure_declared_on_the_right_motor_within_a_quarter_second(tmp_path, name, motor, t_inj):
     t, m = declarations(LOGS / "ardupilot_sitl" / name, tmp_path, HAND_FIT_SITL)
     assert t.size and t[0] > t_inj, f"alarm before the injection at {t_inj} s: {t[:3]}"
     assert m[0] == motor
-    assert t[0] - t_inj < 0.25                          # 25 Hz IMU: measured +0.193 s
+    assert t[0] - t_inj < 0.25                          # 25 Hz IMU: measured +0.193 s (hexa), +0.220 s (quad)
+
+
+def test_px4_motor_1_loss_declared_on_motor_1_with_the_default_model(tmp_path):
+    """RflyMAD TestCase_1: a hover, so no wind moment to fit; the gyro shows the loss from 34.205 s."""
+    t, m = declarations(LOGS / "px4_rflymad" / "TestCase_1_1000000000.ulg", tmp_path, {})
+    assert t.size and t[0] > 34.2 and m[0] == 1         # measured 34.240 s, motor 1, nothing before
+    assert t[0] - 34.205 < 0.1
 
 
 def test_without_the_rebuild_the_same_failure_is_declared_seconds_later(tmp_path):
