@@ -120,6 +120,7 @@ def test_hexa_params_file_validates_with_the_replay_options(hexa1):
     assert p["thrust_curve.linear_fraction"] == pytest.approx(0.35)
     assert p["airframe.mass_kg"] == 3.0 and p["airframe.arm_length_m"] == 0.35     # stated guesses
     assert set(imp.guessed) == {"airframe.mass_kg", "airframe.arm_length_m", "airframe.inertia_kg_m2"}
+    assert imp.guess_source == "ardupilot_sitl"         # SIM_* parameters: ArduPilot SITL's default copter
     assert 1.5 < p["airframe.thrust_to_weight"] < 3.0
 
 
@@ -170,6 +171,7 @@ def test_vehicle_file_replaces_the_guesses(tmp_path):
     imp = importer.import_log(need(REAL / "hover_good_1.bin"), own)
     assert imp.params["airframe.mass_kg"] == 2.5 and imp.params["airframe.arm_length_m"] == 0.3
     assert imp.guessed == ["airframe.inertia_kg_m2"]
+    assert imp.guess_source == "generic" and imp.params["airframe.inertia_kg_m2"] == [0.02, 0.02, 0.04]
 
 
 # ------------------------------------------------------------------ errors: one line, exit 2

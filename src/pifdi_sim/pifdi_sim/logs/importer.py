@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .common import FlightLog, LogImportError, interval_quantile_s, trim_to_inputs
-from .vehicle import DEFAULT_VEHICLE, CommandMap, command_map
+from .vehicle import CommandMap, command_map, default_vehicle
 
 GEOMETRY_FILE_NAME = "px4_ca_rotors"
 
@@ -37,7 +37,8 @@ class Imported:
     cmap: CommandMap
     u: np.ndarray                       # (n_out, N) normalised commands, pifdi motor order
     params: dict[str, Any]
-    guessed: list[str]
+    guessed: list[str]                  # parameter names that are guesses ...
+    guess_source: str = ""              # ... of this default vehicle (vehicle.DEFAULT_VEHICLE)
     passthrough: list = field(default_factory=list)
     lines: list[str] = field(default_factory=list)
 
@@ -71,7 +72,8 @@ def import_log(path, vehicle_file=None, rebuild: bool = True) -> Imported:
     if log.autopilot == "ardupilot":
         _rebuild_passthrough(imp, rebuild)
     t_end = min([p.t_on_us for p in imp.passthrough], default=None)
-    imp.params, imp.guessed = vehicle_params(log, cmap, vehicle_file, thrust_to_weight(log, cmap, imp.u, t_end))
+    imp.params, imp.guessed, imp.guess_source = vehicle_params(log, cmap, vehicle_file,
+                                                               thrust_to_weight(log, cmap, imp.u, t_end))
     return imp
 
 
@@ -116,8 +118,9 @@ def thrust_to_weight(log: FlightLog, cmap: CommandMap, u: np.ndarray, t_end_us: 
 
 
 def vehicle_params(log: FlightLog, cmap: CommandMap, vehicle_file=None,
-                   tw: float | None = None) -> tuple[dict[str, Any], list[str]]:
-    """(flat params, names that are guesses): log-derived values, then the user's --vehicle file."""
+                   tw: float | None = None) -> tuple[dict[str, Any], list[str], str]:
+    """(flat params, names that are guesses, the default vehicle they come from): log-derived
+    values, then the user's --vehicle file."""
     p: dict[str, Any] = {"airframe.geometry": cmap.geometry}
     rates = log.rates_hz()
     p["fdi.rate_hz"] = round(rates["imu"], 3)
@@ -126,7 +129,7 @@ def vehicle_params(log: FlightLog, cmap: CommandMap, vehicle_file=None,
               "thrust_curve.linear_fraction": round(cmap.linear_fraction, 6), "thrust_curve.max_thrust_n": 0.0})
     if tw is not None:
         p["airframe.thrust_to_weight"] = round(tw, 4)
-    guesses = dict(DEFAULT_VEHICLE[log.autopilot])
+    which, guesses = default_vehicle(log)
     if "arm_length_m" in cmap.logged:
         guesses.pop("airframe.arm_length_m")
         p["airframe.arm_length_m"] = cmap.logged["arm_length_m"]
@@ -134,7 +137,7 @@ def vehicle_params(log: FlightLog, cmap: CommandMap, vehicle_file=None,
     guessed = [k for k in guesses if k not in user]
     p.update({k: v for k, v in guesses.items() if k in guessed})
     p.update(user)
-    return p, guessed
+    return p, guessed, which
 
 
 def sync_max_age_s(log: FlightLog) -> float:
@@ -171,6 +174,7 @@ def write_outputs(imp: Imported, bag: Path, params_out: Path, force: bool = Fals
                 "source": {"log": str(imp.log.path.resolve()), "autopilot": imp.log.autopilot,
                            "version": imp.log.version, "inputs": imp.log.sources,
                            "rates_hz": imp.log.rates_hz(), "guessed": imp.guessed,
+                           "guess_source": imp.guess_source,
                            "passthrough": [vars(p) for p in imp.passthrough]}}
     return write_bag(bag, records, run_info=run_info)
 
@@ -201,7 +205,8 @@ def write_params(imp: Imported, path: Path) -> None:
         d[parts[-1]] = list(v) if isinstance(v, (tuple, np.ndarray)) else v
     head = [f"# Vehicle params of {imp.log.path.name} ({imp.log.version}), written by pifdi-import.",
             "# From the log: " + ", ".join(f"{k} {v:g}" for k, v in imp.cmap.logged.items()) + ".",
-            "# Guesses (not in the log; give pifdi-import --vehicle FILE): " + (", ".join(imp.guessed) or "none") + "."]
+            "# Guesses (not in the log; give pifdi-import --vehicle FILE): " + (", ".join(imp.guessed) or "none")
+            + (f" ({imp.guess_source} default vehicle)." if imp.guessed else ".")]
     path.write_text("\n".join(head) + "\n" + yaml.safe_dump({"/**": {"ros__parameters": root}}, sort_keys=False))
     try:
         validate_file(str(path))
@@ -233,7 +238,7 @@ def summary(imp: Imported, bag: Path, params_out: Path, n: int) -> list[str]:
     out += ["  " + s for s in cmap.notes + imp.lines]
     if imp.guessed:
         out.append("  GUESSES (not in the log; give --vehicle FILE): "
-                   + ", ".join(f"{k} {p[k]}" for k in imp.guessed))
+                   + ", ".join(f"{k} {p[k]}" for k in imp.guessed) + f" ({imp.guess_source} default vehicle)")
     tau = 0.02
     if 1.0 / p["fdi.rate_hz"] > tau:
         out.append(f"  warning: dob.tau_s {tau} s (default) is shorter than one IMU interval "

@@ -38,11 +38,21 @@ PX4_MAV_TYPES = {2: "quad_x"}          # without CA_ROTOR*: PX4's default quad-X
 DEFAULT_VEHICLE = {
     # ArduPilot SITL's default copter model (SIM_Frame): 3.0 kg, motors 0.35 m from the centre,
     # inertia m/4 (d/2)^2, m/2 (d/2)^2 with d = 0.35 m
-    "ardupilot": {"airframe.mass_kg": 3.0, "airframe.arm_length_m": 0.35,
-                  "airframe.inertia_kg_m2": [0.023, 0.023, 0.0459]},
-    # a 450 mm class quad of about 2 kg (RflyMAD's Droneyee X450 class)
-    "px4": {"airframe.mass_kg": 2.0, "airframe.arm_length_m": 0.225, "airframe.inertia_kg_m2": [0.02, 0.02, 0.04]},
+    "ardupilot_sitl": {"airframe.mass_kg": 3.0, "airframe.arm_length_m": 0.35,
+                       "airframe.inertia_kg_m2": [0.023, 0.023, 0.0459]},
+    # anything else (real ArduPilot vehicles, PX4): a 450 mm class quad of about 2 kg
+    # (RflyMAD's Droneyee X450 class)
+    "generic": {"airframe.mass_kg": 2.0, "airframe.arm_length_m": 0.225,
+                "airframe.inertia_kg_m2": [0.02, 0.02, 0.04]},
 }
+
+
+def default_vehicle(log: FlightLog) -> tuple[str, dict]:
+    """(which, guesses): ArduPilot SITL's default copter for a SITL log (it has SIM_* parameters),
+    else a generic 450 mm class quad."""
+    sitl = log.autopilot == "ardupilot" and any(k.startswith("SIM_") for k in log.params)
+    which = "ardupilot_sitl" if sitl else "generic"
+    return which, dict(DEFAULT_VEHICLE[which])
 
 
 @dataclass
