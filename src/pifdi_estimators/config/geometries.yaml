@@ -33,8 +33,8 @@ quad_cw_x:
   description: "ArduPilot QUAD/CW_X (FRAME_CLASS 1, FRAME_TYPE 14): motors numbered clockwise from front right."
   azimuth_deg: [45.0, 135.0, -135.0, -45.0]
   spin: [CCW, CW, CCW, CW]
-hexa_plus:
-  description: "ArduPilot HEXA/PLUS (FRAME_CLASS 2, FRAME_TYPE 0): motor 1 on the nose."
+hexa_plus_ap:
+  description: "ArduPilot HEXA/PLUS (FRAME_CLASS 2, FRAME_TYPE 0): motor 1 on the nose; _ap: ArduPilot's numbering."
   azimuth_deg: [0.0, 180.0, -120.0, 60.0, -60.0, 120.0]
   spin: [CW, CCW, CW, CCW, CCW, CW]
 hexa_cw_x:

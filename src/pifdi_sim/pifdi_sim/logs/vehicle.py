@@ -27,7 +27,7 @@ import numpy as np
 from .common import FlightLog, LogImportError
 
 # (FRAME_CLASS, FRAME_TYPE) -> geometries.yaml preset
-AP_FRAMES = {(1, 0): "quad_plus", (1, 1): "quad_x", (1, 14): "quad_cw_x", (2, 0): "hexa_plus", (2, 1): "hexa_x",
+AP_FRAMES = {(1, 0): "quad_plus", (1, 1): "quad_x", (1, 14): "quad_cw_x", (2, 0): "hexa_plus_ap", (2, 1): "hexa_x",
              (2, 14): "hexa_cw_x", (3, 0): "octo_plus", (3, 1): "octo_x"}
 AP_CLASS_NAMES = {1: "QUAD", 2: "HEXA", 3: "OCTA", 4: "OCTAQUAD", 5: "Y6", 7: "TRI", 10: "DODECAHEXA",
                   12: "DECA", 14: "SCRIPTING"}
