@@ -244,7 +244,7 @@ def summary(imp: Imported, bag: Path, params_out: Path, n: int) -> list[str]:
         out.append(f"  warning: dob.tau_s {tau} s (default) is shorter than one IMU interval "
                    f"({1.0 / p['fdi.rate_hz']:.3f} s); not changed")
     out += [f"  bag    -> {bag} ({n} messages, MCAP)", f"  params -> {params_out} (validated)",
-            f"  replay: pifdi-replay {bag} --params {params_out}"]
+            f"  replay: pifdi-replay {bag} --in-process --params {params_out}"]
     return out
 
 

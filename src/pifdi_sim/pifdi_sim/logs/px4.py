@@ -51,12 +51,21 @@ def read_ulog(path) -> FlightLog:
     params = {k: float(v) for k, v in ulog.initial_parameters.items()}
     changes = [(int(tc), str(n), float(val)) for tc, n, val in ulog.changed_parameters if int(tc) > 0]
     info = ulog.msg_info_dict
-    version = f"PX4 {info.get('ver_sw_release', '')} ({info.get('ver_hw', '')}, {str(info.get('ver_sw', ''))[:8]})"
+    sw = str(info.get("ver_sw", ""))[:8]
+    version = f"PX4 {_release(info.get('ver_sw_release'))} ({info.get('ver_hw', '')}, {sw})"
     return FlightLog(autopilot="px4", path=path, version=version, params=params, param_changes=changes,
                      imu_t_us=t, gyro=gyro, accel=acc, att_t_us=ta, att_q=q, vel_t_us=tv, vel_ned=v, pos_ned=p,
                      out_t_us=to, outputs=out, output_kind=kind, events=_events(ulog, changes),
                      sources={"imu": "sensor_combined", "attitude": "vehicle_attitude",
                               "velocity": "vehicle_local_position", "outputs": out_src})
+
+
+def _release(v) -> str:
+    """ver_sw_release 0xAABBCCTT -> 'vA.B.C' (TT: 0 dev, 255 release, else a pre-release)."""
+    if not isinstance(v, int) or v <= 0:
+        return "version unknown"
+    kind = {0: " dev", 255: ""}.get(v & 0xFF, " pre-release")
+    return f"v{v >> 24}.{(v >> 16) & 0xFF}.{(v >> 8) & 0xFF}{kind}"
 
 
 def _dataset(ulog, name):
