@@ -27,7 +27,6 @@ from .params import ParameterError, config_dir
 from .schema import ESTIMATOR_SCHEMA, make_section
 
 SPIN_SIGMA = {"CCW": 1.0, "CW": -1.0}
-WIND_MOMENT_LAWS = ("paper_eq2", "flapping")
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,6 @@ file, in order, so later files override earlier ones.
 """
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -108,16 +107,22 @@ def _node_keys(node_name: str) -> list[str]:
     return [name, "/" + name]
 
 
+def merge_sections(sections: Mapping[str, Mapping[str, Any]], node_name: str | None = None) -> dict[str, Any]:
+    """The ``/**`` section, then ``node_name``'s, of one file's ``{section: {name: value}}``."""
+    merged: dict[str, Any] = {}
+    for key in ("/**", "**"):
+        merged.update(sections.get(key, {}))
+    if node_name:
+        for key in _node_keys(node_name):
+            merged.update(sections.get(key, {}))
+    return merged
+
+
 def load_params(paths: Iterable[str | os.PathLike], node_name: str | None = None) -> dict[str, Any]:
     """Merge the ``/**`` and ``node_name`` sections of each file (later files win)."""
     merged: dict[str, Any] = {}
     for p in paths:
-        sections = read_params_file(p)
-        for key in ("/**", "**"):
-            merged.update(sections.get(key, {}))
-        if node_name:
-            for key in _node_keys(node_name):
-                merged.update(sections.get(key, {}))
+        merged.update(merge_sections(read_params_file(p), node_name))
     return merged
 
 
@@ -128,79 +133,3 @@ def default_param_files() -> list[Path]:
     ``pifdi_sim.config_paths.default_param_files()``.)"""
     d = config_dir()
     return [d / "airframe.yaml", d / "fdi.yaml"]
-
-
-# ---------------------------------------------------------------- value checks
-def require(params: Mapping[str, Any], name: str) -> Any:
-    if name not in params:
-        raise ParameterError(name, "missing")
-    return params[name]
-
-
-def get_float(params: Mapping[str, Any], name: str, default: float | None = None, *,
-              min_value: float | None = None, max_value: float | None = None,
-              strictly_positive: bool = False) -> float:
-    """A finite float parameter, range-checked; raises :class:`ParameterError`."""
-    value = params.get(name, default)
-    if value is None:
-        raise ParameterError(name, "missing")
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(name, f"expected a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(name, f"must be finite, got {value}")
-    if strictly_positive and value <= 0.0:
-        raise ParameterError(name, f"must be > 0, got {value}")
-    if min_value is not None and value < min_value:
-        raise ParameterError(name, f"must be >= {min_value}, got {value}")
-    if max_value is not None and value > max_value:
-        raise ParameterError(name, f"must be <= {max_value}, got {value}")
-    return value
-
-
-def get_int(params: Mapping[str, Any], name: str, default: int | None = None, *,
-            min_value: int | None = None) -> int:
-    value = params.get(name, default)
-    if value is None:
-        raise ParameterError(name, "missing")
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ParameterError(name, f"expected an integer, got {value!r}")
-    if min_value is not None and value < min_value:
-        raise ParameterError(name, f"must be >= {min_value}, got {value}")
-    return int(value)
-
-
-def get_choice(params: Mapping[str, Any], name: str, choices: Iterable[str],
-               default: str | None = None) -> str:
-    value = params.get(name, default)
-    choices = list(choices)
-    if value not in choices:
-        raise ParameterError(name, f"must be one of {choices}, got {value!r}")
-    return str(value)
-
-
-def get_vector(params: Mapping[str, Any], name: str, length: int,
-               default: Iterable[float] | None = None, *, nonnegative: bool = False):
-    import numpy as np
-
-    value = params.get(name, default)
-    if value is None:
-        raise ParameterError(name, "missing")
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"expected {length} numbers, got {value!r}") from None
-    if arr.size != length:
-        raise ParameterError(name, f"expected {length} numbers, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ParameterError(name, "must be finite")
-    if nonnegative and np.any(arr < 0):
-        raise ParameterError(name, "must be >= 0")
-    return arr
-
-
-def get_bool(params: Mapping[str, Any], name: str, default: bool | None = None) -> bool:
-    value = params.get(name, default)
-    if not isinstance(value, bool):
-        raise ParameterError(name, f"expected true/false, got {value!r}")
-    return value

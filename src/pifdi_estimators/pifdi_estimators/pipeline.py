@@ -37,11 +37,8 @@ from .wind_ekf import WindEKF
 from .wind_moment import wind_moment
 
 __all__ = ["WindStage", "DobStage", "IsolatorStage", "IsolatorOutput", "StandardDobDetector", "FdiSample",
-           "FdiPipeline", "FdiConfig", "FaultKind", "lost_thrust", "ISOLATION_METHODS", "SATURATION_LEAD_S",
+           "FdiPipeline", "FdiConfig", "FaultKind", "lost_thrust", "SATURATION_LEAD_S",
            "COMPLETE_SIGNATURE_SCORE", "COMPLETE_SIGNATURE_FRACTION", "COMPLETE_IDLE_FRACTION"]
-
-ISOLATION_METHODS = ("paper", "weighted_projection")
-
 
 class WindStage:
     """Wind EKF (eq. 1) + wind moment (eq. 2). Outputs NED wind [m/s] and d_wind [N m].

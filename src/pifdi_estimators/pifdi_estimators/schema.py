@@ -393,12 +393,6 @@ class Section:
         except KeyError:
             raise AttributeError(f"{self._name} has no parameter {key!r}") from None
 
-    def replace(self, **changes) -> "Section":
-        unknown = [k for k in changes if k not in self._values]
-        if unknown:
-            raise AttributeError(f"{self._name} has no parameter {unknown[0]!r}")
-        return Section(self._name, {**self._values, **changes})
-
     def as_dict(self) -> dict[str, Any]:
         return dict(self._values)
 

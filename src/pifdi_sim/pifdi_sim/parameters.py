@@ -18,7 +18,7 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
-from pifdi_estimators.params import ParameterError, read_params_file
+from pifdi_estimators.params import ParameterError, merge_sections, read_params_file
 from pifdi_estimators.schema import NODE_SECTIONS, Param, Schema
 
 from .schema import NODE_SCHEMAS, PROJECT_SCHEMA
@@ -177,12 +177,15 @@ def stale_files(root: Path) -> list[Path]:
     return [p for p, text in generated(root).items() if not p.is_file() or p.read_text() != text]
 
 
-def validate_file(path: str) -> None:
-    """Check every section of a params file: names (shared + that node's own) and values."""
-    for section, flat in read_params_file(path).items():
+def validate_file(path: str) -> dict[str, dict[str, Any]]:
+    """Check every section of a params file: names (shared + that node's own) and values;
+    returns its sections (read once)."""
+    sections = read_params_file(path)
+    for section, flat in sections.items():
         node = section.lstrip("/")
         schema = PROJECT_SCHEMA + NODE_SCHEMAS[node] if node in NODE_SCHEMAS else PROJECT_SCHEMA
         schema.validate(flat, where=f"{path} [{section}]")
+    return sections
 
 
 def list_params(out=sys.stdout) -> None:
@@ -237,13 +240,10 @@ def run_params(extra_files=(), overrides=None, node_name: str | None = None) -> 
     (its ``/**`` section and ``node_name``'s), then ``overrides`` (``--set``), every name and
     value checked against the schema: a misspelled name raises :class:`ParameterError` with
     the closest known name."""
-    from pifdi_estimators.params import load_params
-    p = PROJECT_SCHEMA.defaults()
     from .config_paths import find_params_file
+    p = PROJECT_SCHEMA.defaults()
     for f in extra_files:
-        f = find_params_file(f)
-        validate_file(f)
-        p.update(load_params([f], node_name))
+        p.update(merge_sections(validate_file(find_params_file(f)), node_name))
     if overrides:
         PROJECT_SCHEMA.validate(overrides, where="--set")
         p.update(overrides)

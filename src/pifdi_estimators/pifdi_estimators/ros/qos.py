@@ -1,9 +1,6 @@
 """QoS of the pifdi topics: the data topics' and each input subscription's."""
 from __future__ import annotations
 
-QOS_KINDS = ("reliable", "best_effort")
-
-
 def data_qos(depth: int = 100):
     """QoS of every pifdi data topic: reliable, volatile, keep-last ``depth``."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
