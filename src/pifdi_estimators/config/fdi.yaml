@@ -34,6 +34,10 @@
       max_thrust_n: 0.0
       # thrust curve f = f_max (a u + (1 - a) u^2): a (PX4: 1 - THR_MDL_FAC) range [0, 1]
       linear_fraction: 1.0
+      # battery voltage at which max_thrust_n holds; > 0: f_max follows the battery topic
+      # (sensor_msgs/BatteryState) as f_max (a v + (1 - a) v^2), v = V / reference (ArduPilot's
+      # lift_max model); 0: no battery input [V] range [0, inf)
+      reference_voltage_v: 0.0
     input_qos:
       # QoS of the 'imu' subscription: reliable, or best_effort (sensor-data QoS, as PX4's uXRCE-
       # DDS bridge and MAVROS publish)
@@ -56,6 +60,9 @@
       # QoS of the 'air_data' subscription: reliable, or best_effort (sensor-data QoS, as PX4's
       # uXRCE-DDS bridge and MAVROS publish)
       air_data: reliable
+      # QoS of the 'battery' subscription: reliable, or best_effort (sensor-data QoS, as PX4's
+      # uXRCE-DDS bridge and MAVROS publish)
+      battery: reliable
     # a stamp jumping back by more than this resets the estimators (bag loop, sim restart);
     # smaller steps back are dropped as out of order [s] range (0, inf)
     stamp_reset_jump_s: 1.0
@@ -169,6 +176,17 @@
       # /diagnostics: an excited axis is converged when its 1-sigma is below this fraction of its
       # nominal C_moment range (0, inf)
       converged_std_fraction: 0.05
+    trim:
+      # the vehicle's trim: the constant residual of fault-free flight (centre-of-gravity offset,
+      # rotor spread), body FRD, subtracted from d_fault (eq. 4); set by pifdi-identify [N m]
+      moment_n_m: [0.0, 0.0, 0.0]
+    airborne:
+      # detection is enabled only while the commanded total thrust is at least this fraction of
+      # the weight m g (0: always, as in the simulator; pifdi-import sets it for logs) range [0,
+      # 2]
+      min_thrust_fraction: 0.0
+      # ... and has been for this long (take-off transients, ground contact) [s] range [0, inf)
+      settle_s: 2.0
     baseline:
       # standard-DOB baseline (Table 2): window, from the start, of its trim reference [start,
       # end] [s] range [0, inf)

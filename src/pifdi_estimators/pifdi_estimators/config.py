@@ -13,7 +13,7 @@ import numpy as np
 from .params import ParameterError
 from .schema import ESTIMATOR_SCHEMA, Section, make_section
 
-SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "baseline")
+SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim", "airborne", "baseline")
 
 
 @dataclass(frozen=True)
@@ -26,6 +26,8 @@ class FdiConfig:
     detector: Section
     isolation: Section
     calibration: Section
+    trim: Section
+    airborne: Section
     baseline: Section
 
     @classmethod

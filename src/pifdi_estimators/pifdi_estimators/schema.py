@@ -211,7 +211,7 @@ def _i(name, default, unit, description, **kw) -> Param:
     return Param(name, "int", int(default), unit, description, **kw)
 
 
-INPUT_TOPICS = ("imu", "odom", "cmd_wrench", "motor_commands", "disturbance", "wind_moment", "air_data")
+INPUT_TOPICS = ("imu", "odom", "cmd_wrench", "motor_commands", "disturbance", "wind_moment", "air_data", "battery")
 
 AIRFRAME = [
     _s("airframe.geometry", "hexa_x", "motor layout: a preset of config/geometries.yaml (hexa_x, paper_eq5, "
@@ -260,6 +260,9 @@ EDGE = [
        "(thrust_to_weight m g / N)"),
     _f("thrust_curve.linear_fraction", 1.0, "-", "thrust curve f = f_max (a u + (1 - a) u^2): a (PX4: 1 - THR_MDL_FAC)",
        min=0.0, max=1.0),
+    _f("thrust_curve.reference_voltage_v", 0.0, "V", "battery voltage at which max_thrust_n holds; > 0: f_max follows "
+       "the battery topic (sensor_msgs/BatteryState) as f_max (a v + (1 - a) v^2), v = V / reference (ArduPilot's "
+       "lift_max model); 0: no battery input", min=0.0),
     *[_s(f"input_qos.{t}", "reliable", f"QoS of the '{t}' subscription: reliable, or best_effort (sensor-data QoS, "
          "as PX4's uXRCE-DDS bridge and MAVROS publish)", ("reliable", "best_effort")) for t in INPUT_TOPICS],
     _f("stamp_reset_jump_s", 1.0, "s", "a stamp jumping back by more than this resets the estimators (bag loop, sim "
@@ -357,20 +360,35 @@ CALIBRATION = [
        "1-sigma is below this fraction of its nominal C_moment", min=0.0, min_open=True),
 ]
 
+TRIM = [
+    _v("trim.moment_n_m", (0.0, 0.0, 0.0), "N m", "the vehicle's trim: the constant residual of fault-free flight "
+       "(centre-of-gravity offset, rotor spread), body FRD, subtracted from d_fault (eq. 4); set by pifdi-identify",
+       length=3),
+]
+
+AIRBORNE = [
+    _f("airborne.min_thrust_fraction", 0.0, "-", "detection is enabled only while the commanded total thrust is at "
+       "least this fraction of the weight m g (0: always, as in the simulator; pifdi-import sets it for logs)",
+       min=0.0, max=2.0),
+    _f("airborne.settle_s", 2.0, "s", "... and has been for this long (take-off transients, ground contact)",
+       min=0.0),
+]
+
 BASELINE = [
     _v("baseline.reference_window_s", (1.0, 3.0), "s", "standard-DOB baseline (Table 2): window, from the start, of "
        "its trim reference [start, end]", length=2, min=0.0),
 ]
 
 #: the estimators' parameters
-ESTIMATOR_SCHEMA = Schema([*AIRFRAME, *EDGE, *WIND_EKF, *DOB, *DETECTOR, *ISOLATION, *CALIBRATION, *BASELINE],
+ESTIMATOR_SCHEMA = Schema([*AIRFRAME, *EDGE, *WIND_EKF, *DOB, *DETECTOR, *ISOLATION, *CALIBRATION, *TRIM, *AIRBORNE,
+                           *BASELINE],
                           foreign_sections=FOREIGN_SECTIONS)
 
 #: the sections each estimator node declares (besides its edge options)
 NODE_SECTIONS = {
     "wind_ekf": ("airframe", "fdi", "wind_ekf"),
     "dob": ("airframe", "fdi", "dob"),
-    "fault_isolator": ("airframe", "fdi", "detector", "isolation", "calibration"),
+    "fault_isolator": ("airframe", "fdi", "detector", "isolation", "calibration", "trim", "airborne"),
 }
 
 
