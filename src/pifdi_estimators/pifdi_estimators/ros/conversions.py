@@ -11,6 +11,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..thrust_curve import ThrustCurve   # the curve (and its battery scale) lives in the core
+
 FRAME_BODY = "base_link_frd"      # body frame, forward-right-down
 FRAME_WORLD = "map_ned"           # world frame, north-east-down
 
@@ -109,18 +111,6 @@ def wrench_cmd_from_msg_frame(w, frame: str = "frd_ned") -> np.ndarray:
     if frame == "flu_enu":
         return np.array([[w.force.z, w.torque.x, -w.torque.y, -w.torque.z]], dtype=float)
     return wrench_cmd_from_msg(w)
-
-
-class ThrustCurve:
-    """Normalised motor output u in [0, 1] -> thrust f = f_max (a u + (1 - a) u^2) [N]
-    (a = ``thrust_curve.linear_fraction``; PX4: a = 1 - THR_MDL_FAC)."""
-
-    def __init__(self, f_max_n: float, linear_fraction: float):
-        self.f_max_n, self.a = float(f_max_n), float(linear_fraction)
-
-    def __call__(self, u):
-        u = np.asarray(u, dtype=float)
-        return self.f_max_n * (self.a * u + (1.0 - self.a) * u * u)
 
 
 def motor_thrusts_from_msg(m, units: str, curve: ThrustCurve, n_motors: int) -> np.ndarray:
