@@ -15,6 +15,7 @@ from rclpy.node import Node
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import DobStage, FdiConfig
 
+from ..ros.battery import battery_input, scaled_curve
 from ..ros.conversions import (FRAME_BODY, imu_from_msg, motor_thrusts_from_msg, thrust_curve_from,
                                wrench_cmd_from_msg_frame)
 from ..ros.parameters import declare_model_parameters, node_options
@@ -41,14 +42,17 @@ class DobEstimator(Estimator):
         frame = opts.get("input_frame", "frd_ned")
         self.input_types = {"imu": ("imu", Imu)}
         self.extractors = {"imu": lambda m: imu_from_msg(m, frame)[0]}
+        self.battery = battery_input(opts, True, log)         # None: off (no battery input)
         if opts.get("command_source", "wrench") == "wrench":
             self.input_types["cmd"] = ("cmd_wrench", WrenchStamped)
             self.extractors["cmd"] = lambda m: wrench_cmd_from_msg_frame(m.wrench, frame)
         else:
-            curve, units, A = (thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"),
-                               self.af.allocation)
+            curve, units, A = (scaled_curve(self.battery, thrust_curve_from(opts, self.af)),
+                               opts.get("motor_command_units", "newton"), self.af.allocation)
             self.input_types["cmd"] = ("motor_commands", MotorCommands)
             self.extractors["cmd"] = lambda m: motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
+        if self.battery is not None:
+            self.battery.register(self)
         self.outputs = {"disturbance": ("disturbance", WrenchStamped)}
         super().__init__(opts, log, cfg.fdi.rate_hz, node_name)
 

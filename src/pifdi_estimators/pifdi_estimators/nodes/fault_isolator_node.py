@@ -33,6 +33,7 @@ from rclpy.node import Node
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
 
+from ..ros.battery import battery_input, scaled_curve, uses_battery
 from ..ros.conversions import (FRAME_BODY, header, motor_thrusts_from_msg, stamp_from_ns, stamp_s, thrust_curve_from,
                                to_stamp, vec_from_msg, vec_to_msg)
 from ..ros.diagnostics import ERROR, OK, STALE, WARN, diagnostic_status
@@ -41,12 +42,13 @@ from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 
 NODE_NAME = "fault_isolator"
 EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "motor_command_units", "thrust_curve.max_thrust_n",
-        "thrust_curve.linear_fraction", "stamp_reset_jump_s", "stale_timeout_s", "diagnostic_period_s",
-        "rate_tolerance", "hardware_id")
+        "thrust_curve.linear_fraction", "thrust_curve.reference_voltage_v", "stamp_reset_jump_s", "stale_timeout_s",
+        "diagnostic_period_s", "rate_tolerance", "hardware_id")
 
 
 def input_topics(opts) -> tuple[str, ...]:
-    return ("disturbance", "wind_moment", "motor_commands", "air_data")
+    return ("disturbance", "wind_moment", "motor_commands", "air_data") + (("battery",) if uses_battery(opts, False)
+                                                                            else ())
 
 
 class IsolatorEstimator(Estimator):
@@ -59,7 +61,9 @@ class IsolatorEstimator(Estimator):
         self.cfg = FdiConfig.from_params(params)
         self.stage = IsolatorStage(self.af, self.cfg, 1)
         self.FaultStatus = FaultStatus
-        curve, units = thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton")
+        self.battery = battery_input(opts, False, log)        # None: off (no battery input)
+        curve, units = scaled_curve(self.battery, thrust_curve_from(opts, self.af)), opts.get("motor_command_units",
+                                                                                               "newton")
         self.input_types = {"dist": ("disturbance", WrenchStamped), "wind": ("wind_moment", WrenchStamped),
                             "motors": ("motor_commands", MotorCommands)}
         self.extractors = {"dist": lambda m: vec_from_msg(m.wrench.torque),
@@ -68,6 +72,8 @@ class IsolatorEstimator(Estimator):
         if self.cfg.needs_air_data:
             self.input_types["air"] = ("air_data", AirData)
             self.extractors["air"] = lambda m: (float(m.airspeed_m_s), float(m.thrust_deficit_n))
+        if self.battery is not None:
+            self.battery.register(self)
         self.outputs = {"fault_residual": ("fault_residual", WrenchStamped),
                         "fault_status": ("fault_status", FaultStatus)}
         self.on_level_change = lambda: None

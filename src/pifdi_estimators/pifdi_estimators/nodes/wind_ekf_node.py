@@ -29,6 +29,7 @@ from rclpy.node import Node
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import FdiConfig, WindStage
 
+from ..ros.battery import battery_input, scaled_curve, uses_battery
 from ..ros.conversions import (FRAME_BODY, FRAME_WORLD, header, imu_from_msg, motor_thrusts_from_msg, stamp_from_ns,
                                thrust_curve_from, vec_to_msg, velocity_ned_from_odom, wrench_cmd_from_msg_frame)
 from ..ros.parameters import declare_model_parameters, node_options
@@ -37,12 +38,13 @@ from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 
 NODE_NAME = "wind_ekf"
 EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "input_frame", "command_source", "motor_command_units",
-        "thrust_curve.max_thrust_n", "thrust_curve.linear_fraction", "stamp_reset_jump_s", "stale_timeout_s",
-        "diagnostic_period_s", "rate_tolerance", "hardware_id")
+        "thrust_curve.max_thrust_n", "thrust_curve.linear_fraction", "thrust_curve.reference_voltage_v",
+        "stamp_reset_jump_s", "stale_timeout_s", "diagnostic_period_s", "rate_tolerance", "hardware_id")
 
 
 def input_topics(opts) -> tuple[str, ...]:
-    return ("imu", "odom", "cmd_wrench" if opts.get("command_source", "wrench") == "wrench" else "motor_commands")
+    cmd = "cmd_wrench" if opts.get("command_source", "wrench") == "wrench" else "motor_commands"
+    return ("imu", "odom", cmd) + (("battery",) if uses_battery(opts, True) else ())
 
 
 class WindEstimator(Estimator):
@@ -60,14 +62,17 @@ class WindEstimator(Estimator):
         self.input_types = {"imu": ("imu", Imu), "odom": ("odom", Odometry)}
         self.extractors = {"imu": lambda m: imu_from_msg(m, frame)[1:],
                            "odom": lambda m: velocity_ned_from_odom(m, frame)}
+        self.battery = battery_input(opts, True, log)         # None: off (no battery input)
         if opts.get("command_source", "wrench") == "wrench":
             self.input_types["cmd"] = ("cmd_wrench", WrenchStamped)
             self.extractors["cmd"] = lambda m: wrench_cmd_from_msg_frame(m.wrench, frame)
         else:
-            curve, units, A = (thrust_curve_from(opts, self.af), opts.get("motor_command_units", "newton"),
-                               self.af.allocation)
+            curve, units, A = (scaled_curve(self.battery, thrust_curve_from(opts, self.af)),
+                               opts.get("motor_command_units", "newton"), self.af.allocation)
             self.input_types["cmd"] = ("motor_commands", MotorCommands)
             self.extractors["cmd"] = lambda m: motor_thrusts_from_msg(m, units, curve, self.af.n_motors) @ A.T
+        if self.battery is not None:
+            self.battery.register(self)
         self.outputs = {"wind_velocity": ("wind_velocity", Vector3Stamped),
                         "wind_moment": ("wind_moment", WrenchStamped)}
         self.AirData = AirData if cfg.wind_ekf.publish_air_data else None

@@ -65,7 +65,8 @@ class Estimator:
     the in-process bag analysis (pifdi_sim.graph.replay) chains the three directly.
 
     Subclasses set ``input_types`` {key: (topic, msg type)}, ``outputs`` {name: (topic,
-    type)}, ``extractors`` {key: msg -> arrays} and implement ``step(ns, values)``."""
+    type)}, ``extractors`` {key: msg -> arrays}, optionally ``side_inputs`` {key: input}
+    (inputs held, not paired: :class:`InputFrontEnd`) and implement ``step(ns, values)``."""
 
     node_name = "estimator"
 
@@ -76,7 +77,8 @@ class Estimator:
         self.hardware_id = str(self.opts.get("hardware_id", "pifdi_multirotor"))
         self.emit: Callable[[str, Any], None] = lambda name, msg: None
         self.front = InputFrontEnd({k: (t, self.extractors[k]) for k, (t, _) in self.input_types.items()},
-                                   self._on_set, self.reset, self.opts, rate_hz, self.log)
+                                   self._on_set, self.reset, self.opts, rate_hz, self.log,
+                                   side=getattr(self, "side_inputs", None))
 
     def handler(self, key: str):
         push = self.front.push

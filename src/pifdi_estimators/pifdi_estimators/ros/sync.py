@@ -114,13 +114,21 @@ class InputFrontEnd:
     * health per input for /diagnostics: STALE after ``stale_timeout_s`` without a message
       (wall time), WARN when the stamp rate is off ``rate_hz`` by more than
       ``rate_tolerance`` or samples were rejected / dropped in the last period.
+
+    ``side`` {key: input} are inputs outside the pairing (the battery voltage): checked and
+    counted the same way, then ``input.update(ns, value)`` at once (the node holds the latest
+    value); no expected rate; their silence shows in their own status (``input.annotate(level,
+    message, kv)`` adds to it) but not in :meth:`stale_inputs`; ``input.reset()`` on a reset.
     """
 
     def __init__(self, inputs: Mapping[str, tuple[str, Callable]], on_set: Callable[[int, dict], None],
-                 on_reset: Callable[[], None], opts: Mapping[str, Any], rate_hz: float, log: ThrottledLog):
+                 on_reset: Callable[[], None], opts: Mapping[str, Any], rate_hz: float, log: ThrottledLog,
+                 side: Mapping[str, Any] | None = None):
         self.inputs = dict(inputs)             # key -> (topic, extract)
+        self.side = dict(side or {})
         self.stats = {k: _InputStats(t) for k, (t, _) in self.inputs.items()}
-        self.sync = StampSync(self.inputs, on_set, int(opts.get("sync_queue_size", 50)),
+        self.sync = StampSync([k for k in self.inputs if k not in self.side], on_set,
+                              int(opts.get("sync_queue_size", 50)),
                               mode=str(opts.get("sync_mode", "exact")),
                               max_age_ns=int(float(opts.get("sync_max_age_s", 0.05)) * 1e9))
         self.on_reset = on_reset
@@ -177,7 +185,11 @@ class InputFrontEnd:
         if st.win_first_ns is None:
             st.win_first_ns = ns
         st.win_last_ns = ns
-        self.sync.add(key, ns, value)
+        side = self.side.get(key)
+        if side is not None:
+            side.update(ns, value)
+        else:
+            self.sync.add(key, ns, value)
 
     def reset(self, why: str) -> None:
         self.resets += 1
@@ -186,6 +198,8 @@ class InputFrontEnd:
             st.last_ns = None
             st.win_n, st.win_first_ns, st.win_last_ns = 0, None, None
         self.sync.reset()
+        for side in self.side.values():
+            side.reset()
         self.on_reset()
 
     def is_stale(self, key: str, now: float) -> bool:
@@ -193,7 +207,8 @@ class InputFrontEnd:
         return st.last_wall is None or now - st.last_wall > self.stale_s
 
     def stale_inputs(self, now: float) -> list[str]:
-        return [st.topic for k, st in self.stats.items() if self.is_stale(k, now)]
+        """The paired inputs silent for ``stale_timeout_s`` (side inputs excluded)."""
+        return [st.topic for k, st in self.stats.items() if k not in self.side and self.is_stale(k, now)]
 
     def ever_received(self) -> bool:
         return any(st.received for st in self.stats.values())
@@ -204,25 +219,27 @@ class InputFrontEnd:
         for k, st in self.stats.items():
             if st.win_n >= 2 and st.win_last_ns > st.win_first_ns:
                 st.rate_hz = (st.win_n - 1) / ((st.win_last_ns - st.win_first_ns) * 1e-9)
-            problems = []
+            problems, expected = [], None if k in self.side else self.rate_hz
             if st.last_wall is None:
                 level, problems = STALE, ["no message yet"]
             elif now - st.last_wall > self.stale_s:
                 level, problems = STALE, [f"no message for {now - st.last_wall:.1f} s"]
             else:
                 level = OK
-                if st.rate_hz is not None and abs(st.rate_hz / self.rate_hz - 1.0) > self.rate_tol:
+                if expected and st.rate_hz is not None and abs(st.rate_hz / expected - 1.0) > self.rate_tol:
                     level = WARN
-                    problems.append(f"rate {st.rate_hz:.1f} Hz, expected {self.rate_hz:.1f} Hz")
+                    problems.append(f"rate {st.rate_hz:.1f} Hz, expected {expected:.1f} Hz")
                 if st.win_problems:
                     level = WARN
                     problems.append(f"{st.win_problems} samples rejected or dropped")
             msg = "; ".join(problems) if problems else "ok"
             kv = [("topic", st.topic), ("rate_hz", f"{st.rate_hz:.2f}" if st.rate_hz is not None else "none"),
-                  ("expected_rate_hz", f"{self.rate_hz:.2f}"), ("received", str(st.received)),
+                  ("expected_rate_hz", f"{expected:.2f}" if expected else "none"), ("received", str(st.received)),
                   ("rejected_nonfinite", str(st.rejected_nonfinite)), ("dropped_out_of_order", str(st.dropped_order)),
                   ("resets", str(self.resets)),
                   ("last_stamp", f"{st.last_ns * 1e-9:.4f}" if st.last_ns is not None else "none")]
+            if k in self.side:
+                level, msg, kv = self.side[k].annotate(level, msg, kv)
             out.append((level, st.topic, msg, kv))
             if roll_window:
                 st.win_problems = 0
