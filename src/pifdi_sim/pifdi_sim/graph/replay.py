@@ -126,6 +126,8 @@ def _estimator_routes(params, o, out: dict[str, list]) -> dict[str, list]:
     route: dict[str, list] = {"/imu": [wind.handler("imu"), dob.handler("imu")], "/odom": [wind.handler("odom")],
                               cmd_topic: [wind.handler("cmd"), dob.handler("cmd")]}
     route.setdefault("/motor_commands", []).append(iso.handler("motors"))
+    battery = [e.handler("battery") for e in (wind, dob, iso) if "battery" in e.input_types]   # reference voltage
+    route.update({"/battery": battery} if battery else {})
     return route
 
 
