@@ -47,6 +47,7 @@ setup(
             "pifdi-bag-player = pifdi_sim.nodes.bag_player_node:main",
             "pifdi-params = pifdi_sim.parameters:main",
             "pifdi-import = pifdi_sim.logs.importer:cli",
+            "pifdi-identify = pifdi_sim.logs.identify_cli:cli",
         ],
     },
 )

@@ -174,6 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="pifdi-calibrate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="case1", help="scenario whose fault-free variant is run (default: case1)")
+    ap.add_argument("--bag", nargs="+", metavar="BAG", help="instead of a scenario: fault-free flights of one vehicle "
+                    "(bags written by pifdi-import; give its identified params with --params)")
     ap.add_argument("--seeds", default=f"{CALIBRATION_SEED_BASE}-{CALIBRATION_SEED_BASE + 19}",
                     help="calibration seeds, e.g. 1000-1019 or 1000,1001 (must be >= 1000)")
     ap.add_argument("--margin", type=float, default=1.25,
@@ -198,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.quiet)
+    if args.bag:
+        return _main_bags(args)
     seeds = parse_seeds(args.seeds)
     if not seeds or min(seeds) < CALIBRATION_SEED_BASE:
         log.error("calibration seeds must be >= %d (evaluation seeds are below)", CALIBRATION_SEED_BASE)
@@ -225,6 +229,34 @@ def main(argv=None) -> int:
         return 2
     res["wall_time_s"] = time.perf_counter() - t0
     _report_fault_free(args, scenario, seeds, res)
+    return 0
+
+
+def _main_bags(args) -> int:
+    """``--bag``: the threshold from fault-free flights (:mod:`pifdi_sim.logs.calibrate_bags`)."""
+    from ..logs.calibrate_bags import calibrate_bags, report
+    if args.write:
+        log.error("--write is for scenarios; with --bag use --write-preset FILE")
+        return 2
+    if not np.isfinite(args.margin) or args.margin < 1.0:
+        log.error("--margin must be >= 1, got %s", args.margin)
+        return 2
+    try:
+        res = calibrate_bags(args.bag, args.params, parse_overrides(args.set), args.margin)
+    except (ParameterError, ValueError, FileNotFoundError) as exc:
+        log.error("%s", exc)
+        return 2
+    print(report(res))
+    if args.write_preset:
+        path = Path(args.write_preset)
+        try:
+            write_threshold(path, res["threshold_n_m"])     # a new file, or the threshold line of an existing one
+        except ValueError as exc:
+            log.error("%s", exc)
+            return 2
+        print(f"  preset -> {path} (use it after the vehicle's params: --params VEHICLE --params {path})")
+    if args.json:
+        write_json(args.json, res)
     return 0
 
 

@@ -1,0 +1,294 @@
+r"""Identify a vehicle's estimator parameters from a fault-free stretch of its flight.
+
+Least squares on the estimators' own models, with the data of :mod:`.flight_data` (body
+FRD, world NED, the IMU stamps; ``S = sum_i c(u_i) s(V)`` the commanded thrust in units of
+one motor's maximum, c the thrust curve, s the battery scale)::
+
+    translation (eq. 1, with a constant wind w):
+        f_b = -k R^T v + R^T p - e_z theta S          k = c_drag / m,  p = k w,  theta = f_max / m
+    rotation (the DOB's model, eq. 3, per axis a; ~ the same low-pass on both sides):
+        wdot_a + [J^-1 (w x J w)]_a = g_a (tau_a + C_a phi_a + b_a)     roll, pitch: g_a = 1 / J_a
+        wdot_z + [..]_z = g_z kappa (sigma . f) + g_z C_z phi_z + g_z b_z          yaw: J_z kept
+    with f = m theta c(u) s(V) the modelled thrusts (rotor lag applied), tau = M f the mixer's
+    roll and pitch moments, phi = the wind-moment regressor (d_wind = C (.) phi, eq. 2) of the
+    air-relative velocity w - v.
+
+What the data fixes: ``theta`` (so ``thrust_to_weight = N theta / g``, mass-free), ``k`` (so
+``c_drag = k m``), ``m / J_x`` and ``m / J_y`` (so J_x, J_y for the given mass), ``kappa /
+J_z`` (the yaw lever for the given J_z) and ``C`` on an axis whose regressor varies (airspeed
+std above :data:`MIN_EXCITATION_M_S`). Mass and J_z are not identifiable from these data:
+they stay as given (the user's file, or the import's guesses). Each estimate carries a 95 %
+interval: the OLS covariance with the sample count cut to the effective count of the
+residual's lag-1 autocorrelation, ``n_eff = n (1 - rho) / (1 + rho)``. An estimate whose
+interval is wider than :data:`MAX_REL_CI` of its value (or of the wrong sign) is not used.
+
+The trim (the constant residual of fault-free flight) and a threshold are then taken from
+the estimators run on the bag with the identified parameters (:func:`residual_trim`).
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from .flight_data import FlightData
+
+#: a wind-moment axis is identified only when its regressor's std over the segment exceeds this
+MIN_EXCITATION_M_S = 1.0
+#: an estimate is used only when its 95 % half-interval is below this fraction of its value
+MAX_REL_CI = 0.25
+#: low-pass time constant applied to both sides of the rotational regression [s]
+FIT_LOWPASS_S = 0.1
+
+
+@dataclass
+class Estimate:
+    """One identified quantity: value, 95 % half-interval, whether it is written, and why."""
+
+    name: str
+    value: float
+    ci95: float
+    unit: str
+    used: bool = True
+    note: str = ""
+
+    def text(self) -> str:
+        v = f"{self.value:.4g} +- {self.ci95:.2g} {self.unit}".rstrip()
+        return f"{self.name:<34} {v:<28} {'written' if self.used else 'NOT written'}" + \
+            (f"  ({self.note})" if self.note else "")
+
+
+@dataclass
+class Identification:
+    """The estimates, the parameters to write and the notes printed beside them."""
+
+    estimates: list[Estimate] = field(default_factory=list)
+    params: dict[str, Any] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    n_samples: int = 0
+    segment_s: tuple[float, float] = (float("nan"), float("nan"))
+
+    def get(self, name: str) -> Estimate:
+        return next(e for e in self.estimates if e.name == name)
+
+
+# ------------------------------------------------------------------ least squares
+def _lsq(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(beta, 95 % half-intervals, residual) of y ~ X beta, autocorrelation-corrected."""
+    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    r = y - X @ beta
+    n, p = X.shape
+    rho = float(np.corrcoef(r[:-1], r[1:])[0, 1]) if n > 3 and np.std(r) > 0 else 0.0
+    rho = min(max(rho, 0.0), 0.99)
+    n_eff = max(p + 1.0, n * (1.0 - rho) / (1.0 + rho))
+    s2 = float(r @ r) / max(1.0, n - p)
+    cov = s2 * np.linalg.pinv(X.T @ X) * (n / n_eff)
+    return beta, 1.96 * np.sqrt(np.clip(np.diag(cov), 0.0, None)), r
+
+
+def _lowpass(x: np.ndarray, t: np.ndarray, tau_s: float) -> np.ndarray:
+    """Causal first-order low-pass along axis 0 (exact for held input), starting at x[0]."""
+    out = np.empty_like(x)
+    out[0] = x[0]
+    a = np.exp(-np.diff(t, prepend=t[0]) / tau_s)
+    for k in range(1, len(x)):
+        out[k] = a[k] * out[k - 1] + (1.0 - a[k]) * x[k]
+    return out
+
+
+def _rotor_lag(f: np.ndarray, t: np.ndarray, tau_s: float) -> np.ndarray:
+    return _lowpass(f, t, tau_s) if tau_s > 0 else f
+
+
+# ------------------------------------------------------------------ models
+def thrust_fractions(d: FlightData, linear_fraction: float, reference_voltage_v: float) -> np.ndarray:
+    """(n, N) c(u_i) s(V): each motor's thrust in units of its maximum at the reference voltage."""
+    a = float(linear_fraction)
+    c = a * d.u + (1.0 - a) * d.u ** 2
+    if d.voltage_v is not None and reference_voltage_v > 0:
+        from pifdi_estimators.thrust_curve import battery_thrust_scale
+        c = c * np.asarray(battery_thrust_scale(d.voltage_v, reference_voltage_v, a))[:, None]
+    return c
+
+
+def fit_translation(d: FlightData, mask: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """theta = (f_max/m [m/s^2], k [1/s], p_n, p_e [m/s^2]) and their 95 % half-intervals.
+    Two passes: the second weights each axis by 1 / its first-pass residual std."""
+    from pifdi_estimators.frames import quat_to_rotmat
+    R = quat_to_rotmat(d.q_nb[mask])
+    RT = np.swapaxes(R, 1, 2)
+    S = frac[mask].sum(axis=1)
+    n = len(S)
+    X = np.zeros((n, 3, 4))
+    X[:, 2, 0] = -S
+    X[:, :, 1] = -(RT @ d.v_n_m_s[mask][:, :, None])[:, :, 0]
+    X[:, :, 2] = RT[:, :, 0]
+    X[:, :, 3] = RT[:, :, 1]
+    y = d.f_b_m_s2[mask]
+    w = np.ones(3)
+    for _ in range(2):
+        # axis-major rows, so that the lag-1 autocorrelation is taken along time
+        Xw = np.transpose(X * w[None, :, None], (1, 0, 2)).reshape(-1, 4)
+        beta, ci, r = _lsq(Xw, (y * w).T.reshape(-1))
+        sd = (r.reshape(3, n).T / w).std(axis=0)
+        w = 1.0 / np.maximum(sd, 1e-6)
+    return beta, ci
+
+
+def _rotation_data(d: FlightData, af, f_n: np.ndarray, wind_n: np.ndarray):
+    """(wdot + gyroscopic term (n,3) [rad/s^2], roll/pitch moments (n,2) [N m], sigma . f
+    (n,) [N], regressor phi (n,3) [m/s]), all low-passed with FIT_LOWPASS_S, on every sample."""
+    from pifdi_estimators.frames import quat_to_rotmat
+    from pifdi_estimators.wind_moment import wind_moment
+    t, w = d.t_s, d.omega_b_rad_s
+    wdot = np.gradient(w, t, axis=0)
+    J = np.diag(af.inertia_kg_m2)
+    gyro = np.cross(w, w * J) / J
+    tau_rp = f_n @ af.mixer[:2].T
+    yaw_f = f_n @ np.asarray(af.geometry.sigma, dtype=float)
+    phi = wind_moment(af.wind_moment_law, np.ones(3), wind_n[None, :] - d.v_n_m_s, quat_to_rotmat(d.q_nb))
+    lp = [_lowpass(x, t, FIT_LOWPASS_S) for x in (wdot + gyro, tau_rp, yaw_f, phi)]
+    return lp
+
+
+def fit_rotation(d: FlightData, mask: np.ndarray, af, f_n: np.ndarray, wind_n: np.ndarray) -> dict[str, tuple]:
+    """Per axis: {'roll'|'pitch'|'yaw': (beta, ci95, excited)}; beta = (g or g kappa, g C, g b)
+    (without the C column when the axis is not excited)."""
+    lhs, tau_rp, yaw_f, phi = _rotation_data(d, af, f_n, wind_n)
+    out = {}
+    for a, name in enumerate(("roll", "pitch", "yaw")):
+        drive = tau_rp[:, a] if a < 2 else yaw_f
+        excited = bool(np.std(phi[mask, a]) > MIN_EXCITATION_M_S)
+        cols = [drive[mask], *([phi[mask, a]] if excited else []), np.ones(int(mask.sum()))]
+        beta, ci, _ = _lsq(np.column_stack(cols), lhs[mask, a])
+        out[name] = (beta, ci, excited)
+    return out
+
+
+# ------------------------------------------------------------------ the whole identification
+def identify(d: FlightData, params: Mapping[str, Any], mask: np.ndarray) -> Identification:
+    """Fit the module docstring's models on the samples ``mask``; ``params`` the flat
+    parameters to start from (mass, J_z, geometry, thrust curve). Returns the estimates and
+    the ``airframe.*`` parameters they change."""
+    from pifdi_estimators.airframe import build_airframe
+    af = build_airframe(params)
+    if int(mask.sum()) < 50:
+        raise ValueError(f"only {int(mask.sum())} samples in flight in the segment: at least 50 are needed")
+    ident = Identification(n_samples=int(mask.sum()), segment_s=(float(d.t_s[mask][0]), float(d.t_s[mask][-1])))
+    a = float(params.get("thrust_curve.linear_fraction", 1.0))
+    frac = thrust_fractions(d, a, float(params.get("thrust_curve.reference_voltage_v", 0.0)))
+    th, ci = fit_translation(d, mask, frac)
+    m, g, N = af.mass_kg, af.gravity_m_s2, af.n_motors
+    _add(ident, "airframe.thrust_to_weight", N * th[0] / g, N * ci[0] / g, "-", ok_min=1.0)
+    k, k_ci = th[1], ci[1]
+    _add(ident, "airframe.c_drag_n_s_m", k * m, k_ci * m, "N s/m", ok_min=0.0,
+         note=f"k = c_drag / m = {k:.3g} 1/s, for m = {m:g} kg")
+    wind = np.array([th[2], th[3], 0.0]) / k if k > 0 else np.zeros(3)
+    ident.notes.append(f"mean wind over the segment {np.hypot(*wind[:2]):.2f} m/s (fitted with the drag)")
+    f_n = _rotor_lag(m * th[0] * frac, d.t_s, af.rotor_tau_s)
+    rot = fit_rotation(d, mask, af, f_n, wind)
+    J = np.diag(af.inertia_kg_m2).copy()
+    c_mom = np.asarray(af.c_moment_n_s, dtype=float).copy()
+    for a_i, name in enumerate(("roll", "pitch")):
+        beta, bci, excited = rot[name]
+        gain, gci = beta[0], bci[0]
+        e = _add(ident, f"airframe.inertia_kg_m2[{a_i}]", 1.0 / gain if gain > 0 else float("nan"),
+                 gci / gain ** 2 if gain > 0 else float("inf"), "kg m^2", ok_min=0.0, note=f"for m = {m:g} kg")
+        if e.used:
+            J[a_i] = e.value
+        c_mom[a_i] = _moment_coefficient(ident, a_i, name, beta, bci, excited, c_mom[a_i])
+    beta, bci, excited = rot["yaw"]
+    lever = beta[0] * J[2]
+    e = _add(ident, "yaw lever (k_drag / k_thrust)", lever, bci[0] * J[2], "m", ok_min=0.0,
+             note=f"for J_z = {J[2]:.4g} kg m^2 (kept)")
+    c_mom[2] = _moment_coefficient(ident, 2, "yaw", beta, bci, excited, c_mom[2],
+                                   gain=1.0 / J[2])
+    _write(ident, af, params, J, c_mom, lever if e.used else None)
+    return ident
+
+
+def _moment_coefficient(ident, axis, name, beta, bci, excited, nominal, gain=None) -> float:
+    """C_moment of one axis from its regression (beta = (g, g C, g b)); the nominal when not excited."""
+    label = f"airframe.c_moment_n_s[{axis}]"
+    if not excited:
+        ident.estimates.append(Estimate(label, nominal, float("nan"), "N s", False,
+                                        f"{name}: no airspeed variation above {MIN_EXCITATION_M_S} m/s in the "
+                                        "segment; the given value is kept"))
+        return nominal
+    g = beta[0] if gain is None else gain
+    if not (np.isfinite(g) and g > 0):
+        ident.estimates.append(Estimate(label, nominal, float("nan"), "N s", False,
+                                        f"{name}: the axis' response to the moments is not identified; the given "
+                                        "value is kept"))
+        return nominal
+    value, ci = beta[1] / g, bci[1] / g
+    ident.estimates.append(Estimate(label, value, ci, "N s", True, f"{name} axis"))
+    return value
+
+
+def _add(ident, name, value, ci, unit, ok_min=None, note="") -> Estimate:
+    """Append an estimate, used when finite, above ``ok_min`` and with a narrow enough interval."""
+    used, why = True, note
+    if not np.isfinite(value) or (ok_min is not None and value <= ok_min):
+        used, why = False, f"outside the physical range; the given value is kept{'; ' + note if note else ''}"
+    elif not np.isfinite(ci) or ci > MAX_REL_CI * abs(value):
+        used, why = False, (f"95 % interval wider than {MAX_REL_CI:.0%} of the value; the given value is kept"
+                            + (f"; {note}" if note else ""))
+    e = Estimate(name, float(value), float(ci), unit, used, why)
+    ident.estimates.append(e)
+    return e
+
+
+def _write(ident: Identification, af, params, J, c_mom, lever) -> None:
+    """The airframe parameters the used estimates change."""
+    p = ident.params
+    for e in ident.estimates:
+        if e.used and e.name in ("airframe.thrust_to_weight", "airframe.c_drag_n_s_m"):
+            p[e.name] = round(e.value, 5)
+    p["airframe.inertia_kg_m2"] = [round(float(x), 6) for x in J]
+    p["airframe.c_moment_n_s"] = [round(float(x), 5) for x in c_mom]
+    if lever is not None:
+        p["airframe.k_drag_n_m_s2"] = float(f"{lever * af.k_thrust_n_s2:.5g}")
+
+
+# ------------------------------------------------------------------ trim and threshold
+def run_estimators(bag, params: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """The bag through the estimators in this process (the replay's path):
+    (status stamps (n,) [s], residual d_fault (n, 3) body FRD [N m])."""
+    from pifdi_estimators.ros.conversions import stamp_s
+    from pifdi_estimators.ros.parameters import edge_defaults
+    from ..graph.replay import analyse_bag
+    known = edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands"))
+    quiet = logging.getLogger("pifdi.replay.estimators")     # its declarations are not this command's
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
+    try:
+        msgs = analyse_bag(bag, params, {}, {k: v for k, v in params.items() if k in known})
+    finally:
+        quiet.setLevel(level)
+    st = [msgs["fault_status"][k] for k in sorted(msgs["fault_status"])]
+    t = np.array([stamp_s(m.header.stamp) for m in st])
+    r = np.array([[m.residual_n_m.x, m.residual_n_m.y, m.residual_n_m.z] for m in st])
+    return t, r
+
+
+def residual_trim(t_s: np.ndarray, d_fault: np.ndarray, in_segment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(trim (3,) [N m], its 95 % half-interval): the mean residual over the segment samples,
+    the interval from the lag-1-corrected effective count (as :func:`_lsq`)."""
+    x = d_fault[in_segment]
+    if len(x) < 10:
+        raise ValueError("fewer than 10 residual samples in the segment")
+    ones = np.ones((len(x), 1))
+    out = [_lsq(ones, x[:, a]) for a in range(3)]
+    return np.array([o[0][0] for o in out]), np.array([o[1][0] for o in out])
+
+
+def threshold_from(stat_n_m: np.ndarray, margin: float = 1.25) -> float:
+    """The paper's rule: ``margin`` x the largest fault-free statistic [N m]."""
+    s = np.asarray(stat_n_m, dtype=float)
+    s = s[np.isfinite(s)]
+    if not len(s):
+        raise ValueError("no finite residual in the fault-free samples")
+    return float(margin * np.max(s))

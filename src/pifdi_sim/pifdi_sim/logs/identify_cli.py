@@ -1,0 +1,198 @@
+"""``pifdi-identify BAG --write PARAMS``: the vehicle's parameters, trim and threshold from a
+fault-free stretch of one of its flights (a bag written by ``pifdi-import``).
+
+Fits, with 95 % intervals printed (the models: :mod:`pifdi_sim.logs.identify`), the thrust
+scale (``airframe.thrust_to_weight``, from the accelerometer's z against the commands), the
+translational drag (``airframe.c_drag_n_s_m``, with a constant wind), the roll and pitch
+inertia for the given mass, the yaw lever for the given J_z, the wind-moment coefficients
+on the axes whose airspeed varies (the others keep their value, and it says so); then runs
+the estimators on the bag with them and takes the **trim** (``trim.moment_n_m``, the mean
+residual of the segment) and, unless ``--no-threshold``, the threshold
+(``detector.threshold_n_m`` = ``--margin`` x the largest trimmed residual of the segment:
+the paper's rule; ``pifdi-calibrate --bag`` sets it from whole flights instead).
+
+The segment: the samples in flight (every motor above 5 %, from 2 s after take-off to 1 s
+before landing), within ``--segment T0:T1`` (log time [s]; either end may be empty). Without
+``--segment`` it ends 1 s before the first fault injection the bag records (ArduPilot SITL
+passthrough, a PX4 fault-injection topic), if any. Mass and J_z are not identifiable here:
+they come from the bag's params (pifdi-import's, with its ``--vehicle`` file) and
+``--params``.
+
+    pifdi-identify out/hexa1 --write out/hexa1_identified.yaml
+    pifdi-replay out/hexa1 --in-process --params out/hexa1_identified.yaml
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger("pifdi.identify")
+
+#: the segment ends this long before the first recorded fault injection [s]
+BEFORE_INJECTION_S = 1.0
+
+
+class IdentifyError(Exception):
+    """A one-line error for the command line."""
+
+
+def parse_segment(text: str | None) -> tuple[float, float]:
+    """'T0:T1' (either may be empty) -> (t0, t1) [s]."""
+    if not text:
+        return -np.inf, np.inf
+    if ":" not in text:
+        raise IdentifyError(f"--segment must be T0:T1 (log time in s, either may be empty), got {text!r}")
+    a, b = text.split(":", 1)
+    try:
+        t0, t1 = (float(a) if a.strip() else -np.inf), (float(b) if b.strip() else np.inf)
+    except ValueError:
+        raise IdentifyError(f"--segment must be T0:T1 with numbers, got {text!r}") from None
+    if t1 <= t0:
+        raise IdentifyError(f"--segment end {t1:g} s is not after its start {t0:g} s")
+    return t0, t1
+
+
+def first_injection_s(bag) -> float | None:
+    """Log time [s] of the first fault injection the bag records, or None."""
+    from ..graph.bags import bag_run_info
+    from .events import injection_times_s
+    return min(injection_times_s(bag, bag_run_info(bag)), default=None)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="pifdi-identify", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bag", help="a bag written by pifdi-import")
+    ap.add_argument("--write", metavar="PARAMS", help="write the vehicle's params file (the bag's params, "
+                    "--params, and what was identified)")
+    ap.add_argument("--params", action="append", default=[], metavar="FILE",
+                    help="params file over the bag's own (e.g. the real mass and inertia; repeatable)")
+    ap.add_argument("--segment", metavar="T0:T1", help="fault-free log time span [s] to use (default: the whole "
+                    "flight up to 1 s before the first recorded fault injection)")
+    ap.add_argument("--margin", type=float, default=1.25, help="threshold = margin x the largest trimmed residual "
+                    "of the segment (default 1.25, the paper's rule)")
+    ap.add_argument("--no-threshold", action="store_true", help="keep the threshold (set it with pifdi-calibrate "
+                    "--bag)")
+    ap.add_argument("--no-trim", action="store_true", help="do not learn the trim")
+    ap.add_argument("--json", metavar="PATH", help="also write the estimates as JSON")
+    return ap
+
+
+def base_params(bag, files) -> dict[str, Any]:
+    """The project's defaults, the bag's params, the --params files (validated, flat)."""
+    from ..graph.replay import replay_params
+    from ..parameters import validate_file
+    for f in files:
+        validate_file(f)
+    return replay_params(bag, files, {})
+
+
+def segment_mask(d, bag, segment_text) -> tuple[np.ndarray, str]:
+    """(mask over the flight data, a line saying how the segment was chosen)."""
+    t0, t1 = parse_segment(segment_text)
+    how = f"--segment {segment_text}"
+    if segment_text is None:
+        inj = first_injection_s(bag)
+        if inj is not None:
+            t1 = inj - BEFORE_INJECTION_S
+            how = f"up to {t1:.3f} s: {BEFORE_INJECTION_S:g} s before the first fault injection the bag records " \
+                  f"({inj:.3f} s)"
+        else:
+            how = "the whole flight (the bag records no fault injection)"
+    return d.flight_mask() & (d.t_s >= t0) & (d.t_s <= t1), how
+
+
+def run(a) -> int:
+    from .flight_data import load_flight
+    from .identify import identify, residual_trim, run_estimators, threshold_from
+    if not Path(a.bag).is_dir():
+        raise IdentifyError(f"bag not found: {a.bag}")
+    params = base_params(a.bag, a.params)
+    d = load_flight(a.bag)
+    mask, how = segment_mask(d, a.bag, a.segment)
+    ident = identify(d, params, mask)
+    print(f"pifdi-identify: {Path(a.bag).name}, {ident.n_samples} samples in flight at {d.rate_hz:.1f} Hz, "
+          f"{ident.segment_s[0]:.3f}-{ident.segment_s[1]:.3f} s ({how})")
+    for e in ident.estimates:
+        print("  " + e.text())
+    for n in ident.notes:
+        print("  " + n)
+    fitted = {**params, **ident.params, "trim.moment_n_m": [0.0, 0.0, 0.0]}    # the untrimmed residual
+    if not a.no_trim or not a.no_threshold:
+        _trim_and_threshold(a, fitted, ident, d, mask, run_estimators, residual_trim, threshold_from)
+    if a.write:
+        write_identified(Path(a.write), a.bag, params, ident)
+        print(f"  params -> {a.write}\n  replay: pifdi-replay {a.bag} --in-process --params {a.write}")
+    if a.json:
+        _write_json(Path(a.json), ident)
+    return 0
+
+
+def _trim_and_threshold(a, fitted, ident, d, mask, run_estimators, residual_trim, threshold_from) -> None:
+    t, r = run_estimators(a.bag, fitted)
+    seg_t = d.t_s[mask]
+    inside = np.isin(np.round(t, 6), np.round(seg_t, 6))
+    trim = np.zeros(3)
+    if not a.no_trim:
+        trim, ci = residual_trim(t, r, inside)
+        ident.params["trim.moment_n_m"] = [round(float(x), 5) for x in trim]
+        print(f"  trim.moment_n_m                    [{', '.join(f'{x:.4f}' for x in trim)}] +- "
+              f"[{', '.join(f'{x:.2g}' for x in ci)}] N m  written (mean residual of the segment)")
+    if not a.no_threshold:
+        stat = np.linalg.norm(r[inside] - trim, axis=1)
+        thr = threshold_from(stat, a.margin)
+        ident.params["detector.threshold_n_m"] = round(thr, 5)
+        print(f"  detector.threshold_n_m             {thr:.4f} N m  written ({a.margin:g} x the largest trimmed "
+              f"residual of the segment, {np.max(stat):.4f} N m; median {np.median(stat):.4f})")
+
+
+def write_identified(path: Path, bag, params, ident) -> None:
+    """The vehicle params file: the bag's vehicle params, then the identified ones (validated)."""
+    import yaml
+    from ..graph.bags import bag_run_info
+    from ..parameters import validate_file
+    own = dict(bag_run_info(bag).get("params") or {})
+    own.update(ident.params)
+    root: dict = {}
+    for k, v in own.items():
+        node = root
+        parts = k.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = list(v) if isinstance(v, (tuple, np.ndarray)) else v
+    head = [f"# Vehicle params of {Path(bag).name}, identified by pifdi-identify on "
+            f"{ident.segment_s[0]:.3f}-{ident.segment_s[1]:.3f} s ({ident.n_samples} samples).",
+            *[f"#   {e.text()}" for e in ident.estimates]]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(head) + "\n" + yaml.safe_dump({"/**": {"ros__parameters": root}}, sort_keys=False))
+    validate_file(str(path))
+
+
+def _write_json(path: Path, ident) -> None:
+    import json
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"segment_s": ident.segment_s, "samples": ident.n_samples,
+                                "estimates": [vars(e) for e in ident.estimates], "params": ident.params,
+                                "notes": ident.notes}, indent=1, default=float))
+
+
+def main(argv=None) -> int:
+    a = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="[%(levelname)s] [identify]: %(message)s")
+    from pifdi_estimators.params import ParameterError
+    try:
+        return run(a)
+    except (IdentifyError, ParameterError, ValueError, FileNotFoundError) as exc:
+        print(f"pifdi-identify: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def cli() -> None:
+    code = main()
+    from ..graph.recording import exit_now
+    exit_now(code)
