@@ -44,7 +44,8 @@ def test_hexa_log_counts_rates_geometry_and_order(hexa1):
     assert len(log.imu_t_us) == 883 and r["imu"] == pytest.approx(25.0, abs=0.1)
     assert len(log.vel_t_us) == 354 and r["velocity"] == pytest.approx(10.0, abs=0.05)
     assert len(log.out_t_us) == 354 and r["outputs"] == pytest.approx(10.0, abs=0.05)
-    assert log.sources == {"imu": "IMU[I=0]", "attitude": "XKQ[C=0]", "velocity": "XKF1[C=0]", "outputs": "RCOU"}
+    assert log.sources == {"imu": "IMU[I=0]", "attitude": "XKQ[C=0]", "velocity": "XKF1[C=0]", "outputs": "RCOU",
+                           "battery": "BAT"}
     assert cmap.geometry == "hexa_cw_x"                 # FRAME_CLASS 2, FRAME_TYPE 14
     assert cmap.channels == [0, 1, 2, 3, 4, 5]          # SERVOn_FUNCTION 33..38
     assert (cmap.pwm_min[0], cmap.pwm_max[0]) == (1000.0, 2000.0)
@@ -91,11 +92,12 @@ def test_hexa_bag_topics_counts_and_frames(hexa1):
     imp, bag, _, n = hexa1
     assert bag_topics(bag) == {"/imu": "sensor_msgs/msg/Imu", "/odom": "nav_msgs/msg/Odometry",
                                "/motor_commands": "pifdi_msgs/msg/MotorCommands",
-                               "/log_events": "diagnostic_msgs/msg/DiagnosticArray"}
+                               "/log_events": "diagnostic_msgs/msg/DiagnosticArray",
+                               "/battery": "sensor_msgs/msg/BatteryState"}
     msgs = decode_bag(bag)
     assert {t: len(v) for t, v in msgs.items()} == {"/imu": 883, "/odom": 354, "/motor_commands": 354,
-                                                    "/log_events": 26}
-    assert n == 883 + 354 + 354 + 26
+                                                    "/log_events": 26, "/battery": 354}
+    assert n == 883 + 354 + 354 + 26 + 354
     assert stamp_ns(msgs["/imu"][0].header.stamp) == imp.log.imu_t_us[0] * 1000      # the log's own stamps
     _, f, q = imu_from_msg(msgs["/imu"][0])
     assert f[0, 2] == pytest.approx(-9.81, abs=0.05)    # on the ground: specific force -g along FRD z
@@ -288,3 +290,110 @@ def test_no_rebuild_keeps_the_logged_output_and_says_so():
     np.testing.assert_array_equal(imp.u, imp.cmap.normalize(imp.log.outputs))
     assert [p.motor for p in imp.passthrough] == [1]
     assert any("kept as logged (--no-rebuild)" in s for s in imp.lines)
+
+
+# ------------------------------------------------------------------ the battery voltage
+def _bat_records(path):
+    """BAT (instance 0) TimeUS and Volt read with pymavlink directly, not through the importer."""
+    from pymavlink import DFReader
+    log = DFReader.DFReader_binary(str(path), zero_time_base=False)
+    out = []
+    while (m := log.recv_match(type=["BAT"])) is not None:
+        if int(getattr(m, "Instance", getattr(m, "Inst", 0))) == 0:
+            out.append((int(m.TimeUS), float(m.Volt)))
+    return np.array(out)
+
+
+def test_real_quad_battery_is_in_the_bag_with_the_logs_voltages(tmp_path):
+    from pifdi_estimators.params import load_params
+    from pifdi_estimators.ros.conversions import stamp_ns
+    from pifdi_estimators.thrust_curve import battery_thrust_scale
+    from pifdi_sim.graph.bags import decode_bag
+    path = need(REAL / "hover_good_1.bin")
+    imp = importer.import_log(path)
+    bag, params = tmp_path / "q", tmp_path / "q_vehicle.yaml"
+    importer.write_outputs(imp, bag, params)
+    msgs = decode_bag(bag, ["/battery", "/motor_commands"])
+    bat = _bat_records(path)
+    assert len(msgs["/battery"]) == len(bat) == 947
+    np.testing.assert_array_equal([stamp_ns(m.header.stamp) for m in msgs["/battery"]], bat[:, 0] * 1000)
+    np.testing.assert_array_equal([m.voltage for m in msgs["/battery"]], bat[:, 1].astype(np.float32))
+    assert bat[0, 1] == pytest.approx(12.52, abs=0.01) and bat[:, 1].min() == pytest.approx(11.03, abs=0.01)
+    # no compensation (MOT_BAT_VOLT_MAX 0): the median of the first 5 s of flight, to 0.01 V
+    t, u = imp.log.out_t_us, imp.u
+    t0 = t[np.argmax(np.all(u > 0.05, axis=1))]
+    first = bat[(bat[:, 0] >= t0) & (bat[:, 0] <= t0 + 5e6), 1]
+    v_ref = load_params([params])["thrust_curve.reference_voltage_v"]
+    assert v_ref == round(float(np.median(first)), 2) == 11.54
+    # thrust_n: f_max s(V) c(u), V the latest voltage at or before the command
+    k = 500
+    v = bat[np.searchsorted(bat[:, 0], t[k], side="right") - 1, 1]
+    f_max = importer.max_thrust_n(imp.params)
+    expect = f_max * battery_thrust_scale(v, v_ref, 0.35) * imp.cmap.thrust_fraction(u[k])
+    np.testing.assert_allclose(msgs["/motor_commands"][k].thrust_n, expect, rtol=1e-6)
+    line = next(s for s in importer.summary(imp, bag, params, 0) if "reference_voltage_v" in s)
+    assert "11.54 V: median of the first 5 s of flight" in line
+
+
+def _hover_ratio_drift(imp, scale):
+    """Last over first 10 s of flight of the median N (-a_z) / (g s sum t_i), minus 1."""
+    log, t, u = imp.log, imp.log.out_t_us, imp.u
+    fly = np.all(u > 0.05, axis=1)
+    k = np.clip(np.searchsorted(log.imu_t_us, t), 0, len(log.imu_t_us) - 1)
+    ratio = np.where(fly, -log.accel[k, 2], np.nan) / np.sum(imp.cmap.thrust_fraction(u), axis=1) / scale
+    tf = t[fly]
+    first = np.nanmedian(ratio[fly & (t <= tf[0] + 10e6)])
+    last = np.nanmedian(ratio[fly & (t >= tf[-1] - 10e6)])
+    return last / first - 1.0
+
+
+def test_voltage_scaling_steadies_the_real_quads_hover_thrust_ratio():
+    """Without battery compensation the same command gives less thrust as the voltage falls:
+    with s(V) divided out the hover thrust ratio stays (hover_good_1: -7.9 % -> -2.1 % over the
+    flight) and thrust_to_weight is the thrust at the reference voltage (2.64 -> 2.76)."""
+    imp = importer.import_log(need(REAL / "hover_good_1.bin"))
+    s = imp.thrust_scale
+    assert s.min() < 0.95 < 1.1 < s.max()               # 12.52 V on the ground, 11.0 V at the end
+    without, with_s = _hover_ratio_drift(imp, 1.0), _hover_ratio_drift(imp, s)
+    assert without < -0.06 and abs(with_s) < 0.03, (without, with_s)
+    tw0 = importer.thrust_to_weight(imp.log, imp.cmap, imp.u, None)
+    assert imp.params["airframe.thrust_to_weight"] == pytest.approx(
+        importer.thrust_to_weight(imp.log, imp.cmap, imp.u, None, s), abs=1e-4)
+    assert imp.params["airframe.thrust_to_weight"] > tw0 * 1.03
+
+
+def test_sitl_reference_is_mot_bat_volt_max_and_no_warning_is_left():
+    imp = importer.import_log(need(SITL / "hexa-x_m1.bin"))
+    assert imp.log.params["MOT_BAT_VOLT_MAX"] == pytest.approx(12.8)
+    assert imp.params["thrust_curve.reference_voltage_v"] == 12.8
+    assert not any("MOT_BAT_VOLT_MAX" in s and "not undone" in s for s in imp.cmap.notes + imp.lines)
+    assert "MOT_BAT_VOLT_MAX 12.8 V" in imp.battery_line
+    np.testing.assert_allclose(imp.thrust_scale, 0.9729, atol=1e-4)        # SITL's 12.588 V throughout
+
+
+def test_px4_battery_status_voltage_is_imported(tmp_path):
+    from pifdi_sim.graph.bags import decode_bag
+    imp = importer.import_log(need(PX4 / "TestCase_1_1000000000.ulg"))
+    log = imp.log
+    assert log.sources["battery"] == "battery_status voltage_v" and len(log.bat_t_us) == 182
+    assert log.bat_voltage_v.max() == pytest.approx(16.2, abs=0.01)
+    assert 15.3 < imp.params["thrust_curve.reference_voltage_v"] < 16.2
+    importer.write_outputs(imp, tmp_path / "px4", tmp_path / "px4_vehicle.yaml")
+    got = decode_bag(tmp_path / "px4", ["/battery"])["/battery"]
+    np.testing.assert_array_equal([m.voltage for m in got], log.bat_voltage_v.astype(np.float32))
+
+
+def test_a_log_without_voltage_gets_no_battery_input_and_says_so(tmp_path, monkeypatch):
+    from pifdi_sim.graph.bags import bag_topics
+    from pifdi_sim.logs import ardupilot
+    monkeypatch.setattr(ardupilot, "_battery", lambda recs, log: None)    # as a log without BAT
+    imp = importer.import_log(need(REAL / "hover_good_1.bin"))
+    assert imp.params["thrust_curve.reference_voltage_v"] == 0.0
+    np.testing.assert_array_equal(imp.thrust_scale, 1.0)
+    assert imp.params["airframe.thrust_to_weight"] == round(
+        importer.thrust_to_weight(imp.log, imp.cmap, imp.u, None), 4)
+    bag = tmp_path / "nob"
+    importer.write_outputs(imp, bag, tmp_path / "nob_vehicle.yaml")
+    assert "/battery" not in bag_topics(bag)
+    assert any("reference_voltage_v 0: no battery voltage in the log" in s
+               for s in importer.summary(imp, bag, tmp_path / "nob_vehicle.yaml", 0))

@@ -6,6 +6,8 @@ Inputs, by message (the lowest IMU instance and the lowest EKF core, or the firs
 * attitude: ``XKQ`` (EKF3) or ``NKQ`` (EKF2) Q1..Q4, else ``AHR2`` Q1..Q4 (w, x, y, z, body FRD -> NED);
 * velocity / position: ``XKF1`` (EKF3) or ``NKF1`` (EKF2) VN, VE, VD, PN, PE, PD (NED);
 * outputs: ``RCOU`` C1..C14 [PWM us], one column per servo channel;
+* battery: ``BAT`` Volt [V] (the measured voltage, not the resting estimate VoltR), Curr
+  [A], instance 0 (else the lowest); none when the log has no BAT;
 * events: ``MSG`` texts, ``EV`` ids, ``ERR`` subsystem / code, ``MODE`` changes and the
   parameter changes after the start (``PARM``).
 """
@@ -33,7 +35,7 @@ ERR_SUBSYSTEMS = {1: "MAIN", 2: "RADIO", 3: "COMPASS", 4: "OPTFLOW", 5: "FAILSAF
                   17: "FAILSAFE_EKFINAV", 18: "BARO", 19: "CPU", 20: "FAILSAFE_ADSB", 21: "TERRAIN",
                   22: "NAVIGATION", 23: "FAILSAFE_TERRAIN", 24: "EKF_PRIMARY", 25: "THRUST_LOSS_CHECK",
                   26: "FAILSAFE_SENSORS", 27: "FAILSAFE_LEAK", 28: "PILOT_INPUT", 29: "FAILSAFE_VIBE"}
-WANTED = ["IMU", "XKQ", "NKQ", "AHR2", "XKF1", "NKF1", "RCOU", "PARM", "MSG", "EV", "ERR", "MODE"]
+WANTED = ["IMU", "XKQ", "NKQ", "AHR2", "XKF1", "NKF1", "RCOU", "BAT", "PARM", "MSG", "EV", "ERR", "MODE"]
 N_RCOU = 14
 
 
@@ -62,10 +64,25 @@ def read_dataflash(path) -> FlightLog:
     to, out = sorted_unique(_col(rc, "TimeUS"), _cols(rc, chans))
     version = next((m["Message"] for _, m in rows["MSG"] if str(m["Message"]).startswith(("ArduCopter", "Ardu"))),
                    "ArduPilot")
-    return FlightLog(autopilot="ardupilot", path=path, version=version, params=params, param_changes=changes,
-                     imu_t_us=t, gyro=gyro, accel=acc, att_t_us=ta, att_q=q, vel_t_us=tv, vel_ned=v, pos_ned=p,
-                     out_t_us=to, outputs=out.astype(float), output_kind="pwm", events=_events(rows, changes),
-                     sources={"imu": imu_src, "attitude": att_src, "velocity": vel_src, "outputs": "RCOU"})
+    log = FlightLog(autopilot="ardupilot", path=path, version=version, params=params, param_changes=changes,
+                    imu_t_us=t, gyro=gyro, accel=acc, att_t_us=ta, att_q=q, vel_t_us=tv, vel_ned=v, pos_ned=p,
+                    out_t_us=to, outputs=out.astype(float), output_kind="pwm", events=_events(rows, changes),
+                    sources={"imu": imu_src, "attitude": att_src, "velocity": vel_src, "outputs": "RCOU"})
+    _battery(rows["BAT"], log)
+    return log
+
+
+def _battery(recs, log: FlightLog) -> None:
+    """``BAT`` Volt, Curr of instance 0 (the lowest logged) into ``log.bat_*``; nothing without BAT."""
+    recs = [d for _, d in recs if "Volt" in d]
+    if not recs:
+        return
+    inst = [int(d.get("Instance", d.get("Inst", 0))) for d in recs]
+    sel = [d for d, i in zip(recs, inst) if i == min(inst)]
+    log.bat_t_us, log.bat_voltage_v, log.bat_current_a = sorted_unique(
+        _col(sel, "TimeUS"), np.array([float(d["Volt"]) for d in sel]),
+        np.array([float(d.get("Curr", np.nan)) for d in sel]))
+    log.sources["battery"] = f"BAT[{min(inst)}]" if len(set(inst)) > 1 else "BAT"
 
 
 def _collect(path: Path) -> dict[str, list]:

@@ -18,7 +18,8 @@ class FlightLog:
 
     Frames: gyro and specific force body FRD; ``att_q`` (w, x, y, z) rotates body FRD into
     NED; velocity and position NED. ``outputs`` are the motor outputs as logged, one column
-    per output channel (``output_kind`` ``pwm`` [us] or ``normalized`` [0, 1])."""
+    per output channel (``output_kind`` ``pwm`` [us] or ``normalized`` [0, 1]). ``bat_*``: the
+    battery's voltage [V] and current [A, nan when not logged] as logged (none: empty)."""
 
     autopilot: str                      # "ardupilot" | "px4"
     path: Path
@@ -39,6 +40,9 @@ class FlightLog:
     events: list[tuple[int, str, str, str]] = field(default_factory=list)  # (t_us, level, source, text)
     sources: dict[str, str] = field(default_factory=dict)   # input -> the log message it came from
     notes: list[str] = field(default_factory=list)
+    bat_t_us: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    bat_voltage_v: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    bat_current_a: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def rates_hz(self) -> dict[str, float]:
         """Median-interval rate of each input series [Hz]."""

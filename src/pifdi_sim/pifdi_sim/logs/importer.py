@@ -3,9 +3,10 @@ vehicle params file, for ``pifdi-replay BAG --params BAG_vehicle.yaml``.
 
 The bag (rosbag2 MCAP, pifdi's bag writer) holds the estimators' inputs at their own log
 stamps — ``/imu`` (with the attitude), ``/odom``, ``/motor_commands`` (normalised, pifdi's
-motor order) — and the log's events on ``/log_events``. The params file (ROS 2,
-``/**: ros__parameters``) holds the geometry and the output normalisation derived from
-the log's parameters, the edge options a replay of autopilot data needs (command_source
+motor order), ``/battery`` (the voltage, when logged) — and the log's events on
+``/log_events``. The params file (ROS 2, ``/**: ros__parameters``) holds the geometry and
+the output normalisation derived from the log's parameters, the reference battery voltage
+(logs/battery.py), the edge options a replay of autopilot data needs (command_source
 motors, normalized commands, sync_mode latest) and fdi.rate_hz = the IMU rate; mass,
 inertia and arm length are not in the logs: from ``--vehicle FILE``, else stated guesses.
 An unsupported file, a missing message or an unsupported frame: one line, exit 2.
@@ -42,6 +43,8 @@ class Imported:
     guess_source: str = ""              # ... of this default vehicle (vehicle.DEFAULT_VEHICLE)
     passthrough: list = field(default_factory=list)
     lines: list[str] = field(default_factory=list)
+    thrust_scale: np.ndarray | None = None      # (n_out,) battery s(V) at the command stamps
+    battery_line: str = ""                      # the summary's reference-voltage line
 
 
 def read_log(path) -> FlightLog:
@@ -73,8 +76,12 @@ def import_log(path, vehicle_file=None, rebuild: bool = True) -> Imported:
     if log.autopilot == "ardupilot":
         _rebuild_passthrough(imp, rebuild)
     t_end = min([p.t_on_us for p in imp.passthrough], default=None)
-    imp.params, imp.guessed, imp.guess_source = vehicle_params(log, cmap, vehicle_file,
-                                                               thrust_to_weight(log, cmap, imp.u, t_end))
+    from . import battery
+    v_ref, how = battery.reference_voltage(log, imp.u)
+    imp.thrust_scale = battery.scale_at(log, v_ref, cmap.linear_fraction, log.out_t_us)
+    imp.battery_line = battery.summary_line(log, v_ref, how, imp.thrust_scale)
+    tw = thrust_to_weight(log, cmap, imp.u, t_end, imp.thrust_scale)
+    imp.params, imp.guessed, imp.guess_source = vehicle_params(log, cmap, vehicle_file, tw, v_ref)
     return imp
 
 
@@ -103,23 +110,26 @@ def _airframe_only(params: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in params.items() if k.startswith("airframe.")}
 
 
-def thrust_to_weight(log: FlightLog, cmap: CommandMap, u: np.ndarray, t_end_us: int | None) -> float | None:
+def thrust_to_weight(log: FlightLog, cmap: CommandMap, u: np.ndarray, t_end_us: int | None,
+                     scale: np.ndarray | None = None) -> float | None:
     """Total maximum thrust over weight measured on the log: the median, over the samples with
-    every motor above 5 % (in flight) before ``t_end_us``, of N (-a_z) / (g sum_i t_i), with a_z
-    the body-z specific force (IMU, nearest sample) and t_i the thrust fractions (mass-free:
-    sum_i f_i = m (-a_z)). None with fewer than 20 such samples."""
+    every motor above 5 % (in flight) before ``t_end_us``, of N (-a_z) / (g s sum_i t_i), with a_z
+    the body-z specific force (IMU, nearest sample), t_i the thrust fractions (mass-free:
+    sum_i f_i = m (-a_z)) and s the battery's thrust scale s(V) at each command (``scale``, per
+    output sample; None: 1), so it is the thrust at the reference voltage. None with fewer than
+    20 such samples."""
     t = log.out_t_us
     keep = np.all(u > 0.05, axis=1) & (t < t_end_us if t_end_us is not None else True)
     if keep.sum() < 20:
         return None
     k = np.clip(np.searchsorted(log.imu_t_us, t[keep]), 0, len(log.imu_t_us) - 1)
-    total = np.sum(cmap.thrust_fraction(u[keep]), axis=1)
+    total = np.sum(cmap.thrust_fraction(u[keep]), axis=1) * (1.0 if scale is None else scale[keep])
     ratio = cmap.n_motors * -log.accel[k, 2] / (9.81 * total)
     return float(max(1.0, np.median(ratio)))
 
 
-def vehicle_params(log: FlightLog, cmap: CommandMap, vehicle_file=None,
-                   tw: float | None = None) -> tuple[dict[str, Any], list[str], str]:
+def vehicle_params(log: FlightLog, cmap: CommandMap, vehicle_file=None, tw: float | None = None,
+                   reference_voltage_v: float = 0.0) -> tuple[dict[str, Any], list[str], str]:
     """(flat params, names that are guesses, the default vehicle they come from): log-derived
     values, then the user's --vehicle file."""
     p: dict[str, Any] = {"airframe.geometry": cmap.geometry}
@@ -128,7 +138,8 @@ def vehicle_params(log: FlightLog, cmap: CommandMap, vehicle_file=None,
     p.update(rate_matched(p["fdi.rate_hz"]))
     p.update({"input_frame": "frd_ned", "command_source": "motors", "motor_command_units": "normalized",
               "sync_mode": "latest", "sync_max_age_s": sync_max_age_s(log),
-              "thrust_curve.linear_fraction": round(cmap.linear_fraction, 6), "thrust_curve.max_thrust_n": 0.0})
+              "thrust_curve.linear_fraction": round(cmap.linear_fraction, 6), "thrust_curve.max_thrust_n": 0.0,
+              "thrust_curve.reference_voltage_v": float(reference_voltage_v)})
     if tw is not None:
         p["airframe.thrust_to_weight"] = round(tw, 4)
     which, guesses = default_vehicle(log)
@@ -161,7 +172,7 @@ def _read_vehicle_file(path) -> dict[str, Any]:
 def write_outputs(imp: Imported, bag: Path, params_out: Path, force: bool = False) -> int:
     """Write the params file (validated) and the bag; returns the bag's message count."""
     from ..graph.bags import write_bag
-    from .messages import event_records, imu_records, motor_records, odom_records
+    from .messages import battery_records, event_records, imu_records, motor_records, odom_records
     if bag.exists():
         if not force:
             raise LogImportError(f"{bag} exists (use --force to overwrite)")
@@ -169,9 +180,11 @@ def write_outputs(imp: Imported, bag: Path, params_out: Path, force: bool = Fals
     write_params(imp, params_out)
     f_max = max_thrust_n(imp.params)
     thrust = f_max * imp.cmap.thrust_fraction(imp.u)
-    # held inputs first: at an equal stamp the bag gives odometry and commands before the IMU sample
-    records = [*odom_records(imp.log), *motor_records(imp.log.out_t_us, imp.u, thrust), *imu_records(imp.log),
-               *event_records(imp.log)]
+    if imp.thrust_scale is not None:
+        thrust = thrust * imp.thrust_scale[:, None]
+    # held inputs first: at an equal stamp the bag gives odometry, voltage and commands before the IMU sample
+    records = [*odom_records(imp.log), *battery_records(imp.log), *motor_records(imp.log.out_t_us, imp.u, thrust),
+               *imu_records(imp.log), *event_records(imp.log)]
     run_info = {"scenario": imp.log.path.stem, "params": imp.params,
                 "source": {"log": str(imp.log.path.resolve()), "autopilot": imp.log.autopilot,
                            "version": imp.log.version, "inputs": imp.log.sources,
@@ -231,12 +244,16 @@ def summary(imp: Imported, bag: Path, params_out: Path, n: int) -> list[str]:
            "(velocity rotated into the body frame)",
            f"  /motor_commands {len(log.out_t_us):6d} msgs {r['outputs']:7.2f} Hz  {log.sources['outputs']} "
            f"channels {[c + 1 for c in cmap.channels]} -> motors 1..{cmap.n_motors}; {rng} -> normalized",
+           *_battery_topic_line(log),
            f"  /log_events     {len(log.events):6d} msgs",
            f"  geometry {cmap.geometry}; thrust_curve.linear_fraction {cmap.linear_fraction:.4f}; "
            f"sync_mode latest, sync_max_age_s {p['sync_max_age_s']:g}; fdi.rate_hz {p['fdi.rate_hz']:g}"]
+    if imp.battery_line:
+        out.append("  " + imp.battery_line)
     if "airframe.thrust_to_weight" in p:
+        at = " at the reference voltage" if p.get("thrust_curve.reference_voltage_v", 0.0) > 0 else ""
         out.append(f"  airframe.thrust_to_weight {p['airframe.thrust_to_weight']:g}: measured on the log (IMU z "
-                   "specific force against the commands, in flight, before any injection)")
+                   f"specific force against the commands{at}, in flight, before any injection)")
     out += ["  " + s for s in cmap.notes + imp.lines]
     if imp.guessed:
         out.append("  GUESSES (not in the log; give --vehicle FILE): "
@@ -246,6 +263,14 @@ def summary(imp: Imported, bag: Path, params_out: Path, n: int) -> list[str]:
     out += [f"  bag    -> {bag} ({n} messages, MCAP)", f"  params -> {params_out} (validated)",
             f"  replay: pifdi-replay {bag} --in-process --params {params_out}"]
     return out
+
+
+def _battery_topic_line(log: FlightLog) -> list[str]:
+    from .common import rate_hz
+    if not len(log.bat_t_us):
+        return []
+    return [f"  /battery        {len(log.bat_t_us):6d} msgs {rate_hz(log.bat_t_us):7.2f} Hz  "
+            f"{log.sources.get('battery', '')} (voltage, current)"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -9,8 +9,11 @@ Every message carries its own log stamp (``t_us`` * 1000 ns since the autopilot'
   the attitude at the velocity stamp, the velocity rotated into the body frame (nav_msgs'
   convention, what ``velocity_ned_from_odom`` reads back) and the gyro nearest in time;
 * ``/motor_commands`` (pifdi_msgs/MotorCommands, ``base_link_frd``): ``normalized`` u in
-  [0, 1] in pifdi's motor order, ``thrust_n`` = f_max (a u + (1 - a) u^2) with the params
-  file's f_max;
+  [0, 1] in pifdi's motor order, ``thrust_n`` = f_max s(V) (a u + (1 - a) u^2) with the params
+  file's f_max (s(V) of the latest voltage at or before the command: 1 without a reference
+  voltage);
+* ``/battery`` (sensor_msgs/BatteryState): the logged voltage and current (nan when not
+  logged), the other measurements nan (unknown), ``present`` true;
 * ``/log_events`` (diagnostic_msgs/DiagnosticArray, one status a message): the log's events,
   level OK / WARN / ERROR, name ``<autopilot>: <source>``, message = the text.
 """
@@ -24,7 +27,8 @@ from .common import FlightLog, rotate_ned_to_body, slerp_at
 
 FRAME_BODY, FRAME_WORLD = "base_link_frd", "map_ned"
 TOPICS = {"/imu": "sensor_msgs/msg/Imu", "/odom": "nav_msgs/msg/Odometry",
-          "/motor_commands": "pifdi_msgs/msg/MotorCommands", "/log_events": "diagnostic_msgs/msg/DiagnosticArray"}
+          "/motor_commands": "pifdi_msgs/msg/MotorCommands", "/log_events": "diagnostic_msgs/msg/DiagnosticArray",
+          "/battery": "sensor_msgs/msg/BatteryState"}
 
 
 def _stamp(t_us: int):
@@ -82,6 +86,19 @@ def motor_records(t_us: np.ndarray, u: np.ndarray, thrust_n: np.ndarray) -> Iter
         m.normalized = [float(x) for x in u[k]]
         m.thrust_n = [float(x) for x in thrust_n[k]]
         yield "/motor_commands", TOPICS["/motor_commands"], int(t) * 1000, serialize_message(m)
+
+
+def battery_records(log: FlightLog) -> Iterator[tuple[str, str, int, bytes]]:
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import BatteryState
+    nan = float("nan")
+    m = BatteryState(temperature=nan, charge=nan, capacity=nan, design_capacity=nan, percentage=nan, present=True,
+                     power_supply_status=BatteryState.POWER_SUPPLY_STATUS_UNKNOWN)
+    m.header.frame_id = FRAME_BODY
+    for k, t in enumerate(log.bat_t_us):
+        m.header.stamp = _stamp(t)
+        m.voltage, m.current = float(log.bat_voltage_v[k]), float(log.bat_current_a[k])
+        yield "/battery", TOPICS["/battery"], int(t) * 1000, serialize_message(m)
 
 
 def event_records(log: FlightLog) -> Iterator[tuple[str, str, int, bytes]]:

@@ -7,6 +7,8 @@ Inputs, by topic (instance 0):
 * ``vehicle_local_position`` vx, vy, vz, x, y, z (NED);
 * outputs: ``actuator_motors`` control[i] (normalised [0, 1], PX4 >= 1.13) when logged,
   else ``actuator_outputs`` output[i] [PWM us];
+* battery: ``battery_status`` voltage_v [V] (else voltage_filtered_v), current_a [A]; none
+  when not logged;
 * events: the logged messages (``[module] text`` with their level), navigation-state,
   arming and failsafe changes of ``vehicle_status``, failure-detector flags, and changes of
   a fault-injection topic when one is logged (RflySim's ``rfly_ctrl_lxl``).
@@ -53,11 +55,25 @@ def read_ulog(path) -> FlightLog:
     info = ulog.msg_info_dict
     sw = str(info.get("ver_sw", ""))[:8]
     version = f"PX4 {_release(info.get('ver_sw_release'))} ({info.get('ver_hw', '')}, {sw})"
-    return FlightLog(autopilot="px4", path=path, version=version, params=params, param_changes=changes,
-                     imu_t_us=t, gyro=gyro, accel=acc, att_t_us=ta, att_q=q, vel_t_us=tv, vel_ned=v, pos_ned=p,
-                     out_t_us=to, outputs=out, output_kind=kind, events=_events(ulog, changes),
-                     sources={"imu": "sensor_combined", "attitude": "vehicle_attitude",
-                              "velocity": "vehicle_local_position", "outputs": out_src})
+    log = FlightLog(autopilot="px4", path=path, version=version, params=params, param_changes=changes,
+                    imu_t_us=t, gyro=gyro, accel=acc, att_t_us=ta, att_q=q, vel_t_us=tv, vel_ned=v, pos_ned=p,
+                    out_t_us=to, outputs=out, output_kind=kind, events=_events(ulog, changes),
+                    sources={"imu": "sensor_combined", "attitude": "vehicle_attitude",
+                             "velocity": "vehicle_local_position", "outputs": out_src})
+    _battery(ulog, log)
+    return log
+
+
+def _battery(ulog, log: FlightLog) -> None:
+    """``battery_status`` (instance 0) voltage_v (else voltage_filtered_v), current_a into ``log.bat_*``."""
+    d = _dataset(ulog, "battery_status")
+    key = next((k for k in ("voltage_v", "voltage_filtered_v") if d is not None and k in d), None)
+    if key is None or len(d["timestamp"]) == 0:
+        return
+    cur = np.asarray(d["current_a"], dtype=float) if "current_a" in d else np.full(len(d["timestamp"]), np.nan)
+    log.bat_t_us, log.bat_voltage_v, log.bat_current_a = sorted_unique(
+        d["timestamp"], np.asarray(d[key], dtype=float), cur)
+    log.sources["battery"] = f"battery_status {key}"
 
 
 def _release(v) -> str:

@@ -7,7 +7,7 @@ Output -> command (``motor_commands.normalized`` = u, thrust f = f_max (a u + (1
   when those are 0, as ArduPilot does), then ``u = (act - MOT_SPIN_MIN) / (MOT_SPIN_MAX -
   MOT_SPIN_MIN)`` clipped to [0, 1] (the inverse of AP_MotorsMulticopter's thrust-to-actuator
   map), and a = 1 - MOT_THST_EXPO. Battery-voltage compensation (MOT_BAT_VOLT_MAX > 0) is
-  not undone.
+  modelled by the thrust's battery scale against MOT_BAT_VOLT_MAX (logs/battery.py).
 * PX4: ``actuator_motors`` control is u already (relative thrust; a = 1, the thrust model
   THR_MDL_FAC is applied after it); ``actuator_outputs`` PWM: ``u = (pwm - PWM_MIN) / (PWM_MAX -
   PWM_MIN)`` (PWM_MAIN_MINn/MAXn per channel, else PWM_MIN/MAX, else 1000/2000) and
@@ -141,9 +141,6 @@ def ardupilot_map(log: FlightLog) -> CommandMap:
         notes.append(f"MOT_PWM_MIN/MAX are 0: PWM range from RC3_MIN/MAX ({lo:g}-{hi:g})")
     expo = float(p.get("MOT_THST_EXPO", 0.65))
     a = _linear_fraction(1.0 - expo, f"1 - MOT_THST_EXPO ({expo:g})", notes)
-    if p.get("MOT_BAT_VOLT_MAX", 0.0) > 0:
-        notes.append(f"MOT_BAT_VOLT_MAX {p['MOT_BAT_VOLT_MAX']:g} V: ArduPilot scales the outputs with the "
-                     "battery voltage; not undone (the thrust scale is then off by the voltage ratio)")
     logged = {"FRAME_CLASS": p["FRAME_CLASS"], "FRAME_TYPE": p.get("FRAME_TYPE", 1), "pwm_min": lo, "pwm_max": hi,
               "MOT_SPIN_MIN": p.get("MOT_SPIN_MIN", 0.15), "MOT_SPIN_MAX": p.get("MOT_SPIN_MAX", 0.95),
               "MOT_THST_EXPO": expo}
