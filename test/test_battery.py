@@ -215,3 +215,30 @@ def test_real_nodes_subscribe_battery_only_with_a_reference_voltage():
     assert subs.get("/battery") == "BatteryState"
     subs, _ = _node_topics(FaultIsolatorNode)
     assert "/battery" not in subs
+
+
+def test_in_process_replay_routes_battery_from_the_bag(tmp_path):
+    """A bag with /imu, /motor_commands and /battery through pifdi-replay's in-process
+    estimators: the DOB's disturbance halves after the voltage that halves the scale; the
+    same bag with the reference voltage 0 ignores /battery."""
+    from rclpy.serialization import serialize_message
+    from pifdi_sim.graph.bags import write_bag
+    from pifdi_sim.graph.replay import analyse_bag
+    rate, recs = 100.0, []
+    for k in range(200):                               # 2 s; the voltage falls at 1 s
+        t, ns = k / rate, int(round(k / rate * 1e9))
+        if k in (0, 100):
+            recs.append(("/battery", "sensor_msgs/msg/BatteryState", ns,
+                         serialize_message(_battery(t, 12.0 if k == 0 else 12.0 * V_HALF))))
+        recs.append(("/motor_commands", "pifdi_msgs/msg/MotorCommands", ns, serialize_message(_motors(t, U))))
+        recs.append(("/imu", "sensor_msgs/msg/Imu", ns, serialize_message(_imu(t))))
+    write_bag(tmp_path / "b", recs)
+    params = {**_params(), "fdi.rate_hz": rate, "dob.tau_s": 0.05}
+    on = analyse_bag(tmp_path / "b", params, opts=_opts())["disturbance"]
+    off = analyse_bag(tmp_path / "b", params, opts=_opts(v_ref=0.0))["disturbance"]
+
+    def roll(d, k):
+        return d[int(round(k / rate * 1e9))].wrench.torque.x
+    assert len(on) == len(off) == 200
+    assert roll(on, 99) == pytest.approx(roll(off, 99), abs=1e-9) and abs(roll(off, 99)) > 0.1
+    assert roll(on, 199) == pytest.approx(0.5 * roll(off, 199), rel=1e-6)
