@@ -52,6 +52,27 @@ class FdiConfig:
                                      "needs one value per schedule_airspeed_m_s entry")
             if np.any(np.diff(sx) <= 0):
                 raise ParameterError("detector.schedule_airspeed_m_s", "must be strictly increasing")
+        self._check_rate()
+
+    def _check_rate(self) -> None:
+        """Refuse time constants and bandwidths the estimator rate ``fdi.rate_hz`` cannot
+        resolve: a DOB Q-filter faster than one sample, a wind-EKF bandwidth above the
+        Nyquist rate pi * rate_hz [rad/s] (the discrete filter's gain saturates there)."""
+        rate = self.fdi.rate_hz
+        dt = 1.0 / rate
+        tau = self.dob.tau_s
+        if tau < dt * (1 - 1e-9):
+            raise ParameterError("dob.tau_s", f"{tau:g} s is shorter than one sample at fdi.rate_hz {rate:g} Hz "
+                                              f"({dt:.3f} s): the observer cannot follow it; "
+                                              f"set dob.tau_s >= {_ceil3(dt):g}")
+        nyquist = np.pi * rate
+        for name in ("bandwidth_rad_s", "vertical_bandwidth_rad_s"):
+            bw = getattr(self.wind_ekf, name)
+            if bw > nyquist * (1 + 1e-9):
+                raise ParameterError(f"wind_ekf.{name}",
+                                     f"{bw:g} rad/s is above the Nyquist rate at fdi.rate_hz {rate:g} Hz "
+                                     f"(pi * rate = {nyquist:.1f} rad/s): the sampled filter cannot reach it; "
+                                     f"set wind_ekf.{name} <= {np.floor(nyquist * 10) / 10:g}")
 
     def replace(self, **changes: Any) -> "FdiConfig":
         """A copy with some parameters changed, by dotted name: ``replace(**{"dob.tau_s": 0.03})``."""
@@ -68,3 +89,9 @@ class FdiConfig:
     def needs_air_data(self) -> bool:
         """The isolator needs the wind stage's airspeed and thrust deficit (air_data)."""
         return self.detector.threshold_mode != "fixed" or self.isolation.sign_test
+
+
+def _ceil3(x: float) -> float:
+    """x > 0 rounded up to 3 significant digits (a bound that still passes its check)."""
+    step = 10.0 ** (np.floor(np.log10(x)) - 2)
+    return float(np.ceil(x / step - 1e-9) * step)
