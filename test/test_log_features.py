@@ -1,13 +1,37 @@
-"""Estimator features for real flight logs: the rate check (FdiConfig._check)."""
+"""Estimator features for real flight logs: the rate check and the severity fraction at an
+idle motor (pifdi_estimators.isolator, FdiConfig._check)."""
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from pifdi_estimators.airframe import build_airframe
+from pifdi_estimators.isolation import MixerIsolation
+from pifdi_estimators.isolator.complete_failure import COMPLETE_IDLE_FRACTION
+from pifdi_estimators.isolator.severity import loss_size_of
 from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
-from pifdi_estimators.pipeline import FdiConfig
+from pifdi_estimators.pipeline import FaultKind, FdiConfig, IsolatorStage
+
+DT = 0.002                                  # the default fdi.rate_hz, 500 Hz
+
 
 def _params(**overrides):
     return dict(load_params(default_param_files()), **overrides)
+
+
+def _cfg(**overrides) -> FdiConfig:
+    return FdiConfig.from_params(_params(**overrides))
+
+
+@pytest.fixture(scope="module")
+def af():
+    return build_airframe(_params())
+
+
+def _loss_moment(af, motor: int, size_n_m: float) -> np.ndarray:
+    """A residual (3,) [N m] of norm size_n_m along -m_motor: a loss on that motor."""
+    m = af.mixer[:, motor]
+    return -m / np.linalg.norm(m) * size_n_m
 
 
 # ---------------------------------------------------------------- rate check
@@ -35,3 +59,55 @@ def test_the_import_like_setting_and_the_shipped_presets_are_accepted():
     assert len(presets) >= 3
     for preset in presets:
         FdiConfig.from_params(load_params([*default_param_files(), str(preset)]))
+
+
+# ---------------------------------------------------------------- severity at an idle motor
+@pytest.mark.parametrize("f_idle_n", [0.0, 1e-6])
+@pytest.mark.parametrize("min_loss_n", [0.0, 2.0])
+def test_severity_fraction_at_an_idle_motor_is_finite_and_bounded(af, f_idle_n, min_loss_n):
+    """The declared motor commanded to ~0 (a logged output that is not the mixer's): the
+    fraction is taken against the floor (COMPLETE_IDLE_FRACTION of hover), never NaN or 1e6."""
+    stage = IsolatorStage(af, _cfg(**{"isolation.complete_failure_min_loss_n": min_loss_n}))
+    floor_n = COMPLETE_IDLE_FRACTION * af.hover_thrust_n
+    f_cmd = np.full((1, af.n_motors), af.hover_thrust_n)
+    f_cmd[0, 0] = f_idle_n
+    d = _loss_moment(af, 0, 0.5)[None]
+    fracs, sevs, kinds = [], [], []
+    for k in range(1500):
+        out = stage.step(k * DT, d, np.zeros((1, 3)), f_cmd)
+        if out.detected[0]:
+            fracs.append(out.severity_fraction[0])
+            sevs.append(out.severity_n[0])
+            kinds.append(out.fault_kind[0])
+    fracs, sevs = np.array(fracs), np.array(sevs)
+    assert len(fracs) > 200 and out.motor_idx[0] == 0
+    assert np.isfinite(fracs).all()
+    assert (np.abs(fracs) <= np.maximum(1.0, np.abs(sevs) / floor_n) * (1 + 1e-12)).all()
+    if min_loss_n > 0:          # a loss (too small to be complete): reported against the floor
+        assert set(kinds) == {FaultKind.LOSS}
+        np.testing.assert_allclose(fracs, sevs / floor_n, rtol=1e-12)
+    else:                       # "all of" an idle motor's thrust: complete, then held at 1
+        assert kinds[-1] == FaultKind.COMPLETE and fracs[-1] == 1.0
+
+
+def test_severity_fraction_above_the_floor_is_unchanged(af):
+    stage = IsolatorStage(af, _cfg())
+    f_cmd = np.full((1, af.n_motors), af.hover_thrust_n)
+    f_cmd[0, 0] = 0.5 * af.hover_thrust_n
+    d = _loss_moment(af, 0, 0.3)[None]
+    for k in range(1000):
+        out = stage.step(k * DT, d, np.zeros((1, 3)), f_cmd)
+    assert out.detected[0] and out.fault_kind[0] == FaultKind.LOSS
+    sev_n, frac = MixerIsolation(af.mixer).severity(stage.r_sev, out.motor_idx, stage.f_sev)
+    assert out.severity_fraction[0] == frac[0] and out.severity_n[0] == sev_n[0]
+
+
+def test_loss_size_floor_is_absent_at_zero(af):
+    iso = MixerIsolation(af.mixer)
+    assert loss_size_of(iso) == iso.severity                   # no floor: NaN at a zero thrust
+    r = _loss_moment(af, 0, 0.5)[None]
+    f = np.zeros((1, af.n_motors))
+    assert np.isnan(loss_size_of(iso)(r, np.array([0]), f)[1]).all()
+    sev_n, frac = loss_size_of(iso, 0.2)(r, np.array([0]), f)
+    assert frac[0] == sev_n[0] / 0.2
+    assert np.isnan(loss_size_of(iso, 0.2)(r, np.array([0]), None)[1]).all()   # no commands: no fraction

@@ -17,6 +17,17 @@ and eq. 7's fraction is the mean loss over the mean thrust of the same window::
     delta_f  = -(W r_bar) . (W m_i) / ||W m_i||^2    (weighted_projection: least squares)
     fraction = delta_f / f_bar,i
 
+The fraction is taken against a floor of the motor's thrust, ``f_floor`` [N] (the stage's:
+COMPLETE_IDLE_FRACTION of the hover thrust, the thrust below which a motor counts as no
+longer commanded)::
+
+    fraction = delta_f / max(f_i, f_floor)
+
+A motor commanded to about 0 (the allocation idles it, a logged output that is not the
+mixer's command) would otherwise give a fraction of 0 / 0 (NaN) or of a finite loss over a
+vanishing thrust (1e5). Above the floor nothing changes. The fraction is NaN only without
+motor commands (f_model None) or for a non-finite residual.
+
 The isolation is re-evaluated on r_bar (more evidence, same rule): i = argmax_i S_i(r_bar).
 Before the severity settles, and for vehicles with nothing detected, r_smooth and the
 modelled thrust of the moment are used instead.
@@ -28,10 +39,29 @@ import numpy as np
 from ..isolation import MixerIsolation, isolate
 
 
-def loss_size_of(iso: MixerIsolation):
+def loss_size_of(iso: MixerIsolation, f_floor_n: float = 0.0):
     """Eq. 7 (``iso`` without weights) or its weighted least-squares twin, as a function
-    ``(r (B,3) [N m], motor (B,), f_model (B,N) [N] or None) -> (delta_f (B,) [N], fraction (B,))``."""
-    return iso.severity if iso.weights is None else iso.severity_projection
+    ``(r (B,3) [N m], motor (B,), f_model (B,N) [N] or None) -> (delta_f (B,) [N], fraction (B,))``,
+    the fraction against max(f_model, ``f_floor_n`` [N]) (module docstring; 0: no floor, the
+    fraction is NaN where the thrust is not positive)."""
+    size = iso.severity if iso.weights is None else iso.severity_projection
+    if f_floor_n <= 0:
+        return size
+    return FlooredLossSize(size, f_floor_n)
+
+
+class FlooredLossSize:
+    """Eq. 7 (or its twin) ``size`` with the thrust floored at ``f_floor_n`` [N]."""
+
+    def __init__(self, size, f_floor_n: float):
+        self.size = size
+        self.f_floor_n = float(f_floor_n)
+
+    def __call__(self, r, motor, f_model):
+        """(delta_f (B,) [N], fraction (B,)) of residual r (B,3) [N m] for ``motor`` (B,)."""
+        if f_model is None:
+            return self.size(r, motor, None)
+        return self.size(r, motor, np.maximum(f_model, self.f_floor_n))
 
 
 class SettledSeverity:

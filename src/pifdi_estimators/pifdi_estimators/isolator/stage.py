@@ -29,7 +29,7 @@ from ..fault_kind import FaultKind
 from ..isolation import MixerIsolation, _row_norm, isolate
 from ..rotor import RotorLag
 from .clock import SampleClock
-from .complete_failure import CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
+from .complete_failure import COMPLETE_IDLE_FRACTION, CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
 from .residual import make_smoother, make_wind_moment
 from .saturation import CompleteSignatureExemption, SaturationGuard
 from .severity import SettledSeverity, loss_size_of
@@ -84,7 +84,7 @@ class IsolatorStage:
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
         self.smoother = make_smoother(cfg.isolation)
         self._isolation = iso = MixerIsolation(af.mixer, self._iso_weights)
-        self._loss_size = loss_size_of(iso)
+        self._loss_size = loss_size_of(iso, COMPLETE_IDLE_FRACTION * af.hover_thrust_n)
         self.complete_test = CompleteFailureTest(cfg.isolation)
         self.saturation = self._make_saturation_guard()
         self.severity = SettledSeverity(cfg.isolation, iso, B, af.n_motors)
