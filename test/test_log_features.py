@@ -1,5 +1,5 @@
-"""Estimator features for real flight logs: the rate check and the severity fraction at an
-idle motor (pifdi_estimators.isolator, FdiConfig._check)."""
+"""Estimator features for real flight logs: the trim, the rate check and the severity
+fraction at an idle motor (pifdi_estimators.isolator, FdiConfig._check)."""
 from pathlib import Path
 
 import numpy as np
@@ -8,11 +8,13 @@ import pytest
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.isolation import MixerIsolation
 from pifdi_estimators.isolator.complete_failure import COMPLETE_IDLE_FRACTION
+from pifdi_estimators.isolator.residual import ConstantTrim, NoTrim
 from pifdi_estimators.isolator.severity import loss_size_of
 from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
-from pifdi_estimators.pipeline import FaultKind, FdiConfig, IsolatorStage
+from pifdi_estimators.pipeline import FaultKind, FdiConfig, FdiPipeline, FdiSample, IsolatorStage
 
 DT = 0.002                                  # the default fdi.rate_hz, 500 Hz
+TRIM = np.array([0.25, -0.15, 0.05])        # [N m], norm 0.30 > the default threshold 0.2327
 
 
 def _params(**overrides):
@@ -32,6 +34,45 @@ def _loss_moment(af, motor: int, size_n_m: float) -> np.ndarray:
     """A residual (3,) [N m] of norm size_n_m along -m_motor: a loss on that motor."""
     m = af.mixer[:, motor]
     return -m / np.linalg.norm(m) * size_n_m
+
+
+# ---------------------------------------------------------------- trim
+def _hover_with_moment(af, cfg, moment_n_m, n: int = 1000):
+    """FdiPipeline on a vehicle held still at hover while the motors command -moment: the
+    DOB reads a constant external moment ``moment_n_m`` (3,) FRD. Returns the last output."""
+    pipe = FdiPipeline(af, cfg)
+    tau_cmd = -np.asarray(moment_n_m, dtype=float)
+    f_cmd = np.full(af.n_motors, af.hover_thrust_n) + np.linalg.pinv(af.allocation[1:]) @ tau_cmd
+    q = np.array([[1.0, 0.0, 0.0, 0.0]])
+    declared = False
+    for k in range(n):
+        out = pipe.step(FdiSample(k * DT, np.zeros((1, 3)), np.array([[0.0, 0.0, -af.gravity_m_s2]]), q,
+                                  np.zeros((1, 3)), f_cmd[None]))
+        declared |= bool(out["iso"].detected[0])
+    return out, declared
+
+
+def test_trim_is_absent_when_zero_and_a_component_otherwise(af):
+    assert isinstance(IsolatorStage(af, _cfg()).trim, NoTrim)
+    stage = IsolatorStage(af, _cfg(**{"trim.moment_n_m": TRIM.tolist()}))
+    assert isinstance(stage.trim, ConstantTrim)
+    np.testing.assert_array_equal(stage.trim.moment_n_m, TRIM)
+
+
+def test_a_constant_moment_equal_to_the_trim_leaves_no_residual(af):
+    untrimmed, declared = _hover_with_moment(af, _cfg(), TRIM)
+    np.testing.assert_allclose(untrimmed["d_total_n_m"][0], TRIM, atol=1e-9)
+    assert declared                                        # without the trim it is a fault
+    trimmed, declared = _hover_with_moment(af, _cfg(**{"trim.moment_n_m": TRIM.tolist()}), TRIM)
+    np.testing.assert_allclose(trimmed["iso"].d_fault_n_m[0], 0.0, atol=1e-9)
+    assert trimmed["iso"].residual_norm_n_m[0] < 1e-9
+    assert not declared
+
+
+def test_a_trim_of_the_wrong_sign_doubles_the_residual(af):
+    out, declared = _hover_with_moment(af, _cfg(**{"trim.moment_n_m": (-TRIM).tolist()}), TRIM)
+    np.testing.assert_allclose(out["iso"].d_fault_n_m[0], 2 * TRIM, atol=1e-9)
+    assert declared
 
 
 # ---------------------------------------------------------------- rate check

@@ -1,10 +1,19 @@
-r"""The fault residual of eq. 4, its optional online wind-moment calibration, its low-pass.
+r"""The fault residual of eq. 4 less the trim, its optional online wind-moment calibration, its low-pass.
 
 Eq. 4, body FRD [N m]::
 
     d_fault = d_total - d_wind
 
-with ``d_total`` the DOB output (eq. 3) and ``d_wind`` the wind moment (eq. 2). Both
+with ``d_total`` the DOB output (eq. 3) and ``d_wind`` the wind moment (eq. 2). A real
+vehicle has a trim, a constant moment of fault-free flight (centre-of-gravity offset, rotor
+spread) that no wind explains; ``trim.moment_n_m`` (body FRD [N m]) is taken off the DOB
+output first (:class:`ConstantTrim`)::
+
+    d_total <- d_total - trim                 (so d_fault = d_total - d_wind - trim)
+
+and everything downstream (the norm, eq. 6, eq. 7, the detector, the online C_moment's
+regression below) sees the trimmed moment. A zero trim is absent (:class:`NoTrim`: the DOB
+output as it comes). Both
 wind-moment laws have the form ``d_wind = C (.) phi``, a per-axis regressor ``phi`` [m/s]
 times ``C_moment`` [N s]. With ``calibration.online`` (:class:`OnlineWindMoment`) the
 nominal coefficients are replaced by an RLS estimate learnt in fault-free flight
@@ -31,6 +40,33 @@ from __future__ import annotations
 import numpy as np
 
 from ..moment_rls import MomentCoefficientRLS
+
+
+class NoTrim:
+    """``trim.moment_n_m`` all zero: no trim."""
+
+    moment_n_m = None
+
+    def remove(self, d_total_n_m: np.ndarray) -> np.ndarray:
+        """d_total (B,3) [N m], unchanged."""
+        return d_total_n_m
+
+
+class ConstantTrim:
+    """The vehicle's constant trim ``moment_n_m`` (3,) body FRD [N m] (module docstring)."""
+
+    def __init__(self, moment_n_m):
+        self.moment_n_m = np.asarray(moment_n_m, dtype=float).reshape(3)
+
+    def remove(self, d_total_n_m: np.ndarray) -> np.ndarray:
+        """d_total - trim (B,3) [N m]."""
+        return d_total_n_m - self.moment_n_m
+
+
+def make_trim(trim):
+    """The trim of the ``trim`` section: absent (:class:`NoTrim`) when ``moment_n_m`` is all zero."""
+    m = np.asarray(trim.moment_n_m, dtype=float)
+    return ConstantTrim(m) if np.any(m != 0) else NoTrim()
 
 
 class NominalWindMoment:
@@ -77,7 +113,7 @@ class OnlineWindMoment:
         return self.rls.C * self.phi
 
     def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed) -> None:
-        """One RLS update on this sample's DOB output (B,3) [N m], where nothing is suspected."""
+        """One RLS update on this sample's (trimmed) DOB output (B,3) [N m], where nothing is suspected."""
         quiet = (~detected) & ((stat_n_m < self.freeze_fraction * threshold_n_m) | (not armed))
         self.rls.update(self.phi, d_total_n_m, quiet)
         self.learning = quiet

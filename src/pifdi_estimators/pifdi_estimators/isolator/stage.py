@@ -2,7 +2,7 @@ r"""The isolator stage: residual (eq. 4), isolation (eq. 6), severity (eq. 7), d
 
 One sample, body FRD, batch B, the components of this subpackage composed::
 
-    d_fault  = d_total - d_wind                        residual       (eq. 4; online C_moment optional)
+    d_fault  = d_total - d_wind - trim                 residual       (eq. 4; trim, online C_moment optional)
     r_smooth = low-pass(d_fault, smoothing_s)          residual
     S, i*    = eq. 6 on r_smooth                       (the motor latched at the detection)
     stat     = ||W d_fault|| vs thr                    threshold      (fixed or airspeed-scheduled)
@@ -30,7 +30,7 @@ from ..isolation import MixerIsolation, _row_norm, isolate
 from ..rotor import RotorLag
 from .clock import SampleClock
 from .complete_failure import COMPLETE_IDLE_FRACTION, CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
-from .residual import make_smoother, make_wind_moment
+from .residual import make_smoother, make_trim, make_wind_moment
 from .saturation import CompleteSignatureExemption, SaturationGuard
 from .severity import SettledSeverity, loss_size_of
 from .sign_test import SignTest, corrected_deficit
@@ -60,8 +60,9 @@ class IsolatorOutput:
 class IsolatorStage:
     """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector (module docstring).
 
-    Components (``None`` when their feature is off): ``moment`` (online C_moment or the
-    nominal one), ``smoother``, ``threshold``, ``saturation`` (with its ``exemption``),
+    Components (``None`` when their feature is off): ``trim`` (a null object when zero),
+    ``moment`` (online C_moment or the nominal one), ``smoother``, ``threshold``,
+    ``saturation`` (with its ``exemption``),
     ``detector``, ``severity``, ``sign_test``, ``complete_test``, ``lead``, ``hold``.
     ``latched_motor`` (B,) is the motor reported once detected (0-based).
     """
@@ -81,6 +82,7 @@ class IsolatorStage:
         self.clock = SampleClock(1.0 / cfg.fdi.rate_hz)
         self.lag = RotorLag(B, af.n_motors, af.rotor_tau_s)
         self.detector = make_detector(cfg.detector, B, self.threshold.threshold_n_m)
+        self.trim = make_trim(cfg.trim)
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
         self.smoother = make_smoother(cfg.isolation)
         self._isolation = iso = MixerIsolation(af.mixer, self._iso_weights)
@@ -120,6 +122,7 @@ class IsolatorStage:
         dt = self.clock.tick(t_s)
         t = float(t_s)
         f_model = self.lag.step(dt, f_cmd_n) if f_cmd_n is not None else None
+        d_total = self.trim.remove(d_total)
         d_fault = d_total - self.moment.correct(d_wind)                # eq. (4)
         norm = _row_norm(d_fault)
         r_smooth = self.smoother.step(dt, d_fault)
