@@ -1,5 +1,5 @@
-"""Estimator features for real flight logs: the trim, the rate check and the severity
-fraction at an idle motor (pifdi_estimators.isolator, FdiConfig._check)."""
+"""Estimator features for real flight logs: the trim, the airborne gate, the rate check and
+the severity fraction at an idle motor (pifdi_estimators.isolator, FdiConfig._check)."""
 from pathlib import Path
 
 import numpy as np
@@ -7,6 +7,7 @@ import pytest
 
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.isolation import MixerIsolation
+from pifdi_estimators.isolator.airborne import AirborneGate
 from pifdi_estimators.isolator.complete_failure import COMPLETE_IDLE_FRACTION
 from pifdi_estimators.isolator.residual import ConstantTrim, NoTrim
 from pifdi_estimators.isolator.severity import loss_size_of
@@ -73,6 +74,81 @@ def test_a_trim_of_the_wrong_sign_doubles_the_residual(af):
     out, declared = _hover_with_moment(af, _cfg(**{"trim.moment_n_m": (-TRIM).tolist()}), TRIM)
     np.testing.assert_allclose(out["iso"].d_fault_n_m[0], 2 * TRIM, atol=1e-9)
     assert declared
+
+
+# ---------------------------------------------------------------- airborne gate
+GATE = {"airborne.min_thrust_fraction": 0.5, "airborne.settle_s": 1.0}
+
+
+def _fly(stage, af, phases, residual_n_m):
+    """Step ``stage`` through ``phases`` [(duration s, thrust per motor as a fraction of
+    hover, residual on?)] with d_total = residual (3,) where on. Returns t, airborne,
+    detected, the detector's debounce count (arrays over samples) and the last output."""
+    rows, t = [], 0.0
+    for duration, thrust, on in phases:
+        f_cmd = np.full((1, af.n_motors), thrust * af.hover_thrust_n)
+        d = (residual_n_m if on else np.zeros(3))[None]
+        for _ in range(int(round(duration / DT))):
+            out = stage.step(t, d, np.zeros((1, 3)), f_cmd)
+            rows.append((t, stage.airborne[0], out.detected[0], stage.detector.count[0]))
+            t = round(t + DT, 9)
+    ts, air, det, count = (np.array(c) for c in zip(*rows))
+    return ts, air, det, count, out
+
+
+def test_airborne_gate_is_absent_by_default(af):
+    stage = IsolatorStage(af, _cfg())
+    assert stage.airborne_gate is None
+    out = stage.step(0.0, np.zeros((1, 3)), np.zeros((1, 3)))        # no motor commands needed
+    assert out.airborne is None and stage.airborne.tolist() == [True]
+    assert isinstance(IsolatorStage(af, _cfg(**GATE)).airborne_gate, AirborneGate)
+
+
+@pytest.mark.parametrize("sequential", ["none", "cusum"])
+def test_no_declaration_on_the_ground_nor_before_settle_s_after_take_off(af, sequential):
+    stage = IsolatorStage(af, _cfg(**GATE, **{"detector.sequential": sequential}))
+    big = _loss_moment(af, 0, 1.0)                   # 4x the threshold, the whole time
+    t, air, det, count, out = _fly(stage, af, [(2.0, 0.2, True), (3.0, 1.0, True)], big)
+    assert not air[t < 3.0 - 1e-9].any() and air[t >= 3.0 - 1e-9].all()
+    assert not det[t < 3.0 - 1e-9].any()
+    assert not count[t < 3.0 - 1e-9].any()           # nothing accumulated while on the ground
+    assert out.detected[0] and out.airborne[0]
+    n = stage.cfg.detector.debounce_samples
+    assert stage.detector.detection_time_s[0] <= 3.0 + (n - 1) * DT + 1e-9
+    assert out.motor_idx[0] == 0
+
+
+def test_a_landing_resets_the_gate(af):
+    stage = IsolatorStage(af, _cfg(**GATE))
+    big = _loss_moment(af, 0, 1.0)
+    # fly (airborne from 1 s), land at 3 s with the residual on, take off again at 4 s
+    t, air, det, count, out = _fly(stage, af, [(3.0, 1.0, False), (1.0, 0.1, True), (2.0, 1.0, True)], big)
+    assert air[(t >= 1.0 - 1e-9) & (t < 3.0 - 1e-9)].all()
+    assert not air[(t >= 3.0 - 1e-9) & (t < 5.0 - 1e-9)].any()
+    assert not det[t < 5.0 - 1e-9].any()
+    n = stage.cfg.detector.debounce_samples
+    assert stage.detector.detection_time_s[0] == pytest.approx(5.0 + (n - 1) * DT, abs=1e-9)
+
+
+def test_the_gate_needs_the_motor_commands(af):
+    stage = IsolatorStage(af, _cfg(**GATE))
+    with pytest.raises(ValueError, match=r"airborne\.min_thrust_fraction .*needs the motor commands"):
+        stage.step(0.0, np.zeros((1, 3)), np.zeros((1, 3)))
+
+
+def test_the_online_moment_calibration_learns_only_airborne(af):
+    on = {"calibration.online": True, "airframe.c_moment_n_s": [0.05, 0.05, 0.01]}
+    gated = IsolatorStage(af, _cfg(**GATE, **on))
+    free = IsolatorStage(af, _cfg(**on))
+    for t, thrust in ((0.0, 0.1), (0.002, 0.1), (0.004, 1.0)):
+        f_cmd = np.full((1, af.n_motors), thrust * af.hover_thrust_n)
+        gated.step(t, np.zeros((1, 3)), np.full((1, 3), 0.01), f_cmd)
+        free.step(t, np.zeros((1, 3)), np.full((1, 3), 0.01), f_cmd)
+        assert free.calibration_learning.tolist() == [True]
+        assert gated.calibration_learning.tolist() == [False]          # not yet settle_s airborne
+    P0 = gated.rls.P.copy()
+    gated.step(1.01, np.zeros((1, 3)), np.full((1, 3), 0.01), np.full((1, af.n_motors), af.hover_thrust_n))
+    assert gated.calibration_learning.tolist() == [True] and not np.array_equal(gated.rls.P, P0)
 
 
 # ---------------------------------------------------------------- rate check

@@ -24,7 +24,8 @@ nominal coefficients are replaced by an RLS estimate learnt in fault-free flight
 
 and the RLS learns only while nothing is suspected: not detected, and the detector
 statistic below ``calibration.freeze_fraction`` x threshold (or the detector not armed
-yet); the detector arms ``calibration.warmup_s`` later. Without it
+yet), and airborne (with the airborne gate, :mod:`.airborne`: nothing is learnt on the
+ground); the detector arms ``calibration.warmup_s`` later. Without it
 (:class:`NominalWindMoment`) ``d_wind`` is used as it comes.
 
 Before a detection the scores (eq. 6) use the residual low-passed with the time constant
@@ -84,7 +85,7 @@ class NominalWindMoment:
         """d_wind (B,3) [N m], unchanged."""
         return d_wind_n_m
 
-    def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed) -> None:
+    def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed, airborne=True) -> None:
         """Nothing to learn."""
 
     def c_yaw_n_s(self) -> np.ndarray:
@@ -112,9 +113,10 @@ class OnlineWindMoment:
         self.phi = np.where(self._has_c, d_wind_n_m / self._c_div, 0.0)
         return self.rls.C * self.phi
 
-    def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed) -> None:
-        """One RLS update on this sample's (trimmed) DOB output (B,3) [N m], where nothing is suspected."""
-        quiet = (~detected) & ((stat_n_m < self.freeze_fraction * threshold_n_m) | (not armed))
+    def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed, airborne=True) -> None:
+        """One RLS update on this sample's (trimmed) DOB output (B,3) [N m], where nothing is
+        suspected and the vehicle is ``airborne`` ((B,) bool, or True without the gate)."""
+        quiet = (~detected) & ((stat_n_m < self.freeze_fraction * threshold_n_m) | (not armed)) & airborne
         self.rls.update(self.phi, d_total_n_m, quiet)
         self.learning = quiet
 

@@ -6,7 +6,8 @@ One sample, body FRD, batch B, the components of this subpackage composed::
     r_smooth = low-pass(d_fault, smoothing_s)          residual
     S, i*    = eq. 6 on r_smooth                       (the motor latched at the detection)
     stat     = ||W d_fault|| vs thr                    threshold      (fixed or airspeed-scheduled)
-    enabled  = armed and not blocked                   saturation     (inhibit_on_saturation, optional)
+    enabled  = armed and airborne and not blocked      airborne       (min_thrust_fraction > 0, optional),
+                                                       saturation     (inhibit_on_saturation, optional)
     declared = debounce or CUSUM on stat / thr         detector       (detection.py)
     delta_f  = eq. 7 on r_bar (settled) or r_smooth    severity       (+ the refined isolation on r_bar)
     gain?    = sign test on r_bar and the deficit      sign_test      (isolation.sign_test, optional)
@@ -28,6 +29,7 @@ from ..detection import make_detector
 from ..fault_kind import FaultKind
 from ..isolation import MixerIsolation, _row_norm, isolate
 from ..rotor import RotorLag
+from .airborne import make_airborne_gate
 from .clock import SampleClock
 from .complete_failure import COMPLETE_IDLE_FRACTION, CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
 from .residual import make_smoother, make_trim, make_wind_moment
@@ -55,6 +57,7 @@ class IsolatorOutput:
     statistic_n_m: np.ndarray | None = None      # what the detector compares: ||W d_fault||
     threshold_n_m: np.ndarray | None = None      # the threshold in force at this sample
     fault_kind: np.ndarray | None = None         # FaultKind values (int64)
+    airborne: np.ndarray | None = None           # (B,) bool, with the airborne gate (else None)
 
 
 class IsolatorStage:
@@ -62,7 +65,7 @@ class IsolatorStage:
 
     Components (``None`` when their feature is off): ``trim`` (a null object when zero),
     ``moment`` (online C_moment or the nominal one), ``smoother``, ``threshold``,
-    ``saturation`` (with its ``exemption``),
+    ``airborne_gate``, ``saturation`` (with its ``exemption``),
     ``detector``, ``severity``, ``sign_test``, ``complete_test``, ``lead``, ``hold``.
     ``latched_motor`` (B,) is the motor reported once detected (0-based).
     """
@@ -84,6 +87,7 @@ class IsolatorStage:
         self.detector = make_detector(cfg.detector, B, self.threshold.threshold_n_m)
         self.trim = make_trim(cfg.trim)
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
+        self.airborne_gate = make_airborne_gate(cfg.airborne, af.mass_kg * af.gravity_m_s2, B)
         self.smoother = make_smoother(cfg.isolation)
         self._isolation = iso = MixerIsolation(af.mixer, self._iso_weights)
         self._loss_size = loss_size_of(iso, COMPLETE_IDLE_FRACTION * af.hover_thrust_n)
@@ -131,11 +135,14 @@ class IsolatorStage:
         armed = (t - self.clock.t0) >= self._arm_time_s
         stat = norm if self._weights is None else _row_norm(d_fault * self._weights)
         thr = self.threshold.at(airspeed_m_s)
-        enabled = armed
+        enabled, airborne = armed, True
+        if self.airborne_gate is not None:                             # (raises without f_cmd_n)
+            airborne = self.airborne_gate.step(t, f_cmd_n)
+            enabled = armed & airborne
         if self.saturation is not None and f_cmd_n is not None:
-            enabled = armed & ~self.saturation.blocked(t, f_cmd_n, stat, thr, r_smooth, scores, best, f_model)
+            enabled = enabled & ~self.saturation.blocked(t, f_cmd_n, stat, thr, r_smooth, scores, best, f_model)
         new = self.detector.step(t, stat, enabled, threshold_n_m=thr)
-        self.moment.learn(d_total, self.detector.detected, stat, thr, armed)
+        self.moment.learn(d_total, self.detector.detected, stat, thr, armed, airborne)
         det = self.detector.detected
         any_det = bool(det.any())
         motor, r_for_sev, f_for_sev = self._isolate(t, dt, det, any_det, new, best, d_fault, r_smooth, f_model,
@@ -143,7 +150,7 @@ class IsolatorStage:
         kind, sev_n, frac, motor = self._classify(det, any_det, motor, r_for_sev, f_for_sev, f_model)
         return IsolatorOutput(t, d_fault, norm, scores, motor, sev_n, frac, armed,
                               det.copy(), new, self.detector.detection_time_s.copy(),
-                              stat, thr, kind)
+                              stat, thr, kind, None if self.airborne_gate is None else airborne)
 
     def _isolate(self, t, dt, det, any_det, new, best, d_fault, r_smooth, f_model, thrust_deficit_n):
         """The motor (B,) and the residual and thrusts eq. 7 uses: latch at the detection,
@@ -274,6 +281,11 @@ class IsolatorStage:
     def early_complete(self) -> np.ndarray:
         """(B,) bool: a complete failure declared by the lead-compensated test (latched)."""
         return self._false if self.lead is None else self.lead.early_complete
+
+    @property
+    def airborne(self) -> np.ndarray:
+        """(B,) bool: airborne at the last step (the airborne gate; always True without it)."""
+        return np.ones(self.B, dtype=bool) if self.airborne_gate is None else self.airborne_gate.airborne.copy()
 
     @property
     def sat_start_s(self) -> np.ndarray:
