@@ -51,6 +51,15 @@ def input_topics(opts) -> tuple[str, ...]:
                                                                             else ())
 
 
+def fault_message(s, detection_time_s: float) -> str:
+    """The declared fault of FaultStatus ``s`` in words; a severity that is not finite (the
+    faulty motor commanded about 0 N) reads "n/a", never "nan"."""
+    what = {s.KIND_GAIN: "thrust gain", s.KIND_COMPLETE_FAILURE: "complete failure"}.get(s.fault_kind, "thrust fault")
+    frac = f"{100 * s.severity_fraction:.1f} %" if np.isfinite(s.severity_fraction) else "n/a"
+    size = f"{s.severity_n:.2f} N" if np.isfinite(s.severity_n) else "n/a"
+    return f"{what} on motor {s.faulty_motor}: {frac} ({size}) lost, declared at {detection_time_s:.3f} s"
+
+
 class IsolatorEstimator(Estimator):
     node_name = NODE_NAME
 
@@ -112,10 +121,7 @@ class IsolatorEstimator(Estimator):
             s.severity_fraction = float(iso.severity_fraction[0])
             s.severity_n = float(iso.severity_n[0])
             s.detection_time = to_stamp(float(iso.detection_time_s[0]))
-            what = {FaultStatus.KIND_GAIN: "thrust gain", FaultStatus.KIND_COMPLETE_FAILURE: "complete failure"}.get(
-                s.fault_kind, "thrust fault")
-            s.message = (f"{what} on motor {s.faulty_motor}: {100 * s.severity_fraction:.1f} % "
-                         f"({s.severity_n:.2f} N) lost, declared at {float(iso.detection_time_s[0]):.3f} s")
+            s.message = fault_message(s, float(iso.detection_time_s[0]))
         elif not iso.armed:
             s.message = "detector arming"
         else:
