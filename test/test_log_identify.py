@@ -44,7 +44,7 @@ def synthetic_flight(n=3000, rate_hz=50.0, noise=0.02, seed=1) -> FlightData:
 
 def test_translation_fit_recovers_thrust_scale_drag_and_wind():
     d = synthetic_flight()
-    beta, ci = fit_translation(d, np.ones(len(d.t_s), bool), thrust_fractions(d, 1.0, 0.0))
+    beta, ci, _ = fit_translation(d, np.ones(len(d.t_s), bool), thrust_fractions(d, 1.0, 0.0))
     assert beta[0] == pytest.approx(TRUE["theta"], rel=2e-3)
     assert beta[1] == pytest.approx(TRUE["k"], rel=2e-2)
     assert beta[2:] / beta[1] == pytest.approx(TRUE["wind"], abs=0.05)

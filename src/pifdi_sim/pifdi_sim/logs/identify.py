@@ -34,6 +34,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .flight_data import FlightData
+from .rates import observer_settings
 
 #: a wind-moment axis is identified only when its regressor's std over the segment exceeds this
 MIN_EXCITATION_M_S = 1.0
@@ -113,9 +114,10 @@ def thrust_fractions(d: FlightData, linear_fraction: float, reference_voltage_v:
     return c
 
 
-def fit_translation(d: FlightData, mask: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """theta = (f_max/m [m/s^2], k [1/s], p_n, p_e [m/s^2]) and their 95 % half-intervals.
-    Two passes: the second weights each axis by 1 / its first-pass residual std."""
+def fit_translation(d: FlightData, mask: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """theta = (f_max/m [m/s^2], k [1/s], p_n, p_e [m/s^2]), their 95 % half-intervals and the
+    residual std per body axis [m/s^2]. Two passes: the second weights each axis by 1 / its
+    first-pass residual std."""
     from pifdi_estimators.frames import quat_to_rotmat
     R = quat_to_rotmat(d.q_nb[mask])
     RT = np.swapaxes(R, 1, 2)
@@ -134,7 +136,7 @@ def fit_translation(d: FlightData, mask: np.ndarray, frac: np.ndarray) -> tuple[
         beta, ci, r = _lsq(Xw, (y * w).T.reshape(-1))
         sd = (r.reshape(3, n).T / w).std(axis=0)
         w = 1.0 / np.maximum(sd, 1e-6)
-    return beta, ci
+    return beta, ci, sd
 
 
 def _rotation_data(d: FlightData, af, f_n: np.ndarray, wind_n: np.ndarray):
@@ -177,9 +179,7 @@ def identify(d: FlightData, params: Mapping[str, Any], mask: np.ndarray) -> Iden
     if int(mask.sum()) < 50:
         raise ValueError(f"only {int(mask.sum())} samples in flight in the segment: at least 50 are needed")
     ident = Identification(n_samples=int(mask.sum()), segment_s=(float(d.t_s[mask][0]), float(d.t_s[mask][-1])))
-    a = float(params.get("thrust_curve.linear_fraction", 1.0))
-    frac = thrust_fractions(d, a, float(params.get("thrust_curve.reference_voltage_v", 0.0)))
-    th, ci = fit_translation(d, mask, frac)
+    frac, th, ci = _thrust_model(ident, d, mask, params)
     m, g, N = af.mass_kg, af.gravity_m_s2, af.n_motors
     _add(ident, "airframe.thrust_to_weight", N * th[0] / g, N * ci[0] / g, "-", ok_min=1.0)
     k, k_ci = th[1], ci[1]
@@ -207,6 +207,29 @@ def identify(d: FlightData, params: Mapping[str, Any], mask: np.ndarray) -> Iden
                                    gain=1.0 / J[2])
     _write(ident, af, params, J, c_mom, lever if e.used else None)
     return ident
+
+
+def _thrust_model(ident, d: FlightData, mask, params):
+    """(thrust fractions, theta, ci) of the translation fit; with a battery voltage, the
+    voltage-scaled model is kept only when it fits the accelerometer's z better than the
+    plain one (the data decide whether the thrust follows the voltage)."""
+    a = float(params.get("thrust_curve.linear_fraction", 1.0))
+    v_ref = float(params.get("thrust_curve.reference_voltage_v", 0.0))
+    frac = thrust_fractions(d, a, v_ref)
+    th, ci, sd = fit_translation(d, mask, frac)
+    if d.voltage_v is None or v_ref <= 0:
+        return frac, th, ci
+    plain = thrust_fractions(d, a, 0.0)
+    th0, ci0, sd0 = fit_translation(d, mask, plain)
+    keep = sd[2] <= sd0[2]
+    verdict = ("the voltage scaling is kept" if keep else
+               "thrust_curve.reference_voltage_v set to 0 (the thrust does not follow the voltage here)")
+    ident.notes.append(f"thrust against the battery voltage: z residual {sd[2]:.4f} m/s^2 with s(V), {sd0[2]:.4f} "
+                       f"without: {verdict}")
+    if keep:
+        return frac, th, ci
+    ident.params["thrust_curve.reference_voltage_v"] = 0.0
+    return plain, th0, ci0
 
 
 def _moment_coefficient(ident, axis, name, beta, bci, excited, nominal, gain=None) -> float:
@@ -292,3 +315,52 @@ def threshold_from(stat_n_m: np.ndarray, margin: float = 1.25) -> float:
     if not len(s):
         raise ValueError("no finite residual in the fault-free samples")
     return float(margin * np.max(s))
+
+
+# ------------------------------------------------------------------ the observer's time constant
+#: observer time constants tried after the rate-matched one [s]
+OBSERVER_LADDER_S = (0.25, 0.5, 1.0, 2.0, 4.0)
+
+
+def reference_residual_n_m(params: Mapping[str, Any], loss_fraction: float) -> float:
+    """The smallest residual norm [N m] a loss of ``loss_fraction`` of one motor's hover thrust
+    gives (eq. 4 with d_fault = -delta_f m_i), over the motors."""
+    from pifdi_estimators.airframe import build_airframe
+    af = build_airframe(params)
+    return float(loss_fraction * af.hover_thrust_n * np.min(np.linalg.norm(af.mixer, axis=0)))
+
+
+@dataclass
+class ObserverTrial:
+    tau_s: float
+    trim_n_m: np.ndarray
+    trim_ci_n_m: np.ndarray
+    max_n_m: float
+    median_n_m: float
+    threshold_n_m: float
+
+
+def observer_trial(bag, params: Mapping[str, Any], seg_t_s: np.ndarray, tau_s: float, margin: float,
+                   with_trim: bool = True) -> ObserverTrial:
+    """Run the estimators with the observer ``tau_s`` (no trim); the segment's mean residual
+    (the trim), and the threshold on the residual with it subtracted."""
+    p = {**params, **observer_settings(tau_s), "trim.moment_n_m": [0.0, 0.0, 0.0]}
+    t, r = run_estimators(bag, p)
+    inside = np.isin(np.round(t, 6), np.round(seg_t_s, 6))
+    trim, ci = residual_trim(t, r, inside) if with_trim else (np.zeros(3), np.zeros(3))
+    stat = np.linalg.norm(r[inside] - trim, axis=1)
+    return ObserverTrial(tau_s, trim, ci, float(np.max(stat)), float(np.median(stat)), threshold_from(stat, margin))
+
+
+def choose_observer(bag, params: Mapping[str, Any], seg_t_s: np.ndarray, margin: float, target_n_m: float,
+                    with_trim: bool = True) -> tuple[ObserverTrial, list[ObserverTrial]]:
+    """The shortest observer (the rate-matched ``dob.tau_s``, then :data:`OBSERVER_LADDER_S`)
+    whose threshold is at most ``target_n_m``; the longest tried when none is. Returns
+    (chosen, every trial)."""
+    tau0 = float(params.get("dob.tau_s", 0.02))
+    trials = []
+    for tau in (tau0, *[x for x in OBSERVER_LADDER_S if x > tau0]):
+        trials.append(observer_trial(bag, params, seg_t_s, tau, margin, with_trim))
+        if trials[-1].threshold_n_m <= target_n_m:
+            break
+    return trials[-1], trials

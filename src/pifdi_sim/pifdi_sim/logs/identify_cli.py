@@ -79,6 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-threshold", action="store_true", help="keep the threshold (set it with pifdi-calibrate "
                     "--bag)")
     ap.add_argument("--no-trim", action="store_true", help="do not learn the trim")
+    ap.add_argument("--observer", choices=("auto", "keep"), default="auto", help="auto (default): the shortest "
+                    "observer time constant (dob.tau_s: the rate-matched one, then 0.25-4 s) whose threshold is below "
+                    "the residual of --detectable-loss; keep: the params' dob.tau_s")
+    ap.add_argument("--detectable-loss", type=float, default=0.25, metavar="FRACTION",
+                    help="--observer auto: the loss, as a fraction of one motor's hover thrust, that must stay "
+                    "detectable (default 0.25)")
     ap.add_argument("--json", metavar="PATH", help="also write the estimates as JSON")
     return ap
 
@@ -109,7 +115,7 @@ def segment_mask(d, bag, segment_text) -> tuple[np.ndarray, str]:
 
 def run(a) -> int:
     from .flight_data import load_flight
-    from .identify import identify, residual_trim, run_estimators, threshold_from
+    from .identify import identify
     if not Path(a.bag).is_dir():
         raise IdentifyError(f"bag not found: {a.bag}")
     params = base_params(a.bag, a.params)
@@ -122,9 +128,8 @@ def run(a) -> int:
         print("  " + e.text())
     for n in ident.notes:
         print("  " + n)
-    fitted = {**params, **ident.params, "trim.moment_n_m": [0.0, 0.0, 0.0]}    # the untrimmed residual
-    if not a.no_trim or not a.no_threshold:
-        _trim_and_threshold(a, fitted, ident, d, mask, run_estimators, residual_trim, threshold_from)
+    if not (a.no_trim and a.no_threshold):
+        _trim_and_threshold(a, {**params, **ident.params}, ident, d.t_s[mask])
     if a.write:
         write_identified(Path(a.write), a.bag, params, ident)
         print(f"  params -> {a.write}\n  replay: pifdi-replay {a.bag} --in-process --params {a.write}")
@@ -133,22 +138,33 @@ def run(a) -> int:
     return 0
 
 
-def _trim_and_threshold(a, fitted, ident, d, mask, run_estimators, residual_trim, threshold_from) -> None:
-    t, r = run_estimators(a.bag, fitted)
-    seg_t = d.t_s[mask]
-    inside = np.isin(np.round(t, 6), np.round(seg_t, 6))
-    trim = np.zeros(3)
+def _trim_and_threshold(a, fitted, ident, seg_t_s) -> None:
+    """The observer (``--observer auto``: the shortest that sees ``--detectable-loss``), the trim
+    and the threshold, printed and put into ``ident.params``."""
+    from .identify import choose_observer, observer_trial, reference_residual_n_m
+    from .rates import observer_settings
+    target = reference_residual_n_m(fitted, a.detectable_loss)
+    if a.observer == "auto":
+        best, trials = choose_observer(a.bag, fitted, seg_t_s, a.margin, target, not a.no_trim)
+        for tr in trials:
+            print(f"  observer dob.tau_s {tr.tau_s:<6g} s: largest trimmed residual {tr.max_n_m:.4f} N m, "
+                  f"threshold {tr.threshold_n_m:.4f} N m {'<=' if tr.threshold_n_m <= target else '>'} {target:.4f}")
+        ok = best.threshold_n_m <= target
+        why = ("the shortest observer whose threshold is" if ok else "NONE of the observers tried has a threshold")
+        tail = "" if ok else ": the longest is kept; smaller losses than that are not seen"
+        print(f"  dob.tau_s {best.tau_s:g} s  written ({why} below the residual of a {a.detectable_loss:.0%} loss of "
+              f"one motor's hover thrust, {target:.4f} N m{tail})")
+        ident.params.update(observer_settings(best.tau_s))
+    else:
+        best = observer_trial(a.bag, fitted, seg_t_s, float(fitted.get("dob.tau_s", 0.02)), a.margin, not a.no_trim)
     if not a.no_trim:
-        trim, ci = residual_trim(t, r, inside)
-        ident.params["trim.moment_n_m"] = [round(float(x), 5) for x in trim]
-        print(f"  trim.moment_n_m                    [{', '.join(f'{x:.4f}' for x in trim)}] +- "
-              f"[{', '.join(f'{x:.2g}' for x in ci)}] N m  written (mean residual of the segment)")
+        ident.params["trim.moment_n_m"] = [round(float(x), 5) for x in best.trim_n_m]
+        print(f"  trim.moment_n_m                    [{', '.join(f'{x:.4f}' for x in best.trim_n_m)}] +- "
+              f"[{', '.join(f'{x:.2g}' for x in best.trim_ci_n_m)}] N m  written (mean residual of the segment)")
     if not a.no_threshold:
-        stat = np.linalg.norm(r[inside] - trim, axis=1)
-        thr = threshold_from(stat, a.margin)
-        ident.params["detector.threshold_n_m"] = round(thr, 5)
-        print(f"  detector.threshold_n_m             {thr:.4f} N m  written ({a.margin:g} x the largest trimmed "
-              f"residual of the segment, {np.max(stat):.4f} N m; median {np.median(stat):.4f})")
+        ident.params["detector.threshold_n_m"] = round(best.threshold_n_m, 5)
+        print(f"  detector.threshold_n_m             {best.threshold_n_m:.4f} N m  written ({a.margin:g} x the largest "
+              f"trimmed residual of the segment, {best.max_n_m:.4f} N m; median {best.median_n_m:.4f})")
 
 
 def write_identified(path: Path, bag, params, ident) -> None:

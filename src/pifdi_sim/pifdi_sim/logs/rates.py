@@ -9,7 +9,8 @@ interval dt = 1 / rate_hz::
     wind_ekf.bandwidth_rad_s    = 1 / dob.tau_s           matched to the DOB (the default's rule)
     isolation.severity_delay_s  = max(0.06, 3 dob.tau_s)  the DOB has settled
     detector.debounce_samples   = clip(round(0.1 s / dt), 2, 5)   at most 0.1 s, at least 2 samples
-    airborne.min_thrust_fraction = 0.6, airborne.settle_s = 2 s   no detection on the ground
+    airborne.min_thrust_fraction = 0.6                    no detection on the ground ...
+    airborne.settle_s           = max(2 s, 3 dob.tau_s)   ... nor before the observer has forgotten it
 
 At 500 Hz this gives the defaults back (except the airborne gate, which a log needs: it
 holds take-off, landing and ground contact).
@@ -22,11 +23,18 @@ AIRBORNE_FRACTION = 0.6
 AIRBORNE_SETTLE_S = 2.0
 
 
+def observer_settings(tau_s: float) -> dict[str, Any]:
+    """dob.tau_s and what follows it (module docstring): the wind EKF's bandwidth, the
+    severity delay, the airborne settling time."""
+    tau = round(float(tau_s), 4)
+    return {"dob.tau_s": tau, "wind_ekf.bandwidth_rad_s": round(1.0 / tau, 3),
+            "isolation.severity_delay_s": round(max(0.06, 3.0 * tau), 4),
+            "airborne.settle_s": round(max(AIRBORNE_SETTLE_S, 3.0 * tau), 4)}
+
+
 def rate_matched(rate_hz: float) -> dict[str, Any]:
     """The settings of the module docstring for an IMU at ``rate_hz``."""
     dt = 1.0 / float(rate_hz)
-    tau = round(max(0.02, 2.0 * dt), 4)
-    return {"dob.tau_s": tau, "wind_ekf.bandwidth_rad_s": round(1.0 / tau, 3),
-            "isolation.severity_delay_s": round(max(0.06, 3.0 * tau), 4),
+    return {**observer_settings(max(0.02, 2.0 * dt)),
             "detector.debounce_samples": int(min(5, max(2, round(0.1 / dt)))),
-            "airborne.min_thrust_fraction": AIRBORNE_FRACTION, "airborne.settle_s": AIRBORNE_SETTLE_S}
+            "airborne.min_thrust_fraction": AIRBORNE_FRACTION}
