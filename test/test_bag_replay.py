@@ -249,3 +249,39 @@ def test_interrupted_graph_replay_stops_its_nodes_and_exits_130(recorded, tmp_pa
     assert rc == 130, text
     assert "interrupted; the nodes are stopped" in text
     assert gh.wait_gone(tag, 10.0) == []
+
+
+def _motors_only_copy(src, dst, t0_s):
+    """The bag from t0_s on without /cmd_wrench: the inputs an autopilot log gives (pifdi-import)."""
+    from pifdi_sim.graph.bags import bag_run_info, read_bag, write_bag
+    write_bag(dst, [r for r in read_bag(src) if r[0] != "/cmd_wrench" and r[2] >= t0_s * 1e9],
+              run_info=bag_run_info(src))
+
+
+def test_graph_replay_of_a_motors_only_bag_with_a_geometry_from_a_file(recorded, tmp_path):
+    """command_source=motors and no /cmd_wrench in the bag: the graph replay does not wait for a
+    /cmd_wrench link (it stopped at "replay graph not connected: ['/cmd_wrench']"); the
+    geometry is named from a geometries file of one's own (airframe.geometry_file), which the
+    nodes must read as the in-process run does. Same declaration and severity both ways."""
+    import yaml
+    from pifdi_sim.graph import replay
+    bag, _ = recorded
+    _motors_only_copy(bag, tmp_path / "motors_bag", 8.0)
+    presets = yaml.safe_load((gh.REPO / "config" / "geometries.yaml").read_text())
+    (tmp_path / "geoms.yaml").write_text(yaml.safe_dump({"my_hexa": presets["hexa_x"]}))
+    params = tmp_path / "motors.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
+        "command_source": "motors", "motor_command_units": "normalized",
+        "airframe": {"geometry": "my_hexa", "geometry_file": str(tmp_path / "geoms.yaml")}}}}))
+    args = [str(tmp_path / "motors_bag"), "--params", str(params), "-q"]
+    assert replay.main(args + ["--in-process", "--json", str(tmp_path / "ref.json")]) == 0
+    p = gh.run_orchestrator_like("pifdi-replay", *args, "--json", str(tmp_path / "graph.json"), tmp_path=tmp_path)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    ref, r = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("ref", "graph"))
+    print(f"in-process: {ref['detection_time_s']} {ref['isolated_motor']} {ref['severity_fraction']}; "
+          f"graph: {r['detection_time_s']} {r['isolated_motor']} {r['severity_fraction']} ({r['wall_time_s']:.1f} s)")
+    assert math.isfinite(ref["detection_time_s"]) and ref["isolated_motor"] == 1
+    assert not r["lost"], p.stderr[-3000:]
+    assert r["detection_time_s"] == pytest.approx(ref["detection_time_s"], abs=1e-9)
+    assert r["isolated_motor"] == ref["isolated_motor"]
+    assert r["severity_fraction"] == pytest.approx(ref["severity_fraction"], abs=1e-9)

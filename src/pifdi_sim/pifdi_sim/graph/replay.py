@@ -179,11 +179,36 @@ def results(msgs, params, run_info: Mapping[str, Any], title: str) -> tuple[dict
 
 
 # ------------------------------------------------------------------ through the graph
+def graph_links(params: Mapping[str, Any]) -> tuple[tuple[str, int, int], ...]:
+    """(topic, publishers, subscribers) of every link of the replay graph for these parameters:
+    the estimators' inputs as their nodes subscribe them (``command_source``: /cmd_wrench or
+    /motor_commands; the isolator reads /motor_commands too), then the estimators' outputs
+    (the next node and the replay's recorder; /fault_status: the bag player's lockstep)."""
+    from pifdi_estimators.nodes import dob_node, wind_ekf_node
+    from pifdi_estimators.ros.parameters import edge_defaults
+    from .bags import INPUT_TOPICS
+    opts = edge_defaults()
+    opts.update({k: v for k, v in params.items() if k in opts})
+    subs: dict[str, int] = {}
+    for topic in (*wind_ekf_node.input_topics(opts), *dob_node.input_topics(opts), "motor_commands"):
+        subs["/" + topic] = subs.get("/" + topic, 0) + 1
+    inputs = tuple((t, 1, subs[t]) for t in INPUT_TOPICS if t in subs)
+    return inputs + (("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2))
+
+
+def missing_inputs(links, available, tmap: Mapping[str, str]) -> list[str]:
+    """The estimators' input topics of ``links`` that the bag (topics ``available``, renamed by ``tmap``) lacks."""
+    from .bags import INPUT_TOPICS
+    have = {tmap.get(t, t) for t in available}
+    return [t for t, _, _ in links if t in INPUT_TOPICS and t not in have]
+
+
 class GraphReplay:
     """The estimator nodes + the bag player as processes; the orchestrator's recorder."""
 
-    def __init__(self, args, params_file: Path, player_file: Path):
+    def __init__(self, args, params_file: Path, player_file: Path, links):
         self.args, self.params_file, self.player_file = args, params_file, player_file
+        self.links = tuple(links)       # (topic, publishers, subscribers) of the graph: graph_links()
         self.children = []
 
     def run(self, n_expected: int) -> dict[str, dict[int, Any]]:
@@ -259,14 +284,10 @@ class GraphReplay:
 
     def _wait_connected(self, node, watch, ex, client) -> None:
         """Wait (60 s at most) until every link of the graph is matched and the player's ~/start is ready."""
-        from .orchestrator import OWN_SUBSCRIBERS
         t_end = time.monotonic() + 60
-        links = (("/imu", 1, 2), ("/odom", 1, 1), ("/cmd_wrench", 1, 2), ("/motor_commands", 1, 1),
-                 ("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2))
-
-        # the graph's own readers per topic: the orchestrator's, the bag player in the simulator's
-        # place (the writers must match these; others, for a while)
-        required = OWN_SUBSCRIBERS
+        links = self.links
+        # the graph's own readers per topic (the writers must match these; others, for a while)
+        required = {t: s for t, _, s in links}
 
         def missing():
             # the readers this node sees, then every writer's own matched count (/diagnostics)
@@ -338,6 +359,13 @@ def main(argv=None) -> int:
     except (ValueError, FileNotFoundError) as exc:
         log.error("%s", exc)
         return 2
+    from .bags import bag_topics
+    lacking = missing_inputs(graph_links(params), bag_topics(a.bag), tmap)
+    if lacking:
+        log.error("the bag has no %s, which the estimators read with command_source=%s (bag topics: %s; "
+                  "--map FROM:=TO renames one)", ", ".join(lacking), params.get("command_source", "wrench"),
+                  ", ".join(sorted(bag_topics(a.bag))))
+        return 2
     run_info = bag_run_info(a.bag)
     name = run_info.get("scenario", Path(a.bag).name)
     t0 = time.monotonic()
@@ -377,12 +405,13 @@ def _replay_through_graph(a, params, tmap) -> tuple[dict[str, dict[int, Any]], d
     available = bag_topics(a.bag)
     inv = {v: k for k, v in tmap.items()}
     play = [inv.get(t, t) for t in INPUT_TOPICS if inv.get(t, t) in available]
+    links = graph_links(params)
     params_file, player_file = _write_run_files(a, params, tmap, play)
     lock_stamps = _lock_stamps(a.bag, inv.get("/imu", "/imu"))
     n_expected = len(lock_stamps)
     install_stop_signals()     # Ctrl-C / SIGTERM: GraphReplay.run's finally stops the nodes, exit 130
     try:
-        msgs = GraphReplay(a, params_file, player_file).run(n_expected)
+        msgs = GraphReplay(a, params_file, player_file, links).run(n_expected)
     except (NodeFailed, TimeoutError) as exc:
         log.error("%s", exc)
         raise _ExitCode(2 if isinstance(exc, NodeFailed) and exc.child.poll() == 2 else 1) from None
