@@ -397,3 +397,15 @@ def test_a_log_without_voltage_gets_no_battery_input_and_says_so(tmp_path, monke
     assert "/battery" not in bag_topics(bag)
     assert any("reference_voltage_v 0: no battery voltage in the log" in s
                for s in importer.summary(imp, bag, tmp_path / "nob_vehicle.yaml", 0))
+
+
+def test_injections_are_recorded_with_their_motor_and_window():
+    """The run info's injections: a SITL passthrough exactly, RflySim's efficiency topic with the
+    interval between its previous sample and the one that shows it (logged after the effect)."""
+    px4 = importer.injections(importer.import_log(need(PX4 / "TestCase_3_1000000002.ulg")))
+    assert len(px4) == 1 and px4[0]["motors"] == [1] and px4[0]["source"] == "rfly_ctrl_lxl"
+    assert px4[0]["t_s"] == pytest.approx(35.365, abs=1e-3) and px4[0]["earliest_s"] == pytest.approx(35.265, abs=1e-3)
+    hexa = importer.injections(importer.import_log(need(SITL / "hexa-x_m5.bin")))
+    assert [(i["motors"], round(i["t_s"], 3), round(i["earliest_s"], 3)) for i in hexa] == [([5], 72.951, 72.951)]
+    real = importer.injections(importer.import_log(need(REAL / "hover_good_1.bin")))
+    assert real == []

@@ -43,6 +43,9 @@ class FlightLog:
     bat_t_us: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     bat_voltage_v: np.ndarray = field(default_factory=lambda: np.zeros(0))
     bat_current_a: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # fault injections the log records: {t_us (as logged), earliest_us (the injection is in
+    # (earliest_us, t_us]), motors (1-based, or []), source, text}
+    injections: list[dict] = field(default_factory=list)
 
     def rates_hz(self) -> dict[str, float]:
         """Median-interval rate of each input series [Hz]."""

@@ -13,10 +13,19 @@ from typing import Any, Mapping
 INJECTION_TEXT = "fault injection:"
 
 
+def injections(run_info: Mapping[str, Any]) -> list[dict]:
+    """The injections pifdi-import recorded in the run info: [{t_s, earliest_s, motors, source,
+    text}], sorted (``earliest_s``: the injection lies in (earliest_s, t_s])."""
+    return list((run_info.get("source") or {}).get("injections") or [])
+
+
 def injection_times_s(bag, run_info: Mapping[str, Any]) -> list[float]:
-    """Log times [s] of the recorded fault injections, sorted."""
+    """Earliest log times [s] of the recorded fault injections, sorted (a bag of an older
+    import: the passthroughs and the WARN "fault injection:" events of ``/log_events``)."""
     from pifdi_estimators.ros.conversions import stamp_s
     from ..graph.bags import bag_topics, decode_bag
+    if "injections" in (run_info.get("source") or {}):
+        return sorted(i["earliest_s"] for i in injections(run_info))
     out = [p["t_on_us"] * 1e-6 for p in (run_info.get("source") or {}).get("passthrough") or []]
     if "/log_events" in bag_topics(bag):
         for arr in decode_bag(bag, ["/log_events"])["/log_events"]:

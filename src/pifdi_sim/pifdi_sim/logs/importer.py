@@ -190,8 +190,22 @@ def write_outputs(imp: Imported, bag: Path, params_out: Path, force: bool = Fals
                            "version": imp.log.version, "inputs": imp.log.sources,
                            "rates_hz": imp.log.rates_hz(), "guessed": imp.guessed,
                            "guess_source": imp.guess_source,
-                           "passthrough": [vars(p) for p in imp.passthrough]}}
+                           "passthrough": [vars(p) for p in imp.passthrough],
+                           "injections": injections(imp)}}
     return write_bag(bag, records, run_info=run_info)
+
+
+def injections(imp: Imported) -> list[dict]:
+    """Every fault injection the log records (the SITL passthroughs and the log's own), sorted:
+    {t_s (as logged), earliest_s (the injection is in (earliest_s, t_s]), motors, source, text}."""
+    out = [{"t_s": p.t_on_us * 1e-6, "earliest_s": p.t_on_us * 1e-6, "motors": [p.motor],
+            "source": "ardupilot SERVOn_FUNCTION", "text": f"SERVO{p.channel}_FUNCTION set to 1 (RC passthrough)"}
+           for p in imp.passthrough]
+    n = imp.cmap.n_motors
+    out += [{"t_s": i["t_us"] * 1e-6, "earliest_s": i["earliest_us"] * 1e-6,
+             "motors": [m for m in i["motors"] if m <= n], "source": i["source"], "text": i["text"]}
+            for i in imp.log.injections]
+    return sorted(out, key=lambda i: i["t_s"])
 
 
 def max_thrust_n(params: dict[str, Any]) -> float:

@@ -61,7 +61,28 @@ def read_ulog(path) -> FlightLog:
                     sources={"imu": "sensor_combined", "attitude": "vehicle_attitude",
                              "velocity": "vehicle_local_position", "outputs": out_src})
     _battery(ulog, log)
+    log.injections = _injections(ulog)
     return log
+
+
+def _injections(ulog) -> list[dict]:
+    """The changes of a fault-injection topic to a non-zero ``mode``: RflySim's ``rfly_ctrl_lxl``
+    (mode 1: ``controls[i]`` is motor i+1's efficiency, 1 = healthy; the motors below 1 are
+    the injected ones). The topic is logged at a low rate, after the effect: the injection
+    lies between the previous sample (``earliest_us``) and the one that shows it."""
+    out = []
+    for name in INJECTION_TOPICS:
+        d = _dataset(ulog, name)
+        if d is None or "mode" not in d:
+            continue
+        t, mode = d["timestamp"], d["mode"]
+        for k in range(1, len(t)):
+            if mode[k] != mode[k - 1] and int(mode[k]) != 0:
+                ctrl = [float(d[f"controls[{i}]"][k]) for i in range(8) if f"controls[{i}]" in d]
+                motors = [i + 1 for i, c in enumerate(ctrl) if c < 1.0] if int(mode[k]) == 1 else []
+                out.append({"t_us": int(t[k]), "earliest_us": int(t[k - 1]), "motors": motors, "source": name,
+                            "text": f"{name} mode {int(mode[k])}"})
+    return out
 
 
 def _battery(ulog, log: FlightLog) -> None:
