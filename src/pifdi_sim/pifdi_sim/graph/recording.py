@@ -252,8 +252,11 @@ def build_record(msgs: dict[str, dict[int, Any]], cfg: FdiConfig) -> tuple[dict[
     """Align the decoded topics on the fault_status stamps.
 
     Returns ``(rec, info)``: ``rec`` has the fields of :func:`case1_metrics` and the figures
-    (arrays (K, ...)); ``info`` has counts per topic, ``missing`` (stamps of fault_status
-    absent from another topic) and the injected fault from ``truth/fault``."""
+    (arrays (K, ...)) — ``detected_motor`` is the last status' motor (the isolation at the end,
+    as the in-process simulation reports it), ``declaration_time_s`` and ``declared_motor``
+    those of the first status with ``detected`` (what the isolator declared); ``info`` has
+    counts per topic, ``missing`` (stamps of fault_status absent from another topic) and the
+    injected fault from ``truth/fault``."""
     status = msgs["fault_status"]
     keys = sorted(status)
     if not keys:
@@ -271,7 +274,10 @@ def build_record(msgs: dict[str, dict[int, Any]], cfg: FdiConfig) -> tuple[dict[
     rec["wind_est_n_m_s"] = _column(msgs.get("wind_velocity", {}), keys, _vec, 3)
     last = S[-1]
     rec["detection_time_s"] = stamp_s(last.detection_time) if last.detected else float("inf")
-    rec["detected_motor"] = int(last.faulty_motor) if last.detected else 0
+    rec["detected_motor"] = int(last.faulty_motor) if last.detected else 0      # the isolation at the end
+    first = next((s for s in S if s.detected), None)                             # the declaration
+    rec["declaration_time_s"] = stamp_s(first.detection_time) if first is not None else float("inf")
+    rec["declared_motor"] = int(first.faulty_motor) if first is not None else 0
     rec["threshold_n_m"] = float(last.threshold_n_m)
     _add_baseline(rec, cfg, t, len(keys))
     _add_truth(rec, msgs, keys)

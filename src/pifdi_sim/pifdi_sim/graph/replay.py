@@ -11,6 +11,12 @@ Two ways, same table (built like the live run's: :func:`recording.build_record` 
   through the same estimator classes the nodes wrap (pifdi_estimators.nodes.*Estimator:
   same edge conversion, same core stages) — for fast regression tests.
 
+A bag without the simulator's truth (a flight log from pifdi-import) gets the log report
+instead of the table (:mod:`.log_report`): the declaration (time, motor, kind, severity at
++0.5 s and +1 s), with ``--fault-time T [--fault-motor N]`` the false alarms before T and
+the latency, the log's own events (/log_events) beside it; ``--json`` holds it under
+``log_report``, ``--png`` draws the residual, the threshold and the events.
+
 The parameters are the project's params files, then the ones stored in the bag (the
 recorded run's), then ``--params`` / ``--set``. ``--map FROM:=TO`` renames bag topics to
 the estimators' inputs (/imu, /odom, /cmd_wrench, /motor_commands), ``--set
@@ -152,30 +158,44 @@ def _feed_bag(bag, tmap: Mapping[str, str], route: Mapping[str, list], truth: se
 
 # ------------------------------------------------------------------ table
 def results(msgs, params, run_info: Mapping[str, Any], title: str) -> tuple[dict, str]:
-    """(metrics, text): the Case 1 table when the bag has the truth and phases, else a summary."""
+    """(metrics, text): the Case 1 table when the bag has the truth and phases, else a summary
+    of the declaration (:func:`summary`). Both carry ``declaration_time_s`` and
+    ``declared_motor`` (the first status with ``detected``); the table's ``isolated_motor``
+    is the isolation at the end, as the live run reports it."""
     from pifdi_estimators.pipeline import FdiConfig
     from .recording import build_record
     from ..experiments.case1_metrics import case1_metrics, results_table
     cfg = FdiConfig.from_params(params)
     rec, info = build_record(msgs, cfg)
     phases = {k: tuple(v) for k, v in (run_info.get("phases") or {}).items()}
-    base = dict(samples=info["samples"], detection_time_s=float(rec["detection_time_s"]),
-                isolated_motor=int(rec["detected_motor"]))
+    declared = dict(declaration_time_s=float(rec["declaration_time_s"]), declared_motor=int(rec["declared_motor"]))
     try:
         if not phases or not math.isfinite(info["fault_t_s"]):
             raise ValueError("no truth / phases in the bag")
         m = case1_metrics(rec, phases=phases, fault_t_s=info["fault_t_s"], fault_motor=info["fault_motor"],
                           fault_fraction=info["fault_fraction"], threshold_n_m=rec["threshold_n_m"],
                           arm_time_s=cfg.detector.arm_time_s)
-        m.update(samples=info["samples"])
+        m.update(samples=info["samples"], case1_table=True, **declared)
         return m, results_table(m, title)
     except (ValueError, IndexError, KeyError) as exc:
-        t_det = rec["detection_time_s"]
-        last = rec["severity_fraction"][-1]
-        base.update(severity_fraction=float(last) if math.isfinite(t_det) else float("nan"))
-        det = f"{t_det:.3f} s, motor {rec['detected_motor']}, severity {last:.3f}" if math.isfinite(t_det) else "none"
-        return base, (f"{title}: {info['samples']} samples, max residual "
-                      f"{float(np.nanmax(rec['residual_norm_n_m'])):.3f} N m, detection {det} ({exc})")
+        return summary(msgs, rec, info, title, str(exc), declared)
+
+
+def summary(msgs, rec, info, title: str, why: str, declared: Mapping[str, Any]) -> tuple[dict, str]:
+    """(metrics, line) without the Case 1 truth: the detection is the declaration (its time and
+    motor), the severity that 1 s after it (None, printed n/a, when not reached or not finite);
+    ``motor_at_end`` is the last status' motor."""
+    from .log_report import build_report, fmt_percent
+    d = build_report(msgs)["declaration"]
+    sev = d["severity"][-1] if d is not None else {"fraction": None, "n": None, "after_s": 1.0}
+    m = dict(samples=info["samples"], detection_time_s=declared["declaration_time_s"],
+             isolated_motor=declared["declared_motor"], fault_kind=d["kind"] if d is not None else None,
+             severity_fraction=sev["fraction"], severity_n=sev["n"], severity_reported_after_s=sev["after_s"],
+             motor_at_end=int(rec["detected_motor"]), case1_table=False, **declared)
+    det = (f"declared at {d['t_s']:.3f} s, motor {d['motor']}, {d['kind']}, severity at +{sev['after_s']:g} s "
+           f"{fmt_percent(sev['fraction'])}" if d is not None else "no declaration")
+    return m, (f"{title}: {info['samples']} samples, max residual "
+               f"{float(np.nanmax(rec['residual_norm_n_m'])):.3f} N m, {det} ({why})")
 
 
 # ------------------------------------------------------------------ through the graph
@@ -329,7 +349,16 @@ def build_parser() -> argparse.ArgumentParser:
                     help="parameter of the estimators, e.g. --set input_frame=flu_enu --set input_qos.imu=best_effort")
     ap.add_argument("--player-qos", choices=("reliable", "best_effort"), default="reliable",
                     help="QoS the bag player publishes with (default reliable)")
-    ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    ap.add_argument("--json", metavar="PATH", help="also write the results (and the log report) as JSON")
+    ap.add_argument("--fault-time", type=float, default=None, metavar="T",
+                    help="the fault's time in the bag's (the log's) time [s]: declarations before it are false "
+                         "alarms, the latency is counted from it")
+    ap.add_argument("--fault-motor", type=int, default=None, metavar="N",
+                    help="the faulty motor (1-based, the autopilot's numbering), checked against the declaration")
+    ap.add_argument("--png", metavar="PATH", help="write a figure: residual norm, threshold, declaration, fault "
+                                                 "time and the log's events")
+    ap.add_argument("--event-window", type=float, default=None, metavar="S",
+                    help="mark the log events within S seconds of the declaration (default 2)")
     ap.add_argument("--domain-id", type=int, default=None, metavar="N", help="ROS_DOMAIN_ID (default from the pid)")
     ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn")
     ap.add_argument("-q", "--quiet", action="store_true")
@@ -345,31 +374,15 @@ class _ExitCode(Exception):
 
 
 def main(argv=None) -> int:
-    from .bags import bag_run_info, parse_topic_map
+    from .bags import bag_run_info
     a = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if a.quiet else logging.INFO, stream=sys.stderr,
                         format="[%(levelname)s] [replay]: %(message)s")
-    if not Path(a.bag).exists():
-        log.error("bag not found: %s", a.bag)
-        return 2
     try:
-        tmap = parse_topic_map(a.map)
-        sets = parse_sets(a.set)
-        params = replay_params(a.bag, a.params, sets)
-    except (ValueError, FileNotFoundError) as exc:
-        log.error("%s", exc)
-        return 2
-    from .bags import bag_topics
-    lacking = missing_inputs(graph_links(params), bag_topics(a.bag), tmap)
-    if lacking:
-        log.error("the bag has no %s, which the estimators read with command_source=%s (bag topics: %s; "
-                  "--map FROM:=TO renames one)", ", ".join(lacking), params.get("command_source", "wrench"),
-                  ", ".join(sorted(bag_topics(a.bag))))
-        return 2
-    run_info = bag_run_info(a.bag)
-    name = run_info.get("scenario", Path(a.bag).name)
-    t0 = time.monotonic()
-    try:
+        tmap, sets, params = _inputs(a)
+        run_info = bag_run_info(a.bag)
+        name = run_info.get("scenario", Path(a.bag).name)
+        t0 = time.monotonic()
         if a.in_process:
             mode, msgs, lost = "in-process replay", _replay_in_process(a, params, tmap, sets), None
         else:
@@ -377,9 +390,61 @@ def main(argv=None) -> int:
     except _ExitCode as exc:
         return exc.code
     wall = time.monotonic() - t0
-    m, text = results(msgs, params, run_info, f"{name} ({mode} of {Path(a.bag).name})")
+    title = f"{name} ({mode} of {Path(a.bag).name})"
+    m, text = results(msgs, params, run_info, title)
+    text = _log_output(a, msgs, m, text, title)
     _write_results(a, m, text, mode, wall, lost)
     return 0
+
+
+def _inputs(a) -> tuple[dict, dict, dict]:
+    """(topic map, --set overrides, merged parameters) of the command line; _ExitCode(2), after
+    one error line, for a missing bag, a bad option or a bag without the inputs the estimators read."""
+    from .bags import bag_topics, parse_topic_map
+
+    def fail(msg, *args):
+        log.error(msg, *args)
+        raise _ExitCode(2)
+    if not Path(a.bag).exists():
+        fail("bag not found: %s", a.bag)
+    try:
+        tmap = parse_topic_map(a.map)
+        sets = parse_sets(a.set)
+        params = replay_params(a.bag, a.params, sets)
+    except (ValueError, FileNotFoundError) as exc:
+        fail("%s", exc)
+    if a.fault_time is not None and not math.isfinite(a.fault_time):
+        fail("--fault-time must be a finite time [s], got %s", a.fault_time)
+    if a.fault_motor is not None and (a.fault_time is None or a.fault_motor < 1):
+        fail("--fault-motor N (N >= 1) goes with --fault-time T, got --fault-motor %s%s", a.fault_motor,
+             "" if a.fault_time is not None else " without --fault-time")
+    if a.event_window is not None and not a.event_window >= 0:
+        fail("--event-window must be >= 0 s, got %s", a.event_window)
+    lacking = missing_inputs(graph_links(params), bag_topics(a.bag), tmap)
+    if lacking:
+        fail("the bag has no %s, which the estimators read with command_source=%s (bag topics: %s; "
+             "--map FROM:=TO renames one)", ", ".join(lacking), params.get("command_source", "wrench"),
+             ", ".join(sorted(bag_topics(a.bag))))
+    return tmap, sets, params
+
+
+def _log_output(a, msgs, m: dict, text: str, title: str) -> str:
+    """The log report (:mod:`.log_report`) into ``m["log_report"]``, the PNG with ``--png``; the
+    text to print: the report's block for a bag without the Case 1 truth (a flight log), the
+    table followed by the block with ``--fault-time``, else the table alone."""
+    from . import log_report
+    from .bags import bag_topics, decode_bag
+    events = decode_bag(a.bag, ["/log_events"]).get("/log_events", []) if "/log_events" in bag_topics(a.bag) else []
+    window = log_report.EVENT_WINDOW_S if a.event_window is None else a.event_window
+    rep = log_report.build_report(msgs, events, fault_time_s=a.fault_time, fault_motor=a.fault_motor,
+                                  window_s=window)
+    m["log_report"] = rep
+    if a.png:
+        log.info("figure: %s", log_report.write_png(a.png, msgs, rep, title))
+    block = log_report.report_text(rep, title)
+    if not m.get("case1_table"):
+        return block
+    return text + "\n\n" + block if a.fault_time is not None else text
 
 
 def _replay_in_process(a, params, tmap, sets) -> dict[str, dict[int, Any]]:
