@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from .common import FlightLog, LogImportError, interval_quantile_s, trim_to_inputs
-from .rates import rate_matched
+from .rates import log_settings, rate_matched
 from .vehicle import CommandMap, command_map, default_vehicle
 
 GEOMETRY_FILE_NAME = "px4_ca_rotors"
@@ -135,7 +135,7 @@ def vehicle_params(log: FlightLog, cmap: CommandMap, vehicle_file=None, tw: floa
     p: dict[str, Any] = {"airframe.geometry": cmap.geometry}
     rates = log.rates_hz()
     p["fdi.rate_hz"] = round(rates["imu"], 3)
-    p.update(rate_matched(p["fdi.rate_hz"]))
+    p.update(log_settings(p["fdi.rate_hz"]))
     p.update({"input_frame": "frd_ned", "command_source": "motors", "motor_command_units": "normalized",
               "sync_mode": "latest", "sync_max_age_s": sync_max_age_s(log),
               "thrust_curve.linear_fraction": round(cmap.linear_fraction, 6), "thrust_curve.max_thrust_n": 0.0,
@@ -273,7 +273,8 @@ def summary(imp: Imported, bag: Path, params_out: Path, n: int) -> list[str]:
         out.append("  GUESSES (not in the log; give --vehicle FILE): "
                    + ", ".join(f"{k} {p[k]}" for k in imp.guessed) + f" ({imp.guess_source} default vehicle)")
     out.append(f"  for the IMU's {p['fdi.rate_hz']:g} Hz (logs/rates.py): "
-               + ", ".join(f"{k} {p[k]:g}" for k in rate_matched(p["fdi.rate_hz"])))
+               + ", ".join(f"{k} {p[k]:g}" for k in rate_matched(p["fdi.rate_hz"]))
+               + "; isolation.sign_test on (loss or gain)")
     out += [f"  bag    -> {bag} ({n} messages, MCAP)", f"  params -> {params_out} (validated)",
             f"  replay: pifdi-replay {bag} --in-process --params {params_out}"]
     return out

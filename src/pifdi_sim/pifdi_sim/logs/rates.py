@@ -14,6 +14,11 @@ interval dt = 1 / rate_hz::
 
 At 500 Hz this gives the defaults back (except the airborne gate, which a log needs: it
 holds take-off, landing and ground contact).
+
+Besides the rate, a log gets the loss-or-gain sign test (``isolation.sign_test``, with the
+wind EKF's air data it reads): an autopilot's motor can also over-produce (ArduPilot SITL's
+passthrough first drives the motor *up*), and the paper's loss-only eq. 6 then names the
+motor mirrored to it (:data:`LOG_FEATURES`).
 """
 from __future__ import annotations
 
@@ -30,6 +35,14 @@ def observer_settings(tau_s: float) -> dict[str, Any]:
     return {"dob.tau_s": tau, "wind_ekf.bandwidth_rad_s": round(1.0 / tau, 3),
             "isolation.severity_delay_s": round(max(0.06, 3.0 * tau), 4),
             "airborne.settle_s": round(max(AIRBORNE_SETTLE_S, 3.0 * tau), 4)}
+
+
+LOG_FEATURES = {"isolation.sign_test": True, "wind_ekf.publish_air_data": True}
+
+
+def log_settings(rate_hz: float) -> dict[str, Any]:
+    """What pifdi-import writes for a log: :func:`rate_matched` and :data:`LOG_FEATURES`."""
+    return {**rate_matched(rate_hz), **LOG_FEATURES}
 
 
 def rate_matched(rate_hz: float) -> dict[str, Any]:
