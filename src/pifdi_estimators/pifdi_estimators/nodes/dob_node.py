@@ -18,7 +18,7 @@ from pifdi_estimators.pipeline import DobStage, FdiConfig
 from ..ros.battery import battery_input, scaled_curve
 from ..ros.conversions import (FRAME_BODY, imu_from_msg, motor_thrusts_from_msg, thrust_curve_from,
                                wrench_cmd_from_msg_frame)
-from ..ros.parameters import declare_model_parameters, node_options
+from ..ros.parameters import MODEL_SECTIONS, declare_model_parameters, node_options
 from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 from .wind_ekf_node import EDGE, input_topics as _wind_topics
 
@@ -67,7 +67,7 @@ class DobEstimator(Estimator):
 class DobNode(Node, EstimatorNodeBase):
     def __init__(self):
         super().__init__(NODE_NAME)
-        params = declare_model_parameters(self, ("airframe", "fdi", "dob"))
+        params = declare_model_parameters(self, MODEL_SECTIONS)
         opts = node_options(self, EDGE, input_topics)
         est = DobEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)

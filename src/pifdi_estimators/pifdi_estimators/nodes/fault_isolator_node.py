@@ -37,7 +37,7 @@ from ..ros.battery import battery_input, scaled_curve, uses_battery
 from ..ros.conversions import (FRAME_BODY, header, motor_thrusts_from_msg, stamp_from_ns, stamp_s, thrust_curve_from,
                                to_stamp, vec_from_msg, vec_to_msg)
 from ..ros.diagnostics import ERROR, OK, STALE, WARN, diagnostic_status
-from ..ros.parameters import declare_model_parameters, node_options
+from ..ros.parameters import MODEL_SECTIONS, declare_model_parameters, node_options
 from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 
 NODE_NAME = "fault_isolator"
@@ -235,7 +235,7 @@ class IsolatorEstimator(Estimator):
 class FaultIsolatorNode(Node, EstimatorNodeBase):
     def __init__(self):
         super().__init__(NODE_NAME)
-        params = declare_model_parameters(self, ("airframe", "fdi", "detector", "isolation", "calibration"))
+        params = declare_model_parameters(self, MODEL_SECTIONS)
         opts = node_options(self, EDGE, input_topics)
         est = IsolatorEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)

@@ -32,7 +32,7 @@ from pifdi_estimators.pipeline import FdiConfig, WindStage
 from ..ros.battery import battery_input, scaled_curve, uses_battery
 from ..ros.conversions import (FRAME_BODY, FRAME_WORLD, header, imu_from_msg, motor_thrusts_from_msg, stamp_from_ns,
                                thrust_curve_from, vec_to_msg, velocity_ned_from_odom, wrench_cmd_from_msg_frame)
-from ..ros.parameters import declare_model_parameters, node_options
+from ..ros.parameters import MODEL_SECTIONS, declare_model_parameters, node_options
 from ..ros.qos import input_qos
 from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 
@@ -115,7 +115,7 @@ class WindEstimator(Estimator):
 class WindEkfNode(Node, EstimatorNodeBase):
     def __init__(self):
         super().__init__(NODE_NAME)
-        params = declare_model_parameters(self, ("airframe", "fdi", "wind_ekf"))
+        params = declare_model_parameters(self, MODEL_SECTIONS)
         opts = node_options(self, EDGE, input_topics)
         est = WindEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)

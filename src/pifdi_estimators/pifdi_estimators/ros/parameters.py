@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 from typing import Any, Callable, Mapping, Sequence
 
+from ..config import SECTIONS as CONFIG_SECTIONS
 from ..params import ParameterError
 from ..schema import ESTIMATOR_SCHEMA, Param, Schema
 from .qos import qos_param
@@ -118,6 +119,14 @@ def refuse_unknown_parameters(node, schema: Schema) -> None:
             continue
         if name not in schema and not schema.is_foreign(name):
             raise schema.unknown_error(name, f"the parameters of node '{node.get_name()}'")
+
+
+# The sections every estimator node declares: all of FdiConfig's and the airframe. Each node
+# builds the whole FdiConfig, whose checks span sections (dob.tau_s and the wind EKF's
+# bandwidths against fdi.rate_hz) and whose stages read across them (the isolator's lead
+# test reads dob.tau_s), so each gets every value, as the in-process run does; a section
+# left out would silently stay at its schema default in that node.
+MODEL_SECTIONS = ("airframe",) + CONFIG_SECTIONS
 
 
 def declare_model_parameters(node, prefixes: Sequence[str], schema: Schema = ESTIMATOR_SCHEMA,
