@@ -194,3 +194,26 @@ def test_bad_replay_input_is_one_error_line_and_exit_2(imu_only_bag, caplog, ext
     assert main([str(imu_only_bag), "--in-process", *extra]) == 2
     err = [r.getMessage() for r in caplog.records if r.name == "pifdi.replay"]
     assert len(err) == 1 and says in err[0] and "\n" not in err[0], err
+
+
+def test_latest_pairing_takes_the_held_value_of_the_set_not_a_newer_one():
+    """sync_mode latest (every imported log): in the graph the motor commands come straight from
+    the bag player and reach the isolator before the DOB's disturbance of the same IMU sample,
+    so a command stamped after the sample was held when the set completed; the set takes the
+    one at or before its stamp, as the in-process replay (bag order) does. Taking the newest
+    made the graph's severity differ (hexa-x_m1 at the declaration: 0.1483 in the graph, 0.1486 in-process)."""
+    from pifdi_estimators.ros.sync import StampSync
+    got = []
+    sync = StampSync(["dist", "motors"], lambda ns, v: got.append((ns, v["motors"])), mode="latest",
+                     max_age_ns=160_000_000)
+    sync.add("motors", 1_000_000_000, "u(1.00)")
+    sync.add("motors", 1_100_000_000, "u(1.10)")      # newer than the next set: arrived first
+    sync.add("dist", 1_040_000_000, "d(1.04)")
+    sync.add("dist", 1_120_000_000, "d(1.12)")
+    assert got == [(1_040_000_000, "u(1.00)"), (1_120_000_000, "u(1.10)")]
+    late = StampSync(["dist", "motors"], lambda ns, v: got.append((ns, v["motors"])), mode="latest",
+                     max_age_ns=160_000_000)
+    late.add("motors", 1_100_000_000, "u(1.10)")       # only later values: the earliest of them
+    late.add("motors", 1_200_000_000, "u(1.20)")
+    late.add("dist", 1_040_000_000, "d(1.04)")
+    assert got[-1] == (1_040_000_000, "u(1.10)")

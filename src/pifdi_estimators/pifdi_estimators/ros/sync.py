@@ -2,7 +2,7 @@
 the per-input checks, counts and health (:class:`InputFrontEnd`)."""
 from __future__ import annotations
 
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
@@ -22,13 +22,18 @@ class StampSync:
     discarded too.
 
     ``mode="latest"`` (for autopilot topics, which carry their own stamps): the keys in
-    ``held`` (odometry, commands) are kept as their latest value; the other keys are paired
-    exactly as above, and a completed set takes the held values if they are at most
-    ``max_age_ns`` away from its stamp (else the set is dropped and counted). The outputs
-    carry the stamp of the exactly paired inputs (the IMU's).
+    ``held`` (odometry, commands) are kept as their latest values; the other keys are paired
+    exactly as above, and a completed set takes, of each held key, the latest value stamped
+    at or before its own stamp (the earliest one kept when all are later), if it is at most
+    ``max_age_ns`` away (else the set is dropped and counted). The outputs carry the stamp of
+    the exactly paired inputs (the IMU's). A held value stamped after the set is not taken
+    while an earlier one is there: in a graph the commands (straight from the source) reach
+    the isolator before the disturbance of the same IMU sample (through the DOB), and
+    taking the newest made the graph's severity differ from the in-process run's.
     """
 
     HELD_KEYS = ("odom", "cmd", "motors")
+    HELD_HISTORY = 8         # held values kept per key (a set waits for at most a few of them)
 
     def __init__(self, keys: Iterable[str], callback: Callable[[int, dict], None], max_pending: int = 50,
                  mode: str = "exact", max_age_ns: int = 50_000_000):
@@ -40,14 +45,22 @@ class StampSync:
         self.callback = self._with_held if self.held else callback
         self.max_age_ns = int(max_age_ns)
         self.max_pending = int(max_pending)
-        self.latest: dict[str, tuple[int, Any]] = {}
+        self.latest: dict[str, tuple[int, Any]] = {}     # key -> the last (ns, value) received
+        self.history: dict[str, deque] = {}             # key -> the last HELD_HISTORY (ns, value)
         self.reset()
         self.dropped = 0
         self.completed = 0
 
+    def _held_at(self, key: str, ns: int):
+        """(stamp, value) of ``key`` for a set stamped ``ns``: the latest at or before ``ns``, else the earliest."""
+        hist = self.history.get(key)
+        if not hist:
+            return None
+        return next((got for got in reversed(hist) if got[0] <= ns), hist[0])
+
     def _with_held(self, ns: int, slot: dict) -> None:
         for k in self.held:
-            got = self.latest.get(k)
+            got = self._held_at(k, ns)
             if got is None or abs(ns - got[0]) > self.max_age_ns:
                 self.dropped += 1
                 return
@@ -61,6 +74,7 @@ class StampSync:
     def add(self, key: str, ns: int, value) -> None:
         if key in self.held:
             self.latest[key] = (ns, value)
+            self.history.setdefault(key, deque(maxlen=self.HELD_HISTORY)).append((ns, value))
             return
         if self.last_ns is not None and ns <= self.last_ns:
             self.dropped += 1
