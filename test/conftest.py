@@ -30,7 +30,7 @@ FULL_MODULES = {
     "test_bag_replay": "records Case 1 through the graph into a bag and replays it (~90 s)",
     "test_report": "pifdi-report runs Case 1 and Monte Carlo batches of Case 2",
     "test_threshold_calibration": "pifdi-calibrate runs Case 1 and a Monte Carlo batch (~30 s)",
-    "test_log_replay": "imports public logs and replays them in-process, one at 250 Hz (~10 s)",
+    "test_log_replay": "imports public logs, replays them in-process (one at 250 Hz) and one through the graph (~25 s)",
 }
 
 FULL_TESTS = {

@@ -55,3 +55,52 @@ def test_px4_motor_1_loss_declared_on_motor_1_with_the_default_model(tmp_path):
 def test_without_the_rebuild_the_same_failure_is_declared_seconds_later(tmp_path):
     t, _ = declarations(LOGS / "ardupilot_sitl" / "hexa-x_m1.bin", tmp_path, HAND_FIT_SITL, rebuild=False)
     assert t.size and t[0] - 79.847 > 2.0               # measured +4.6 s: the log shows what the motor got
+
+
+def _imported(log: Path, tmp_path: Path):
+    """pifdi-import ``log`` into tmp_path: (bag, vehicle params file)."""
+    if not log.is_file():
+        pytest.skip(f"public log {log} not found (the logs live outside the repository in ../shared/logs)")
+    bag, pfile = tmp_path / "bag", tmp_path / "bag_vehicle.yaml"
+    importer.write_outputs(importer.import_log(log), bag, pfile)
+    return bag, pfile
+
+
+def test_sitl_hexa_through_the_graph_gives_the_in_process_report(tmp_path):
+    """pifdi-replay BAG --params VEHICLE through the node graph (no --in-process) on an imported
+    ArduPilot log: the same declaration (time, motor, kind), severities and log events as the
+    in-process replay. Failed before: the replay waited for /cmd_wrench ("replay graph not
+    connected"), then the nodes exited on dob.tau_s (they built FdiConfig without the
+    sections they do not own: the importer's dob.tau_s 0.08 s never reached the wind EKF
+    and isolator nodes, which refused the default 0.02 s at 25 Hz); then the residual
+    differed (the player did not play /battery, the thrust scale stayed 1) and the severity
+    (the isolator's latest pairing took a motor command newer than the IMU sample)."""
+    import json
+    import subprocess
+    import sys
+    import uuid
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import graph_helpers as gh
+    from pifdi_sim.graph import replay
+    bag, pfile = _imported(LOGS / "ardupilot_sitl" / "hexa-x_m1.bin", tmp_path)
+    args = [str(bag), "--params", str(pfile), "--fault-time", "79.847", "--fault-motor", "1", "-q"]
+    assert replay.main(args + ["--in-process", "--json", str(tmp_path / "ref.json")]) == 0
+    domain = gh.new_domain_id()
+    p = subprocess.run([str(gh.BIN / "pifdi-replay"), *args, "--json", str(tmp_path / "graph.json"),
+                        "--domain-id", str(domain)], cwd=gh.REPO, env=gh.graph_env(domain, uuid.uuid4().hex),
+                       capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    ref, got = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("ref", "graph"))
+    print(p.stdout[:1500])
+    assert not got["lost"] and got["samples"] == ref["samples"]
+    r, g = ref["log_report"], got["log_report"]
+    assert g["declaration"] is not None
+    assert g["declaration"]["t_s"] == pytest.approx(r["declaration"]["t_s"], abs=1e-9)
+    assert (g["declaration"]["motor"], g["declaration"]["kind"]) == (r["declaration"]["motor"],
+                                                                     r["declaration"]["kind"])
+    for a, b in zip(g["declaration"]["severity"], r["declaration"]["severity"]):
+        assert (a["motor"], a["kind"]) == (b["motor"], b["kind"])
+        assert a["fraction"] == pytest.approx(b["fraction"], abs=1e-9) and a["n"] == pytest.approx(b["n"], abs=1e-9)
+    assert g["max_residual_n_m"] == pytest.approx(r["max_residual_n_m"], abs=1e-9)
+    assert g["fault"]["false_alarms"] == r["fault"]["false_alarms"] and g["fault"]["note"] == r["fault"]["note"]
+    assert g["events"] == r["events"] and len(g["events"]) == 26

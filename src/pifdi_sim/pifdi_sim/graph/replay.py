@@ -199,28 +199,38 @@ def summary(msgs, rec, info, title: str, why: str, declared: Mapping[str, Any]) 
 
 
 # ------------------------------------------------------------------ through the graph
-def graph_links(params: Mapping[str, Any]) -> tuple[tuple[str, int, int], ...]:
+ESTIMATOR_OUTPUTS = ("disturbance", "wind_moment", "air_data", "fault_status")   # topics the graph makes itself
+
+
+def graph_links(params: Mapping[str, Any], available=None) -> tuple[tuple[str, int, int], ...]:
     """(topic, publishers, subscribers) of every link of the replay graph for these parameters:
-    the estimators' inputs as their nodes subscribe them (``command_source``: /cmd_wrench or
-    /motor_commands; the isolator reads /motor_commands too), then the estimators' outputs
-    (the next node and the replay's recorder; /fault_status: the bag player's lockstep)."""
-    from pifdi_estimators.nodes import dob_node, wind_ekf_node
+    the bag inputs as the estimator nodes subscribe them (their own ``input_topics``:
+    ``command_source`` picks /cmd_wrench or /motor_commands, the isolator reads
+    /motor_commands too, /battery with ``thrust_curve.reference_voltage_v``), then the
+    estimators' outputs (the next node and the replay's recorder; /fault_status: the bag
+    player's lockstep). With ``available`` (the topics the player plays), an input it does
+    not play is left out (no publisher to wait for)."""
+    from pifdi_estimators.nodes import dob_node, fault_isolator_node, wind_ekf_node
     from pifdi_estimators.ros.parameters import edge_defaults
-    from .bags import INPUT_TOPICS
     opts = edge_defaults()
     opts.update({k: v for k, v in params.items() if k in opts})
     subs: dict[str, int] = {}
-    for topic in (*wind_ekf_node.input_topics(opts), *dob_node.input_topics(opts), "motor_commands"):
-        subs["/" + topic] = subs.get("/" + topic, 0) + 1
-    inputs = tuple((t, 1, subs[t]) for t in INPUT_TOPICS if t in subs)
+    for mod in (wind_ekf_node, dob_node, fault_isolator_node):
+        for topic in mod.input_topics(opts):
+            if topic not in ESTIMATOR_OUTPUTS:
+                subs["/" + topic] = subs.get("/" + topic, 0) + 1
+    inputs = tuple((t, 1, n) for t, n in subs.items() if available is None or t in available)
     return inputs + (("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2))
 
 
-def missing_inputs(links, available, tmap: Mapping[str, str]) -> list[str]:
-    """The estimators' input topics of ``links`` that the bag (topics ``available``, renamed by ``tmap``) lacks."""
+def missing_inputs(links, available, tmap: Mapping[str, str]) -> tuple[list[str], list[str]]:
+    """(required, optional): the estimators' input topics of ``links`` that the bag (topics
+    ``available``, renamed by ``tmap``) lacks; required are the IMU, odometry and command
+    topics, optional the held side inputs (/battery: the thrust scale stays 1 without it)."""
     from .bags import INPUT_TOPICS
     have = {tmap.get(t, t) for t in available}
-    return [t for t, _, _ in links if t in INPUT_TOPICS and t not in have]
+    lacking = [t for t, _, _ in links if t not in have and t.lstrip("/") not in ESTIMATOR_OUTPUTS]
+    return [t for t in lacking if t in INPUT_TOPICS], [t for t in lacking if t not in INPUT_TOPICS]
 
 
 class GraphReplay:
@@ -420,7 +430,9 @@ def _inputs(a) -> tuple[dict, dict, dict]:
              "" if a.fault_time is not None else " without --fault-time")
     if a.event_window is not None and not a.event_window >= 0:
         fail("--event-window must be >= 0 s, got %s", a.event_window)
-    lacking = missing_inputs(graph_links(params), bag_topics(a.bag), tmap)
+    lacking, optional = missing_inputs(graph_links(params), bag_topics(a.bag), tmap)
+    if optional:
+        log.warning("the bag has no %s: the estimators run without it", ", ".join(optional))
     if lacking:
         fail("the bag has no %s, which the estimators read with command_source=%s (bag topics: %s; "
              "--map FROM:=TO renames one)", ", ".join(lacking), params.get("command_source", "wrench"),
@@ -469,8 +481,10 @@ def _replay_through_graph(a, params, tmap) -> tuple[dict[str, dict[int, Any]], d
     from .recording import index_by_stamp
     available = bag_topics(a.bag)
     inv = {v: k for k, v in tmap.items()}
-    play = [inv.get(t, t) for t in INPUT_TOPICS if inv.get(t, t) in available]
-    links = graph_links(params)
+    wanted = list(INPUT_TOPICS) + [t for t, _, _ in graph_links(params) if t not in INPUT_TOPICS
+                                   and t.lstrip("/") not in ESTIMATOR_OUTPUTS]
+    play = [inv.get(t, t) for t in wanted if inv.get(t, t) in available]
+    links = graph_links(params, {tmap.get(t, t) for t in play})
     params_file, player_file = _write_run_files(a, params, tmap, play)
     lock_stamps = _lock_stamps(a.bag, inv.get("/imu", "/imu"))
     n_expected = len(lock_stamps)
