@@ -217,3 +217,12 @@ def test_latest_pairing_takes_the_held_value_of_the_set_not_a_newer_one():
     late.add("motors", 1_200_000_000, "u(1.20)")
     late.add("dist", 1_040_000_000, "d(1.04)")
     assert got[-1] == (1_040_000_000, "u(1.10)")
+
+
+def test_recorded_injections_are_listed_not_taken_as_the_fault_time():
+    from pifdi_sim.graph.log_report import build_report, report_text
+    inj = [{"t_s": 34.248, "earliest_s": 34.144, "motors": [1], "source": "rfly_ctrl_lxl",
+            "text": "rfly_ctrl_lxl mode 1"}]
+    rep = build_report({"fault_status": _series()}, injections=inj)
+    assert rep["injections"] == inj and rep["fault"] is None
+    assert "recorded injection      34.144-34.248 s, motor 1 (rfly_ctrl_lxl mode 1)" in report_text(rep, "log")

@@ -183,9 +183,11 @@ def _airborne_part(s: StatusSeries, decl: list[dict]) -> dict[str, Any] | None:
 
 def build_report(msgs: Mapping[str, Mapping[int, Any]], events: Iterable[Any] = (), *,
                  fault_time_s: float | None = None, fault_motor: int | None = None,
-                 window_s: float = EVENT_WINDOW_S) -> dict[str, Any]:
+                 window_s: float = EVENT_WINDOW_S, injections: Iterable[Mapping[str, Any]] = ()) -> dict[str, Any]:
     """The report (a JSON-ready dict; see the module docstring) from the replay's messages and
-    the bag's /log_events messages ``events``."""
+    the bag's /log_events messages ``events``; ``injections`` are the fault injections the
+    bag's run info records (pifdi-import: {t_s, earliest_s, motors, source, text}), listed
+    as they are (they are not taken as the fault time: that is ``fault_time_s``)."""
     s = StatusSeries.from_messages(msgs.get("fault_status") or {})
     edges = s.rising_edges()
     decl = [_declaration(s, int(i)) for i in edges]
@@ -200,7 +202,8 @@ def build_report(msgs: Mapping[str, Mapping[int, Any]], events: Iterable[Any] = 
         "declaration": first, "declarations": decl,
         "max_residual_n_m": finite(np.nanmax(s.residual_norm_n_m)) if s.t_s.size else None,
         "fault": (_fault_part(s, decl, edges, fault_time_s, fault_motor) if fault_time_s is not None else None),
-        "events": ev, "event_window_s": float(window_s), "airborne": _airborne_part(s, decl)}
+        "events": ev, "event_window_s": float(window_s), "airborne": _airborne_part(s, decl),
+        "injections": [dict(i) for i in injections]}
     return rep
 
 
@@ -269,6 +272,11 @@ def report_text(rep: Mapping[str, Any], title: str) -> str:
     mx = rep["max_residual_n_m"]
     lines = [f"{title}: {rep['samples']} fault_status samples" + ("" if mx is None else f", max residual {mx:.3f} N m")]
     lines += _declaration_lines(rep["declaration"], rep["declarations"][1:])
+    for i in rep.get("injections") or []:
+        span = (f"{i['t_s']:.3f} s" if i["earliest_s"] >= i["t_s"] - _EPS_S
+                else f"{i['earliest_s']:.3f}-{i['t_s']:.3f} s")
+        motors = ", ".join(str(m) for m in i.get("motors") or []) or "?"
+        lines.append(_row("recorded injection", f"{span}, motor {motors} ({i['text']})"))
     if rep["fault"] is not None:
         lines += _fault_lines(rep["fault"])
     lines.append(_airborne_line(rep["airborne"]))
@@ -299,7 +307,8 @@ def _event_clusters(events, span_s: float):
 
 def write_png(path, msgs: Mapping[str, Mapping[int, Any]], rep: Mapping[str, Any], title: str) -> Path:
     """Residual norm and threshold [N m] against the log time [s], with the declaration, the
-    fault time and the log events as vertical lines (short labels)."""
+    fault time and the log events as vertical lines (short labels), the recorded injections
+    as shaded spans."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     s = StatusSeries.from_messages(msgs.get("fault_status") or {})
@@ -319,6 +328,9 @@ def write_png(path, msgs: Mapping[str, Mapping[int, Any]], rep: Mapping[str, Any
     d = rep["declaration"]
     if d is not None:
         ax.axvline(d["t_s"], color="purple", lw=1.6, label=f"declaration {d['t_s']:.3f} s, motor {d['motor']}")
+    for i in rep.get("injections") or []:
+        ax.axvspan(i["earliest_s"], max(i["t_s"], i["earliest_s"] + 0.002 * span), color="red", alpha=0.15, lw=0,
+                   label=f"recorded injection {i['t_s']:.3f} s")
     f = rep["fault"]
     if f is not None:
         motor = f", motor {f['motor']}" if f.get("motor") else ""

@@ -445,11 +445,12 @@ def _log_output(a, msgs, m: dict, text: str, title: str) -> str:
     text to print: the report's block for a bag without the Case 1 truth (a flight log), the
     table followed by the block with ``--fault-time``, else the table alone."""
     from . import log_report
-    from .bags import bag_topics, decode_bag
+    from .bags import bag_run_info, bag_topics, decode_bag
     events = decode_bag(a.bag, ["/log_events"]).get("/log_events", []) if "/log_events" in bag_topics(a.bag) else []
     window = log_report.EVENT_WINDOW_S if a.event_window is None else a.event_window
+    injections = (bag_run_info(a.bag).get("source") or {}).get("injections") or []     # pifdi-import's
     rep = log_report.build_report(msgs, events, fault_time_s=a.fault_time, fault_motor=a.fault_motor,
-                                  window_s=window)
+                                  window_s=window, injections=injections)
     m["log_report"] = rep
     if a.png:
         log.info("figure: %s", log_report.write_png(a.png, msgs, rep, title))
