@@ -182,15 +182,17 @@ def results(msgs, params, run_info: Mapping[str, Any], title: str) -> tuple[dict
 
 
 def summary(msgs, rec, info, title: str, why: str, declared: Mapping[str, Any]) -> tuple[dict, str]:
-    """(metrics, line) without the Case 1 truth: the detection is the declaration (its time and
-    motor), the severity that 1 s after it (None, printed n/a, when not reached or not finite);
-    ``motor_at_end`` is the last status' motor."""
+    """(metrics, line) without the Case 1 truth: the detection is the declaration (its time,
+    motor and kind), the severity that 1 s after it with the motor and kind reported then
+    (None, printed n/a, when not reached or not finite); ``motor_at_end`` is the last status' motor."""
     from .log_report import build_report, fmt_percent
     d = build_report(msgs)["declaration"]
-    sev = d["severity"][-1] if d is not None else {"fraction": None, "n": None, "after_s": 1.0}
+    sev = (d["severity"][-1] if d is not None else
+           {"fraction": None, "n": None, "after_s": 1.0, "motor": None, "kind": None})
     m = dict(samples=info["samples"], detection_time_s=declared["declaration_time_s"],
-             isolated_motor=declared["declared_motor"], fault_kind=d["kind"] if d is not None else None,
+             isolated_motor=declared["declared_motor"], declared_kind=d["kind"] if d is not None else None,
              severity_fraction=sev["fraction"], severity_n=sev["n"], severity_reported_after_s=sev["after_s"],
+             severity_motor=sev["motor"], severity_kind=sev["kind"],
              motor_at_end=int(rec["detected_motor"]), case1_table=False, **declared)
     det = (f"declared at {d['t_s']:.3f} s, motor {d['motor']}, {d['kind']}, severity at +{sev['after_s']:g} s "
            f"{fmt_percent(sev['fraction'])}" if d is not None else "no declaration")
