@@ -38,6 +38,8 @@ class TrialSpec:
     gusts: list[GustSpec] = field(default_factory=list)
     fault: dict = field(default_factory=lambda: {"mode": "none"})
     dryden_variant: str = "mil_f_8785c"
+    # this trial's own values of truth.* / sensors.* parameters (pifdi_sim.plant.variation.PER_TRIAL)
+    overrides: dict = field(default_factory=dict)
 
 
 @dataclass
