@@ -1,0 +1,201 @@
+#!/usr/bin/env python3
+"""Make docs/logs.md's results tables from a folder of autopilot logs, with the user's commands.
+
+For every ArduPilot ``.bin`` and PX4 ``.ulg`` under LOGS (default ../shared/logs), in order:
+
+* ``pifdi-import LOG -o OUT/NAME``;
+* a log whose import records a fault injection (ArduPilot SITL passthrough, a PX4
+  fault-injection topic): ``pifdi-identify`` on its flight before the injection, then
+  ``pifdi-replay --in-process`` with the params it wrote and ``--fault-time`` /
+  ``--fault-motor`` from the import (the earliest time the injection can have happened);
+* the other logs, by folder (one vehicle): each flight whose name contains ``good`` is a
+  fault-free reference: ``pifdi-identify`` on the whole of it, then every *other* flight of
+  the folder replayed with the params it wrote.
+
+Nothing is written by hand: every parameter comes from the logs. The tables go to stdout,
+``--json FILE``, and with ``--write-docs`` between the markers of docs/logs.md.
+
+    .venv/bin/python scripts/log_table.py --out /tmp/logtable --write-docs
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+START, END = "<!-- log-table:start (scripts/log_table.py) -->", "<!-- log-table:end -->"
+
+
+def run(cmd: list[str]) -> str:
+    """Run one pifdi command; its stdout, or SystemExit with its stderr."""
+    p = subprocess.run([str(BIN / cmd[0]), *cmd[1:]], capture_output=True, text=True)
+    if p.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stderr[-2000:]}")
+    return p.stdout
+
+
+def run_info(bag: Path) -> dict:
+    import yaml
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    raw = meta["rosbag2_bagfile_information"]["custom_data"]["pifdi.run"]
+    return json.loads(raw)
+
+
+def import_log(log: Path, out: Path) -> tuple[Path, dict]:
+    bag = out / f"{log.parent.name}_{log.stem}"
+    run(["pifdi-import", str(log), "-o", str(bag), "--force"])
+    return bag, run_info(bag)
+
+
+def identify(bag: Path) -> tuple[Path, dict]:
+    params, js = bag.with_name(bag.name + "_identified.yaml"), bag.with_name(bag.name + "_identify.json")
+    run(["pifdi-identify", str(bag), "--write", str(params), "--json", str(js)])
+    return params, json.loads(js.read_text())
+
+
+def replay(bag: Path, params: Path, tag: str, fault=None) -> dict:
+    js, png = bag.with_name(f"{bag.name}_{tag}.json"), bag.with_name(f"{bag.name}_{tag}.png")
+    cmd = ["pifdi-replay", str(bag), "--in-process", "--params", str(params), "--json", str(js), "--png", str(png),
+           "-q"]
+    if fault:
+        cmd += ["--fault-time", f"{fault['earliest_s']:.6f}", "--fault-motor", str(fault["motors"][0])]
+    run(cmd)
+    return json.loads(js.read_text())["log_report"]
+
+
+def _decl(rep: dict) -> dict | None:
+    return rep.get("declaration")
+
+
+def _after(decl: dict | None, s: float) -> str:
+    if not decl:
+        return "-"
+    sev = next((x for x in decl["severity"] if x["after_s"] == s), None)
+    if not sev or sev.get("motor") is None:
+        return "n/a"
+    n = sev.get("n")
+    return f"motor {sev['motor']} {sev['kind']}" + (f", {n:.2f} N" if n is not None else "")
+
+
+def failure_row(log: Path, info: dict, ident: dict, rep: dict) -> dict:
+    inj = info["source"]["injections"][0]
+    f = rep["fault"]
+    d = f.get("declaration")
+    full = rep.get("declaration") if d and rep.get("declaration", {}).get("t_s") == d["t_s"] else None
+    return dict(log=f"{log.parent.name}/{log.name}", autopilot=info["source"]["version"].split(" (")[0],
+                geometry=info["params"]["airframe.geometry"], imu_hz=info["source"]["rates_hz"]["imu"],
+                injection_s=inj["earliest_s"], injection_logged_s=inj["t_s"], motor=inj["motors"][0],
+                false_alarms=len(f["false_alarms"]), declared_s=d["t_s"] if d else None,
+                declared_motor=d["motor"] if d else None, declared_kind=d["kind"] if d else None,
+                latency_s=f.get("latency_s"), motor_correct=f.get("motor_correct"),
+                after_05=_after(full, 0.5), after_1=_after(full, 1.0),
+                tau_s=ident["params"].get("dob.tau_s"), threshold_n_m=ident["params"].get("detector.threshold_n_m"))
+
+
+def flight_row(ref: Path, flight: Path, ident: dict, rep: dict) -> dict:
+    d = _decl(rep)
+    return dict(reference=ref.name, flight=flight.name, declared_s=d["t_s"] if d else None,
+                declared_motor=d["motor"] if d else None, declared_kind=d["kind"] if d else None,
+                after_1=_after(d, 1.0), max_residual_n_m=rep.get("max_residual_n_m"),
+                tau_s=ident["params"].get("dob.tau_s"), threshold_n_m=ident["params"].get("detector.threshold_n_m"),
+                trim_n_m=ident["params"].get("trim.moment_n_m"))
+
+
+def find_logs(logs: Path, only=()) -> list[Path]:
+    """The .bin and .ulg files under ``logs``, sorted; with ``only``, those whose path relative
+    to ``logs`` matches one of the glob patterns."""
+    found = sorted([*logs.rglob("*.bin"), *logs.rglob("*.ulg")])
+    return [p for p in found if not only or any(p.relative_to(logs).match(pat) for pat in only)]
+
+
+def evaluate(logs: Path, out: Path, progress=print, only=()) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    failures, flights = [], []
+    groups: dict[Path, list[tuple[Path, Path]]] = {}
+    for log in find_logs(logs, only):
+        progress(f"import {log.relative_to(logs)}")
+        bag, info = import_log(log, out)
+        inj = info["source"].get("injections") or []
+        if inj and inj[0]["motors"]:
+            params, ident = identify(bag)
+            rep = replay(bag, params, "replay", inj[0])
+            failures.append(failure_row(log, info, ident, rep))
+        else:
+            groups.setdefault(log.parent, []).append((log, bag))
+    for folder, members in groups.items():
+        for ref_log, ref_bag in [m for m in members if "good" in m[0].stem]:
+            progress(f"identify {ref_log.relative_to(logs)}; replay the other flights of {folder.name}")
+            params, ident = identify(ref_bag)
+            for log, bag in members:
+                if log != ref_log:
+                    flights.append(flight_row(ref_log, log, ident, replay(bag, params, f"by_{ref_log.stem}")))
+    return dict(failures=failures, flights=flights)
+
+
+def _t(x, fmt="{:.3f}") -> str:
+    return "-" if x is None else fmt.format(x)
+
+
+def markdown(res: dict) -> str:
+    lines = ["| log | autopilot, frame | IMU | injection [s] (motor) | alarms before | declared [s], motor, kind "
+             "| latency | at +0.5 s | at +1 s | dob.tau_s, threshold |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in res["failures"]:
+        right = "" if r["motor_correct"] is None else (" (right)" if r["motor_correct"] else " (WRONG)")
+        logged = "" if abs(r["injection_logged_s"] - r["injection_s"]) < 1e-6 else \
+            f", logged {r['injection_logged_s']:.3f}"
+        lines.append(f"| {r['log']} | {r['autopilot']}, {r['geometry']} | {r['imu_hz']:.0f} Hz | "
+                     f"{r['injection_s']:.3f}{logged} ({r['motor']}) | {r['false_alarms']} | "
+                     f"{_t(r['declared_s'])}, {r['declared_motor']}{right}, {r['declared_kind']} | "
+                     f"{_t(r['latency_s'], '{:+.3f} s')} | {r['after_05']} | {r['after_1']} | "
+                     f"{r['tau_s']:g} s, {r['threshold_n_m']:.3f} N m |")
+    lines += ["", "| flight | params, trim, threshold identified on | first declaration [s], motor, kind | at +1 s "
+              "| max residual / threshold | dob.tau_s, threshold |", "|---|---|---|---|---|---|"]
+    for r in res["flights"]:
+        decl = "none" if r["declared_s"] is None else f"{r['declared_s']:.3f}, {r['declared_motor']}, " \
+                                                     f"{r['declared_kind']}"
+        lines.append(f"| {r['flight']} | {r['reference']} | {decl} | {r['after_1']} | "
+                     f"{r['max_residual_n_m'] / r['threshold_n_m']:.2f} | {r['tau_s']:g} s, "
+                     f"{r['threshold_n_m']:.3f} N m |")
+    return "\n".join(lines)
+
+
+def write_docs(text: str, path: Path = REPO / "docs" / "logs.md") -> None:
+    doc = path.read_text()
+    if START not in doc or END not in doc:
+        raise SystemExit(f"{path}: no {START} ... {END} markers")
+    a, b = doc.index(START) + len(START), doc.index(END)
+    path.write_text(doc[:a] + "\n" + text + "\n" + doc[b:])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--logs", type=Path, default=REPO.parent / "shared" / "logs", help="folder of logs")
+    ap.add_argument("--out", type=Path, required=True, help="folder for the bags, params, JSON and PNG files")
+    ap.add_argument("--json", type=Path, help="also write the rows as JSON")
+    ap.add_argument("--write-docs", action="store_true", help="put the tables into docs/logs.md")
+    ap.add_argument("--only", action="append", default=[], metavar="GLOB",
+                    help="only the logs whose path under --logs matches (repeatable), e.g. 'px4_rflymad/*'")
+    a = ap.parse_args(argv)
+    if not a.logs.is_dir():
+        print(f"log_table: error: no folder {a.logs}", file=sys.stderr)
+        return 2
+    if a.write_docs and a.only:
+        print("log_table: error: --write-docs needs every log (no --only)", file=sys.stderr)
+        return 2
+    res = evaluate(a.logs, a.out, progress=lambda s: print(f"[log_table] {s}", file=sys.stderr), only=a.only)
+    text = markdown(res)
+    print(text)
+    if a.json:
+        a.json.write_text(json.dumps(res, indent=1))
+    if a.write_docs:
+        write_docs(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""scripts/log_table.py, the script behind docs/logs.md's tables, on public failure logs.
+
+It runs the user's commands (pifdi-import, pifdi-identify, pifdi-replay) with nothing
+written by hand. Here on one ArduPilot SITL and one PX4 log (the whole folder takes about
+two minutes: ``scripts/log_table.py --out DIR --write-docs``): the fault is declared on the
+right motor, nothing before the injection, within 0.25 s of it at the log's IMU rate, and
+the rows equal those docs/logs.md shows. Skipped when ../shared/logs is absent.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+LOGS = REPO.parent / "shared" / "logs"
+ONLY = ("ardupilot_sitl/hexa-x_m1.bin", "px4_rflymad/TestCase_3_1000000002.ulg")
+
+
+@pytest.fixture(scope="module")
+def table(tmp_path_factory):
+    for rel in ONLY:
+        if not (LOGS / rel).exists():
+            pytest.skip(f"public log {LOGS / rel} not found (the logs live outside the repository in ../shared/logs)")
+    out = tmp_path_factory.mktemp("logtable")
+    cmd = [sys.executable, str(REPO / "scripts" / "log_table.py"), "--out", str(out), "--json", str(out / "t.json")]
+    for rel in ONLY:
+        cmd += ["--only", rel]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads((out / "t.json").read_text()), p.stdout
+
+
+def test_each_failure_is_declared_on_the_right_motor_in_time_without_false_alarm(table):
+    res, _ = table
+    assert len(res["failures"]) == len(ONLY)
+    for r in res["failures"]:
+        assert r["false_alarms"] == 0, r
+        assert r["declared_motor"] == r["motor"] and r["motor_correct"] is True, r
+        assert 0.0 < r["latency_s"] <= 0.25, r
+        assert r["after_1"].startswith(f"motor {r['motor']} LOSS"), r
+
+
+def test_the_rate_follows_the_log(table):
+    res, _ = table
+    rates = {r["log"]: (r["imu_hz"], r["tau_s"]) for r in res["failures"]}
+    assert rates[ONLY[0]][0] == pytest.approx(25.0, abs=0.5) and rates[ONLY[0]][1] >= 2 / 25.5
+    assert rates[ONLY[1]][0] == pytest.approx(250.0, abs=5) and rates[ONLY[1]][1] == pytest.approx(0.02)
+
+
+def test_docs_show_the_same_rows(table):
+    _, text = table
+    doc = (REPO / "docs" / "logs.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| ") and any(x in line for x in ONLY)]
+    assert len(rows) == len(ONLY)
+    for row in rows:
+        assert row in doc, f"docs/logs.md is stale (run scripts/log_table.py --out DIR --write-docs): {row}"
