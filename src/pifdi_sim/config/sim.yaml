@@ -14,6 +14,26 @@
       wind_moment_law: paper_eq2
       # true rotor lag time constant [s] range (0, inf)
       rotor_time_constant_s: 0.02
+      # m_true = mass_scale m (the motors' maximum thrust stays that of the nominal vehicle) range
+      # (0, inf)
+      mass_scale: 1.0
+      # C_drag,true = c_drag_scale C_drag,nominal range [0, inf)
+      c_drag_scale: 1.0
+      # per-motor thrust coefficient against nominal: the thrust a command makes, one value for
+      # every motor or one per motor range (0, inf)
+      thrust_scale: [1.0]
+      # per-motor factor on truth.rotor_time_constant_s, one value for every motor or one per
+      # motor range (0, inf)
+      rotor_time_constant_scale: [1.0]
+      # centre of gravity x, y (body FRD) from the rotors' centre: the thrust makes a moment T
+      # (c_y, -c_x, 0) about it [m]
+      cog_offset_m: [0.0, 0.0]
+      # motor-command latency: the rotors follow the command issued this long before (rounded to
+      # the integration step) [s] range [0, 0.1]
+      motor_latency_s: 0.0
+      # PWM quantisation: step of the motor command in throttle u = sqrt(f / f_max) (0 = none;
+      # 0.001 = 1 us of a 1000-2000 us PWM) range [0, 0.1]
+      throttle_resolution: 0.0
     sim:
       # RK4 integration rate; an integer multiple of sensors.imu_rate_hz [Hz] range (0, inf)
       rate_hz: 1000.0
@@ -32,6 +52,24 @@
       velocity_noise_m_s: 0.02
       # attitude white noise, std per axis per sample [rad] range [0, inf)
       attitude_noise_rad: 0.001
+      # accelerometer bias random walk, each axis (added to
+      # sensors.accel_bias_m_s2) [m/s^2/sqrt(s)] range [0, inf)
+      accel_bias_walk_m_s2_sqrt_s: 0.0
+      # gyro bias random walk, each axis (added to sensors.gyro_bias_rad_s) [rad/s/sqrt(s)]
+      # range [0, inf)
+      gyro_bias_walk_rad_s_sqrt_s: 0.0
+      # accelerometer scale-factor error per axis (0.01 = +1 %) range [-0.5, 0.5]
+      accel_scale_error: [0.0, 0.0, 0.0]
+      # gyro scale-factor error per axis (0.01 = +1 %) range [-0.5, 0.5]
+      gyro_scale_error: [0.0, 0.0, 0.0]
+      # rotation vector of the accelerometer triad against body FRD (the attitude output is not
+      # rotated) [rad] range [-0.2, 0.2]
+      accel_misalignment_rad: [0.0, 0.0, 0.0]
+      # rotation vector of the gyro triad against body FRD [rad] range [-0.2, 0.2]
+      gyro_misalignment_rad: [0.0, 0.0, 0.0]
+      # amplitude per body axis of a vibration line at the mean rotor speed on the accelerometer:
+      # x cos(phi), y sin(phi), z sin(phi) [m/s^2] range [0, inf)
+      accel_vibration_m_s2: [0.0, 0.0, 0.0]
     controller:
       # position gain N, E, D [1/s^2] range [0, inf)
       kp_pos: [1.5, 1.5, 4.0]

@@ -24,6 +24,11 @@ def _v(name, default, unit, description, **kw) -> Param:
                  **{"file": "sim", "length": 3, **kw})
 
 
+def _a(name, default, unit, description, **kw) -> Param:
+    return Param(name, "double_array", tuple(float(x) for x in default), unit, description,
+                 **{"file": "sim", **kw})
+
+
 def _s(name, default, description, choices=None, **kw) -> Param:
     return Param(name, "string", default, "", description, choices=tuple(choices) if choices else None,
                  **{"file": "sim", **kw})
@@ -40,6 +45,20 @@ TRUTH = [
     _s("truth.wind_moment_law", "paper_eq2", "wind-moment law of the truth plant: paper_eq2 or flapping",
        ("paper_eq2", "flapping")),
     _f("truth.rotor_time_constant_s", 0.02, "s", "true rotor lag time constant", min=0.0, min_open=True),
+    # the imperfections of a real vehicle (docs/realistic.md); each is off at its default
+    _f("truth.mass_scale", 1.0, "-", "m_true = mass_scale m (the motors' maximum thrust stays that of the nominal "
+       "vehicle)", min=0.0, min_open=True),
+    _f("truth.c_drag_scale", 1.0, "-", "C_drag,true = c_drag_scale C_drag,nominal", min=0.0),
+    _a("truth.thrust_scale", (1.0,), "-", "per-motor thrust coefficient against nominal: the thrust a command "
+       "makes, one value for every motor or one per motor", min=0.0, min_open=True),
+    _a("truth.rotor_time_constant_scale", (1.0,), "-", "per-motor factor on truth.rotor_time_constant_s, one "
+       "value for every motor or one per motor", min=0.0, min_open=True),
+    _v("truth.cog_offset_m", (0.0, 0.0), "m", "centre of gravity x, y (body FRD) from the rotors' centre: the "
+       "thrust makes a moment T (c_y, -c_x, 0) about it", length=2),
+    _f("truth.motor_latency_s", 0.0, "s", "motor-command latency: the rotors follow the command issued this long "
+       "before (rounded to the integration step)", min=0.0, max=0.1),
+    _f("truth.throttle_resolution", 0.0, "-", "PWM quantisation: step of the motor command in throttle "
+       "u = sqrt(f / f_max) (0 = none; 0.001 = 1 us of a 1000-2000 us PWM)", min=0.0, max=0.1),
 ]
 
 SIM = [
@@ -55,6 +74,20 @@ SENSORS = [
     _v("sensors.accel_bias_m_s2", (0.0, 0.0, 0.0), "m/s^2", "constant accelerometer bias, body FRD"),
     _f("sensors.velocity_noise_m_s", 0.02, "m/s", "velocity (NED) white noise, std per sample", min=0.0),
     _f("sensors.attitude_noise_rad", 0.001, "rad", "attitude white noise, std per axis per sample", min=0.0),
+    _f("sensors.accel_bias_walk_m_s2_sqrt_s", 0.0, "m/s^2/sqrt(s)", "accelerometer bias random walk, each axis "
+       "(added to sensors.accel_bias_m_s2)", min=0.0),
+    _f("sensors.gyro_bias_walk_rad_s_sqrt_s", 0.0, "rad/s/sqrt(s)", "gyro bias random walk, each axis (added to "
+       "sensors.gyro_bias_rad_s)", min=0.0),
+    _v("sensors.accel_scale_error", (0.0, 0.0, 0.0), "-", "accelerometer scale-factor error per axis (0.01 = "
+       "+1 %)", min=-0.5, max=0.5),
+    _v("sensors.gyro_scale_error", (0.0, 0.0, 0.0), "-", "gyro scale-factor error per axis (0.01 = +1 %)",
+       min=-0.5, max=0.5),
+    _v("sensors.accel_misalignment_rad", (0.0, 0.0, 0.0), "rad", "rotation vector of the accelerometer triad "
+       "against body FRD (the attitude output is not rotated)", min=-0.2, max=0.2),
+    _v("sensors.gyro_misalignment_rad", (0.0, 0.0, 0.0), "rad", "rotation vector of the gyro triad against body "
+       "FRD", min=-0.2, max=0.2),
+    _v("sensors.accel_vibration_m_s2", (0.0, 0.0, 0.0), "m/s^2", "amplitude per body axis of a vibration line "
+       "at the mean rotor speed on the accelerometer: x cos(phi), y sin(phi), z sin(phi)", min=0.0),
 ]
 
 CONTROLLER = [

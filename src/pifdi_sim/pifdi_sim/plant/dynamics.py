@@ -18,6 +18,16 @@ Equations::
 
 Commands, wind velocity and fault are held constant over one step (zero-order hold).
 The quaternion is renormalised after each step.
+
+With a :class:`~pifdi_sim.plant.variation.TruthVariation` (per-trial imperfections) m,
+C_drag, C_moment and tau_m are per trial (tau_m per motor), and a centre of gravity at
+c = (c_x, c_y) from the rotors' centre adds the thrust's moment about it::
+
+    tau += T (c_y, -c_x, 0),   T = sum f_eff
+
+(the drag's moment about the displaced centre, -c x F_drag, mostly yaw, is left out: it
+has the form of the wind moment, whose error C_moment's covers). Without one, every
+constant is the airframe's scalar, as before.
 """
 from __future__ import annotations
 
@@ -51,7 +61,7 @@ class PlantState:
 class MultirotorPlant:
     """Truth plant. Build it from the *truth* airframe (``pifdi_sim.plant.truth.truth_airframe(p)``)."""
 
-    def __init__(self, airframe: Airframe, batch_size: int = 1):
+    def __init__(self, airframe: Airframe, batch_size: int = 1, variation=None):
         self.af = airframe
         self.B = int(batch_size)
         self.J = airframe.inertia_kg_m2
@@ -81,6 +91,28 @@ class MultirotorPlant:
         self._W_ROLL1, self._W_ROLL2 = 10 + self._ROLL1, 10 + self._ROLL2     # rows of omega in x.T
         if self._J_diag is not None:
             self._J_roll1, self._J_roll2 = self._J_diag[self._ROLL1], self._J_diag[self._ROLL2]
+        # the same constants for derivatives() (batch-major) and specific_force_b()
+        self._b_m_inv_neg, self._b_cd_over_m, self._b_inv_tau = self._m_inv_neg, self._cd_over_m, self._inv_tau
+        self._b_c_moment = airframe.c_moment_n_s
+        self._sf_mass, self._sf_c_drag = airframe.mass_kg, airframe.c_drag_n_s_m
+        self._cog = self._cog_t = None                           # (B, 2), (2, B) centre of gravity x, y [m]
+        if variation is not None:
+            self._vary(variation)
+
+    def _vary(self, var) -> None:
+        """Per-trial constants from a TruthVariation, in both layouts (module docstring)."""
+        m = np.asarray(var.mass_kg, dtype=float)
+        self._m_inv_neg = -1.0 / m                               # (B,): a row of the (k, B) layout
+        self._cd_over_m = var.c_drag_n_s_m / m
+        self._c_moment_col = np.ascontiguousarray(var.c_moment_n_s.T)          # (3, B)
+        self._inv_tau = np.ascontiguousarray((1.0 / var.rotor_tau_s).T)        # (N, B)
+        self._b_m_inv_neg, self._b_cd_over_m = self._m_inv_neg[:, None], self._cd_over_m[:, None]
+        self._b_inv_tau = 1.0 / var.rotor_tau_s
+        self._b_c_moment = var.c_moment_n_s
+        self._sf_mass, self._sf_c_drag = m[:, None], var.c_drag_n_s_m[:, None]
+        if var.cog_offset_m is not None:
+            self._cog = np.asarray(var.cog_offset_m, dtype=float)
+            self._cog_t = np.ascontiguousarray(self._cog.T)
 
     @staticmethod
     def _rows(a, shape) -> np.ndarray:
@@ -126,19 +158,24 @@ class MultirotorPlant:
         dx = np.empty_like(x)
         dx[:, 0:3] = v
         tq = f_eff @ self._thrust_moment                      # (B, 4): [T, tau_x, tau_y, tau_z]
+        if self._cog is not None:                             # the thrust's moment about the centre of gravity
+            tq[:, 1] += tq[:, 0] * self._cog[:, 1]
+            tq[:, 2] -= tq[:, 0] * self._cog[:, 0]
+        c = self._b_c_moment
         if af.wind_moment_law == "paper_eq2":
             z_b = qq @ self._KZ                                  # third column of R(q)
-            tau_w = v_rel * af.c_moment_n_s
+            tau_w = v_rel * c
         else:
             R = (qq @ self._KR).reshape(-1, 3, 3)
             z_b = R[:, :, 2]
-            tau_w = wind_moment(af.wind_moment_law, af.c_moment_n_s, v_rel, R)
-        dx[:, 3:6] = z_b * (tq[:, 0:1] * self._m_inv_neg) + v_rel * self._cd_over_m + self.g
+            # wind_moment reads C per axis as c[0], c[1], c[2]: per trial, those are (B,) columns
+            tau_w = wind_moment(af.wind_moment_law, c if c.ndim == 1 else c.T, v_rel, R)
+        dx[:, 3:6] = z_b * (tq[:, 0:1] * self._b_m_inv_neg) + v_rel * self._b_cd_over_m + self.g
         Jw = w @ self.J.T
         gyro = ((w[:, :, None] * Jw[:, None, :]).reshape(-1, 9)) @ self._KC
         dx[:, 10:13] = (tq[:, 1:4] + tau_w - gyro) @ self.J_inv.T
         dx[:, 6:10] = ((q[:, :, None] * w[:, None, :]).reshape(-1, 12)) @ self._KQW
-        dx[:, 13:] = (f_cmd_n - f) * self._inv_tau
+        dx[:, 13:] = (f_cmd_n - f) * self._b_inv_tau
         return dx
 
     def _derivatives_t(self, y: np.ndarray, f_cmd_t, wind_t, scale_t, bias_t) -> np.ndarray:
@@ -162,6 +199,9 @@ class MultirotorPlant:
         dx = np.empty_like(y)
         dx[0:3] = v
         tq = (_c(f_eff.T) @ self._thrust_moment).T.copy()            # (4, B): [T, tau_x, tau_y, tau_z]
+        if self._cog_t is not None:                                  # the thrust's moment about the centre of gravity
+            tq[1] += tq[0] * self._cog_t[1]
+            tq[2] -= tq[0] * self._cog_t[0]
         np.multiply(q[:, None, :], q[None, :, :], out=self._qq)
         z_b = (_c(self._qq.reshape(16, B).T) @ self._KZ).T.copy()    # third column of R(q)
         tq[0] *= self._m_inv_neg
@@ -238,10 +278,10 @@ class MultirotorPlant:
 
     def specific_force_b(self, s: PlantState, v_wind_n_m_s, loss_scale=1.0, bias_n=0.0) -> np.ndarray:
         """What an ideal accelerometer measures: (thrust + drag)/m in body FRD [m/s^2]."""
-        af = self.af
         f_eff = self.effective_thrust(s.f_n, loss_scale, bias_n)
         R = quat_to_rotmat(s.q_nb)
-        drag_n = af.c_drag_n_s_m * (v_wind_n_m_s - s.v_n_m_s)
-        f_b = np.einsum("bji,bj->bi", R, drag_n) / af.mass_kg
-        f_b[:, 2] -= f_eff.sum(axis=1) / af.mass_kg
+        m = self._sf_mass                                        # scalar, or (B, 1) per trial
+        drag_n = self._sf_c_drag * (v_wind_n_m_s - s.v_n_m_s)
+        f_b = np.einsum("bji,bj->bi", R, drag_n) / m
+        f_b[:, 2:3] -= f_eff.sum(axis=1, keepdims=True) / m
         return f_b

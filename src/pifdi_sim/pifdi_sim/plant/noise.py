@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-STREAMS = {"sensors": 1, "turbulence": 2, "scenario": 3}
+STREAMS = {"sensors": 1, "turbulence": 2, "scenario": 3, "imperfections": 4}   # 4: bias random walks
 
 
 class TrialNoise:

@@ -5,10 +5,15 @@ sigma values are per-sample standard deviations at the IMU rate). Attitude noise
 small rotation ``q_meas = q (x) exp(delta/2)`` with ``delta ~ N(0, sigma_att^2 I)``
 [rad] in the body frame. Units: gyro rad/s (FRD), accelerometer m/s^2 specific force
 (FRD), velocity m/s (NED).
+
+The noise and bias values are the run's (scalars, 3-vectors) or, when trials have their
+own (:meth:`SensorConfig.per_trial`), columns (B, 1) and (B, 3): the same arithmetic.
+Scale factor, misalignment, bias random walk and vibration are applied to the truth
+before these, by :mod:`~pifdi_sim.plant.sensor_errors`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 import numpy as np
@@ -30,11 +35,28 @@ class SensorConfig:
     accel_bias_m_s2: np.ndarray
     velocity_noise_m_s: float
     attitude_noise_rad: float
+    # applied by SensorErrors (pifdi_sim.plant.sensor_errors), not by Sensors.measure
+    accel_bias_walk_m_s2_sqrt_s: float
+    gyro_bias_walk_rad_s_sqrt_s: float
+    accel_scale_error: np.ndarray
+    gyro_scale_error: np.ndarray
+    accel_misalignment_rad: np.ndarray
+    gyro_misalignment_rad: np.ndarray
+    accel_vibration_m_s2: np.ndarray
+
+    MEASURED = ("gyro_noise_rad_s", "gyro_bias_rad_s", "accel_noise_m_s2", "accel_bias_m_s2",
+                "velocity_noise_m_s", "attitude_noise_rad")
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> "SensorConfig":
         s = make_section(SIM_SCHEMA, p, "sensors").as_dict()
         return cls(**{k: (np.asarray(v, dtype=float) if isinstance(v, tuple) else v) for k, v in s.items()})
+
+    def per_trial(self, values) -> "SensorConfig":
+        """This config with a (B, 1) or (B, 3) column for each noise or bias some trial has its
+        own value of (:class:`~pifdi_sim.plant.variation.TrialValues`); the others as they are."""
+        cols = {k: values.column("sensors." + k) for k in self.MEASURED if values.varies("sensors." + k)}
+        return replace(self, **cols) if cols else self
 
 
 class Sensors:

@@ -6,6 +6,13 @@ current sample (the estimator inputs) together with the truth, then integrates t
 plant over one IMU period (``sim.rate_hz / sensors.imu_rate_hz`` RK4 sub-steps).
 The simulator node publishes these samples; :func:`run_in_process` feeds them straight
 into :class:`pifdi_estimators.pipeline.FdiPipeline`.
+
+The imperfections of a real vehicle (docs/realistic.md) are three components, each None
+when off in every trial of the batch: the plant's per-trial physics
+(:class:`~pifdi_sim.plant.variation.TruthVariation`), the IMU errors
+(:class:`~pifdi_sim.plant.sensor_errors.SensorErrors`) and the command path to the rotors
+(:class:`~pifdi_sim.plant.actuators.Actuators`). Trials may carry their own values
+(``TrialSpec.overrides``).
 """
 from __future__ import annotations
 
@@ -21,13 +28,16 @@ from pifdi_estimators.schema import make_section
 from pifdi_estimators.pipeline import FdiConfig, FdiPipeline, FdiSample
 from pifdi_estimators.wind_moment import wind_moment
 
+from .actuators import Actuators
 from .control import ControllerGains, FlightController, allocate_yaw_last
 from .dynamics import MultirotorPlant
 from .faults import FaultSet
 from .noise import TrialNoise
 from ..experiments.scenario import Scenario, TrialSpec
+from .sensor_errors import SensorErrors
 from .sensors import SensorConfig, Sensors
 from .truth import truth_airframe
+from .variation import TrialValues, TruthVariation
 from ..schema import SIM_SCHEMA
 from .wind.dryden import DrydenTurbulence
 from .wind.field import WindField
@@ -75,15 +85,21 @@ class Simulation:
         self.dt_sim_s = 1.0 / sim_rate
         self.dt_imu_s = 1.0 / self.sensor_cfg.imu_rate_hz
         seeds = [t.seed for t in self.trials]
-        self.plant = MultirotorPlant(self.af_truth, B)
+        self.values = TrialValues(params, self.trials, self.af_truth.n_motors)
+        self.variation = TruthVariation.build(self.values, self.af_nominal, params)
+        self.plant = MultirotorPlant(self.af_truth, B, self.variation)
         self.controller = FlightController(self.af_nominal, ControllerGains.from_params(params), B)
-        self.sensors = Sensors(self.sensor_cfg, B, TrialNoise(seeds, "sensors"))
+        self.sensors = Sensors(self.sensor_cfg.per_trial(self.values), B, TrialNoise(seeds, "sensors"))
+        self.sensor_errors = SensorErrors.build(self.values, self.af_truth.k_thrust_n_s2, self.dt_imu_s,
+                                                lambda: TrialNoise(seeds, "imperfections"))
         self.faults = FaultSet.build([t.fault for t in self.trials], self.af_truth.n_motors)
         self.wind = self._build_wind(seeds)
         self.p_ref_n_m = np.stack([[0.0, 0.0, -t.altitude_m] for t in self.trials])
         self.yaw_ref_rad = np.zeros(B)
         self.k = 0
         self._trim()
+        self.actuators = Actuators.build(self.values, self.af_nominal.f_max_n, self.dt_sim_s, self.substeps,
+                                         self.plant.state.f_n.copy())
 
     @property
     def t_s(self) -> float:
@@ -115,35 +131,56 @@ class Simulation:
                                       direction.reshape(self.B, 3), batch_size=self.B))
         return WindField(self.B, speed, direc, 0.0, turb, gusts)
 
-    def _trim(self) -> None:
-        """Start each trial in equilibrium with its mean wind (attitude, thrust, integrators)."""
-        af, B = self.af_truth, self.B
-        v_w = self.wind.mean_ned_m_s
-        F_drag = af.c_drag_n_s_m * v_w
-        F_thrust = -(af.mass_kg * np.array([0, 0, af.gravity_m_s2]) + F_drag)
+    def _truth_wind_moment(self, v_rel_n_m_s, R) -> np.ndarray:
+        """The truth plant's wind moment (B, 3) [N m], with the trials' own C_moment if they have one."""
+        af = self.af_truth
+        if self.variation is None:
+            return wind_moment(af.wind_moment_law, af.c_moment_n_s, v_rel_n_m_s, R)
+        c = self.variation.c_moment_n_s
+        return v_rel_n_m_s * c if af.wind_moment_law == "paper_eq2" else wind_moment(af.wind_moment_law, c.T,
+                                                                                   v_rel_n_m_s, R)
+
+    def _trim_wrench(self, v_w):
+        """Attitude R (B, 3, 3), drag (B, 3) [N], mass [kg] (scalar or (B, 1)) and the wrench
+        (B, 4) [N, N m] the rotors must make to hover in the mean wind ``v_w`` (B, 3) [m/s]."""
+        af, B, var = self.af_truth, self.B, self.variation
+        m = af.mass_kg if var is None else var.mass_kg[:, None]
+        F_drag = (af.c_drag_n_s_m if var is None else var.c_drag_n_s_m[:, None]) * v_w
+        F_thrust = -(m * np.array([0, 0, af.gravity_m_s2]) + F_drag)
         zb = -F_thrust / np.linalg.norm(F_thrust, axis=1, keepdims=True)
         xc = np.tile([1.0, 0.0, 0.0], (B, 1))
         yb = np.cross(zb, xc)
         yb /= np.linalg.norm(yb, axis=1, keepdims=True)
         xb = np.cross(yb, zb)
         R = np.stack([xb, yb, zb], axis=2)
+        tau_w = self._truth_wind_moment(v_w, R)
+        T = np.linalg.norm(F_thrust, axis=1)[:, None]
+        if var is not None and var.cog_offset_m is not None:    # and the thrust's moment about the CoG
+            c = var.cog_offset_m
+            tau_w = tau_w + T * np.stack([c[:, 1], -c[:, 0], np.zeros(B)], axis=1)
+        return R, F_drag, m, np.concatenate([T, -tau_w], axis=1)
+
+    def _trim(self) -> None:
+        """Start each trial in equilibrium with its mean wind (attitude, thrust, integrators)."""
+        af = self.af_truth
+        v_w = self.wind.mean_ned_m_s
+        R, F_drag, m, wrench = self._trim_wrench(v_w)
         st = self.plant.hover_state(self.p_ref_n_m)
         st.q_nb[:] = rotmat_to_quat(R)
-        tau_w = wind_moment(af.wind_moment_law, af.c_moment_n_s, v_w, R)
-        wrench = np.concatenate([np.linalg.norm(F_thrust, axis=1)[:, None], -tau_w], axis=1)
         st.f_n[:] = allocate_yaw_last(af, wrench)
         self.plant.state = st
         k = self.controller.k
-        self.controller.i_pos = -F_drag / af.mass_kg / np.maximum(k.ki_pos, 1e-9)
-        nom = self.af_nominal
+        self.controller.i_pos = -F_drag / m / np.maximum(k.ki_pos, 1e-9)
         tau_w_nom = wind_moment(af.wind_moment_law, af.c_moment_n_s, v_w, R)
         self.controller.i_att = tau_w_nom / np.maximum(k.ki_att, 1e-9)
+        # the commands that make these thrusts (per-motor thrust coefficients: f / k)
+        ks = self.values.column("truth.thrust_scale")
+        f_cmd0 = st.f_n / ks if np.any(ks != 1.0) else st.f_n
         if self.controller.dob is not None:   # the DOB carries the steady wind moment instead
             self.controller.i_att[:] = 0.0
-            self.controller.f_model = st.f_n.copy()
-            self.controller.f_cmd_prev = st.f_n.copy()
-        self.f_cmd = st.f_n.copy()
-        del nom
+            self.controller.f_model = f_cmd0.copy()
+            self.controller.f_cmd_prev = f_cmd0.copy()
+        self.f_cmd = f_cmd0.copy()
 
     # ------------------------------------------------------------ stepping
     def step(self, truth: bool = True) -> SimSample:
@@ -157,7 +194,10 @@ class Simulation:
         wind = self.wind.step_components(t).total
         scale, bias = self.faults.apply_or_none(t, self.af_truth.n_motors)
         f_b = self.plant.specific_force_b(st, wind, scale, bias)
-        meas = self.sensors.measure(st.omega_b_rad_s, f_b, st.v_n_m_s, st.q_nb)
+        omega = st.omega_b_rad_s
+        if self.sensor_errors is not None:
+            omega, f_b = self.sensor_errors.apply(omega, f_b, st.f_n)
+        meas = self.sensors.measure(omega, f_b, st.v_n_m_s, st.q_nb)
         f_cmd, _ = self.controller.update(self.dt_imu_s, self.p_ref_n_m, self.yaw_ref_rad,
                                           st.p_n_m + 0.0, meas["v_n_m_s"], meas["q_nb"], meas["omega_b_rad_s"])
         self.f_cmd = f_cmd
@@ -165,7 +205,7 @@ class Simulation:
         fdi = FdiSample(t, meas["omega_b_rad_s"], meas["f_b_m_s2"], meas["q_nb"], meas["v_n_m_s"], f_cmd)
         if truth:
             R = quat_to_rotmat(st.q_nb)
-            w_mom = wind_moment(af.wind_moment_law, af.c_moment_n_s, wind - st.v_n_m_s, R)
+            w_mom = self._truth_wind_moment(wind - st.v_n_m_s, R)
             f_eff = self.plant.effective_thrust(st.f_n, scale, bias)
             sample = SimSample(
                 t_s=t, fdi=fdi, wrench_cmd=f_cmd @ self.af_nominal.allocation.T,
@@ -177,11 +217,14 @@ class Simulation:
         else:
             sample = SimSample(t, fdi, *([None] * 11))
         # integrate: the first sub-step uses the wind just drawn, later ones draw their own
+        act = self.actuators
+        if act is not None:
+            act.push(f_cmd)
         for j in range(self.substeps):
             if j > 0:
                 wind = self.wind.step(t + j * self.dt_sim_s)
                 scale, bias = self.faults.apply_or_none(t + j * self.dt_sim_s, af.n_motors)
-            self.plant.step(self.dt_sim_s, f_cmd, wind, scale, bias)
+            self.plant.step(self.dt_sim_s, f_cmd if act is None else act.command(j), wind, scale, bias)
         self.k += 1
         return sample
 
