@@ -48,6 +48,7 @@ setup(
             "pifdi-params = pifdi_sim.parameters:main",
             "pifdi-import = pifdi_sim.logs.importer:cli",
             "pifdi-identify = pifdi_sim.logs.identify_cli:cli",
+            "pifdi-robustness = pifdi_sim.experiments.robustness:main",
         ],
     },
 )
