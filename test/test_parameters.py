@@ -132,3 +132,11 @@ def test_nodes_declare_typed_read_only_parameters_with_ranges():
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_docs_name_every_section_each_node_declares():
+    """docs/parameters.md's "declared by" comes from NODE_SECTIONS: it must be what the nodes declare."""
+    from pifdi_estimators.ros.parameters import MODEL_SECTIONS
+    from pifdi_estimators.schema import NODE_SECTIONS
+    for node, sections in NODE_SECTIONS.items():
+        assert set(sections) == set(MODEL_SECTIONS), node

@@ -384,12 +384,12 @@ ESTIMATOR_SCHEMA = Schema([*AIRFRAME, *EDGE, *WIND_EKF, *DOB, *DETECTOR, *ISOLAT
                            *BASELINE],
                           foreign_sections=FOREIGN_SECTIONS)
 
-#: the sections each estimator node declares (besides its edge options)
-NODE_SECTIONS = {
-    "wind_ekf": ("airframe", "fdi", "wind_ekf"),
-    "dob": ("airframe", "fdi", "dob"),
-    "fault_isolator": ("airframe", "fdi", "detector", "isolation", "calibration", "trim", "airborne"),
-}
+#: the sections each estimator node declares (besides its edge options): all of them, since
+#: each node builds the whole FdiConfig, whose checks and stages read across sections
+#: (ros/parameters.py MODEL_SECTIONS)
+_MODEL_SECTIONS = ("airframe", "fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim",
+                   "airborne", "baseline")
+NODE_SECTIONS = {node: _MODEL_SECTIONS for node in ("wind_ekf", "dob", "fault_isolator")}
 
 
 def section_values(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
