@@ -1,11 +1,11 @@
 """pifdi-import then pifdi-replay --in-process on the public failure logs (../shared/logs;
 skipped, saying why, when absent).
 
-The drag and wind-moment coefficients are not identified yet (issue 15 item 2): with the
-schema's defaults the wind EKF reads the SITL vehicle's body drag as wind and the residual
-passes 3 N m before the injection. These tests replay with the coefficients the issue
-fitted by hand (c_drag 1.40 N s/m, C_moment 0 on ArduPilot SITL; C_moment 0 on PX4), so
-what they check is the import: frames, motor order, normalisation, the rebuilt command.
+These tests check the import (frames, motor order, normalisation, the rebuilt command, the
+rate-matched settings) with the coefficients the issue fitted by hand (c_drag 1.40 N s/m,
+C_moment 0 on ArduPilot SITL), so that a failure here points at the import, not at the
+identification; pifdi-identify's own chain is tested in test_log_vehicle.py and
+test_log_table.py.
 """
 from pathlib import Path
 
