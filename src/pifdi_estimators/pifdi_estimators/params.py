@@ -81,6 +81,19 @@ def _flatten(prefix: str, value: Any, out: dict) -> None:
         out[prefix] = value
 
 
+def nest(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """The flat dotted parameters as the nested dict a params file holds under
+    ``ros__parameters`` (tuples and arrays as lists): the inverse of reading one."""
+    root: dict[str, Any] = {}
+    for k, v in flat.items():
+        node = root
+        parts = k.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = v.tolist() if hasattr(v, "tolist") else list(v) if isinstance(v, tuple) else v
+    return root
+
+
 def read_params_file(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
     """Return ``{section: {dotted.name: value}}`` for a ROS 2 params file."""
     path = Path(path)

@@ -65,14 +65,8 @@ def parse_sets(items) -> dict[str, Any]:
 def write_params_file(path: Path, flat: Mapping[str, Any]) -> Path:
     """A ROS 2 params file (``/**``) with the flat dotted parameters nested."""
     import yaml
-    root: dict = {}
-    for k, v in flat.items():
-        d = root
-        parts = k.split(".")
-        for p in parts[:-1]:
-            d = d.setdefault(p, {})
-        d[parts[-1]] = list(v) if isinstance(v, tuple) else v
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": root}}))
+    from pifdi_estimators.params import nest
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": nest(flat)}}))
     return path
 
 

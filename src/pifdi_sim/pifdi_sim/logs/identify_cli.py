@@ -174,13 +174,8 @@ def write_identified(path: Path, bag, params, ident) -> None:
     from ..parameters import validate_file
     own = dict(bag_run_info(bag).get("params") or {})
     own.update(ident.params)
-    root: dict = {}
-    for k, v in own.items():
-        node = root
-        parts = k.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = list(v) if isinstance(v, (tuple, np.ndarray)) else v
+    from pifdi_estimators.params import nest
+    root = nest(own)
     head = [f"# Vehicle params of {Path(bag).name}, identified by pifdi-identify on "
             f"{ident.segment_s[0]:.3f}-{ident.segment_s[1]:.3f} s ({ident.n_samples} samples).",
             *[f"#   {e.text()}" for e in ident.estimates]]

@@ -225,13 +225,8 @@ def write_params(imp: Imported, path: Path) -> None:
             "description": f"PX4 CA_ROTOR* layout of {imp.log.path.name}",
             "azimuth_deg": imp.cmap.azimuth_deg, "spin": imp.cmap.spin}}))
         imp.params["airframe.geometry_file"] = str(gfile.resolve())
-    root: dict = {}
-    for k, v in imp.params.items():
-        d = root
-        parts = k.split(".")
-        for part in parts[:-1]:
-            d = d.setdefault(part, {})
-        d[parts[-1]] = list(v) if isinstance(v, (tuple, np.ndarray)) else v
+    from pifdi_estimators.params import nest
+    root = nest(imp.params)
     head = [f"# Vehicle params of {imp.log.path.name} ({imp.log.version}), written by pifdi-import.",
             "# From the log: " + ", ".join(f"{k} {v:g}" for k, v in imp.cmap.logged.items()) + ".",
             "# Guesses (not in the log; give pifdi-import --vehicle FILE): " + (", ".join(imp.guessed) or "none")
