@@ -85,3 +85,44 @@ def test_segment_parsing():
     for bad in ("10", "a:b", "20:10"):
         with pytest.raises(IdentifyError):
             parse_segment(bad)
+
+
+def rotating_flight(n=8000, rate_hz=200.0, seed=4):
+    """synthetic_flight's translation plus a rotation with known inertia, yaw lever, wind-moment
+    coefficients and trim: a smooth body rate w(t) is chosen and the motor commands are the
+    thrusts that produce it, J wdot + w x J w = M f + C (.) phi + b (paper_eq2, phi = w - v)."""
+    rng = np.random.default_rng(seed)
+    d = synthetic_flight(n=n, rate_hz=rate_hz, seed=seed)
+    t = d.t_s
+    params = {"airframe.geometry": "quad_x", "airframe.mass_kg": 2.0, "airframe.arm_length_m": 0.25,
+              "airframe.inertia_kg_m2": [0.03, 0.03, 0.05], "thrust_curve.linear_fraction": 1.0,
+              "airframe.rotor_time_constant_s": 1e-4}
+    af = build_airframe(params)
+    J, lever, C, b = np.array([0.025, 0.035, 0.05]), 0.02, np.array([0.05, -0.03, 0.0]), np.array([0.02, -0.01, 0.005])
+    freq = np.array([[1.3, 2.9], [1.7, 3.7], [0.7, 2.3]])
+    w = sum(0.4 * np.sin(freq[:, j] * t[:, None] + j) for j in range(2))
+    wdot = sum(0.4 * freq[:, j] * np.cos(freq[:, j] * t[:, None] + j) for j in range(2))
+    phi = np.array([*TRUE["wind"], 0.0]) - d.v_n_m_s
+    tau = J * wdot + np.cross(w, J * w) - C * phi - b
+    A = np.vstack([np.ones(4), af.mixer[:2], lever * np.asarray(af.geometry.sigma, float)])
+    T = 2.0 * 9.81 + 0.5 * np.sin(0.9 * t)
+    f = np.linalg.solve(A, np.column_stack([T, tau]).T).T
+    d.u = f / (2.0 * TRUE["theta"])
+    assert d.u.min() > 0.05 and d.u.max() < 1.0
+    RT = np.swapaxes(quat_to_rotmat(d.q_nb), 1, 2)
+    f_b = -TRUE["k"] * (RT @ (d.v_n_m_s - np.array([*TRUE["wind"], 0.0]))[:, :, None])[:, :, 0]
+    f_b[:, 2] -= TRUE["theta"] * d.u.sum(axis=1)
+    d.f_b_m_s2 = f_b + 0.02 * rng.standard_normal(f_b.shape)
+    d.omega_b_rad_s = w + 1e-3 * rng.standard_normal(w.shape)
+    return d, params, J, lever, C
+
+
+def test_rotation_fit_recovers_inertia_yaw_lever_and_wind_moment():
+    d, params, J, lever, C = rotating_flight()
+    ident = identify(d, params, np.ones(len(d.t_s), bool))
+    jx, jy = ident.get("airframe.inertia_kg_m2[0]"), ident.get("airframe.inertia_kg_m2[1]")
+    assert jx.used and jx.value == pytest.approx(J[0], rel=0.05)
+    assert jy.used and jy.value == pytest.approx(J[1], rel=0.05)
+    assert ident.get("yaw lever (k_drag / k_thrust)").value == pytest.approx(lever, rel=0.1)
+    assert ident.params["airframe.c_moment_n_s"][:2] == pytest.approx(C[:2], abs=0.005)
+    assert not ident.get("airframe.c_moment_n_s[2]").used      # no vertical airspeed variation: kept
