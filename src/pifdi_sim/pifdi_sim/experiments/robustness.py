@@ -15,6 +15,7 @@ import json
 import logging
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -58,18 +59,23 @@ def row_trials(sc, rows: Sequence[Row], seed: int, n_faulty: int, n_free: int, n
     return trials, spans
 
 
-def _row_result(res, span, sc, n_motors: int, thr: float) -> dict[str, Any]:
-    """PI-FDI's metrics of one row, from the preset's per-trial summary ``res``."""
+def _row_result(res, span, sc, n_motors: int, thr: float, duration_s: float) -> dict[str, Any]:
+    """PI-FDI's metrics of one row, from the preset's per-trial summary ``res``; the detection
+    figures are None when no faulty trial's fault started before the trials' end."""
     from .montecarlo.metrics import mc_metrics
     a, b, c = span
     faulty = {k: v[a:b] for k, v in res.items()}
     free = {k: v[b:c] for k, v in res.items()}
-    m = mc_metrics(faulty, free, sc, n_motors, thr)["pifdi"]
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)        # means of empty bands
+        m = mc_metrics(faulty, free, sc, n_motors, thr)["pifdi"]
+    if not np.any(faulty["fault_t"] < duration_s):
+        m.update(detection_rate=None, detection_rate_by_severity=[None], isolation_accuracy_detected=None)
     sev = m["detection_rate_by_severity"]
     return {"n_faulty": b - a, "n_fault_free": c - b,
             "false_alarms_fault_free": m["false_alarms_fault_free"],
             "false_alarms_prefault": m["false_alarms_prefault"],
-            "detection_rate": m["detection_rate"] if b > a else None,
+            "detection_rate": m["detection_rate"],
             "detection_rate_5_10": sev[0] if sev else None,
             "isolation_accuracy_detected": m["isolation_accuracy_detected"],
             "latency_median_s": m["latency_s"]["median"],
@@ -86,7 +92,7 @@ def run_preset(params, sc, rows, *, seed, n_faulty, n_free, duration_s, threshol
     trials, spans = row_trials(sc, rows, seed, n_faulty, n_free, af.n_motors, af.hover_thrust_n)
     res = run_trials(params, trials, duration_s, threshold, workers=workers, chunk_size=chunk_size,
                      progress=progress)
-    return [_row_result(res, sp, sc, af.n_motors, threshold) for sp in spans]
+    return [_row_result(res, sp, sc, af.n_motors, threshold, duration_s) for sp in spans]
 
 
 # ------------------------------------------------------------------ output
@@ -159,8 +165,8 @@ def build_parser():
     ap.add_argument("--preset", action="append", default=[], metavar="LABEL=FILE",
                     help="a detector configuration: a label and a params file (empty: the defaults); repeatable "
                     "(default: paper-faithful= and robust=<config>/presets/robust.yaml)")
-    ap.add_argument("--trials", type=int, default=60, help="faulty trials per row (default 60)")
-    ap.add_argument("--fault-free", type=int, default=60, help="fault-free trials per row (default 60)")
+    ap.add_argument("--trials", type=int, default=None, help="faulty trials per row (default 60; --quick 1)")
+    ap.add_argument("--fault-free", type=int, default=None, help="fault-free trials per row (default 60; --quick 1)")
     ap.add_argument("--seed", type=int, default=None, help="master seed (default: the scenario's evaluation seed)")
     ap.add_argument("--scales", default="1,2", help="range scales of the rows, comma-separated (default 1,2)")
     ap.add_argument("--groups", default=None, help="imperfection groups to run alone, comma-separated "
@@ -207,10 +213,11 @@ def _settings(args) -> dict[str, Any]:
     except ValueError:
         raise ValueError(f"--scales expects numbers separated by commas, got {args.scales!r}") from None
     groups = list(sc.imperfections) if args.groups is None else [g.strip() for g in args.groups.split(",") if g.strip()]
-    n_faulty, n_free, duration = args.trials, args.fault_free, args.duration
+    n, duration = (1, 1.0 if args.duration is None else args.duration) if args.quick else (60, args.duration)
+    n_faulty = n if args.trials is None else args.trials
+    n_free = n if args.fault_free is None else args.fault_free
     if args.quick:
-        n_faulty, n_free, scales, groups = 1, 1, [1.0], groups[:1]
-        duration = 1.0 if duration is None else duration
+        scales, groups = [1.0], groups[:1]
     for g in groups:
         sc.with_imperfections([g])                 # refuses an unknown group
     if n_faulty < 0 or n_free < 0 or n_faulty + n_free < 1:
