@@ -168,7 +168,8 @@ def test_a_stamp_reset_forgets_the_voltage():
     est.handler("battery")(_battery(5.0, 12.0 * V_HALF))
     assert est.battery.scale.scale == pytest.approx(0.5)
     est.handler("imu")(_imu(6.0))
-    est.handler("imu")(_imu(1.0))                        # the stamp jumps back by 5 s: a new run
+    for k in range(5):                                   # the stamp jumps back by 5 s and stays there
+        est.handler("imu")(_imu(1.0 + 0.01 * k))         # (stamp_jump_samples 5): a new run
     assert est.front.resets == 1 and est.battery.scale.scale == 1.0 and not est.battery.scale.valid
 
 
