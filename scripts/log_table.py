@@ -100,7 +100,7 @@ def flight_row(ref: Path, flight: Path, ident: dict, rep: dict) -> dict:
     d = _decl(rep)
     return dict(reference=ref.name, flight=flight.name, declared_s=d["t_s"] if d else None,
                 declared_motor=d["motor"] if d else None, declared_kind=d["kind"] if d else None,
-                after_1=_after(d, 1.0), max_residual_n_m=rep.get("max_residual_n_m"),
+                after_1=_after(d, 1.0), n_declarations=len(rep.get("declarations") or []),
                 tau_s=ident["params"].get("dob.tau_s"), threshold_n_m=ident["params"].get("detector.threshold_n_m"),
                 trim_n_m=ident["params"].get("trim.moment_n_m"))
 
@@ -154,13 +154,12 @@ def markdown(res: dict) -> str:
                      f"{_t(r['latency_s'], '{:+.3f} s')} | {r['after_05']} | {r['after_1']} | "
                      f"{r['tau_s']:g} s, {r['threshold_n_m']:.3f} N m |")
     lines += ["", "| flight | params, trim, threshold identified on | first declaration [s], motor, kind | at +1 s "
-              "| max residual / threshold | dob.tau_s, threshold |", "|---|---|---|---|---|---|"]
+              "| declarations | dob.tau_s, threshold |", "|---|---|---|---|---|---|"]
     for r in res["flights"]:
         decl = "none" if r["declared_s"] is None else f"{r['declared_s']:.3f}, {r['declared_motor']}, " \
                                                      f"{r['declared_kind']}"
-        lines.append(f"| {r['flight']} | {r['reference']} | {decl} | {r['after_1']} | "
-                     f"{r['max_residual_n_m'] / r['threshold_n_m']:.2f} | {r['tau_s']:g} s, "
-                     f"{r['threshold_n_m']:.3f} N m |")
+        lines.append(f"| {r['flight']} | {r['reference']} | {decl} | {r['after_1']} | {r['n_declarations']} | "
+                     f"{r['tau_s']:g} s, {r['threshold_n_m']:.3f} N m |")
     return "\n".join(lines)
 
 

@@ -124,5 +124,25 @@ def test_rotation_fit_recovers_inertia_yaw_lever_and_wind_moment():
     assert jx.used and jx.value == pytest.approx(J[0], rel=0.05)
     assert jy.used and jy.value == pytest.approx(J[1], rel=0.05)
     assert ident.get("yaw lever (k_drag / k_thrust)").value == pytest.approx(lever, rel=0.1)
-    assert ident.params["airframe.c_moment_n_s"][:2] == pytest.approx(C[:2], abs=0.005)
-    assert not ident.get("airframe.c_moment_n_s[2]").used      # no vertical airspeed variation: kept
+
+
+@pytest.mark.parametrize("law", ["paper_eq2", "flapping"])
+def test_wind_moment_fit_picks_the_law_and_coefficients_of_the_residual(law):
+    """d_total = C (.) phi_law(w_hat - v) + b: the law that made it is chosen, C recovered, an
+    axis without airspeed variation kept (and said so)."""
+    from pifdi_estimators.wind_moment import wind_moment
+    from pifdi_sim.logs.identify import Identification, fit_wind_moment, wind_moment_estimates
+    rng = np.random.default_rng(5)
+    d = synthetic_flight(n=4000)
+    d.v_n_m_s[:, 2] = 0.0                                   # no vertical airspeed: C_z not identifiable
+    w_hat = np.array([*TRUE["wind"], 0.0]) + 0.5 * np.sin(0.05 * d.t_s)[:, None] * np.array([1.0, -1.0, 0.0])
+    C, b = np.array([0.08, 0.12, 0.0]), np.array([0.03, -0.02, 0.01])
+    d_total = wind_moment(law, C, w_hat - d.v_n_m_s, quat_to_rotmat(d.q_nb)) + b
+    d_total += 0.01 * rng.standard_normal(d_total.shape)
+    fit = fit_wind_moment(d, d.t_s, d_total, w_hat, np.ones(len(d.t_s), bool))
+    assert fit["law"] == law and fit["excited"].tolist() == [True, True, False]
+    assert fit["c"][:2] == pytest.approx(C[:2], abs=0.003)
+    ident = Identification()
+    c = wind_moment_estimates(ident, fit, (0.1, 0.1, 0.05))
+    assert c[:2] == pytest.approx(C[:2], abs=0.003) and c[2] == 0.05
+    assert "the given value is kept" in ident.estimates[2].note

@@ -47,10 +47,10 @@ def test_identify_stops_before_the_injection_and_fits_the_sitl_copter(hexa):
     est = {e["name"]: e for e in ident["estimates"]}
     drag = est["airframe.c_drag_n_s_m"]
     assert drag["used"] and 1.2 < drag["value"] < 1.6 and drag["ci95"] < 0.1
-    roll_c = est["airframe.c_moment_n_s[0]"]            # the axis the flight excites
-    assert roll_c["used"] and abs(roll_c["value"]) <= max(roll_c["ci95"], 0.005)
-    assert not est["airframe.c_moment_n_s[1]"]["used"]   # not excited: kept, and said
-    assert "no airspeed variation" in est["airframe.c_moment_n_s[1]"]["note"]
+    used_c = [e for n, e in est.items() if n.startswith("airframe.c_moment_n_s") and e["used"]]
+    assert used_c and all(abs(e["value"]) <= max(e["ci95"], 0.005) for e in used_c)   # SITL: no wind moment
+    kept = [e for n, e in est.items() if n.startswith("airframe.c_moment_n_s") and not e["used"]]
+    assert all("the given value is kept" in e["note"] for e in kept)
     assert "mean wind over the segment 0.1" in text or "mean wind over the segment 0.0" in text
 
 

@@ -3,8 +3,8 @@
 Each bag (written by pifdi-import) goes through the estimators in this process with its own
 params, then ``--params`` / ``--set`` (the vehicle's identified file: its trim included); the
 statistic is the trimmed residual norm ``||d_fault||`` of the samples in flight (every motor
-above 5 %, from 2 s after take-off to 1 s before landing, and after the detector's arm
-time), and the threshold is ``margin x`` its largest value over all bags (the paper's rule).
+above 5 %, from ``airborne.settle_s`` after take-off to 1 s before landing, and after the
+detector's arm time), and the threshold is ``margin x`` its largest value over all bags (the paper's rule).
 ``--write-preset FILE`` writes it as a params file (``detector.threshold_n_m``); put it
 after the vehicle's file: ``pifdi-replay BAG --params VEHICLE --params FILE``.
 """
@@ -26,8 +26,9 @@ def flight_statistic(bag, params: Mapping[str, Any]) -> tuple[np.ndarray, np.nda
     from .identify import run_estimators
     t, r = run_estimators(bag, params)
     d = load_flight(bag)
-    in_flight = np.isin(np.round(t, 6), np.round(d.t_s[d.flight_mask()], 6))
-    armed = t >= t[0] + FdiConfig.from_params(params).detector.arm_time_s
+    cfg = FdiConfig.from_params(params)
+    in_flight = np.isin(np.round(t, 6), np.round(d.t_s[d.flight_mask(settle_s=cfg.airborne.settle_s)], 6))
+    armed = t >= t[0] + cfg.detector.arm_time_s
     keep = in_flight & armed
     return t[keep], np.linalg.norm(r[keep], axis=1)
 

@@ -14,14 +14,16 @@ one motor's maximum, c the thrust curve, s the battery scale)::
     air-relative velocity w - v.
 
 What the data fixes: ``theta`` (so ``thrust_to_weight = N theta / g``, mass-free), ``k`` (so
-``c_drag = k m``), ``m / J_x`` and ``m / J_y`` (so J_x, J_y for the given mass), ``kappa /
-J_z`` (the yaw lever for the given J_z) and ``C`` on an axis whose regressor varies (airspeed
-std above :data:`MIN_EXCITATION_M_S`). Mass and J_z are not identifiable from these data:
+``c_drag = k m``), ``m / J_x`` and ``m / J_y`` (so J_x, J_y for the given mass) and ``kappa /
+J_z`` (the yaw lever for the given J_z). Mass and J_z are not identifiable from these data:
 they stay as given (the user's file, or the import's guesses). Each estimate carries a 95 %
 interval: the OLS covariance with the sample count cut to the effective count of the
 residual's lag-1 autocorrelation, ``n_eff = n (1 - rho) / (1 + rho)``. An estimate whose
 interval is wider than :data:`MAX_REL_CI` of its value (or of the wrong sign) is not used.
 
+The wind moment (eq. 2) is then fitted on the estimators' own output run with those values
+(:func:`fit_wind_moment`: the DOB's d_total against the wind EKF's airspeed, both laws tried,
+the better kept), on an axis whose regressor's std exceeds :data:`MIN_EXCITATION_M_S`.
 The trim (the constant residual of fault-free flight) and a threshold are then taken from
 the estimators run on the bag with the identified parameters (:func:`residual_trim`).
 """
@@ -37,7 +39,12 @@ from .flight_data import FlightData
 from .rates import observer_settings
 
 #: a wind-moment axis is identified only when its regressor's std over the segment exceeds this
-MIN_EXCITATION_M_S = 1.0
+MIN_EXCITATION_M_S = 0.2
+#: ... and its coefficient is written when its 95 % half-interval is below MAX_REL_CI of it or
+#: below this [N s] (a coefficient known to be about zero)
+C_ABS_CI_N_S = 0.01
+#: the wind-moment laws tried (eq. 2 as written, rotor flapping); the better fit is kept
+LAWS = ("paper_eq2", "flapping")
 #: an estimate is used only when its 95 % half-interval is below this fraction of its value
 MAX_REL_CI = 0.25
 #: low-pass time constant applied to both sides of the rotational regression [s]
@@ -157,7 +164,9 @@ def _rotation_data(d: FlightData, af, f_n: np.ndarray, wind_n: np.ndarray):
 
 def fit_rotation(d: FlightData, mask: np.ndarray, af, f_n: np.ndarray, wind_n: np.ndarray) -> dict[str, tuple]:
     """Per axis: {'roll'|'pitch'|'yaw': (beta, ci95, excited)}; beta = (g or g kappa, g C, g b)
-    (without the C column when the axis is not excited)."""
+    (without the C column when the axis is not excited). The C and b columns are nuisance terms
+    here: the wind moment and the trim are fitted on the estimators' own residual
+    (:func:`fit_wind_moment`, :func:`residual_trim`)."""
     lhs, tau_rp, yaw_f, phi = _rotation_data(d, af, f_n, wind_n)
     out = {}
     for a, name in enumerate(("roll", "pitch", "yaw")):
@@ -190,22 +199,18 @@ def identify(d: FlightData, params: Mapping[str, Any], mask: np.ndarray) -> Iden
     f_n = _rotor_lag(m * th[0] * frac, d.t_s, af.rotor_tau_s)
     rot = fit_rotation(d, mask, af, f_n, wind)
     J = np.diag(af.inertia_kg_m2).copy()
-    c_mom = np.asarray(af.c_moment_n_s, dtype=float).copy()
     for a_i, name in enumerate(("roll", "pitch")):
-        beta, bci, excited = rot[name]
+        beta, bci, _ = rot[name]
         gain, gci = beta[0], bci[0]
         e = _add(ident, f"airframe.inertia_kg_m2[{a_i}]", 1.0 / gain if gain > 0 else float("nan"),
                  gci / gain ** 2 if gain > 0 else float("inf"), "kg m^2", ok_min=0.0, note=f"for m = {m:g} kg")
         if e.used:
             J[a_i] = e.value
-        c_mom[a_i] = _moment_coefficient(ident, a_i, name, beta, bci, excited, c_mom[a_i])
-    beta, bci, excited = rot["yaw"]
+    beta, bci, _ = rot["yaw"]
     lever = beta[0] * J[2]
     e = _add(ident, "yaw lever (k_drag / k_thrust)", lever, bci[0] * J[2], "m", ok_min=0.0,
              note=f"for J_z = {J[2]:.4g} kg m^2 (kept)")
-    c_mom[2] = _moment_coefficient(ident, 2, "yaw", beta, bci, excited, c_mom[2],
-                                   gain=1.0 / J[2])
-    _write(ident, af, params, J, c_mom, lever if e.used else None)
+    _write(ident, af, params, J, lever if e.used else None)
     return ident
 
 
@@ -232,25 +237,6 @@ def _thrust_model(ident, d: FlightData, mask, params):
     return plain, th0, ci0
 
 
-def _moment_coefficient(ident, axis, name, beta, bci, excited, nominal, gain=None) -> float:
-    """C_moment of one axis from its regression (beta = (g, g C, g b)); the nominal when not excited."""
-    label = f"airframe.c_moment_n_s[{axis}]"
-    if not excited:
-        ident.estimates.append(Estimate(label, nominal, float("nan"), "N s", False,
-                                        f"{name}: no airspeed variation above {MIN_EXCITATION_M_S} m/s in the "
-                                        "segment; the given value is kept"))
-        return nominal
-    g = beta[0] if gain is None else gain
-    if not (np.isfinite(g) and g > 0):
-        ident.estimates.append(Estimate(label, nominal, float("nan"), "N s", False,
-                                        f"{name}: the axis' response to the moments is not identified; the given "
-                                        "value is kept"))
-        return nominal
-    value, ci = beta[1] / g, bci[1] / g
-    ident.estimates.append(Estimate(label, value, ci, "N s", True, f"{name} axis"))
-    return value
-
-
 def _add(ident, name, value, ci, unit, ok_min=None, note="") -> Estimate:
     """Append an estimate, used when finite, above ``ok_min`` and with a narrow enough interval."""
     used, why = True, note
@@ -264,22 +250,22 @@ def _add(ident, name, value, ci, unit, ok_min=None, note="") -> Estimate:
     return e
 
 
-def _write(ident: Identification, af, params, J, c_mom, lever) -> None:
+def _write(ident: Identification, af, params, J, lever) -> None:
     """The airframe parameters the used estimates change."""
     p = ident.params
     for e in ident.estimates:
         if e.used and e.name in ("airframe.thrust_to_weight", "airframe.c_drag_n_s_m"):
             p[e.name] = round(e.value, 5)
     p["airframe.inertia_kg_m2"] = [round(float(x), 6) for x in J]
-    p["airframe.c_moment_n_s"] = [round(float(x), 5) for x in c_mom]
     if lever is not None:
         p["airframe.k_drag_n_m_s2"] = float(f"{lever * af.k_thrust_n_s2:.5g}")
 
 
 # ------------------------------------------------------------------ trim and threshold
-def run_estimators(bag, params: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+def run_estimators(bag, params: Mapping[str, Any], with_wind: bool = False):
     """The bag through the estimators in this process (the replay's path):
-    (status stamps (n,) [s], residual d_fault (n, 3) body FRD [N m])."""
+    (status stamps (n,) [s], residual d_fault (n, 3) body FRD [N m]) and, ``with_wind``, the
+    wind EKF's estimate at those stamps (n, 3) NED [m/s] (held from its last sample)."""
     from pifdi_estimators.ros.conversions import stamp_s
     from pifdi_estimators.ros.parameters import edge_defaults
     from ..graph.replay import analyse_bag
@@ -294,7 +280,67 @@ def run_estimators(bag, params: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarr
     st = [msgs["fault_status"][k] for k in sorted(msgs["fault_status"])]
     t = np.array([stamp_s(m.header.stamp) for m in st])
     r = np.array([[m.residual_n_m.x, m.residual_n_m.y, m.residual_n_m.z] for m in st])
-    return t, r
+    if not with_wind:
+        return t, r
+    wk = sorted(msgs["wind_velocity"])
+    tw = np.array([k * 1e-9 for k in wk])
+    w = np.array([[msgs["wind_velocity"][k].vector.x, msgs["wind_velocity"][k].vector.y,
+                   msgs["wind_velocity"][k].vector.z] for k in wk])
+    idx = np.clip(np.searchsorted(tw, t + 1e-9, side="right") - 1, 0, len(tw) - 1)
+    return t, r, w[idx]
+
+
+def fit_wind_moment(d: FlightData, t_s: np.ndarray, d_total_n_m: np.ndarray, wind_n_m_s: np.ndarray,
+                    in_segment: np.ndarray) -> dict[str, Any]:
+    r"""Eq. 2 fitted on the estimators' own output: with ``C_moment = 0`` their residual is the
+    DOB's d_total, and per axis a, over the segment, for each law of :data:`LAWS`::
+
+        d_total,a = C_a phi_a(w_hat - v) + b_a        (phi: d_wind with C = 1, w_hat the wind EKF's)
+
+    (only b_a on an axis whose phi_a has a std below :data:`MIN_EXCITATION_M_S`). The law whose
+    roll and pitch fits leave the smaller residual is kept. Returns {law, c (3,), ci (3,),
+    excited (3,), rms: {law: N m}}."""
+    from pifdi_estimators.frames import quat_to_rotmat
+    from pifdi_estimators.wind_moment import wind_moment
+    k = np.clip(np.searchsorted(d.t_s, t_s - 1e-9), 0, len(d.t_s) - 1)
+    R = quat_to_rotmat(d.q_nb[k])
+    fits, rms = {}, {}
+    for law in LAWS:
+        phi = wind_moment(law, np.ones(3), wind_n_m_s - d.v_n_m_s[k], R)[in_segment]
+        y = d_total_n_m[in_segment]
+        out = []
+        for a in range(3):
+            excited = bool(np.std(phi[:, a]) > MIN_EXCITATION_M_S)
+            X = np.column_stack([*([phi[:, a]] if excited else []), np.ones(len(y))])
+            beta, ci, r = _lsq(X, y[:, a])
+            out.append((beta[0] if excited else np.nan, ci[0] if excited else np.nan, excited, r))
+        fits[law] = out
+        rms[law] = float(np.sqrt(np.mean(out[0][3] ** 2) + np.mean(out[1][3] ** 2)))
+    law = min(LAWS, key=lambda x: rms[x])
+    f = fits[law]
+    return dict(law=law, c=np.array([x[0] for x in f]), ci=np.array([x[1] for x in f]),
+                excited=np.array([x[2] for x in f]), rms=rms)
+
+
+def wind_moment_estimates(ident: Identification, fit: Mapping[str, Any], nominal_n_s) -> np.ndarray:
+    """The C_moment to write: each axis' fitted value where excited and its interval narrow enough
+    (below MAX_REL_CI of it or C_ABS_CI_N_S), else the given one; the estimates appended."""
+    c = np.asarray(nominal_n_s, dtype=float).copy()
+    for a, name in enumerate(("roll", "pitch", "yaw")):
+        label = f"airframe.c_moment_n_s[{a}]"
+        if not fit["excited"][a]:
+            ident.estimates.append(Estimate(label, c[a], float("nan"), "N s", False,
+                                            f"{name}: airspeed regressor std below {MIN_EXCITATION_M_S} m/s in "
+                                            "the segment; the given value is kept"))
+            continue
+        value, ci = float(fit["c"][a]), float(fit["ci"][a])
+        used = ci <= max(MAX_REL_CI * abs(value), C_ABS_CI_N_S)
+        ident.estimates.append(Estimate(label, value, ci, "N s", used, f"{name}, {fit['law']} law" if used else
+                                        f"{name}: interval wider than {MAX_REL_CI:.0%} of the value and than "
+                                        f"{C_ABS_CI_N_S} N s; the given value is kept"))
+        if used:
+            c[a] = value
+    return c
 
 
 def residual_trim(t_s: np.ndarray, d_fault: np.ndarray, in_segment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -340,27 +386,34 @@ class ObserverTrial:
     threshold_n_m: float
 
 
-def observer_trial(bag, params: Mapping[str, Any], seg_t_s: np.ndarray, tau_s: float, margin: float,
+def settled_times(d: FlightData, segment: np.ndarray, settle_s: float) -> np.ndarray:
+    """The segment's IMU stamps [s] at which the airborne gate (``settle_s`` after take-off) is open."""
+    return d.t_s[segment & d.flight_mask(settle_s=settle_s)]
+
+
+def observer_trial(bag, params: Mapping[str, Any], d: FlightData, segment: np.ndarray, tau_s: float, margin: float,
                    with_trim: bool = True) -> ObserverTrial:
-    """Run the estimators with the observer ``tau_s`` (no trim); the segment's mean residual
-    (the trim), and the threshold on the residual with it subtracted."""
-    p = {**params, **observer_settings(tau_s), "trim.moment_n_m": [0.0, 0.0, 0.0]}
+    """Run the estimators with the observer ``tau_s`` (no trim); the mean residual (the trim) of
+    the segment's samples the airborne gate lets through (``settle_s`` follows tau), and the
+    threshold on the residual with it subtracted."""
+    settings = observer_settings(tau_s)
+    p = {**params, **settings, "trim.moment_n_m": [0.0, 0.0, 0.0]}
     t, r = run_estimators(bag, p)
-    inside = np.isin(np.round(t, 6), np.round(seg_t_s, 6))
+    inside = np.isin(np.round(t, 6), np.round(settled_times(d, segment, settings["airborne.settle_s"]), 6))
     trim, ci = residual_trim(t, r, inside) if with_trim else (np.zeros(3), np.zeros(3))
     stat = np.linalg.norm(r[inside] - trim, axis=1)
     return ObserverTrial(tau_s, trim, ci, float(np.max(stat)), float(np.median(stat)), threshold_from(stat, margin))
 
 
-def choose_observer(bag, params: Mapping[str, Any], seg_t_s: np.ndarray, margin: float, target_n_m: float,
-                    with_trim: bool = True) -> tuple[ObserverTrial, list[ObserverTrial]]:
+def choose_observer(bag, params: Mapping[str, Any], d: FlightData, segment: np.ndarray, margin: float,
+                    target_n_m: float, with_trim: bool = True) -> tuple[ObserverTrial, list[ObserverTrial]]:
     """The shortest observer (the rate-matched ``dob.tau_s``, then :data:`OBSERVER_LADDER_S`)
     whose threshold is at most ``target_n_m``; the longest tried when none is. Returns
     (chosen, every trial)."""
     tau0 = float(params.get("dob.tau_s", 0.02))
     trials = []
     for tau in (tau0, *[x for x in OBSERVER_LADDER_S if x > tau0]):
-        trials.append(observer_trial(bag, params, seg_t_s, tau, margin, with_trim))
+        trials.append(observer_trial(bag, params, d, segment, tau, margin, with_trim))
         if trials[-1].threshold_n_m <= target_n_m:
             break
     return trials[-1], trials

@@ -128,8 +128,9 @@ def run(a) -> int:
         print("  " + e.text())
     for n in ident.notes:
         print("  " + n)
+    _wind_moment(a, {**params, **ident.params}, ident, d, mask)
     if not (a.no_trim and a.no_threshold):
-        _trim_and_threshold(a, {**params, **ident.params}, ident, d.t_s[mask])
+        _trim_and_threshold(a, {**params, **ident.params}, ident, d, mask)
     if a.write:
         write_identified(Path(a.write), a.bag, params, ident)
         print(f"  params -> {a.write}\n  replay: pifdi-replay {a.bag} --in-process --params {a.write}")
@@ -138,14 +139,37 @@ def run(a) -> int:
     return 0
 
 
-def _trim_and_threshold(a, fitted, ident, seg_t_s) -> None:
+def _wind_moment(a, fitted, ident, d, segment) -> None:
+    """Eq. 2's coefficients and law from the estimators' residual (identify.fit_wind_moment), on
+    the segment's samples the airborne gate lets through."""
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.config import FdiConfig
+    from .identify import fit_wind_moment, run_estimators, settled_times, wind_moment_estimates
+    t, r, w = run_estimators(a.bag, {**fitted, "airframe.c_moment_n_s": [0.0, 0.0, 0.0],
+                                     "trim.moment_n_m": [0.0, 0.0, 0.0]}, with_wind=True)
+    settle = FdiConfig.from_params(fitted).airborne.settle_s
+    inside = np.isin(np.round(t, 6), np.round(settled_times(d, segment, settle), 6))
+    fit = fit_wind_moment(d, t, r, w, inside)
+    n0 = len(ident.estimates)
+    c = wind_moment_estimates(ident, fit, build_airframe(fitted).c_moment_n_s)
+    for e in ident.estimates[n0:]:
+        print("  " + e.text())
+    used = any(e.used for e in ident.estimates[n0:])
+    print("  wind-moment law: " + ", ".join(f"{law} leaves {v:.4f} N m" for law, v in fit["rms"].items())
+          + f" (roll and pitch rms of the residual): {fit['law'] + ' is kept' if used else 'no coefficient written'}")
+    ident.params["airframe.c_moment_n_s"] = [round(float(x), 5) for x in c]
+    if used:
+        ident.params["airframe.wind_moment_law"] = fit["law"]
+
+
+def _trim_and_threshold(a, fitted, ident, d, segment) -> None:
     """The observer (``--observer auto``: the shortest that sees ``--detectable-loss``), the trim
     and the threshold, printed and put into ``ident.params``."""
     from .identify import choose_observer, observer_trial, reference_residual_n_m
     from .rates import observer_settings
     target = reference_residual_n_m(fitted, a.detectable_loss)
     if a.observer == "auto":
-        best, trials = choose_observer(a.bag, fitted, seg_t_s, a.margin, target, not a.no_trim)
+        best, trials = choose_observer(a.bag, fitted, d, segment, a.margin, target, not a.no_trim)
         for tr in trials:
             print(f"  observer dob.tau_s {tr.tau_s:<6g} s: largest trimmed residual {tr.max_n_m:.4f} N m, "
                   f"threshold {tr.threshold_n_m:.4f} N m {'<=' if tr.threshold_n_m <= target else '>'} {target:.4f}")
@@ -156,7 +180,8 @@ def _trim_and_threshold(a, fitted, ident, seg_t_s) -> None:
               f"one motor's hover thrust, {target:.4f} N m{tail})")
         ident.params.update(observer_settings(best.tau_s))
     else:
-        best = observer_trial(a.bag, fitted, seg_t_s, float(fitted.get("dob.tau_s", 0.02)), a.margin, not a.no_trim)
+        best = observer_trial(a.bag, fitted, d, segment, float(fitted.get("dob.tau_s", 0.02)), a.margin,
+                             not a.no_trim)
     if not a.no_trim:
         ident.params["trim.moment_n_m"] = [round(float(x), 5) for x in best.trim_n_m]
         print(f"  trim.moment_n_m                    [{', '.join(f'{x:.4f}' for x in best.trim_n_m)}] +- "
