@@ -228,3 +228,15 @@ def test_loss_size_floor_is_absent_at_zero(af):
     sev_n, frac = loss_size_of(iso, 0.2)(r, np.array([0]), f)
     assert frac[0] == sev_n[0] / 0.2
     assert np.isnan(loss_size_of(iso, 0.2)(r, np.array([0]), None)[1]).all()   # no commands: no fraction
+
+
+def test_replay_refuses_a_time_constant_the_bags_rate_cannot_support():
+    """pifdi-replay measures the bag's IMU rate: a dob.tau_s shorter than one of its samples is
+    refused whatever fdi.rate_hz says (the observer's dt comes from the stamps)."""
+    from pifdi_sim.graph.replay import input_rate_problem
+    stamps_25hz = np.arange(100) * 40_000_000
+    bad = {"fdi.rate_hz": 500.0, "dob.tau_s": 0.02, "wind_ekf.bandwidth_rad_s": 10.0}
+    msg = input_rate_problem(bad, stamps_25hz)
+    assert msg and "25 Hz" in msg and "dob.tau_s" in msg and ">= 0.04" in msg
+    assert input_rate_problem({**bad, "dob.tau_s": 0.08}, stamps_25hz) is None
+    assert input_rate_problem(bad, np.arange(100) * 2_000_000) is None          # 500 Hz: fine

@@ -433,7 +433,34 @@ def _inputs(a) -> tuple[dict, dict, dict]:
         fail("the bag has no %s, which the estimators read with command_source=%s (bag topics: %s; "
              "--map FROM:=TO renames one)", ", ".join(lacking), params.get("command_source", "wrench"),
              ", ".join(sorted(bag_topics(a.bag))))
+    problem = input_rate_problem(params, _lock_stamps(a.bag, {v: k for k, v in tmap.items()}.get("/imu", "/imu")))
+    if problem:
+        fail("%s", problem)
     return tmap, sets, params
+
+
+def input_rate_problem(params: Mapping[str, Any], imu_stamps_ns) -> str | None:
+    """The estimators' time constants against the bag's real IMU rate (the median interval of
+    its stamps): the error FdiConfig gives for that rate (a dob.tau_s shorter than one sample,
+    a wind bandwidth above Nyquist), else None; a ``fdi.rate_hz`` off the real rate by more than
+    ``rate_tolerance`` is only logged (dt comes from the stamps)."""
+    from pifdi_estimators.config import FdiConfig
+    from pifdi_estimators.params import ParameterError
+    if len(imu_stamps_ns) < 3:
+        return None
+    dt = float(np.median(np.diff(np.asarray(imu_stamps_ns, dtype=np.int64)))) * 1e-9
+    if dt <= 0:
+        return None
+    rate = 1.0 / dt
+    set_rate = float(params.get("fdi.rate_hz", 500.0))
+    if abs(set_rate - rate) > float(params.get("rate_tolerance", 0.25)) * rate:
+        log.warning("fdi.rate_hz is %g Hz but the bag's IMU runs at %.3g Hz (set fdi.rate_hz %.4g)", set_rate, rate,
+                    rate)
+    try:
+        FdiConfig.from_params({**params, "fdi.rate_hz": rate})
+    except ParameterError as exc:
+        return f"the bag's IMU runs at {rate:.4g} Hz: {exc}"
+    return None
 
 
 def _log_output(a, msgs, m: dict, text: str, title: str) -> str:
