@@ -48,6 +48,15 @@ RECORDED_TOPICS = (
 ALL_TOPICS = RECORDED_TOPICS + ("imu", "odom", "cmd_wrench", "motor_commands", "/clock", "/diagnostics")
 
 
+def _per_sample(append):
+    """The isolator's "no data" statuses (from start-up until its first input, and while an
+    input is silent: not per sample) are not recorded; ``b"no data: "`` is their message's start."""
+    def keep(buf: bytes) -> None:
+        if b"no data: " not in buf:
+            append(buf)
+    return keep
+
+
 class GraphRecorder(Node):
     """Raw subscriptions on RECORDED_TOPICS; ``raw[topic]`` is the list of CDR payloads."""
 
@@ -59,7 +68,8 @@ class GraphRecorder(Node):
         qos = data_qos(1000)
         for t in topics:
             lst = self.raw[t]
-            self.subs[t] = self.create_subscription(self.msg_types[t], t, lst.append,
+            keep = _per_sample(lst.append) if t.endswith("fault_status") else lst.append
+            self.subs[t] = self.create_subscription(self.msg_types[t], t, keep,
                                                     data_qos(100) if t == "/diagnostics" else qos, raw=True)
 
     def count(self, topic: str) -> int:
