@@ -2,23 +2,34 @@
 pifdi-fault-isolator), from a test publisher process (test/bad_input_helpers.py):
 NaN/inf in every input, duplicate and out-of-order stamps, a stamp jumping back (reset),
 input rates far from fdi.rate_hz, a silent input. No crash, no false fault, the
-diagnostics name the input. Each test on its own ROS_DOMAIN_ID, LOCALHOST discovery."""
+diagnostics name the input. Each test on its own ROS_DOMAIN_ID, LOCALHOST discovery.
+
+Time and plausibility (issue 17): stray wall-clock stamps and a flood of them, implausible
+values and foreign frame_ids, a paused DOB (a forward gap), and a real Case 1 bag with 2 s
+cut, in process and through the graph. Each failed before: a reset per stray, a false or a
+missed declaration, no word of the cause."""
 from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 import uuid
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bad_input_helpers as bi  # noqa: E402
 import graph_helpers as gh  # noqa: E402
 
 NODES = (("wind_ekf", "pifdi-wind-ekf"), ("dob", "pifdi-dob"), ("fault_isolator", "pifdi-fault-isolator"))
 
 
-def _run(tmp_path, mode, extra=()):
+def _run(tmp_path, mode, extra=(), pid_of=None):
+    """The three nodes, then the injector process in ``mode`` (given the pid of node
+    ``pid_of``): (its JSON: statuses, diagnostics, marks; {node: its log})."""
     import os
     import signal
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
@@ -31,8 +42,9 @@ def _run(tmp_path, mode, extra=()):
                                             "-p", "diagnostic_period_s:=0.5", *extra], cwd=gh.REPO, env=env,
                                            stdout=logs[name], stderr=subprocess.STDOUT, start_new_session=True)
         out = tmp_path / "inject.json"
+        pid = [str(procs[pid_of].pid)] if pid_of else []
         inj = subprocess.run([sys.executable, str(Path(__file__).parent / "bad_input_helpers.py"), "inject", mode,
-                              str(out)], cwd=gh.REPO, env=env, capture_output=True, text=True, timeout=90)
+                              str(out), *pid], cwd=gh.REPO, env=env, capture_output=True, text=True, timeout=120)
         assert inj.returncode == 0, inj.stdout + inj.stderr
         alive = {n: p.poll() for n, p in procs.items()}
         assert all(v is None for v in alive.values()), alive    # no crash
@@ -40,6 +52,7 @@ def _run(tmp_path, mode, extra=()):
     finally:
         for p in procs.values():
             try:
+                os.killpg(p.pid, signal.SIGCONT)      # (a paused node)
                 os.killpg(p.pid, signal.SIGINT)
             except ProcessLookupError:
                 pass
@@ -111,3 +124,132 @@ def test_invalid_edge_parameter_is_refused_by_name(tmp_path):
                        env=gh.graph_env(domain, tag), capture_output=True, text=True, timeout=60)
     assert p.returncode == 2, p.stdout + p.stderr
     assert "parameter 'input_frame'" in p.stdout + p.stderr and "frd_ned" in p.stdout + p.stderr
+
+
+# ------------------------------------------------------------------ issue 17: time, plausibility, latch
+WALL, KIND = 7, 6          # indices in a status row (bad_input_helpers._status_row, + wall time)
+
+
+def _first(statuses):
+    """The first declared status row, None when none is."""
+    return next((s for s in statuses if s[2]), None)
+
+
+def _named(dg, name, level, text):
+    """The statuses ``name`` at ``level`` whose message contains ``text``."""
+    return [x for x in dg if x[2] == name and x[1] == level and text in x[3]]
+
+
+def test_stray_wall_clock_stamps_neither_reset_the_estimators_nor_hide_the_fault(tmp_path):
+    """One Imu stamped with the wall clock and rejected for its NaN, one valid, then a flood
+    through the fault at 2.0 s: a NaN wall-clock Imu after every sample for 2 s of stamps
+    (1000) and 20 valid ones. Failed before: the rejected sample's stamp was kept and the next
+    real sample "jumped back": both estimators reset once per stray, the fault never declared."""
+    res, logs = _run(tmp_path, "stray")
+    st, dg = res["status"], res["diagnostics"]
+    ref, got = _first(bi.in_process("stray")), _first(st)
+    print(f"declared {got[:4] if got else None} (without the intruder {ref[:4]})")
+    assert got is not None, "the fault was never declared"
+    assert got[0] == pytest.approx(ref[0], abs=1e-6) and got[3] == ref[3], (got, ref)   # as without the intruder
+    for node in ("wind_ekf", "dob"):
+        assert _last(dg, f"{node}: input /imu")[4]["resets"] == "0"
+    assert _last(dg, "fault_isolator: fault isolation")[4]["resets"] == "0"
+    dob, wind = _last(dg, "dob: input /imu")[4], _last(dg, "wind_ekf: input /imu")[4]
+    print({k: dob[k] for k in ("rejected_nonfinite", "stray_stamps")}, {"wind stray_stamps": wind["stray_stamps"]})
+    assert int(dob["rejected_nonfinite"]) == 1001 and int(dob["stray_stamps"]) == 21
+    assert int(wind["stray_stamps"]) == 1022      # the wind node does not read the gyro: its NaN is no reason
+    assert _named(dg, "dob: input /imu", 1, "stray stamps dropped") and \
+        _named(dg, "dob: input /imu", 1, "samples rejected or dropped (NaN or infinite value)")
+    assert "stray stamps dropped" in logs["wind_ekf"] and "estimators reset" not in logs["dob"]
+
+
+def test_implausible_values_and_foreign_frames_are_rejected_or_named_with_their_reason(tmp_path):
+    """A command torque of 1e308 N m (50 samples), a gyro of 1e4 rad/s (10), an all-zero
+    attitude quaternion, a motor thrust of 1e6 N (10) and an Imu in frame 'base_link' (20) in
+    fault-free flight, then the fault at 2.0 s. Failed before: the finite 1e308 passed, the
+    DOB's state went infinite and the real fault was never declared."""
+    res, logs = _run(tmp_path, "implausible")
+    st, dg = res["status"], res["diagnostics"]
+    ref, got = _first(bi.in_process("implausible")), _first(st)
+    print(f"declared {got[:4] if got else None} (in-process {ref[:4]})")
+    assert got is not None and got[0] == pytest.approx(ref[0], abs=1e-6) and got[3] == ref[3], (got, ref)
+    assert all(math.isfinite(s[4]) for s in st if not s[5].startswith("no data"))
+    want = {("dob", "/cmd_wrench"): (50, "torque 1e+308 N m beyond input_limits.torque_n_m (1000 N m)"),
+            ("wind_ekf", "/cmd_wrench"): (50, "torque 1e+308 N m beyond input_limits.torque_n_m (1000 N m)"),
+            ("dob", "/imu"): (10, "gyro rate 1e+04 rad/s beyond input_limits.angular_rate_rad_s (100 rad/s)"),
+            ("wind_ekf", "/imu"): (1, "attitude quaternion of norm 0, off 1 by more than"),
+            ("fault_isolator", "/motor_commands"): (10, "motor thrust 1e+06 N beyond input_limits.motor_thrust_n")}
+    for (node, topic), (n, reason) in want.items():
+        kv = _last(dg, f"{node}: input {topic}")[4]
+        assert int(kv["rejected_implausible"]) == n and reason in kv["last_rejection"], (node, topic, kv)
+        assert _named(dg, f"{node}: input {topic}", 1, reason), (node, topic)
+    for node in ("wind_ekf", "dob"):          # frame_check warn (default): counted, named, the samples used
+        assert int(_last(dg, f"{node}: input /imu")[4]["frame_mismatches"]) == 20
+        assert _named(dg, f"{node}: input /imu", 1, "frame_id 'base_link' is not in body_frame_ids (base_link_frd)")
+    assert "beyond input_limits.torque_n_m" in logs["dob"]
+
+
+def test_a_paused_dob_re_arms_the_estimators_with_a_warning_instead_of_declaring(tmp_path):
+    """The DOB process stopped (SIGSTOP) for 500 samples of a rolling hover (1 s of stamps,
+    2.5 s of wall time), then continued: its inputs and the isolator's disturbance jump
+    forward. Failed before: the DOB took the gap as one time step (a false declaration after
+    it in process, "complete failure on motor 3" in the issue), and nothing said why."""
+    res, logs = _run(tmp_path, "pause", pid_of="dob")
+    st, dg = res["status"], res["diagnostics"]
+    ref, got = _first(bi.in_process("pause")), _first(st)
+    print(f"declared {got[:4] if got else None} (without the pause {ref[:4]})")
+    assert got is not None and got[0] >= 3.5 and got[3] == ref[3], got          # after the fault, none before
+    assert "stamps of '/imu' jumped forward by" in logs["dob"] or "stamps of '/cmd_wrench' jumped forward by" \
+        in logs["dob"], logs["dob"][-2000:]
+    assert "stamps of '/disturbance' jumped forward by" in logs["fault_isolator"], logs["fault_isolator"][-2000:]
+    assert any(_named(dg, f"dob: input {t}", 1, "estimators re-armed") for t in ("/imu", "/cmd_wrench"))
+    assert _named(dg, "fault_isolator: input /disturbance", 1, "estimators re-armed")
+    assert int(_last(dg, "fault_isolator: fault isolation")[4]["resets"]) >= 1
+    silent = [s for s in st if s[5].startswith("no data: /disturbance silent")]
+    assert silent and not any(s[2] for s in silent)                            # said while it was silent
+
+
+# ------------------------------------------------------------------ a real bag with 2 s cut
+@pytest.fixture(scope="module")
+def case1_bag(tmp_path_factory):
+    d = tmp_path_factory.mktemp("case1")
+    bag = d / "bag"
+    p = gh.run_orchestrator("--duration", "11.5", "--no-figures", "--record", str(bag), "-q",
+                            domain=gh.new_domain_id(), tag=uuid.uuid4().hex)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    return bag
+
+
+def _cut(src, dst, t0_s, t1_s):
+    from pifdi_sim.graph.bags import bag_run_info, read_bag, write_bag
+    shutil.rmtree(dst, ignore_errors=True)
+    write_bag(dst, [r for r in read_bag(src) if not t0_s * 1e9 <= r[2] < t1_s * 1e9], run_info=bag_run_info(src))
+    return dst
+
+
+def _replay(tmp_path, bag, name, *args):
+    js, domain = tmp_path / f"{name}.json", gh.new_domain_id()
+    p = subprocess.run([str(gh.BIN / "pifdi-replay"), str(bag), "--json", str(js), "--node-output", "warn",
+                        "--domain-id", str(domain), *args], cwd=gh.REPO, env=gh.graph_env(domain, uuid.uuid4().hex),
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    return json.loads(js.read_text()), p.stdout + p.stderr
+
+
+def test_a_bag_with_2_s_cut_re_arms_in_process_and_through_the_graph(case1_bag, tmp_path):
+    """Case 1 recorded through the graph with [6, 8) s cut from every topic. Failed before:
+    "thrust fault on motor 3: 70.7 % (1.26 N) lost, declared at 8.008 s", in process and
+    through the graph. Now the estimators re-arm at the gap, say so, and the real fault (10 s)
+    is declared as in the whole bag; the graph gives what the in-process replay gives."""
+    whole, _ = _replay(tmp_path, case1_bag, "whole", "--in-process")
+    cut = _cut(case1_bag, tmp_path / "cut", 6.0, 8.0)
+    ip, ip_out = _replay(tmp_path, cut, "in_process", "--in-process")
+    graph, graph_out = _replay(tmp_path, cut, "graph")
+    print({k: (whole[k], ip[k], graph[k]) for k in ("detection_time_s", "isolated_motor", "severity_fraction")})
+    assert whole["detection_time_s"] == pytest.approx(10.05, abs=0.01) and whole["isolated_motor"] == 1
+    for r in (ip, graph):
+        assert r["detection_time_s"] == pytest.approx(whole["detection_time_s"], abs=1e-9)
+        assert r["isolated_motor"] == 1
+    assert graph["severity_fraction"] == pytest.approx(ip["severity_fraction"], abs=1e-9)
+    for out in (ip_out, graph_out):
+        assert "jumped forward by 2.002 s (5.998 -> 8.000 s" in out and "estimators reset and re-armed" in out

@@ -63,9 +63,50 @@
       # QoS of the 'battery' subscription: reliable, or best_effort (sensor-data QoS, as PX4's
       # uXRCE-DDS bridge and MAVROS publish)
       battery: reliable
-    # a stamp jumping back by more than this resets the estimators (bag loop, sim restart);
-    # smaller steps back are dropped as out of order [s] range (0, inf)
+    # a stamp jumping back by more than this resets the estimators (bag loop, sim restart; once
+    # stamp_jump_samples samples follow it); smaller steps back are dropped as out of order [s]
+    # range (0, inf)
     stamp_reset_jump_s: 1.0
+    # a stamp jumping forward by more than this (an input silent, a node paused, a bag with a cut)
+    # re-arms the estimators as a jump back does; the core would take it as one time step (a 1.5 s
+    # cut of the Case 1 bag declared a thrust fault on motor 2, a 1 s cut did not) [s] range (0,
+    # inf)
+    stamp_gap_reset_s: 0.5
+    # a forward gap or a jump back re-arms the estimators only once this many consecutive samples
+    # of the input follow it (a new timeline); fewer, followed by the old timeline, are dropped as
+    # stray stamps and counted range [1, inf)
+    stamp_jump_samples: 5
+    # header frame_id of the inputs (and odom's child_frame_id) against body_frame_ids /
+    # world_frame_ids: warn (counted, WARN in /diagnostics, the sample used), reject (the sample
+    # dropped, with the reason) or off
+    frame_check: warn
+    # frame_ids accepted as the body frame: imu, cmd_wrench, motor_commands, disturbance,
+    # wind_moment, odom's child_frame_id (the simulator and pifdi-import write base_link_frd)
+    body_frame_ids: [base_link_frd]
+    # frame_ids accepted as the world frame: odom, air_data (the simulator and pifdi-import write
+    # map_ned)
+    world_frame_ids: [map_ned]
+    input_limits:
+      # largest gyro rate accepted, per axis (MEMS gyros saturate at 35-70 rad/s, 2000-4000
+      # deg/s); beyond it the sample is rejected [rad/s] range (0, inf)
+      angular_rate_rad_s: 100.0
+      # largest specific force accepted, per axis (about 100 g; accelerometers saturate at 16-32
+      # g) [m/s^2] range (0, inf)
+      specific_force_m_s2: 1000.0
+      # largest odometry velocity and air_data airspeed accepted, per axis [m/s] range (0, inf)
+      velocity_m_s: 1000.0
+      # an attitude quaternion (imu orientation) whose norm differs from 1 by more than this is
+      # rejected (an all-zero 'orientation unknown' too) range (0, inf)
+      quaternion_norm_tolerance: 0.1
+      # largest torque accepted, per axis: the command (cmd_wrench, or motor_commands through the
+      # allocation), disturbance, wind_moment [N m] range (0, inf)
+      torque_n_m: 1000.0
+      # largest total thrust of the command and air_data thrust deficit accepted (a 1-tonne
+      # vehicle hovers at 1e4 N) [N] range (0, inf)
+      thrust_n: 10000.0
+      # largest per-motor thrust accepted (motor_commands, in N after the thrust curve) [N] range
+      # (0, inf)
+      motor_thrust_n: 10000.0
     # an input whose stamp rate differs from fdi.rate_hz by more than this fraction is WARN in
     # /diagnostics range (0, inf)
     rate_tolerance: 0.25

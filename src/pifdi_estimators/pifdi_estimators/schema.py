@@ -266,7 +266,37 @@ EDGE = [
     *[_s(f"input_qos.{t}", "reliable", f"QoS of the '{t}' subscription: reliable, or best_effort (sensor-data QoS, "
          "as PX4's uXRCE-DDS bridge and MAVROS publish)", ("reliable", "best_effort")) for t in INPUT_TOPICS],
     _f("stamp_reset_jump_s", 1.0, "s", "a stamp jumping back by more than this resets the estimators (bag loop, sim "
-       "restart); smaller steps back are dropped as out of order", min=0.0, min_open=True),
+       "restart; once stamp_jump_samples samples follow it); smaller steps back are dropped as out of order",
+       min=0.0, min_open=True),
+    _f("stamp_gap_reset_s", 0.5, "s", "a stamp jumping forward by more than this (an input silent, a node paused, a "
+       "bag with a cut) re-arms the estimators as a jump back does; the core would take it as one time step (a "
+       "1.5 s cut of the Case 1 bag declared a thrust fault on motor 2, a 1 s cut did not)", min=0.0, min_open=True),
+    _i("stamp_jump_samples", 5, "-", "a forward gap or a jump back re-arms the estimators only once this many "
+       "consecutive samples of the input follow it (a new timeline); fewer, followed by the old timeline, are "
+       "dropped as stray stamps and counted", min=1),
+    _s("frame_check", "warn", "header frame_id of the inputs (and odom's child_frame_id) against body_frame_ids / "
+       "world_frame_ids: warn (counted, WARN in /diagnostics, the sample used), reject (the sample dropped, with "
+       "the reason) or off", ("warn", "reject", "off")),
+    Param("body_frame_ids", "string_array", ("base_link_frd",), "", "frame_ids accepted as the body frame: imu, "
+          "cmd_wrench, motor_commands, disturbance, wind_moment, odom's child_frame_id (the simulator and "
+          "pifdi-import write base_link_frd)"),
+    Param("world_frame_ids", "string_array", ("map_ned",), "", "frame_ids accepted as the world frame: odom, "
+          "air_data (the simulator and pifdi-import write map_ned)"),
+    _f("input_limits.angular_rate_rad_s", 100.0, "rad/s", "largest gyro rate accepted, per axis (MEMS gyros "
+       "saturate at 35-70 rad/s, 2000-4000 deg/s); beyond it the sample is rejected", min=0.0, min_open=True),
+    _f("input_limits.specific_force_m_s2", 1000.0, "m/s^2", "largest specific force accepted, per axis (about "
+       "100 g; accelerometers saturate at 16-32 g)", min=0.0, min_open=True),
+    _f("input_limits.velocity_m_s", 1000.0, "m/s", "largest odometry velocity and air_data airspeed accepted, per "
+       "axis", min=0.0, min_open=True),
+    _f("input_limits.quaternion_norm_tolerance", 0.1, "-", "an attitude quaternion (imu orientation) whose norm "
+       "differs from 1 by more than this is rejected (an all-zero 'orientation unknown' too)", min=0.0,
+       min_open=True),
+    _f("input_limits.torque_n_m", 1000.0, "N m", "largest torque accepted, per axis: the command (cmd_wrench, or "
+       "motor_commands through the allocation), disturbance, wind_moment", min=0.0, min_open=True),
+    _f("input_limits.thrust_n", 1.0e4, "N", "largest total thrust of the command and air_data thrust deficit "
+       "accepted (a 1-tonne vehicle hovers at 1e4 N)", min=0.0, min_open=True),
+    _f("input_limits.motor_thrust_n", 1.0e4, "N", "largest per-motor thrust accepted (motor_commands, in N after "
+       "the thrust curve)", min=0.0, min_open=True),
     _f("rate_tolerance", 0.25, "-", "an input whose stamp rate differs from fdi.rate_hz by more than this fraction "
        "is WARN in /diagnostics", min=0.0, min_open=True),
     _f("stale_timeout_s", 2.0, "s", "an input without messages for this long (wall time) is STALE in /diagnostics "

@@ -42,6 +42,8 @@ class DobEstimator(Estimator):
         frame = opts.get("input_frame", "frd_ned")
         self.input_types = {"imu": ("imu", Imu)}
         self.extractors = {"imu": lambda m: imu_from_msg(m, frame)[0]}
+        self.quantities = {"imu": ("angular_rate",), "cmd": ("command_wrench",)}
+        self.frames = {"imu": "body", "cmd": "body"}
         self.battery = battery_input(opts, True, log)         # None: off (no battery input)
         if opts.get("command_source", "wrench") == "wrench":
             self.input_types["cmd"] = ("cmd_wrench", WrenchStamped)

@@ -39,11 +39,12 @@ from ..ros.conversions import (FRAME_BODY, header, motor_thrusts_from_msg, stamp
 from ..ros.diagnostics import ERROR, OK, STALE, WARN, diagnostic_status
 from ..ros.parameters import MODEL_SECTIONS, declare_model_parameters, node_options
 from ..ros.runner import Estimator, EstimatorNodeBase, run_node
+from ..ros.sync import EDGE_CHECKS
 
 NODE_NAME = "fault_isolator"
 EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "motor_command_units", "thrust_curve.max_thrust_n",
-        "thrust_curve.linear_fraction", "thrust_curve.reference_voltage_v", "stamp_reset_jump_s", "stale_timeout_s",
-        "diagnostic_period_s", "rate_tolerance", "hardware_id")
+        "thrust_curve.linear_fraction", "thrust_curve.reference_voltage_v", "stale_timeout_s",
+        "diagnostic_period_s", "rate_tolerance", "hardware_id") + EDGE_CHECKS
 
 
 def input_topics(opts) -> tuple[str, ...]:
@@ -78,6 +79,9 @@ class IsolatorEstimator(Estimator):
         self.extractors = {"dist": lambda m: vec_from_msg(m.wrench.torque),
                            "wind": lambda m: vec_from_msg(m.wrench.torque),
                            "motors": lambda m: motor_thrusts_from_msg(m, units, curve, self.af.n_motors)}
+        self.quantities = {"dist": ("torque",), "wind": ("torque",), "motors": ("motor_thrust",),
+                           "air": ("velocity", "thrust")}
+        self.frames = {"dist": "body", "wind": "body", "motors": "body", "air": "world"}
         if self.cfg.needs_air_data:
             self.input_types["air"] = ("air_data", AirData)
             self.extractors["air"] = lambda m: (float(m.airspeed_m_s), float(m.thrust_deficit_n))

@@ -35,11 +35,12 @@ from ..ros.conversions import (FRAME_BODY, FRAME_WORLD, header, imu_from_msg, mo
 from ..ros.parameters import MODEL_SECTIONS, declare_model_parameters, node_options
 from ..ros.qos import input_qos
 from ..ros.runner import Estimator, EstimatorNodeBase, run_node
+from ..ros.sync import EDGE_CHECKS
 
 NODE_NAME = "wind_ekf"
 EDGE = ("sync_queue_size", "sync_mode", "sync_max_age_s", "input_frame", "command_source", "motor_command_units",
         "thrust_curve.max_thrust_n", "thrust_curve.linear_fraction", "thrust_curve.reference_voltage_v",
-        "stamp_reset_jump_s", "stale_timeout_s", "diagnostic_period_s", "rate_tolerance", "hardware_id")
+        "stale_timeout_s", "diagnostic_period_s", "rate_tolerance", "hardware_id") + EDGE_CHECKS
 
 
 def input_topics(opts) -> tuple[str, ...]:
@@ -62,6 +63,8 @@ class WindEstimator(Estimator):
         self.input_types = {"imu": ("imu", Imu), "odom": ("odom", Odometry)}
         self.extractors = {"imu": lambda m: imu_from_msg(m, frame)[1:],
                            "odom": lambda m: velocity_ned_from_odom(m, frame)}
+        self.quantities = {"imu": ("specific_force", "quaternion"), "odom": ("velocity",), "cmd": ("command_wrench",)}
+        self.frames = {"imu": "body", "odom": ("world", "body"), "cmd": "body"}
         self.battery = battery_input(opts, True, log)         # None: off (no battery input)
         if opts.get("command_source", "wrench") == "wrench":
             self.input_types["cmd"] = ("cmd_wrench", WrenchStamped)

@@ -146,11 +146,15 @@ def node_options(node, names: Sequence[str], topics_for: Callable[[Mapping[str, 
     return opts
 
 
+#: the sections of the estimator nodes' edge options ("": the flat names, e.g. stale_timeout_s)
+EDGE_SECTIONS = ("", "thrust_curve", "input_limits")
+
+
 def edge_defaults(input_topics: Sequence[str] = ()) -> dict[str, Any]:
     """The estimator nodes' edge options at their defaults (in-process replay)."""
     qos = {qos_param(t) for t in input_topics}
     return {p.name: p.default for p in ESTIMATOR_SCHEMA
-            if p.section in ("", "thrust_curve") or p.name in qos}
+            if p.section in EDGE_SECTIONS or p.name in qos}
 
 
 def check_edge_options(opts: Mapping[str, Any]) -> None:

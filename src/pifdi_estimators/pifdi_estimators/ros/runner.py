@@ -66,7 +66,9 @@ class Estimator:
 
     Subclasses set ``input_types`` {key: (topic, msg type)}, ``outputs`` {name: (topic,
     type)}, ``extractors`` {key: msg -> arrays}, optionally ``side_inputs`` {key: input}
-    (inputs held, not paired: :class:`InputFrontEnd`) and implement ``step(ns, values)``."""
+    (inputs held, not paired), ``quantities`` {key: the quantity of each extracted array, for
+    its ``input_limits.*``} and ``frames`` {key: ``body`` | ``world`` | (header, child)} (see
+    :class:`InputFrontEnd`), and implement ``step(ns, values)``."""
 
     node_name = "estimator"
 
@@ -78,7 +80,8 @@ class Estimator:
         self.emit: Callable[[str, Any], None] = lambda name, msg: None
         self.front = InputFrontEnd({k: (t, self.extractors[k]) for k, (t, _) in self.input_types.items()},
                                    self._on_set, self.reset, self.opts, rate_hz, self.log,
-                                   side=getattr(self, "side_inputs", None))
+                                   side=getattr(self, "side_inputs", None),
+                                   quantities=getattr(self, "quantities", None), frames=getattr(self, "frames", None))
 
     def handler(self, key: str):
         push = self.front.push
