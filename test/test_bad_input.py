@@ -4,10 +4,12 @@ NaN/inf in every input, duplicate and out-of-order stamps, a stamp jumping back 
 input rates far from fdi.rate_hz, a silent input. No crash, no false fault, the
 diagnostics name the input. Each test on its own ROS_DOMAIN_ID, LOCALHOST discovery.
 
-Time and plausibility (issue 17): stray wall-clock stamps and a flood of them, implausible
-values and foreign frame_ids, a paused DOB (a forward gap), and a real Case 1 bag with 2 s
-cut, in process and through the graph. Each failed before: a reset per stray, a false or a
-missed declaration, no word of the cause."""
+Time, plausibility and the latched fault (issue 17): stray wall-clock stamps and a flood of
+them, implausible values and foreign frame_ids, a paused DOB (a forward gap), a declared
+fault through silence, a restart and ``~/reset``, and a real Case 1 bag with 2 s cut, in
+process and through the graph. Each failed before: a reset per stray, a false or a missed
+declaration, a forgotten fault, no start-up status; the figures of each are in
+docs/ros_graph.md ("Bad input: the cases and their outcomes")."""
 from __future__ import annotations
 
 import json
@@ -207,6 +209,38 @@ def test_a_paused_dob_re_arms_the_estimators_with_a_warning_instead_of_declaring
     assert int(_last(dg, "fault_isolator: fault isolation")[4]["resets"]) >= 1
     silent = [s for s in st if s[5].startswith("no data: /disturbance silent")]
     assert silent and not any(s[2] for s in silent)                            # said while it was silent
+
+
+def test_a_declared_fault_stays_through_silence_and_a_restart_until_reset(tmp_path):
+    """NO_DATA from start-up; a fault declared; all inputs silent (the status keeps state
+    NO_DATA with detected, motor and kind); the stream restarted from stamp 0 without the
+    fault (the estimators re-armed, the fault latched); ~/reset clears it. Failed before:
+    no status before the first input, and "no data" with detected false, motor 0."""
+    res, logs = _run(tmp_path, "latch")
+    st, dg, mk = res["status"], res["diagnostics"], res["marks"]
+
+    def between(a, b, margin=0.0):
+        return [s for s in st if mk[a] + margin < s[WALL] < mk[b]]
+    early = between("start_wall", "stream_wall")
+    assert early and all(s[1] == 0 and not s[2] and s[5].startswith("no data: no input yet") for s in early)
+    got = _first(between("stream_wall", "silent_wall"))
+    assert got is not None and got[0] >= 2.0, got
+    motor, kind = got[3], got[KIND]
+    silent = between("silent_wall", "restart_wall", 1.2)
+    assert silent and all(s[1] == 0 and s[2] and (s[3], s[KIND]) == (motor, kind) and "; fault kept: " in s[5]
+                          for s in silent), silent[:2]
+    iso = [x for x in dg if x[2] == "fault_isolator: fault isolation" and mk["silent_wall"] + 1.2 < x[0]
+           < mk["restart_wall"]]
+    assert iso and iso[-1][1] == 2 and iso[-1][4]["motor"] == str(motor) and iso[-1][4]["state"] == "NO_DATA"
+    restarted = [s for s in between("restart_wall", "reset_wall", 0.3) if s[0] < 1.5]
+    assert restarted and all(s[1] == 2 and s[2] and s[3] == motor and "latched until ~/reset" in s[5]
+                             for s in restarted), restarted[:2]
+    ok, text = mk["reset_response"]
+    print(f"declared motor {motor} kind {kind}; ~/reset: {text}")
+    assert ok and text.startswith("fault cleared (") and f"motor {motor}" in text
+    after = [s for s in st if s[WALL] > mk["after_reset_wall"] + 0.3 and not s[5].startswith("no data")]
+    assert after and not any(s[2] for s in after) and after[-1][1] == 1        # re-armed, no fault
+    assert "fault cleared" in logs["fault_isolator"]
 
 
 # ------------------------------------------------------------------ a real bag with 2 s cut

@@ -2,7 +2,7 @@
 real estimator classes the nodes wrap; the same cases through node processes over DDS are in
 test_bad_input.py): stamp gaps and jumps re-arm only when they persist, stray stamps are
 dropped and counted, rejected samples never move the clock, implausible values and foreign
-frames are named."""
+frames are named, and the isolator keeps a declared fault until ``clear_fault`` (~/reset)."""
 from __future__ import annotations
 
 import logging
@@ -152,3 +152,55 @@ def test_configured_frame_names_are_accepted():
     est, steps = _dob(body_frame_ids=["base_link_frd", "base_link"], frame_check="reject")
     _feed(est, bi.Stream(1.0), range(50), bad={k: "frame" for k in range(10, 20)})
     assert len(steps) == 50
+
+
+# ------------------------------------------------------------------ the isolator's latched fault
+def _chain():
+    """The three estimators wired as in the graph; the isolator's statuses in ``out``."""
+    from pifdi_estimators.nodes.dob_node import DobEstimator
+    from pifdi_estimators.nodes.fault_isolator_node import IsolatorEstimator
+    from pifdi_estimators.nodes.wind_ekf_node import WindEstimator
+    from pifdi_estimators.ros.parameters import edge_defaults
+    from pifdi_estimators.schema import ESTIMATOR_SCHEMA
+    p, o = ESTIMATOR_SCHEMA.defaults(), edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands"))
+    log = logging.getLogger("test_input_safety")
+    wind, dob, iso = WindEstimator(p, o, log), DobEstimator(p, o, log), IsolatorEstimator(p, o, log)
+    out = []
+    wind.emit = lambda name, m: iso.handler("wind")(m) if name == "wind_moment" else None
+    dob.emit = lambda name, m: iso.handler("dist")(m)
+    iso.emit = lambda name, m: out.append(m) if name == "fault_status" else None
+
+    def feed(stream, ks):
+        for k in ks:
+            m = stream.msgs(k * bi.DT)
+            for key, est in (("imu", wind), ("imu", dob), ("odom", wind), ("cmd", wind), ("cmd", dob),
+                             ("motors", iso)):
+                est.handler(key)(m[key])
+    return iso, out, feed
+
+
+def test_no_data_from_start_up_then_a_fault_kept_through_silence_and_a_restart_until_cleared():
+    iso, out, feed = _chain()
+    (name, s), = iso.timer_messages(time.monotonic())                      # before any input
+    assert name == "fault_status" and s.state == s.STATE_NO_DATA and not s.detected
+    assert s.message == "no data: no input yet (disturbance, wind_moment, motor_commands)"
+    feed(bi.Stream(1.0, fault_t_s=2.0), range(1500))
+    declared = out[-1]
+    assert declared.detected and declared.state == declared.STATE_FAULT and declared.faulty_motor > 0
+    (_, s), = iso.timer_messages(time.monotonic() + 60.0)                   # every input silent
+    assert (s.state, s.detected, s.faulty_motor, s.fault_kind, s.severity_n) == (
+        s.STATE_NO_DATA, True, declared.faulty_motor, declared.fault_kind, declared.severity_n)
+    assert s.message.startswith("no data: disturbance, wind_moment, motor_commands silent for > 2 s; fault kept: "
+                                "thrust fault on motor")
+    n = len(out)
+    feed(bi.Stream(1.0), range(600))                                        # a restart at stamp 0, no fault
+    assert iso.front.resets == 1
+    after = out[n:]
+    assert after and all(m.detected and m.state == m.STATE_FAULT and m.faulty_motor == declared.faulty_motor
+                         and m.message.endswith("latched until ~/reset" if m.header.stamp.sec >= 1
+                                                else "detector re-arming") for m in after)
+    text = iso.clear_fault()
+    assert text == f"fault cleared ({declared.message}); detector re-armed" and iso.front.resets == 2
+    feed(bi.Stream(1.0), range(600, 1200))
+    assert out[-1].state == out[-1].STATE_OK and not any(m.detected for m in out[-500:])
+    assert iso.clear_fault() == "no fault declared; detector re-armed"

@@ -37,6 +37,7 @@ from ..ros.battery import battery_input, scaled_curve, uses_battery
 from ..ros.conversions import (FRAME_BODY, header, motor_thrusts_from_msg, stamp_from_ns, stamp_s, thrust_curve_from,
                                to_stamp, vec_from_msg, vec_to_msg)
 from ..ros.diagnostics import ERROR, OK, STALE, WARN, diagnostic_status
+from ..ros.latch import FaultLatch
 from ..ros.parameters import MODEL_SECTIONS, declare_model_parameters, node_options
 from ..ros.runner import Estimator, EstimatorNodeBase, run_node
 from ..ros.sync import EDGE_CHECKS
@@ -92,6 +93,8 @@ class IsolatorEstimator(Estimator):
         self.on_level_change = lambda: None
         super().__init__(opts, log, self.cfg.fdi.rate_hz, node_name)
         self.last = None              # last FaultStatus from data
+        self.latch = FaultLatch()     # the declared fault, kept until ~/reset
+        self.stamp_ns = 0             # stamp of the last status from data [ns]
         self.samples = 0
         self.dropped_reported = 0
         self.level = None
@@ -99,6 +102,14 @@ class IsolatorEstimator(Estimator):
     def reset(self) -> None:
         self.stage.reset()
         self.last = None
+
+    def clear_fault(self) -> str:
+        """``~/reset``: forget the declared fault and re-arm the estimators; returns what was done."""
+        was = self.latch.clear()
+        self.front.reset("~/reset called")
+        text = (f"fault cleared ({was}); detector re-armed" if was else "no fault declared; detector re-armed")
+        self.log.info(text)
+        return text
 
     def step(self, ns, v) -> None:
         t = ns * 1e-9
@@ -109,6 +120,7 @@ class IsolatorEstimator(Estimator):
             iso = self.stage.step(t, v["dist"], v["wind"], v["motors"], airspeed_m_s=np.array([air[0]]),
                                   thrust_deficit_n=np.array([air[1]]))
         self.samples += 1
+        self.stamp_ns = ns
         FaultStatus = self.FaultStatus
         s = FaultStatus(header=header(stamp_from_ns(ns), FRAME_BODY))
         detected = bool(iso.detected[0])
@@ -126,6 +138,10 @@ class IsolatorEstimator(Estimator):
             s.severity_n = float(iso.severity_n[0])
             s.detection_time = to_stamp(float(iso.detection_time_s[0]))
             s.message = fault_message(s, float(iso.detection_time_s[0]))
+            self.latch.hold(s)
+        elif self.latch.active:                  # declared before the estimators were reset
+            self.latch.apply(s)
+            s.message = f"{self.latch.message}; latched until ~/reset" + ("" if iso.armed else ", detector re-arming")
         elif not iso.armed:
             s.message = "detector arming"
         else:
@@ -139,23 +155,35 @@ class IsolatorEstimator(Estimator):
             self.on_level_change()
 
     # -------------------------------------------------------------- no data, diagnostics
-    def timer_messages(self, now: float) -> list:
-        stale = self.front.stale_inputs(now)
-        if not stale or not self.front.ever_received():
-            return []
+    def no_data_status(self, stale: list[str]):
+        """The STATE_NO_DATA status while ``stale`` inputs are silent (or none came yet): a
+        declared fault is kept in it (detected, motor, kind, severity), the message says both."""
         FaultStatus = self.FaultStatus
-        s = FaultStatus(header=header(stamp_from_ns(max(st.last_ns or 0 for st in self.front.stats.values())),
-                                      FRAME_BODY))
+        newest = max([self.stamp_ns] + [st.last_ns or 0 for st in self.front.stats.values()])
+        s = FaultStatus(header=header(stamp_from_ns(newest), FRAME_BODY))
         s.state = FaultStatus.STATE_NO_DATA
         s.detected = False
         s.threshold_n_m = float(self.stage.threshold_n_m)
         s.residual_norm_n_m = float("nan")
-        prev = f" (last fault: {self.last.message})" if self.last is not None and self.last.detected else ""
-        s.message = f"no data: {', '.join(stale)} silent for > {self.front.stale_s:g} s{prev}"
-        return [("fault_status", s)]
+        what = (f"{', '.join(stale)} silent for > {self.front.stale_s:g} s" if self.front.ever_received()
+                else f"no input yet ({', '.join(stale)})")
+        kept = ""
+        if self.latch.active:
+            self.latch.apply(s, FaultStatus.STATE_NO_DATA)
+            kept = f"; fault kept: {self.latch.message}"
+        s.message = f"no data: {what}{kept}"
+        return s
+
+    def timer_messages(self, now: float) -> list:
+        """While an input is silent, and from start-up until the first input: one
+        STATE_NO_DATA status per diagnostic period."""
+        stale = self.front.stale_inputs(now)
+        return [("fault_status", self.no_data_status(stale))] if stale else []
 
     def fault_level(self, now: float) -> int:
         s = self.last
+        if self.latch.active:
+            return ERROR
         if s is None or self.front.stale_inputs(now):
             return STALE
         if s.detected:
@@ -165,34 +193,36 @@ class IsolatorEstimator(Estimator):
             return WARN
         return OK
 
+    def _level_message(self, level: int, s, stale: list[str]) -> str:
+        if stale:
+            return s.message
+        if level == WARN:
+            return ("residual above threshold" if s.residual_norm_n_m > s.threshold_n_m
+                    else f"{self.front.sync.dropped - self.dropped_reported} input sets dropped")
+        return s.message if s is not None else "no data"
+
     def diagnostics(self, now: float) -> list:
         level = self.fault_level(now)
-        s = self.last
         stale = self.front.stale_inputs(now)
-        if not self.front.ever_received():
-            msg = "no input yet"
-        elif level == STALE:
-            msg = f"no data: {', '.join(stale)} silent" if stale else "no data"
-        elif level == ERROR:
-            msg = s.message
-        elif level == WARN:
-            msg = ("residual above threshold" if s.residual_norm_n_m > s.threshold_n_m
-                   else f"{self.front.sync.dropped - self.dropped_reported} input sets dropped")
-        else:
-            msg = s.message
-        state = "NO_DATA" if (s is None or stale) else {0: "NO_DATA", 1: "OK", 2: "FAULT"}.get(s.state, "?")
+        s = self.no_data_status(stale) if stale or self.last is None else self.last
+        msg = self._level_message(level, s, stale)
+        state = {0: "NO_DATA", 1: "OK", 2: "FAULT"}.get(s.state, "?")
+        finite = np.isfinite(s.residual_norm_n_m)
         kv = [("state", state),
-              ("motor", str(s.faulty_motor) if s else "0"),
-              ("severity", f"{s.severity_fraction:.4f}" if s else "0"),
-              ("severity_n", f"{s.severity_n:.4f}" if s else "0"),
-              ("residual", f"{s.residual_norm_n_m:.4f}" if s else "nan"),
-              ("threshold", f"{s.threshold_n_m:.4f}" if s else f"{self.stage.threshold_n_m:.4f}"),
-              ("detection_time", f"{stamp_s(s.detection_time):.4f}" if s and s.detected else "none"),
-              ("scores", " ".join(f"{x:+.3f}" for x in s.isolation_scores) if s else ""),
-              ("last_stamp", f"{stamp_s(s.header.stamp):.4f}" if s else "none"),
+              ("motor", str(s.faulty_motor)),
+              ("kind", str(s.fault_kind)),
+              ("severity", f"{s.severity_fraction:.4f}"),
+              ("severity_n", f"{s.severity_n:.4f}"),
+              ("residual", f"{s.residual_norm_n_m:.4f}" if finite else "nan"),
+              ("threshold", f"{s.threshold_n_m:.4f}"),
+              ("detection_time", f"{stamp_s(s.detection_time):.4f}" if s.detected else "none"),
+              ("scores", " ".join(f"{x:+.3f}" for x in s.isolation_scores)),
+              ("last_stamp", f"{stamp_s(self.last.header.stamp):.4f}" if self.last is not None else "none"),
               ("samples", str(self.samples)),
               ("dropped_input_sets", str(self.front.sync.dropped)),
-              ("resets", str(self.front.resets))]
+              ("resets", str(self.front.resets)),
+              ("last_reset", self.front.last_reset or "none"),
+              ("inputs_silent", ", ".join(stale) if stale else "none")]
         self.level = level
         self.dropped_reported = self.front.sync.dropped
         out = [diagnostic_status(level, f"{self.node_name}: fault isolation", msg, kv, self.hardware_id)]
@@ -244,11 +274,18 @@ class FaultIsolatorNode(Node, EstimatorNodeBase):
         est = IsolatorEstimator(params, opts, self.get_logger(), self.get_name())
         self.setup_edge(est, opts)
         est.on_level_change = self.publish_diagnostics
+        from std_srvs.srv import Trigger
+        self.create_service(Trigger, "~/reset", self._on_reset)
         if est.cfg.needs_air_data:
             self.get_logger().info("airspeed-scheduled threshold / sign test on: pairing with air_data "
                                    "(the wind_ekf node needs wind_ekf.publish_air_data: true)")
         self.get_logger().info(f"fault isolator ready ({est.af.n_motors} motors, threshold "
                                f"{est.stage.threshold_n_m:.3f} N m, motor commands in {opts['motor_command_units']})")
+
+    def _on_reset(self, request, response):
+        response.success, response.message = True, self.est.clear_fault()
+        self.publish_diagnostics()
+        return response
 
 
 def main(args=None) -> int:
