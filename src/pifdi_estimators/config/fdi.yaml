@@ -232,3 +232,24 @@
       # standard-DOB baseline (Table 2): window, from the start, of its trim reference [start,
       # end] [s] range [0, inf)
       reference_window_s: [1.0, 3.0]
+    online_trim:
+      # online trim (isolator/online_trim.py): time constant of the residual baseline learnt while
+      # nothing is suspected and taken off d_fault (0: off, the paper) [s] range [0, inf)
+      time_constant_s: 0.0
+      # online trim: the baseline learns only while the detector statistic is below this fraction
+      # of the threshold (and nothing is detected) range [0, 1]
+      freeze_fraction: 0.5
+      # online trim: a freeze (statistic above freeze_fraction x threshold) longer than this
+      # without a detection ends and the baseline learns again [s] range [0, inf)
+      max_freeze_s: 1000000000.0
+      # online trim: the detector arms this much later (the baseline converges) [s] range [0, inf)
+      warmup_s: 0.0
+    noise_threshold:
+      # noise-scaled threshold (isolator/noise_threshold.py): the threshold is raised to this many
+      # times the detector statistic's online rms (0: off, the paper) range [0, inf)
+      sigmas: 0.0
+      # noise-scaled threshold: time constant of the statistic's mean square [s] range (0, inf)
+      time_constant_s: 2.0
+      # noise-scaled threshold: the rms learns only while the statistic is below this fraction of
+      # the threshold in force (and nothing is detected) range [0, 1]
+      freeze_fraction: 0.5

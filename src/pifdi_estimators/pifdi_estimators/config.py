@@ -13,7 +13,8 @@ import numpy as np
 from .params import ParameterError
 from .schema import ESTIMATOR_SCHEMA, Section, make_section
 
-SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim", "airborne", "baseline")
+SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim", "airborne", "baseline",
+            "online_trim", "noise_threshold")
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,8 @@ class FdiConfig:
     trim: Section
     airborne: Section
     baseline: Section
+    online_trim: Section
+    noise_threshold: Section
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any] | None = None) -> "FdiConfig":

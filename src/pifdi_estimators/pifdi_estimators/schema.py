@@ -409,16 +409,36 @@ BASELINE = [
        "its trim reference [start, end]", length=2, min=0.0),
 ]
 
+ONLINE_TRIM = [
+    _f("online_trim.time_constant_s", 0.0, "s", "online trim (isolator/online_trim.py): time constant of the residual "
+       "baseline learnt while nothing is suspected and taken off d_fault (0: off, the paper)", min=0.0),
+    _f("online_trim.freeze_fraction", 0.5, "-", "online trim: the baseline learns only while the detector statistic "
+       "is below this fraction of the threshold (and nothing is detected)", min=0.0, max=1.0),
+    _f("online_trim.max_freeze_s", 1.0e9, "s", "online trim: a freeze (statistic above freeze_fraction x "
+       "threshold) longer than this without a detection ends and the baseline learns again", min=0.0),
+    _f("online_trim.warmup_s", 0.0, "s", "online trim: the detector arms this much later (the baseline converges)",
+       min=0.0),
+]
+
+NOISE_THRESHOLD = [
+    _f("noise_threshold.sigmas", 0.0, "-", "noise-scaled threshold (isolator/noise_threshold.py): the threshold is "
+       "raised to this many times the detector statistic's online rms (0: off, the paper)", min=0.0),
+    _f("noise_threshold.time_constant_s", 2.0, "s", "noise-scaled threshold: time constant of the statistic's mean "
+       "square", min=0.0, min_open=True),
+    _f("noise_threshold.freeze_fraction", 0.5, "-", "noise-scaled threshold: the rms learns only while the statistic "
+       "is below this fraction of the threshold in force (and nothing is detected)", min=0.0, max=1.0),
+]
+
 #: the estimators' parameters
 ESTIMATOR_SCHEMA = Schema([*AIRFRAME, *EDGE, *WIND_EKF, *DOB, *DETECTOR, *ISOLATION, *CALIBRATION, *TRIM, *AIRBORNE,
-                           *BASELINE],
+                           *BASELINE, *ONLINE_TRIM, *NOISE_THRESHOLD],
                           foreign_sections=FOREIGN_SECTIONS)
 
 #: the sections each estimator node declares (besides its edge options): all of them, since
 #: each node builds the whole FdiConfig, whose checks and stages read across sections
 #: (ros/parameters.py MODEL_SECTIONS)
 _MODEL_SECTIONS = ("airframe", "fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim",
-                   "airborne", "baseline")
+                   "airborne", "baseline", "online_trim", "noise_threshold")
 NODE_SECTIONS = {node: _MODEL_SECTIONS for node in ("wind_ekf", "dob", "fault_isolator")}
 
 

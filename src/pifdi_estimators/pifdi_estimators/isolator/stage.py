@@ -3,9 +3,11 @@ r"""The isolator stage: residual (eq. 4), isolation (eq. 6), severity (eq. 7), d
 One sample, body FRD, batch B, the components of this subpackage composed::
 
     d_fault  = d_total - d_wind - trim                 residual       (eq. 4; trim, online C_moment optional)
+    d_fault <- d_fault - b                             online_trim    (baseline learnt while quiet, optional)
     r_smooth = low-pass(d_fault, smoothing_s)          residual
     S, i*    = eq. 6 on r_smooth                       (the motor latched at the detection)
     stat     = ||W d_fault|| vs thr                    threshold      (fixed or airspeed-scheduled)
+    thr     <- max(thr, k sigma(stat))                 noise_threshold (online rms of stat, optional)
     enabled  = armed and airborne and not blocked      airborne       (min_thrust_fraction > 0, optional),
                                                        saturation     (inhibit_on_saturation, optional)
     declared = debounce or CUSUM on stat / thr         detector       (detection.py)
@@ -32,6 +34,8 @@ from ..rotor import RotorLag
 from .airborne import make_airborne_gate
 from .clock import SampleClock
 from .complete_failure import COMPLETE_IDLE_FRACTION, CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
+from .noise_threshold import make_noise_threshold
+from .online_trim import make_online_trim
 from .residual import make_smoother, make_trim, make_wind_moment
 from .saturation import CompleteSignatureExemption, SaturationGuard
 from .severity import SettledSeverity, loss_size_of
@@ -64,6 +68,7 @@ class IsolatorStage:
     """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector (module docstring).
 
     Components (``None`` when their feature is off): ``trim`` (a null object when zero),
+    ``online_trim``, ``noise_threshold`` (null objects when off),
     ``moment`` (online C_moment or the nominal one), ``smoother``, ``threshold``,
     ``airborne_gate``, ``saturation`` (with its ``exemption``),
     ``detector``, ``severity``, ``sign_test``, ``complete_test``, ``lead``, ``hold``.
@@ -86,6 +91,8 @@ class IsolatorStage:
         self.lag = RotorLag(B, af.n_motors, af.rotor_tau_s)
         self.detector = make_detector(cfg.detector, B, self.threshold.threshold_n_m)
         self.trim = make_trim(cfg.trim)
+        self.online_trim = make_online_trim(cfg.online_trim, B)
+        self.noise_threshold = make_noise_threshold(cfg.noise_threshold, B)
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
         self.airborne_gate = make_airborne_gate(cfg.airborne, af.mass_kg * af.gravity_m_s2, B)
         self.smoother = make_smoother(cfg.isolation)
@@ -101,7 +108,7 @@ class IsolatorStage:
                      if cfg.isolation.complete_failure_lead else None)
         self.hold = CompleteFailureHold(af.hover_thrust_n, B)
         self.latched_motor = np.zeros(B, dtype=int)
-        self._arm_time_s = cfg.detector.arm_time_s + self.moment.warmup_s
+        self._arm_time_s = cfg.detector.arm_time_s + self.moment.warmup_s + self.online_trim.warmup_s
         self._false = np.zeros(B, dtype=bool)
 
     def _make_saturation_guard(self) -> SaturationGuard | None:
@@ -127,14 +134,15 @@ class IsolatorStage:
         t = float(t_s)
         f_model = self.lag.step(dt, f_cmd_n) if f_cmd_n is not None else None
         d_total = self.trim.remove(d_total)
-        d_fault = d_total - self.moment.correct(d_wind)                # eq. (4)
+        d_raw = d_total - self.moment.correct(d_wind)                  # eq. (4)
+        d_fault = self.online_trim.remove(d_raw)
         norm = _row_norm(d_fault)
         r_smooth = self.smoother.step(dt, d_fault)
         scores = self._isolation.scores(r_smooth)                      # eq. (6)
         best = isolate(scores)
         armed = (t - self.clock.t0) >= self._arm_time_s
         stat = norm if self._weights is None else _row_norm(d_fault * self._weights)
-        thr = self.threshold.at(airspeed_m_s)
+        thr = self.noise_threshold.at(self.threshold.at(airspeed_m_s))
         enabled, airborne = armed, True
         if self.airborne_gate is not None:                             # (raises without f_cmd_n)
             airborne = self.airborne_gate.step(t, f_cmd_n)
@@ -142,7 +150,9 @@ class IsolatorStage:
         if self.saturation is not None and f_cmd_n is not None:
             enabled = enabled & ~self.saturation.blocked(t, f_cmd_n, stat, thr, r_smooth, scores, best, f_model)
         new = self.detector.step(t, stat, enabled, threshold_n_m=thr)
-        self.moment.learn(d_total, self.detector.detected, stat, thr, armed, airborne)
+        self.moment.learn(self.online_trim.remove(d_total), self.detector.detected, stat, thr, armed, airborne)
+        self.online_trim.learn(t, dt, d_raw, self.detector.detected, stat, thr, armed)
+        self.noise_threshold.learn(dt, stat, self.detector.detected, thr, armed)
         det = self.detector.detected
         any_det = bool(det.any())
         motor, r_for_sev, f_for_sev = self._isolate(t, dt, det, any_det, new, best, d_fault, r_smooth, f_model,

@@ -1,0 +1,75 @@
+r"""The noise-scaled threshold (``noise_threshold.sigmas`` > 0): the threshold raised to k times the statistic's rms.
+
+The residual floor of a real vehicle differs from one vehicle (or flight) to the next: IMU
+noise, vibration, a controller that rings. A threshold calibrated on the worst of many
+vehicles is far above the floor of most. Per vehicle, with the detector statistic
+``stat = ||W d_fault||`` [N m] and the threshold ``thr`` of :mod:`.threshold`::
+
+    thr'    = max(thr, k sigma)                      k = noise_threshold.sigmas [-]
+    quiet   = not detected and (stat < freeze_fraction thr' or not armed)
+    alpha_k = min(exp(-dt_k / tau), 1 - 1 / n_k)      tau = noise_threshold.time_constant_s [s]
+    s2     <- alpha_k s2 + (1 - alpha_k) stat^2       where quiet; frozen elsewhere
+    sigma   = sqrt(s2)
+
+(``n_k`` the samples learnt so far: a growing-window mean at the start; ``freeze_fraction``
+is the online trim's freeze level ``noise_threshold.freeze_fraction``). The detector compares
+``stat`` with ``thr'``; ``thr`` is the floor, so a quiet vehicle keeps the calibrated
+threshold and a noisy one gets k times its own rms. Learning stops while the statistic is
+near the threshold and after a detection, so a fault does not raise its own threshold.
+Off (``sigmas`` 0, the default) it is absent (:class:`NoNoiseThreshold`): ``thr`` as it comes.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class NoiseThreshold:
+    """The threshold of the module docstring from the ``noise_threshold`` section, batch B.
+    State: ``s2`` (B,) [N² m²] the mean square statistic, ``n`` (B,) samples learnt."""
+
+    def __init__(self, noise_threshold, batch_size: int):
+        self.k = float(noise_threshold.sigmas)
+        self.tau_s = float(noise_threshold.time_constant_s)
+        self.freeze_fraction = float(noise_threshold.freeze_fraction)
+        self.B = int(batch_size)
+        self.s2 = np.zeros(self.B)
+        self.n = np.zeros(self.B)
+        self._alpha: dict[float, float] = {}
+
+    def at(self, threshold_n_m) -> np.ndarray:
+        """thr' = max(thr, k sigma) (B,) [N m] for the threshold ``thr`` (B,) [N m] in force."""
+        return np.maximum(threshold_n_m, self.k * np.sqrt(self.s2))
+
+    def learn(self, dt_s: float, stat_n_m, detected, threshold_n_m, armed) -> None:
+        """One update of s2 on the statistic (B,) [N m] where quiet (module docstring); the
+        threshold ``threshold_n_m`` (B,) [N m] is thr' of this sample."""
+        quiet = ~np.asarray(detected, dtype=bool)
+        if armed:
+            quiet = quiet & (np.asarray(stat_n_m) < self.freeze_fraction * np.asarray(threshold_n_m))
+        a = self._alpha.get(dt_s)
+        if a is None:
+            a = self._alpha[dt_s] = float(np.exp(-dt_s / self.tau_s)) if dt_s > 0 else 1.0
+        n = np.where(quiet, self.n + 1.0, self.n)
+        alpha = np.minimum(a, 1.0 - 1.0 / np.maximum(n, 1.0))
+        s = np.asarray(stat_n_m, dtype=float)
+        self.s2 = np.where(quiet, alpha * self.s2 + (1.0 - alpha) * s * s, self.s2)
+        self.n = n
+
+
+class NoNoiseThreshold:
+    """``noise_threshold.sigmas`` 0: the threshold unchanged."""
+
+    def at(self, threshold_n_m):
+        """thr (B,) [N m], unchanged."""
+        return threshold_n_m
+
+    def learn(self, dt_s, stat_n_m, detected, threshold_n_m, armed) -> None:
+        """Nothing to learn."""
+
+
+def make_noise_threshold(noise_threshold, batch_size: int) -> NoiseThreshold | NoNoiseThreshold:
+    """The noise-scaled threshold of the ``noise_threshold`` section: absent
+    (:class:`NoNoiseThreshold`) when ``sigmas`` is 0."""
+    if noise_threshold.sigmas <= 0:
+        return NoNoiseThreshold()
+    return NoiseThreshold(noise_threshold, batch_size)

@@ -1,0 +1,136 @@
+"""Issue 16 part 3: the online trim, the noise-scaled threshold and the realistic preset."""
+import numpy as np
+import pytest
+
+from pifdi_estimators.airframe import build_airframe
+from pifdi_estimators.isolator.noise_threshold import NoiseThreshold, NoNoiseThreshold, make_noise_threshold
+from pifdi_estimators.isolator.online_trim import NoOnlineTrim, OnlineTrim, make_online_trim
+from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
+from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
+
+DT = 0.002
+PRESET = config_dir() / "presets" / "realistic.yaml"
+
+
+def _params(files=(), **overrides):
+    return dict(load_params([*default_param_files(), *files]), **overrides)
+
+
+def _cfg(files=(), **overrides) -> FdiConfig:
+    return FdiConfig.from_params(_params(files, **overrides))
+
+
+@pytest.fixture(scope="module")
+def af():
+    return build_airframe(_params())
+
+
+def _trim(tau=0.5, freeze=0.5, max_freeze=1e9, B=1):
+    return OnlineTrim(_cfg(**{"online_trim.time_constant_s": tau, "online_trim.freeze_fraction": freeze,
+                              "online_trim.max_freeze_s": max_freeze}).online_trim, B)
+
+
+def test_off_by_default_both_components_are_absent(af):
+    cfg = _cfg()
+    assert isinstance(make_online_trim(cfg.online_trim, 2), NoOnlineTrim)
+    assert isinstance(make_noise_threshold(cfg.noise_threshold, 2), NoNoiseThreshold)
+    stage = IsolatorStage(af, cfg, 2)
+    assert isinstance(stage.online_trim, NoOnlineTrim) and isinstance(stage.noise_threshold, NoNoiseThreshold)
+    d = np.array([[0.1, -0.2, 0.3], [0.0, 0.0, 0.0]])
+    assert stage.online_trim.remove(d) is d
+    thr = np.array([0.2, 0.3])
+    assert stage.noise_threshold.at(thr) is thr
+
+
+def test_the_online_trim_starts_as_the_mean_of_what_it_saw():
+    trim = _trim(tau=10.0)
+    rs = [np.array([[0.1, 0.2, 0.0]]), np.array([[0.3, 0.0, 0.0]]), np.array([[0.2, 0.1, 0.3]])]
+    for k, r in enumerate(rs):
+        trim.remove(r)
+        trim.learn(k * DT, DT, r, np.array([False]), np.zeros(1), np.ones(1), armed=False)
+    np.testing.assert_allclose(trim.b_n_m, np.mean(rs, axis=0), atol=1e-12)
+
+
+def test_the_online_trim_takes_a_constant_offset_out_and_keeps_a_step():
+    trim = _trim(tau=0.5)
+    offset = np.array([[0.15, -0.08, 0.02]])
+    thr = np.array([0.05])
+    for k in range(1500):                           # 3 s of a constant trim, armed from 1 s
+        r = trim.remove(offset)
+        trim.learn(k * DT, DT, offset, np.array([False]), np.array([np.linalg.norm(r)]), thr, armed=k > 500)
+    np.testing.assert_allclose(trim.remove(offset), 0.0, atol=1e-9)
+    step = offset + np.array([[0.1, 0.0, 0.0]])     # a fault: 0.1 N m of roll
+    for k in range(1500, 1600):
+        r = trim.remove(step)
+        trim.learn(k * DT, DT, step, np.array([False]), np.array([np.linalg.norm(r)]), thr, armed=True)
+    np.testing.assert_allclose(trim.remove(step), [[0.1, 0.0, 0.0]], atol=1e-9)   # frozen: the step stays
+    assert not trim.learning[0]
+
+
+def test_a_detection_freezes_the_trim_and_a_long_freeze_ends_without_one():
+    b0 = np.zeros((2, 3))
+    trim = _trim(tau=0.5, max_freeze=0.2, B=2)
+    trim.remove(b0)
+    trim.learn(0.0, DT, b0, np.zeros(2, dtype=bool), np.zeros(2), np.full(2, 0.1), armed=False)   # b = 0 learnt
+    r = np.tile([[0.2, 0.0, 0.0]], (2, 1))
+    for k in range(1, 200):                         # 0.4 s above the freeze level; vehicle 0 declared
+        trim.learn(k * DT, DT, r, np.array([True, False]), np.full(2, 0.2), np.full(2, 0.1), armed=True)
+    assert np.all(trim.b_n_m[0] == 0.0)             # detected: never learns
+    assert 0.0 < trim.b_n_m[1, 0] < 0.2             # not detected: learns again after 0.2 s
+
+
+def test_the_noise_threshold_is_k_times_the_rms_above_the_floor():
+    cfg = _cfg(**{"noise_threshold.sigmas": 4.0, "noise_threshold.time_constant_s": 100.0}).noise_threshold
+    nt = NoiseThreshold(cfg, 2)
+    rng = np.random.default_rng(0)
+    s = np.abs(rng.normal(0.0, [0.01, 0.05], size=(4000, 2)))
+    floor = np.full(2, 0.1)
+    for k in range(len(s)):
+        nt.learn(DT, s[k], np.zeros(2, dtype=bool), nt.at(floor), armed=False)
+    rms = np.sqrt(np.mean(s * s, axis=0))
+    np.testing.assert_allclose(np.sqrt(nt.s2), rms, rtol=0.03)       # a mean square over the samples
+    thr = nt.at(floor)
+    assert thr[0] == 0.1                                            # the quiet vehicle keeps the floor
+    assert thr[1] == pytest.approx(4.0 * rms[1], rel=0.03)          # the noisy one, 4 x its own rms
+
+
+def test_the_noise_threshold_does_not_learn_a_fault():
+    cfg = _cfg(**{"noise_threshold.sigmas": 5.0}).noise_threshold
+    nt = NoiseThreshold(cfg, 2)
+    for _ in range(500):
+        nt.learn(DT, np.full(2, 0.01), np.zeros(2, dtype=bool), np.full(2, 0.1), armed=False)
+    before = nt.s2.copy()
+    for _ in range(500):                            # near the threshold, or declared: frozen
+        nt.learn(DT, np.full(2, 0.08), np.array([True, False]), np.full(2, 0.1), armed=True)
+    np.testing.assert_array_equal(nt.s2, before)
+
+
+def test_bad_values_are_refused_by_name():
+    with pytest.raises(ParameterError, match="online_trim.freeze_fraction"):
+        _cfg(**{"online_trim.freeze_fraction": 1.5})
+    with pytest.raises(ParameterError, match="noise_threshold.time_constant_s"):
+        _cfg(**{"noise_threshold.time_constant_s": 0.0})
+
+
+def _run(stage, d_total, t_end, fault_at=None, fault=None):
+    """Feed a constant DOB output (1,3) [N m] (plus ``fault`` from ``fault_at``) with no wind."""
+    det_t = None
+    for k in range(int(t_end / DT)):
+        t = k * DT
+        d = d_total + (fault if fault_at is not None and t >= fault_at else 0.0)
+        out = stage.step(t, d, np.zeros((1, 3)), np.full((1, 6), 2.5), np.zeros(1), np.zeros(1))
+        if out.new_detection[0]:
+            det_t = t
+    return det_t
+
+
+def test_the_realistic_preset_ignores_a_trim_the_robust_one_declares_and_detects_a_step(af):
+    robust = _cfg([config_dir() / "presets" / "robust.yaml"])
+    realistic = _cfg([PRESET])
+    assert realistic.online_trim.time_constant_s > 0 and realistic.noise_threshold.sigmas > 0
+    cog = np.array([[0.12, -0.05, 0.01]])           # a centre-of-gravity offset's moment [N m]
+    assert _run(IsolatorStage(af, robust, 1), cog, 2.0) is not None
+    assert _run(IsolatorStage(af, realistic, 1), cog, 6.0) is None
+    loss = np.array([[0.2, 0.0, 0.0]])              # an abrupt 0.2 N m of roll at 4.5 s
+    det_t = _run(IsolatorStage(af, realistic, 1), cog, 6.0, fault_at=4.5, fault=loss)
+    assert det_t is not None and 4.5 <= det_t < 4.6
