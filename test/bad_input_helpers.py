@@ -287,6 +287,7 @@ def _latch(inj: Injector) -> None:
     inj.marks["after_reset_wall"] = time.monotonic()
     for k in range(600, 1500):                      # re-armed: no fault, none declared
         inj.publish(calm.msgs(k * DT))
+    inj.marks["end_wall"] = time.monotonic()
     inj.idle(1.0)
 
 

@@ -137,6 +137,18 @@ def _first(statuses):
     return next((s for s in statuses if s[2]), None)
 
 
+def _summary(case, res, inputs=()):
+    """One line of a case's figures (docs/ros_graph.md's table): the first declaration, the
+    resets of each node and the counts of ``inputs`` [(node, topic, (key, ...))]."""
+    st, dg = res["status"], res["diagnostics"]
+    got = _first(st)
+    last = {x[2]: x[4] for x in dg}
+    resets = {n: last.get(f"{n}: {'fault isolation' if n == 'fault_isolator' else 'input /imu'}", {}).get("resets")
+              for n, _ in NODES}
+    counts = {f"{n} {t}": {k: last.get(f"{n}: input {t}", {}).get(k, "-") for k in keys} for n, t, keys in inputs}
+    print(f"[{case}] declared: {got[5] if got else 'none'}; resets {resets}; {counts}")
+
+
 def _named(dg, name, level, text):
     """The statuses ``name`` at ``level`` whose message contains ``text``."""
     return [x for x in dg if x[2] == name and x[1] == level and text in x[3]]
@@ -148,6 +160,8 @@ def test_stray_wall_clock_stamps_neither_reset_the_estimators_nor_hide_the_fault
     (1000) and 20 valid ones. Failed before: the rejected sample's stamp was kept and the next
     real sample "jumped back": both estimators reset once per stray, the fault never declared."""
     res, logs = _run(tmp_path, "stray")
+    _summary("stray", res, [("dob", "/imu", ("rejected_nonfinite", "stray_stamps")),
+                            ("wind_ekf", "/imu", ("stray_stamps",))])
     st, dg = res["status"], res["diagnostics"]
     ref, got = _first(bi.in_process("stray")), _first(st)
     print(f"declared {got[:4] if got else None} (without the intruder {ref[:4]})")
@@ -171,6 +185,9 @@ def test_implausible_values_and_foreign_frames_are_rejected_or_named_with_their_
     fault-free flight, then the fault at 2.0 s. Failed before: the finite 1e308 passed, the
     DOB's state went infinite and the real fault was never declared."""
     res, logs = _run(tmp_path, "implausible")
+    _summary("implausible", res, [(n, t, ("rejected_implausible", "frame_mismatches", "last_rejection"))
+                                  for n, t in (("dob", "/cmd_wrench"), ("dob", "/imu"), ("wind_ekf", "/imu"),
+                                               ("fault_isolator", "/motor_commands"))])
     st, dg = res["status"], res["diagnostics"]
     ref, got = _first(bi.in_process("implausible")), _first(st)
     print(f"declared {got[:4] if got else None} (in-process {ref[:4]})")
@@ -197,6 +214,7 @@ def test_a_paused_dob_re_arms_the_estimators_with_a_warning_instead_of_declaring
     forward. Failed before: the DOB took the gap as one time step (a false declaration after
     it in process, "complete failure on motor 3" in the issue), and nothing said why."""
     res, logs = _run(tmp_path, "pause", pid_of="dob")
+    _summary("pause", res, [("dob", "/imu", ("last_reset",)), ("fault_isolator", "/disturbance", ("last_reset",))])
     st, dg = res["status"], res["diagnostics"]
     ref, got = _first(bi.in_process("pause")), _first(st)
     print(f"declared {got[:4] if got else None} (without the pause {ref[:4]})")
@@ -218,6 +236,13 @@ def test_a_declared_fault_stays_through_silence_and_a_restart_until_reset(tmp_pa
     no status before the first input, and "no data" with detected false, motor 0."""
     res, logs = _run(tmp_path, "latch")
     st, dg, mk = res["status"], res["diagnostics"], res["marks"]
+    _summary("latch", res)
+    for a, b in (("start_wall", "stream_wall"), ("silent_wall", "restart_wall"), ("restart_wall", "reset_wall"),
+                 ("after_reset_wall", "end_wall")):
+        seen = [s for s in st if mk[a] + 0.5 < s[WALL] < mk.get(b, math.inf)]
+        print(f"[latch] {a}: {len(seen)} statuses; last: state {seen[-1][1]}, detected {seen[-1][2]}, motor "
+              f"{seen[-1][3]}, '{seen[-1][5]}'" if seen else f"[latch] {a}: no status")
+    print(f"[latch] ~/reset: {mk.get('reset_response')}")
 
     def between(a, b, margin=0.0):
         return [s for s in st if mk[a] + margin < s[WALL] < mk[b]]
@@ -236,7 +261,6 @@ def test_a_declared_fault_stays_through_silence_and_a_restart_until_reset(tmp_pa
     assert restarted and all(s[1] == 2 and s[2] and s[3] == motor and "latched until ~/reset" in s[5]
                              for s in restarted), restarted[:2]
     ok, text = mk["reset_response"]
-    print(f"declared motor {motor} kind {kind}; ~/reset: {text}")
     assert ok and text.startswith("fault cleared (") and f"motor {motor}" in text
     after = [s for s in st if s[WALL] > mk["after_reset_wall"] + 0.3 and not s[5].startswith("no data")]
     assert after and not any(s[2] for s in after) and after[-1][1] == 1        # re-armed, no fault
@@ -279,7 +303,9 @@ def test_a_bag_with_2_s_cut_re_arms_in_process_and_through_the_graph(case1_bag, 
     cut = _cut(case1_bag, tmp_path / "cut", 6.0, 8.0)
     ip, ip_out = _replay(tmp_path, cut, "in_process", "--in-process")
     graph, graph_out = _replay(tmp_path, cut, "graph")
-    print({k: (whole[k], ip[k], graph[k]) for k in ("detection_time_s", "isolated_motor", "severity_fraction")})
+    print(f"[cut] whole / cut in process / cut graph: "
+          f"{[(r['detection_time_s'], r['isolated_motor'], r['severity_fraction']) for r in (whole, ip, graph)]}; "
+          f"graph lost: {graph.get('lost')}; {[x for x in graph_out.splitlines() if 'jumped' in x][:2]}")
     assert whole["detection_time_s"] == pytest.approx(10.05, abs=0.01) and whole["isolated_motor"] == 1
     for r in (ip, graph):
         assert r["detection_time_s"] == pytest.approx(whole["detection_time_s"], abs=1e-9)
