@@ -128,6 +128,14 @@ def test_a_persistent_forward_gap_re_arms_without_losing_a_sample():
     assert level == 1 and "stamps jumped forward by 1.252 s at 2.250 s: estimators re-armed" in msg
 
 
+def test_a_second_of_every_input_cut_re_arms_the_chain_instead_of_a_false_alarm():
+    """The rolling hover (2 rad/s) with [1.0, 2.25) s cut, through the three estimators: the
+    DOB took the 1.25 s as one step and the chain declared "thrust fault on motor 1: 72.2 %
+    (2.36 N) lost, declared at 2.258 s" before. Now it re-arms and declares the fault of 3.5 s."""
+    first = next(s for s in bi.in_process("gap") if s[2])
+    assert first[0] == pytest.approx(3.54) and first[5].startswith("thrust fault on motor 2")
+
+
 def test_a_torque_of_1e308_is_rejected_with_its_reason_and_the_core_never_sees_it():
     est, steps = _dob()
     s = bi.Stream(1.0)
