@@ -319,7 +319,10 @@ def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_
                 if progress:
                     progress(i + 1, len(jobs))
     else:
-        ctx = mp.get_context("fork")
+        # forkserver, not fork: a process that has started threads (DDS, BLAS, a caller's own)
+        # can deadlock a forked child on a lock held by a thread that did not survive the fork
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload([__name__])
         with ctx.Pool(workers, initializer=_worker_init) as pool:
             # every chunk is collected before the pool is left (_worker); the first error is then raised
             for i, r in enumerate(pool.imap(_worker, jobs)):
