@@ -26,7 +26,8 @@ for sub in ("src/pifdi_estimators", "src/pifdi_sim"):
 
 FULL_MODULES = {
     "test_graph": "the node graph as processes over DDS (5-25 s a test)",
-    "test_bad_input": "estimator node processes fed by a publisher process over DDS (~15 s a test)",
+    "test_bad_input": "estimator node processes fed by a publisher process over DDS (~15-40 s a test), and a "
+                      "Case 1 bag recorded, cut and replayed through the graph (~2 min)",
     "test_bag_replay": "records Case 1 through the graph into a bag and replays it (~90 s)",
     "test_report": "pifdi-report runs Case 1 and Monte Carlo batches of Case 2",
     "test_threshold_calibration": "pifdi-calibrate runs Case 1 and a Monte Carlo batch (~30 s)",
