@@ -3,10 +3,10 @@
 # The robust preset (its body-3D wind EKF, airspeed schedule, weighted isolation, sign test,
 # saturation guard and complete-failure tests) plus three components that hold in a world
 # that is not the model (docs/realistic.md#a-detector-that-holds): the online trim (a
-# residual baseline learnt while nothing is suspected), the online C_moment RLS, and the
-# threshold raised to 5x the statistic's own rms. The schedule is the robust preset's
+# residual baseline learnt while nothing is suspected) and the threshold raised to 5x the
+# statistic's own rms (the online C_moment RLS beside the trim doubled today's case2 floor). The schedule is the robust preset's
 # (pifdi-calibrate on case2, calibration seed 9): with the noise-scaled threshold it is the
-# floor of a quiet vehicle. Tuned on tuning seed 5 only (sigmas 3-8, trim 0-0.5 s, RLS on/off).
+# floor of a quiet vehicle. Tuned on tuning seed 5 only (sigmas 3-8, trim 0-2 s, RLS on/off).
 /**:
   ros__parameters:
     wind_ekf:
@@ -30,9 +30,7 @@
     online_trim:
       time_constant_s: 0.5          # residual baseline learnt while nothing is suspected, taken off d_fault [s]
       freeze_fraction: 0.5          # ... frozen while the statistic is above this fraction of the threshold [-]
-    calibration:
-      online: true                  # RLS of C_moment in fault-free flight (a drag or C_moment error of 30 %)
-      warmup_s: 2.0                 # the detector arms this much later (3 s after the start) [s]
+      warmup_s: 1.0                 # the detector arms this much later (2 s after the start) [s]
     noise_threshold:
       sigmas: 5.0                   # threshold = max(schedule, 5 x the statistic's online rms) [-]
       time_constant_s: 2.0          # time constant of the rms [s]
