@@ -75,7 +75,7 @@ def test_calibrate_bag_sets_a_threshold_the_flight_stays_under(tmp_path):
     bag = tmp_path / "good"
     assert cmd("pifdi-import", need("ardupilot_real_quad/straight_good_1.bin"), "-o", bag).returncode == 0
     ident = tmp_path / "id.yaml"
-    assert cmd("pifdi-identify", bag, "--write", ident, "--no-threshold").returncode == 0
+    assert cmd("pifdi-identify", bag, "--write", ident, "--no-threshold", "--observer", "keep").returncode == 0
     preset = tmp_path / "thr.yaml"
     p = cmd("pifdi-calibrate", "--bag", bag, "--params", ident, "--write-preset", preset, "--json", tmp_path / "c.json")
     assert p.returncode == 0, p.stderr
