@@ -39,10 +39,8 @@ def run(cmd: list[str]) -> str:
 
 
 def run_info(bag: Path) -> dict:
-    import yaml
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
-    raw = meta["rosbag2_bagfile_information"]["custom_data"]["pifdi.run"]
-    return json.loads(raw)
+    from pifdi_sim.graph.bags import bag_run_info
+    return bag_run_info(bag)
 
 
 def import_log(log: Path, out: Path) -> tuple[Path, dict]:

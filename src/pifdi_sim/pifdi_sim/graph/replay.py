@@ -71,6 +71,13 @@ def write_params_file(path: Path, flat: Mapping[str, Any]) -> Path:
 
 
 # ------------------------------------------------------------------ in-process
+def edge_options(params: Mapping[str, Any]) -> dict[str, Any]:
+    """The edge options (sync_mode, thrust_curve.*, input_qos.*, ...) among the flat ``params``."""
+    from pifdi_estimators.ros.parameters import edge_defaults
+    known = edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands"))
+    return {k: v for k, v in params.items() if k in known}
+
+
 def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | None = None,
                 opts: Mapping[str, Any] | None = None) -> dict[str, dict[int, Any]]:
     """Run the bag's inputs through the estimator classes in this process.
@@ -486,9 +493,7 @@ def _log_output(a, msgs, m: dict, text: str, title: str) -> str:
 def _replay_in_process(a, params, tmap, sets) -> dict[str, dict[int, Any]]:
     """The bag through the estimator classes; _ExitCode(2) on bad edge options. The edge options
     come from the merged parameters (config, the bag's, ``--params``, ``--set``), as the graph's."""
-    from pifdi_estimators.ros.parameters import edge_defaults
-    known = edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands"))
-    edge = {k: v for k, v in params.items() if k in known}
+    edge = edge_options(params)
     edge.update({k: v for k, v in sets.items() if "." not in k or k.startswith(("input_qos.", "thrust_curve."))})
     from pifdi_estimators.params import ParameterError
     try:

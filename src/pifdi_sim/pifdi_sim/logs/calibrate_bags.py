@@ -22,12 +22,12 @@ log = logging.getLogger("pifdi.calibrate")
 def flight_statistic(bag, params: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     """(stamps [s], ||d_fault|| [N m]) of one bag's samples in flight, after the arm time."""
     from pifdi_estimators.config import FdiConfig
-    from .flight_data import load_flight
+    from .flight_data import load_flight, stamps_in
     from .identify import run_estimators
     t, r = run_estimators(bag, params)
     d = load_flight(bag)
     cfg = FdiConfig.from_params(params)
-    in_flight = np.isin(np.round(t, 6), np.round(d.t_s[d.flight_mask(settle_s=cfg.airborne.settle_s)], 6))
+    in_flight = stamps_in(t, d.t_s[d.flight_mask(settle_s=cfg.airborne.settle_s)])
     armed = t >= t[0] + cfg.detector.arm_time_s
     keep = in_flight & armed
     return t[keep], np.linalg.norm(r[keep], axis=1)

@@ -54,6 +54,12 @@ class FlightData:
         return out
 
 
+def stamps_in(t_s: np.ndarray, times_s: np.ndarray) -> np.ndarray:
+    """(len(t_s),) bool: which stamps [s] are among ``times_s`` (to the microsecond): the
+    estimators' outputs carry the IMU stamps they answer."""
+    return np.isin(np.round(t_s, 6), np.round(times_s, 6))
+
+
 def _held(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The latest ``values`` at or before each ``t`` and a mask of the stamps that have one."""
     k = np.searchsorted(t_src, t, side="right") - 1

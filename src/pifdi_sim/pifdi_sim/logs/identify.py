@@ -35,7 +35,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .flight_data import FlightData
+from .flight_data import FlightData, stamps_in
 from .rates import observer_settings
 
 #: a wind-moment axis is identified only when its regressor's std over the segment exceeds this
@@ -267,14 +267,12 @@ def run_estimators(bag, params: Mapping[str, Any], with_wind: bool = False):
     (status stamps (n,) [s], residual d_fault (n, 3) body FRD [N m]) and, ``with_wind``, the
     wind EKF's estimate at those stamps (n, 3) NED [m/s] (held from its last sample)."""
     from pifdi_estimators.ros.conversions import stamp_s
-    from pifdi_estimators.ros.parameters import edge_defaults
-    from ..graph.replay import analyse_bag
-    known = edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands"))
+    from ..graph.replay import analyse_bag, edge_options
     quiet = logging.getLogger("pifdi.replay.estimators")     # its declarations are not this command's
     level = quiet.level
     quiet.setLevel(logging.CRITICAL)
     try:
-        msgs = analyse_bag(bag, params, {}, {k: v for k, v in params.items() if k in known})
+        msgs = analyse_bag(bag, params, {}, edge_options(params))
     finally:
         quiet.setLevel(level)
     st = [msgs["fault_status"][k] for k in sorted(msgs["fault_status"])]
@@ -399,7 +397,7 @@ def observer_trial(bag, params: Mapping[str, Any], d: FlightData, segment: np.nd
     settings = observer_settings(tau_s)
     p = {**params, **settings, "trim.moment_n_m": [0.0, 0.0, 0.0]}
     t, r = run_estimators(bag, p)
-    inside = np.isin(np.round(t, 6), np.round(settled_times(d, segment, settings["airborne.settle_s"]), 6))
+    inside = stamps_in(t, settled_times(d, segment, settings["airborne.settle_s"]))
     trim, ci = residual_trim(t, r, inside) if with_trim else (np.zeros(3), np.zeros(3))
     stat = np.linalg.norm(r[inside] - trim, axis=1)
     return ObserverTrial(tau_s, trim, ci, float(np.max(stat)), float(np.median(stat)), threshold_from(stat, margin))

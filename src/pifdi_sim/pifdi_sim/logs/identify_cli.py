@@ -144,11 +144,12 @@ def _wind_moment(a, fitted, ident, d, segment) -> None:
     the segment's samples the airborne gate lets through."""
     from pifdi_estimators.airframe import build_airframe
     from pifdi_estimators.config import FdiConfig
+    from .flight_data import stamps_in
     from .identify import fit_wind_moment, run_estimators, settled_times, wind_moment_estimates
     t, r, w = run_estimators(a.bag, {**fitted, "airframe.c_moment_n_s": [0.0, 0.0, 0.0],
                                      "trim.moment_n_m": [0.0, 0.0, 0.0]}, with_wind=True)
     settle = FdiConfig.from_params(fitted).airborne.settle_s
-    inside = np.isin(np.round(t, 6), np.round(settled_times(d, segment, settle), 6))
+    inside = stamps_in(t, settled_times(d, segment, settle))
     fit = fit_wind_moment(d, t, r, w, inside)
     n0 = len(ident.estimates)
     c = wind_moment_estimates(ident, fit, build_airframe(fitted).c_moment_n_s)
