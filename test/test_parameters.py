@@ -111,8 +111,8 @@ def test_a_node_refuses_a_misspelled_or_invalid_p_by_name(exe, arg, expect):
     assert f"parameter '{name}'" in r.stderr and expect in r.stderr, r.stderr
 
 
-def test_nodes_declare_typed_read_only_parameters_with_ranges():
-    """What `ros2 param describe /fault_isolator detector.threshold_n_m` shows."""
+def test_nodes_declare_typed_parameters_with_ranges_read_only_unless_live():
+    """What `ros2 param describe /fault_isolator detector.threshold_n_m` shows (live: writable)."""
     import os
     import rclpy
     from rcl_interfaces.msg import ParameterType
@@ -122,13 +122,14 @@ def test_nodes_declare_typed_read_only_parameters_with_ranges():
     try:
         node = FaultIsolatorNode()
         d = node.describe_parameter("detector.threshold_n_m")
-        assert d.type == ParameterType.PARAMETER_DOUBLE and d.read_only
+        assert d.type == ParameterType.PARAMETER_DOUBLE and not d.read_only
         assert d.floating_point_range[0].from_value == 0.0 and "[N m]" in d.description
+        assert "(live: ros2 param set)" in d.description
         i = node.describe_parameter("detector.debounce_samples")
         assert i.type == ParameterType.PARAMETER_INTEGER and i.integer_range[0].from_value == 1
         assert node.get_parameter("detector.debounce_samples").value == 3
         m = node.describe_parameter("isolation.method")
-        assert m.additional_constraints == "paper | weighted_projection"
+        assert m.additional_constraints == "paper | weighted_projection" and m.read_only
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

@@ -25,15 +25,25 @@ class ThresholdDetector:
     """``detected`` (B,) bool, ``detection_time_s`` (B,) (NaN before detection)."""
 
     def __init__(self, batch_size: int, threshold_n_m, debounce_samples: int = 5):
-        thr = np.broadcast_to(np.asarray(threshold_n_m, dtype=float), (batch_size,)).copy()
+        self.batch_size = int(batch_size)
+        self.set_threshold(threshold_n_m)
+        self.set_debounce(debounce_samples)
+        self.reset()
+
+    def set_threshold(self, threshold_n_m) -> None:
+        """A new threshold [N m] (scalar or (B,)), in force from the next :meth:`step`."""
+        thr = np.broadcast_to(np.asarray(threshold_n_m, dtype=float), (self.batch_size,)).copy()
         if not np.all(np.isfinite(thr)) or np.any(thr <= 0):
             raise ValueError(f"detector threshold must be finite and > 0 N m, got {threshold_n_m}")
-        if int(debounce_samples) < 1:
-            raise ValueError(f"debounce_samples must be >= 1, got {debounce_samples}")
-        self.batch_size = int(batch_size)
         self.threshold_n_m = thr
+
+    def set_debounce(self, debounce_samples: int) -> None:
+        """A new debounce count, in force from the next :meth:`step`: the samples already
+        above the threshold count towards it (a count already at the new value declares
+        at the next sample above)."""
+        if int(debounce_samples) != debounce_samples or int(debounce_samples) < 1:
+            raise ValueError(f"debounce_samples must be an integer >= 1, got {debounce_samples}")
         self.debounce_samples = int(debounce_samples)
-        self.reset()
 
     def reset(self) -> None:
         B = self.batch_size

@@ -42,7 +42,9 @@ class Param:
     ``min_open``/``max_open``; ``length`` is the exact length of an array (None: any
     length >= 1); ``choices`` the allowed strings. ``file`` is the generated params file
     that lists it (``airframe``, ``fdi``, ``sim``) or ``node`` for a node-specific
-    parameter that no shared file carries.
+    parameter that no shared file carries. ``live``: settable on a running node
+    (``ros2 param set``), in force from the next sample; every other parameter is
+    read-only once the node runs, for the reason :func:`read_only_reason` gives.
     """
 
     name: str
@@ -58,6 +60,7 @@ class Param:
     length: int | None = None
     experimental: bool = False
     file: str = "fdi"
+    live: bool = False
 
     def __post_init__(self):
         if self.type not in TYPES:
@@ -300,7 +303,7 @@ EDGE = [
     _f("rate_tolerance", 0.25, "-", "an input whose stamp rate differs from fdi.rate_hz by more than this fraction "
        "is WARN in /diagnostics", min=0.0, min_open=True),
     _f("stale_timeout_s", 2.0, "s", "an input without messages for this long (wall time) is STALE in /diagnostics "
-       "and the status says 'no data'", min=0.0, min_open=True),
+       "and the status says 'no data'", min=0.0, min_open=True, live=True),
     _f("diagnostic_period_s", 1.0, "s", "period of /diagnostics (wall time)", min=0.0, min_open=True),
     _s("hardware_id", "pifdi_multirotor", "hardware_id of the diagnostic statuses (the vehicle)", file="node"),
 ]
@@ -329,16 +332,16 @@ DOB = [
 
 DETECTOR = [
     _f("detector.threshold_n_m", 0.2327, "N m", "residual-norm threshold (threshold_mode fixed); set by "
-       "pifdi-calibrate", min=0.0, min_open=True),
+       "pifdi-calibrate", min=0.0, min_open=True, live=True),
     _i("detector.debounce_samples", 5, "-", "consecutive samples above the threshold before a fault is declared",
-       min=1),
+       min=1, live=True),
     _f("detector.arm_time_s", 1.0, "s", "the detector is disarmed this long after the first sample (filter start-up)",
        min=0.0),
     _s("detector.threshold_mode", "fixed", "fixed (threshold_n_m) or airspeed_schedule (the table "
        "schedule_airspeed_m_s -> schedule_threshold_n_m; see config/presets/robust.yaml)",
        ("fixed", "airspeed_schedule")),
     _v("detector.axis_weights", (1.0, 1.0, 1.0), "-", "weights of the roll, pitch, yaw residual in the detector's "
-       "norm (paper: 1, 1, 1); at least one > 0", length=3, min=0.0),
+       "norm (paper: 1, 1, 1); at least one > 0", length=3, min=0.0, live=True),
     _v("detector.schedule_airspeed_m_s", (0.0,), "m/s", "airspeed_schedule: estimated horizontal airspeed "
        "breakpoints, strictly increasing"),
     _v("detector.schedule_threshold_n_m", (0.2327,), "N m", "airspeed_schedule: threshold at each breakpoint, linear "
@@ -433,6 +436,39 @@ NOISE_THRESHOLD = [
 ESTIMATOR_SCHEMA = Schema([*AIRFRAME, *EDGE, *WIND_EKF, *DOB, *DETECTOR, *ISOLATION, *CALIBRATION, *TRIM, *AIRBORNE,
                            *BASELINE, *ONLINE_TRIM, *NOISE_THRESHOLD],
                           foreign_sections=FOREIGN_SECTIONS)
+
+#: why a parameter stays read-only on a running node, by section ("": the edge options);
+#: the refusal of ``ros2 param set`` gives it (:func:`read_only_reason`)
+READ_ONLY_REASONS = {
+    "airframe": "the mixer and the airframe model are built at start-up",
+    "fdi": "the estimators' discretisation and the rate checks are fixed at start-up",
+    "wind_ekf": "the wind EKF is built at start-up",
+    "dob": "the observer's Q-filter is built at start-up",
+    "detector": "the detector's mode, schedule and guards are built at start-up",
+    "isolation": "the isolation and severity stages are built at start-up",
+    "calibration": "the online C_moment RLS is built at start-up",
+    "trim": "the trim is built into the isolator stage at start-up",
+    "airborne": "the airborne gate is built at start-up",
+    "baseline": "the baseline's reference window is an offline setting",
+    "online_trim": "the online trim is built at start-up",
+    "noise_threshold": "the noise-scaled threshold is built at start-up",
+    "input_qos": "the subscriptions are created with their QoS at start-up",
+    "thrust_curve": "the thrust curve of the motor commands is built at start-up",
+    "input_limits": "the input plausibility limits are built at start-up",
+    "": "the input front end (pairing, stamps, frames) is built at start-up",
+}
+
+
+def read_only_reason(name: str) -> str:
+    """Why ``name`` cannot be set on a running node (``"<name> is read-only: <why>"``)."""
+    p = ESTIMATOR_SCHEMA[name] if name in ESTIMATOR_SCHEMA else None
+    section = p.section if p is not None else name.split(".", 1)[0] if "." in name else ""
+    why = READ_ONLY_REASONS.get(section, "it is read at start-up")
+    return f"{name} is read-only: {why}; live-settable: {', '.join(LIVE_PARAMETERS)}"
+
+
+#: the parameters settable on a running node (``ros2 param set``), from their ``live`` flag
+LIVE_PARAMETERS = tuple(p.name for p in ESTIMATOR_SCHEMA if p.live)
 
 #: the sections each estimator node declares (besides its edge options): all of them, since
 #: each node builds the whole FdiConfig, whose checks and stages read across sections

@@ -97,11 +97,29 @@ def render_params_file(schema: Schema, file: str) -> str:
 
 def _row(p: Param, short: str | None = None) -> str:
     name = short or p.name
-    flags = " *(experimental)*" if p.experimental else ""
+    flags = (" *(experimental)*" if p.experimental else "") + (" **live**" if p.live else "")
     rng = p.range_text().replace("|", "\\|")
     unit = "" if p.unit in ("", "-") else p.unit
     return (f"| `{name}` | {p.type} | `{fmt_value(p.default)}` | {unit} | {rng} | "
             f"{p.description.replace('|', '/')}{flags} |\n")
+
+
+def render_live_section() -> str:
+    """docs/parameters.md "Live tuning": the live parameters and why the others are read-only."""
+    from pifdi_estimators.schema import ESTIMATOR_SCHEMA, LIVE_PARAMETERS, READ_ONLY_REASONS
+    out = ["## Live tuning\n\n",
+           "Settable on a running node with `ros2 param set /fault_isolator NAME VALUE` (the estimator nodes\n"
+           "declare them writable), checked against this schema (type, range; refused with the reason),\n"
+           "in force from the next sample, logged and shown on /diagnostics (\"<node>: live parameters\"):\n\n"]
+    for n in LIVE_PARAMETERS:
+        p = ESTIMATOR_SCHEMA[n]
+        unit = "" if p.unit in ("", "-") else f", {p.unit}"
+        who = "fault_isolator" if p.section == "detector" else "every estimator node"
+        out.append(f"- `{n}` ({p.type}{unit}, range {p.range_text()}; {who})\n")
+    out.append("\nEvery other parameter is read-only once the node runs; `ros2 param set` refuses it with\n"
+               "\"NAME is read-only: WHY\", by section:\n\n| section | why it is read-only |\n|---|---|\n")
+    out.extend(f"| `{sec or '(edge options)'}` | {why} |\n" for sec, why in READ_ONLY_REASONS.items())
+    return "".join(out) + "\n"
 
 
 def render_docs(schema: Schema = PROJECT_SCHEMA) -> str:
@@ -113,12 +131,13 @@ def render_docs(schema: Schema = PROJECT_SCHEMA) -> str:
             "`FloatingPointRange` / `IntegerRange`); the in-process commands (`pifdi-case1`,\n"
             "`pifdi-montecarlo`, ...) validate `--params FILE` and `--set NAME=VALUE` against the same\n"
             "schema. **Unknown names are refused** with the closest known name. Parameters are read-only\n"
-            "once a node runs. Ranges: `[a, b]` inclusive, `(a, b)` exclusive. *Experimental*: kept for\n"
+            "once a node runs, except those marked **live** (see [Live tuning](#live-tuning)). Ranges:\n"
+            "`[a, b]` inclusive, `(a, b)` exclusive. *Experimental*: kept for\n"
             "comparison, in no preset (the figure that justifies it is in docs/results.md or\n"
             "docs/benchmarks.md).\n\n"
             "The shared files `config/airframe.yaml`, `config/fdi.yaml` and `config/sim.yaml` are generated\n"
             "too; `pifdi-params --validate FILE` checks a params file of one's own.\n\n")
-    out = [head]
+    out = [head, render_live_section()]
     sections: dict[str, list[Param]] = {}
     for p in schema:
         if p.file == "node":

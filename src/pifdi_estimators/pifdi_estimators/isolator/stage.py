@@ -215,6 +215,36 @@ class IsolatorStage:
         self.hold.step(kind, motor, f_model, any_det)
         return self.hold.apply(kind, sev_n, frac, motor, self.latched_motor)
 
+    # ------------------------------------------------------------------ live tuning
+    def tune(self, threshold_n_m=None, debounce_samples: int | None = None, axis_weights=None) -> None:
+        """Change the detector on the running stage, in force from the next :meth:`step`
+        (a ``ros2 param set``): the fixed threshold [N m], the debounce count, the axis
+        weights W of ``||W d_fault||``. Nothing else is rebuilt: the debounce count
+        already reached, the filters and the latched fault stay; a :meth:`reset` keeps the
+        new values. Raises ValueError (or ParameterError) naming a bad value; then nothing
+        is changed."""
+        changes = {}
+        if debounce_samples is not None:
+            changes["detector.debounce_samples"] = debounce_samples
+        if axis_weights is not None:
+            if self._iso_weights is not None:
+                raise ValueError("detector.axis_weights cannot change with isolation.method weighted_projection: "
+                                 "the isolation's projection is built with them at start-up")
+            changes["detector.axis_weights"] = [float(x) for x in axis_weights]
+        cfg = self.cfg.replace(**changes) if changes else self.cfg     # checks every value first
+        if threshold_n_m is not None:
+            if self.cfg.detector.threshold_mode != "fixed":
+                raise ValueError("detector.threshold_n_m is not in force with detector.threshold_mode "
+                                 f"{self.cfg.detector.threshold_mode} (the schedule is)")
+            self.threshold.set(threshold_n_m)
+            self.detector.set_threshold(threshold_n_m)
+        self.cfg = cfg
+        self.detector.set_debounce(cfg.detector.debounce_samples)
+        if self.lead is not None:
+            self.lead.debounce_samples = cfg.detector.debounce_samples
+        w = np.asarray(cfg.detector.axis_weights, dtype=float)
+        self._weights = None if np.all(w == 1.0) else w
+
     # ------------------------------------------------------------------ queries
     def counts_for_calibration(self, t_s: float) -> np.ndarray:
         """(B,) bool: may this sample's statistic set a calibrated threshold? All samples,

@@ -25,6 +25,14 @@ class FixedThreshold:
         self.B = int(batch_size)
         self._cache = None             # (the threshold_n_m object, its (B,) broadcast)
 
+    def set(self, threshold_n_m) -> None:
+        """A new fixed threshold [N m] (scalar or (B,)), in force from the next :meth:`at`."""
+        thr = np.asarray(threshold_n_m, dtype=float)
+        if not np.all(np.isfinite(thr)) or np.any(thr <= 0) or thr.size not in (1, self.B):
+            raise ValueError(f"detector threshold must be finite and > 0 N m (scalar or {self.B} values), "
+                             f"got {threshold_n_m}")
+        self.threshold_n_m = threshold_n_m
+
     def at(self, airspeed_m_s=None) -> np.ndarray:
         """Threshold in force (B,) [N m]; the airspeed is not used."""
         src = self.threshold_n_m

@@ -66,7 +66,7 @@ class DobEstimator(Estimator):
         self.emit_wrench("disturbance", ns, FRAME_BODY, d[0])
 
 
-class DobNode(Node, EstimatorNodeBase):
+class DobNode(EstimatorNodeBase, Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         params = declare_model_parameters(self, MODEL_SECTIONS)

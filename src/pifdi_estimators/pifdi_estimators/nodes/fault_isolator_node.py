@@ -20,7 +20,14 @@ threshold or the sign test is on (robust preset) — pairs them by exact stamp, 
   named), STALE (no input yet, or an input silent for ``stale_timeout_s``). With
   ``calibration.online`` also "<node name>: wind-moment calibration": the RLS estimate of
   C_moment per axis, its 1-sigma, its ratio to the nominal value, whether it is learning
-  or frozen, and OK once every excited axis has converged (WARN before).
+  or frozen, and OK once every excited axis has converged (WARN before). Each estimator
+  node also publishes "<node name>: input publishers" (WARN naming an input topic with
+  more than one publisher, its count and their nodes) and "<node name>: live parameters".
+
+Live tuning (``ros2 param set``, :mod:`pifdi_estimators.ros.live`): ``detector.threshold_n_m``,
+``detector.debounce_samples``, ``detector.axis_weights`` and ``stale_timeout_s``, checked
+against the schema and in force from the next sample; every other parameter is refused
+with the reason it is read-only.
 """
 from __future__ import annotations
 
@@ -98,6 +105,18 @@ class IsolatorEstimator(Estimator):
         self.samples = 0
         self.dropped_reported = 0
         self.level = None
+
+    live_parameters = Estimator.live_parameters + ("detector.threshold_n_m", "detector.debounce_samples",
+                                                   "detector.axis_weights")
+
+    def tune(self, changes) -> None:
+        """The live parameters: the detector's through :meth:`IsolatorStage.tune` (all
+        checked before any is set), the stale timeout through the front end."""
+        det = {k.split(".", 1)[1]: v for k, v in changes.items() if k.startswith("detector.")}
+        if det:
+            self.stage.tune(**det)
+            self.cfg = self.stage.cfg
+        super().tune(changes)
 
     def reset(self) -> None:
         self.stage.reset()
@@ -266,7 +285,7 @@ class IsolatorEstimator(Estimator):
         return diagnostic_status(level, f"{self.node_name}: wind-moment calibration", msg, kv, self.hardware_id)
 
 
-class FaultIsolatorNode(Node, EstimatorNodeBase):
+class FaultIsolatorNode(EstimatorNodeBase, Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         params = declare_model_parameters(self, MODEL_SECTIONS)

@@ -115,7 +115,7 @@ class WindEstimator(Estimator):
             self.emit("air_data", a)
 
 
-class WindEkfNode(Node, EstimatorNodeBase):
+class WindEkfNode(EstimatorNodeBase, Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         params = declare_model_parameters(self, MODEL_SECTIONS)

@@ -1,5 +1,5 @@
 """/diagnostics of the nodes: statuses, the outputs' matched subscriptions (and waiting
-for them), throttled logging."""
+for them), the inputs' publisher counts, throttled logging."""
 from __future__ import annotations
 
 import math
@@ -32,6 +32,26 @@ def outputs_status(node_name: str, pubs, hardware_id: str):
     msg = (f"{len(counts) - len(idle)} of {len(counts)} outputs have subscribers"
            + (f" (none on {', '.join(idle)})" if idle else ""))
     return diagnostic_status(OK, f"{node_name}{OUTPUTS_SUFFIX}", msg, counts, hardware_id)
+
+
+PUBLISHERS_SUFFIX = ": input publishers"
+
+
+def publishers_status(node_name: str, counts, names, hardware_id: str, expected: int = 1):
+    """DiagnosticStatus ``"<node>: input publishers"``: the publisher count of each input
+    topic (``counts`` {topic: n}); WARN when a topic has more than ``expected``, naming it,
+    its count and its publishers' nodes (``names`` {topic: [node, ...]}): a second node
+    on an input (an intruder, a leftover bag player, an autopilot's own topic) mixes its
+    messages with the real ones."""
+    extra = [t for t, n in counts.items() if n > expected]
+    if extra:
+        level = WARN
+        msg = "; ".join(f"{t} has {counts[t]} publishers (expected {expected}): {', '.join(names.get(t, ()))}"
+                        for t in extra)
+    else:
+        level, msg = OK, f"no input has more than {expected} publisher"
+    kv = list(counts.items()) + [(f"{t} publishers", ", ".join(names.get(t, ()))) for t in extra]
+    return diagnostic_status(level, f"{node_name}{PUBLISHERS_SUFFIX}", msg, kv, hardware_id)
 
 
 class OutputsReporter:

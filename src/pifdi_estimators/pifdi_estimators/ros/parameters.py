@@ -1,6 +1,7 @@
 """ROS 2 parameters of the nodes, declared from the parameter schema (:mod:`pifdi_estimators.schema`).
 
-Each parameter is declared read-only with its type, its description (unit, range,
+Each parameter is declared (read-only unless the schema marks it ``live``: see
+:mod:`.live`) with its type, its description (unit, range,
 choices) and, for numbers, a ``FloatingPointRange`` / ``IntegerRange``, so
 ``ros2 param describe`` shows what ``docs/parameters.md`` lists. A parameter given to a
 node that its schema does not know is refused by name, with the closest known name
@@ -45,18 +46,18 @@ _INT_MAX = 2 ** 63 - 1
 
 
 def descriptor_for(p: Param):
-    """The read-only ROS 2 descriptor of a schema parameter: its type, its description with
-    unit and range, the range as ``FloatingPointRange`` / ``IntegerRange``, the choices as
-    ``additional_constraints``."""
+    """The ROS 2 descriptor of a schema parameter: its type, its description with unit and
+    range, the range as ``FloatingPointRange`` / ``IntegerRange``, the choices as
+    ``additional_constraints``; read-only unless the schema marks it ``live``."""
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
     types = {"double": ParameterType.PARAMETER_DOUBLE, "int": ParameterType.PARAMETER_INTEGER,
              "bool": ParameterType.PARAMETER_BOOL, "string": ParameterType.PARAMETER_STRING,
              "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
              "string_array": ParameterType.PARAMETER_STRING_ARRAY}
     unit = f" [{p.unit}]" if p.unit not in ("", "-") else ""
-    extra = " (experimental)" if p.experimental else ""
+    extra = (" (experimental)" if p.experimental else "") + (" (live: ros2 param set)" if p.live else "")
     d = ParameterDescriptor(name=p.name, type=types[p.type], description=f"{p.description}{unit}{extra}",
-                            read_only=True, additional_constraints=p.range_text())
+                            read_only=not p.live, additional_constraints=p.range_text())
     if p.type == "double" and (p.min is not None or p.max is not None):
         d.floating_point_range = [FloatingPointRange(
             from_value=-_FLOAT_MAX if p.min is None else float(p.min),

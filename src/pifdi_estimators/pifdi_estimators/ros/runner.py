@@ -10,7 +10,8 @@ import sys
 from typing import Any, Callable, Mapping, Sequence
 
 from .conversions import header, stamp_from_ns, vec_to_msg, wrench_stamped
-from .diagnostics import ThrottledLog, diagnostic_status, outputs_status
+from .diagnostics import ThrottledLog, diagnostic_status, outputs_status, publishers_status
+from .live import LiveParameters
 from .parameters import start_recording_declarations, stop_recording_declarations
 from .qos import data_qos, input_qos, qos_param
 from .sync import InputFrontEnd
@@ -20,10 +21,21 @@ EXIT_ERROR = 1
 EXIT_PARAMETER = 2
 
 
+def _ros_type(param) -> str:
+    """The schema type name of an rclpy Parameter's type (``double``, ``int``, ...)."""
+    name = param.type_.name.lower()
+    return {"integer": "int"}.get(name, name)
+
+
 class EstimatorNodeBase:
-    """Mixin for the three estimator nodes: declares the edge parameters, subscribes every
-    input of ``self.est`` (an estimator object with ``inputs``, ``outputs``, ``front`` and
-    ``timer_messages``) with its QoS, publishes its outputs and /diagnostics."""
+    """Mixin for the three estimator nodes (listed before ``Node``): declares the edge
+    parameters, subscribes every input of ``self.est`` (an estimator object with
+    ``inputs``, ``outputs``, ``front`` and ``timer_messages``) with its QoS, publishes its
+    outputs and /diagnostics (with the input publishers and the live parameters), and
+    sets the live parameters through the core (:mod:`.live`; everything else refused with
+    the reason)."""
+
+    live: LiveParameters | None = None
 
     def setup_edge(self, est, opts) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
@@ -38,25 +50,92 @@ class EstimatorNodeBase:
         est.emit_wrench = lambda name, ns, frame, torque, force=(0.0, 0.0, 0.0): pubs[name].publish(
             cdr.wrench_stamped_bytes(ns, frame, force, torque))
         est.emit_vector3 = lambda name, ns, frame, v: pubs[name].publish(cdr.vector3_stamped_bytes(ns, frame, v))
+        self.input_topics: list[str] = []
         for key, (topic, typ) in est.input_types.items():
             qos = input_qos(opts[qos_param(topic)])
             if cdr.reader_for(typ) is not None:     # read from the CDR bytes (see cdr: rclpy's conversion costs more)
-                sub = self.create_subscription(typ, topic, cdr.raw_callback(typ, est.handler(key)), qos, raw=True)
+                cb = cdr.raw_callback(typ, est.handler(key))
+                sub = self.create_subscription(typ, topic, self._until_shutdown(cb), qos, raw=True)
             else:
-                sub = self.create_subscription(typ, topic, est.handler(key), qos)
+                sub = self.create_subscription(typ, topic, self._until_shutdown(est.handler(key)), qos)
             est.front.set_topic(key, sub.topic_name)
-        self.create_timer(float(opts["diagnostic_period_s"]), self.publish_diagnostics,
+            self.input_topics.append(sub.topic_name)
+        self._extra_publishers: dict[str, int] = {}
+        self.live = LiveParameters(self.get_name(), est.live_parameters,
+                                   {n: self.get_parameter(n).value for n in est.live_parameters},
+                                   est.tune, self.get_logger())
+        self.create_timer(float(opts["diagnostic_period_s"]), self._until_shutdown(self._publish_diagnostics),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
+    def _until_shutdown(self, callback: Callable) -> Callable:
+        """``callback`` that, once the context is shut down (a SIGTERM or Ctrl-C arriving
+        while it runs: "publisher's context is invalid"), returns quietly instead of
+        raising into the executor (which logged it FATAL with a traceback, exit code 1)."""
+        context = self.context
+
+        def guarded(*args):
+            try:
+                return callback(*args)
+            except Exception:
+                if context.ok():
+                    raise
+        return guarded
+
     def publish_diagnostics(self) -> None:
+        self._until_shutdown(self._publish_diagnostics)()
+
+    def _publish_diagnostics(self) -> None:
         import time
         now = time.monotonic()
         for name, msg in self.est.timer_messages(now):
             self.pubs[name].publish(msg)
+        hw = self.est.hardware_id
         arr = self.DiagnosticArray(status=self.est.diagnostics(now)
-                                   + [outputs_status(self.get_name(), self.pubs.values(), self.est.hardware_id)])
+                                   + [outputs_status(self.get_name(), self.pubs.values(), hw),
+                                      self.input_publishers_status(), self.live.status(hw)])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(arr)
+
+    def input_publishers_status(self):
+        """"<node>: input publishers" (:func:`publishers_status`): the publisher count of
+        every input topic, WARN naming a topic with more than one and its publishers'
+        nodes (a second publisher is logged once, when its count changes)."""
+        counts = {t: self.count_publishers(t) for t in self.input_topics}
+        names = {}
+        for t, n in counts.items():
+            if n > 1:
+                names[t] = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                            for i in self.get_publishers_info_by_topic(t)]
+                if self._extra_publishers.get(t) != n:
+                    self.get_logger().warning(f"{t} has {n} publishers, expected 1: {', '.join(names[t])}")
+        self._extra_publishers = {t: n for t, n in counts.items() if n > 1}
+        return publishers_status(self.get_name(), counts, names, self.est.hardware_id)
+
+    # ------------------------------------------------------------------ ros2 param set
+    def set_parameters_atomically(self, parameter_list):
+        """rclpy's, after the schema and the core: a live parameter is checked (type,
+        range), set through the core (``est.tune``) and then stored; anything else is
+        refused with the reason (:class:`.live.LiveParameters`)."""
+        from rcl_interfaces.msg import SetParametersResult
+        live = self.live
+        if live is None:              # still declaring
+            return super().set_parameters_atomically(parameter_list)
+        why = next((r for p in parameter_list if (r := live.refusal(p.name, p.value, _ros_type(p)))), None)
+        changes = {p.name: p.value for p in parameter_list if p.name in live.names}
+        old = {n: live.values[n] for n in changes}
+        if why is None and changes:
+            why = live.apply(changes)
+        if why is not None:
+            self.get_logger().warning(f"parameter change refused: {why}")
+            return SetParametersResult(successful=False, reason=why)
+        result = super().set_parameters_atomically(parameter_list)
+        if not result.successful and changes:
+            live.apply(old)           # rclpy refused after the core took it: back to the old values
+        return result
+
+    def set_parameters(self, parameter_list):
+        """One :meth:`set_parameters_atomically` per parameter (rclpy's order)."""
+        return [self.set_parameters_atomically([p]) for p in parameter_list]
 
 
 class Estimator:
@@ -104,6 +183,15 @@ class Estimator:
             self.step(ns, values)
         except InputError as exc:
             self.log.warn("core", f"input rejected by the core at t={ns * 1e-9:.4f} s: {exc}")
+
+    #: the live parameters (``live`` in the schema) this node's core takes while it runs
+    live_parameters: tuple[str, ...] = ("stale_timeout_s",)
+
+    def tune(self, changes: Mapping[str, Any]) -> None:
+        """Set live parameters ``changes`` {name: value} (checked against the schema), in
+        force from the next sample; a bad value raises ValueError and changes nothing."""
+        if "stale_timeout_s" in changes:
+            self.front.set_stale_timeout(changes["stale_timeout_s"])
 
     def reset(self) -> None:
         raise NotImplementedError
@@ -256,7 +344,12 @@ def run_node(node_name: str, factory: Callable[[], Any], args=None,
         else:
             # spin_once in a loop: EventsExecutor.spin() of rclpy 7.1 does not dispatch here
             while rclpy.ok(context=node.context):
-                executor.spin_once(timeout_sec=0.5)
+                try:
+                    executor.spin_once(timeout_sec=0.5)
+                except Exception:
+                    if rclpy.ok(context=node.context):
+                        raise
+                    # shut down (SIGTERM, Ctrl-C) while a callback ran: a clean stop
             code = getattr(node, "exit_code", EXIT_OK)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = getattr(node, "exit_code", EXIT_OK) if node is not None else EXIT_OK

@@ -346,6 +346,12 @@ class InputFrontEnd:
             side.reset()
         self.on_reset()
 
+    def set_stale_timeout(self, stale_s: float) -> None:
+        """A new ``stale_timeout_s`` [s, wall], in force from the next health check."""
+        if not 0 < float(stale_s) < float("inf"):
+            raise ValueError(f"stale_timeout_s must be finite and > 0 s, got {stale_s}")
+        self.stale_s = float(stale_s)
+
     def is_stale(self, key: str, now: float) -> bool:
         st = self.stats[key]
         return st.last_wall is None or now - st.last_wall > self.stale_s
