@@ -71,6 +71,13 @@ FULL_TESTS = {
     "test_msgs": {
         "test_pub_sub_across_processes": "publishes the messages from another process over DDS",
     },
+    "test_live_tuning": {
+        "test_a_lower_threshold_set_on_the_running_isolator_declares_at_the_fifth_sample_after_it":
+            "a fault_isolator process fed over DDS, its parameters set through its service (6-14 s fixture)",
+        "test_out_of_range_wrong_type_and_read_only_values_are_refused_with_the_reason": "the same fixture",
+        "test_a_second_publisher_on_disturbance_is_named_on_diagnostics_with_its_count": "the same fixture",
+        "test_sigterm_ends_the_isolator_cleanly": "the same fixture",
+    },
     "test_writer_match": {
         "test_watch_waits_for_the_writers_own_match": "rclpy nodes matching over DDS, waits on discovery (~3 s)",
     },
