@@ -301,6 +301,19 @@ def print_node_help(node_name: str, factory: Callable[[], Any], args: Sequence[s
     return EXIT_OK
 
 
+def _spin_until_shutdown(node, executor) -> None:
+    """spin_once in a loop (EventsExecutor.spin() of rclpy 7.1 does not dispatch here) until
+    the context is shut down; an exception of a callback that the shutdown (SIGTERM, Ctrl-C)
+    caused while it ran ends it cleanly, any other is raised."""
+    import rclpy
+    while rclpy.ok(context=node.context):
+        try:
+            executor.spin_once(timeout_sec=0.5)
+        except Exception:
+            if rclpy.ok(context=node.context):
+                raise
+
+
 def run_node(node_name: str, factory: Callable[[], Any], args=None,
              spin: Callable[[Any], int | None] | None = None) -> int:
     """rclpy.init, build the node, spin until shutdown, clean up; returns the exit code.
@@ -342,14 +355,7 @@ def run_node(node_name: str, factory: Callable[[], Any], args=None,
             r = spin(node, executor)
             code = r if r is not None else getattr(node, "exit_code", EXIT_OK)
         else:
-            # spin_once in a loop: EventsExecutor.spin() of rclpy 7.1 does not dispatch here
-            while rclpy.ok(context=node.context):
-                try:
-                    executor.spin_once(timeout_sec=0.5)
-                except Exception:
-                    if rclpy.ok(context=node.context):
-                        raise
-                    # shut down (SIGTERM, Ctrl-C) while a callback ran: a clean stop
+            _spin_until_shutdown(node, executor)
             code = getattr(node, "exit_code", EXIT_OK)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = getattr(node, "exit_code", EXIT_OK) if node is not None else EXIT_OK
