@@ -206,6 +206,9 @@
     calibration:
       # RLS estimate of C_moment from fault-free flight (frozen while a fault is suspected)
       online: false
+      # with calibration.online: the RLS learns a per-axis trim beside C_moment (regressor [phi,
+      # 1]): the offset of a vehicle that is not its model is not read as a coefficient error
+      learn_trim: false
       # RLS forgetting factor per sample (time constant dt / (1 - lambda): 2 s at 500 Hz)
       # range [0.9, 1]
       forgetting: 0.999

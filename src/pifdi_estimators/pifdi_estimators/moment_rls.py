@@ -65,3 +65,77 @@ class MomentCoefficientRLS:
     def min_updates(self) -> int:
         """One forgetting time constant of samples, 1 / (1 - lambda); 1000 without forgetting."""
         return int(round(1.0 / (1.0 - self.lam))) if self.lam < 1.0 else 1000
+
+
+class MomentTrimRLS:
+    r"""Per-axis RLS of C_moment *and* a trim, batched (``calibration.learn_trim``).
+
+    A real vehicle's fault-free DOB output is the wind moment with its own (unknown)
+    coefficient plus a slowly changing offset (centre of gravity, rotor spread, what an IMU
+    bias makes of the wind). One per-axis regression with two unknowns separates them, where
+    :class:`MomentCoefficientRLS` alone would read the offset as a coefficient error, and an
+    offset learnt alone would follow the gusts' moment. Per axis a, with
+    ``h = [phi_a, 1]`` and ``theta_a = [C_a, b_a]``::
+
+        e     = y - h^T theta
+        k     = P h / (lambda + h^T P h)
+        theta <- theta + k e
+        P     <- (P - k h^T P) / lambda
+
+    ``P_0 = diag(p0, p0_trim)``: the trim starts unknown (p0_trim large) and converges in
+    the first samples, the coefficient from the nominal one. Attributes as
+    :class:`MomentCoefficientRLS` (``C``, ``P`` of the coefficient, ``std``, ``updates``,
+    :meth:`convergence`) plus ``trim_n_m`` (B, 3) [N m]; ``theta`` (B, 3, 2), ``P2`` (B, 3, 2, 2).
+    """
+
+    def __init__(self, batch_size: int, c_nominal_n_s, *, forgetting: float = 0.999, p0: float = 1e-2,
+                 p0_trim: float = 1.0):
+        if not 0.9 < forgetting <= 1.0:
+            raise ValueError(f"RLS forgetting factor must be in (0.9, 1], got {forgetting}")
+        self.B, self.lam, self.p0, self.p0_trim = int(batch_size), float(forgetting), float(p0), float(p0_trim)
+        self.c_nominal = np.broadcast_to(np.asarray(c_nominal_n_s, dtype=float), (self.B, 3)).copy()
+        self.reset()
+
+    def reset(self) -> None:
+        self.theta = np.zeros((self.B, 3, 2))
+        self.theta[..., 0] = self.c_nominal
+        self.P2 = np.zeros((self.B, 3, 2, 2))
+        self.P2[..., 0, 0], self.P2[..., 1, 1] = self.p0, self.p0_trim
+        self.innov_var = np.full((self.B, 3), 1e-4)
+        self.updates = np.zeros(self.B, dtype=int)
+
+    @property
+    def C(self) -> np.ndarray:
+        """The coefficients (B, 3) [N s]."""
+        return self.theta[..., 0]
+
+    @property
+    def trim_n_m(self) -> np.ndarray:
+        """The learnt trim (B, 3) body FRD [N m]."""
+        return self.theta[..., 1]
+
+    @property
+    def P(self) -> np.ndarray:
+        """The coefficients' variance (B, 3) (the (0, 0) element of each axis' P)."""
+        return self.P2[..., 0, 0]
+
+    def predict(self, phi: np.ndarray) -> np.ndarray:
+        """C (.) phi + trim (B, 3) [N m] for the regressor phi (B, 3) [m/s]."""
+        return self.theta[..., 0] * phi + self.theta[..., 1]
+
+    def update(self, phi: np.ndarray, y: np.ndarray, enabled: np.ndarray) -> None:
+        """One sample: regressor (B,3) [m/s], DOB output (B,3) [N m], enabled (B,) bool."""
+        h = np.stack([phi, np.ones_like(phi)], axis=-1)                      # (B,3,2)
+        e = y - np.einsum("bai,bai->ba", h, self.theta)
+        Ph = np.einsum("baij,baj->bai", self.P2, h)
+        k = Ph / (self.lam + np.einsum("bai,bai->ba", h, Ph))[..., None]
+        P_new = (self.P2 - k[..., :, None] * Ph[..., None, :]) / self.lam   # P h h^T P is symmetric: (P h)(P h)^T
+        en = np.asarray(enabled, dtype=bool)[:, None]
+        self.theta = np.where(en[..., None], self.theta + k * e[..., None], self.theta)
+        self.P2 = np.where(en[..., None, None], P_new, self.P2)
+        self.innov_var = np.where(en, 0.999 * self.innov_var + 0.001 * e * e, self.innov_var)
+        self.updates += np.asarray(enabled, dtype=bool)
+
+    std = MomentCoefficientRLS.std
+    convergence = MomentCoefficientRLS.convergence
+    min_updates = MomentCoefficientRLS.min_updates

@@ -381,6 +381,8 @@ ISOLATION = [
 CALIBRATION = [
     _b("calibration.online", False, "RLS estimate of C_moment from fault-free flight (frozen while a fault is "
        "suspected)"),
+    _b("calibration.learn_trim", False, "with calibration.online: the RLS learns a per-axis trim beside C_moment "
+       "(regressor [phi, 1]): the offset of a vehicle that is not its model is not read as a coefficient error"),
     _f("calibration.forgetting", 0.999, "-", "RLS forgetting factor per sample (time constant dt / (1 - lambda): "
        "2 s at 500 Hz)", min=0.9, max=1.0),
     _f("calibration.warmup_s", 3.0, "s", "with online calibration the detector arms this much later", min=0.0),

@@ -22,7 +22,13 @@ nominal coefficients are replaced by an RLS estimate learnt in fault-free flight
     phi_a = d_wind,a / C_nominal,a        (0 on an axis with C_nominal,a = 0)
     d_wind <- C_rls (.) phi
 
-and the RLS learns only while nothing is suspected: not detected, and the detector
+and with ``calibration.learn_trim`` the RLS has two unknowns per axis, the coefficient and a
+trim b (:class:`~pifdi_estimators.moment_rls.MomentTrimRLS`, regressor ``[phi_a, 1]``)::
+
+    d_wind <- C_rls (.) phi + b_rls
+
+so a vehicle's slowly changing offset is learnt beside the coefficient instead of being read
+as a coefficient error. The RLS learns only while nothing is suspected: not detected, and the detector
 statistic below ``calibration.freeze_fraction`` x threshold (or the detector not armed
 yet), and airborne (with the airborne gate, :mod:`.airborne`: nothing is learnt on the
 ground); the detector arms ``calibration.warmup_s`` later. Without it
@@ -40,7 +46,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..moment_rls import MomentCoefficientRLS
+from ..moment_rls import MomentCoefficientRLS, MomentTrimRLS
 
 
 class NoTrim:
@@ -100,7 +106,9 @@ class OnlineWindMoment:
     def __init__(self, calibration, c_nominal_n_s, batch_size: int):
         c_nom = np.asarray(c_nominal_n_s, dtype=float)
         self.B = int(batch_size)
-        self.rls = MomentCoefficientRLS(self.B, c_nominal_n_s, forgetting=calibration.forgetting)
+        rls = MomentTrimRLS if calibration.learn_trim else MomentCoefficientRLS
+        self.rls = rls(self.B, c_nominal_n_s, forgetting=calibration.forgetting)
+        self._predict = self.rls.predict if calibration.learn_trim else (lambda phi: self.rls.C * phi)
         self.warmup_s = calibration.warmup_s
         self.freeze_fraction = calibration.freeze_fraction
         self._has_c = c_nom != 0
@@ -111,7 +119,7 @@ class OnlineWindMoment:
     def correct(self, d_wind_n_m: np.ndarray) -> np.ndarray:
         """d_wind (B,3) [N m] with the nominal C replaced by the RLS estimate."""
         self.phi = np.where(self._has_c, d_wind_n_m / self._c_div, 0.0)
-        return self.rls.C * self.phi
+        return self._predict(self.phi)
 
     def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed, airborne=True) -> None:
         """One RLS update on this sample's (trimmed) DOB output (B,3) [N m], where nothing is
@@ -127,6 +135,8 @@ class OnlineWindMoment:
 
 def make_wind_moment(calibration, c_nominal_n_s, batch_size: int):
     """The wind-moment correction ``calibration`` (its section) asks for."""
+    if calibration.learn_trim and not calibration.online:
+        raise ValueError("calibration.learn_trim needs calibration.online: the trim is learnt by the C_moment RLS")
     if calibration.online:
         return OnlineWindMoment(calibration, c_nominal_n_s, batch_size)
     return NominalWindMoment(c_nominal_n_s, batch_size)
