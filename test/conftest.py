@@ -77,6 +77,27 @@ FULL_TESTS = {
 }
 
 
+# --- Shared fixtures ----------------------------------------------------------------------
+#: simulated seconds of the shared Case 1 recording (the fault at 10 s, settled by 11.5 s)
+CASE1_BAG_S = 11.5
+
+
+@pytest.fixture(scope="session")
+def case1_recorded(tmp_path_factory):
+    """Case 1 (cut at CASE1_BAG_S) recorded through the node graph into an MCAP bag, once per
+    session (test_bag_replay and test_bad_input share it; nobody may modify it):
+    (bag directory, the run's --json results)."""
+    import json
+    import uuid
+    import graph_helpers as gh
+    d = tmp_path_factory.mktemp("case1_recorded")
+    bag, js = d / "case1_bag", d / "live.json"
+    p = gh.run_orchestrator("--duration", str(CASE1_BAG_S), "--no-figures", "--json", str(js), "--record",
+                            str(bag), "-q", domain=gh.new_domain_id(), tag=uuid.uuid4().hex)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    return bag, json.loads(js.read_text())
+
+
 def _full_reason(item):
     module = item.path.stem
     return FULL_MODULES.get(module) or FULL_TESTS.get(module, {}).get(getattr(item, "originalname", item.name))

@@ -269,13 +269,9 @@ def test_a_declared_fault_stays_through_silence_and_a_restart_until_reset(tmp_pa
 
 # ------------------------------------------------------------------ a real bag with 2 s cut
 @pytest.fixture(scope="module")
-def case1_bag(tmp_path_factory):
-    d = tmp_path_factory.mktemp("case1")
-    bag = d / "bag"
-    p = gh.run_orchestrator("--duration", "11.5", "--no-figures", "--record", str(bag), "-q",
-                            domain=gh.new_domain_id(), tag=uuid.uuid4().hex)
-    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
-    return bag
+def case1_bag(case1_recorded):
+    """The session's Case 1 bag recorded through the graph (conftest.case1_recorded)."""
+    return case1_recorded[0]
 
 
 def _cut(src, dst, t0_s, t1_s):

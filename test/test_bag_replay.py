@@ -25,17 +25,13 @@ def _run_tool(script, *args, tmp_path, timeout=240.0):
 
 gh.run_orchestrator_like = _run_tool
 
-CUT_S = 11.5
+from conftest import CASE1_BAG_S as CUT_S  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory):
-    d = tmp_path_factory.mktemp("bag")
-    bag, js = d / "case1_bag", d / "live.json"
-    p = gh.run_orchestrator("--duration", str(CUT_S), "--no-figures", "--json", str(js), "--record", str(bag), "-q",
-                            domain=gh.new_domain_id(), tag=uuid.uuid4().hex)
-    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
-    return bag, json.loads(js.read_text())
+def recorded(case1_recorded):
+    """The session's Case 1 bag (conftest.case1_recorded) and its live results."""
+    return case1_recorded
 
 
 def test_bag_opens_with_rosbags_and_mcap(recorded):
