@@ -150,6 +150,12 @@ NODE_SCHEMAS = {
            "false = only what an autopilot gives the estimators, as in deployment"),
         _n("clock_rate_hz", "double", 0.0, "Hz", "publish /clock at most this often in simulated time; 0 = every "
            "IMU sample", min=0.0),
+        _n("status_publisher", "string", "fault_isolator", "", "the only node whose fault_status may reconfigure "
+           "the allocation (relative names are in the simulator's namespace); with any other writer on the topic "
+           "every reconfiguration is refused (WARN, counted on /diagnostics)"),
+        _n("status_window_s", "double", 1.0, "s", "a fault_status is taken only when stamped no later than the "
+           "newest sample published and at most this much before it; others are dropped (WARN, counted)",
+           min=0.0, min_open=True),
     ]),
     "bag_player": Schema([
         _n("bag", "string", "", "", "rosbag2 bag directory (or file) to play (required)"),

@@ -16,7 +16,17 @@ Pacing (parameter ``pacing``):
   dropped and results do not depend on the graph's speed. No status within
   ``lockstep_timeout_s`` -> error log, exit code 1.
 * ``realtime``: samples are published on the wall clock at ``realtime_factor`` x real
-  time; statuses that never come back are counted and reported at the end.
+  time; while behind schedule the node still dispatches what has arrived between samples
+  (``spin_once`` with timeout 0), so a reported failure reconfigures the allocation at
+  once. Statuses that never come back are counted (:class:`pifdi_sim.graph.losses.
+  LossCounts`, as the orchestrator counts them) and reported at the end.
+
+The reconfiguration path (``controller.reconfigure_on_failure``) acts only on a status
+stamped within ``status_window_s`` before the newest sample published (never after it),
+and only while every writer on ``fault_status`` is ``status_publisher``
+(:mod:`pifdi_sim.nodes.status_guard`): anything else is dropped with a WARN naming the
+writers and the reason, and counted in the ``simulator: fault_status guard`` status on
+``/diagnostics``.
 
 The run begins on a call of the ``~/start`` service (std_srvs/Trigger) or at once when
 ``autostart`` is true. When the scenario ends the node logs a summary and exits 0.
@@ -34,14 +44,17 @@ from rclpy.node import Node
 from pifdi_estimators.frames import euler_to_quat, quat_to_rotmat
 from pifdi_estimators.ros import cdr
 from pifdi_estimators.ros.conversions import FRAME_BODY, FRAME_WORLD, quat_to_msg, stamp_ns, to_stamp, vec_to_msg
-from pifdi_estimators.ros.diagnostics import OutputsReporter, wait_for_writers
+from pifdi_estimators.ros.diagnostics import (OK, WARN, OutputsReporter, ThrottledLog, diagnostic_status,
+                                             wait_for_writers)
 from pifdi_estimators.ros.parameters import declare_model_parameters, declare_schema_parameters
 from pifdi_estimators.ros.qos import data_qos
 from pifdi_estimators.ros.runner import EXIT_ERROR, EXIT_OK, run_node
 
 from ..experiments.scenario import load_scenario
+from ..graph.losses import LossCounts
 from ..plant.simulation import Simulation
 from ..schema import NODE_SCHEMAS, PROJECT_SCHEMA
+from .status_guard import StatusGuard, qualified, resolve_node_name
 
 NODE_NAME = "simulator"
 
@@ -65,14 +78,23 @@ class SimulatorNode(Node):
         self.n_steps = int(round(duration / self.sim.dt_imu_s)) + 1
         self._make_messages()
         self.started = bool(self.autostart)
-        self.status_ns = -1           # newest fault_status stamp seen
-        self.n_status = 0
+        self.status_ns = -1           # newest fault_status stamp taken
+        self.n_status = 0             # fault_status messages received (any)
+        self.latest_ns = None         # newest sample stamp published [ns]
+        self.received: set[int] = set()   # sample stamps whose fault_status was taken
+        self.guard = StatusGuard(resolve_node_name(own["status_publisher"], self.get_namespace()),
+                                 int(round(own["status_window_s"] * 1e9)))
+        self.dropped_motors: set[int] = set()
+        self.reconfigurations: list[tuple[int, float, float]] = []   # (motor, status stamp, sample) [s]
+        self.throttled = ThrottledLog(self.get_logger(), 1.0)
+        self._t_guard_diag = -math.inf
         from pifdi_msgs.msg import FaultStatus
         from std_srvs.srv import Trigger
         self.KIND_COMPLETE_FAILURE = FaultStatus.KIND_COMPLETE_FAILURE
         # raw: only the stamp, motor and kind are read (cdr; rclpy's full conversion of a
         # FaultStatus costs more than all the simulator's own work per sample)
-        self.create_subscription(FaultStatus, "fault_status", self._on_status_bytes, data_qos(), raw=True)
+        self.status_sub = self.create_subscription(FaultStatus, "fault_status", self._on_status_bytes, data_qos(),
+                                                   raw=True)
         self.samples = None
         if self.precompute and self.sim.controller.k.reconfigure_on_failure:
             self.get_logger().warn("precompute: the samples are computed before the run, so "
@@ -264,13 +286,71 @@ class SimulatorNode(Node):
 
     def _on_status(self, header, faulty_motor: int, fault_kind: int) -> None:
         self.n_status += 1
-        self.status_ns = max(self.status_ns, stamp_ns(header.stamp))
-        if fault_kind == self.KIND_COMPLETE_FAILURE and faulty_motor > 0 and self.samples is None:
-            # controller.reconfigure_on_failure: drop the reported motor (applies from the next
-            # sample the plant computes; a no-op when the parameter is off)
-            if self.sim.apply_fault_report(np.array([3]), np.array([faulty_motor - 1])).any():
-                self.get_logger().warn(f"complete failure of motor {faulty_motor} reported: "
-                                       f"allocation reconfigured without it (yaw given up first)")
+        ns = stamp_ns(header.stamp)
+        if self.latest_ns is None:        # before the first sample: start-up statuses, nothing to act on
+            return
+        why = self.guard.check_stamp(ns, self.latest_ns)
+        if why is not None:
+            self._reject("stamp", f"fault_status {why}: dropped (writers: {self._writers_text()})")
+            return
+        self.received.add(ns)
+        self.status_ns = max(self.status_ns, ns)
+        if (fault_kind == self.KIND_COMPLETE_FAILURE and faulty_motor > 0 and self.samples is None
+                and faulty_motor not in self.dropped_motors):
+            self._reconfigure(faulty_motor, ns)
+
+    def _reconfigure(self, motor: int, ns: int) -> None:
+        """controller.reconfigure_on_failure: drop the reported motor (applies from the next
+        sample the plant computes; a no-op when the parameter is off), if only the isolator writes."""
+        why = self.guard.check_publishers(self._writers(), self.status_sub.get_publisher_count())
+        if why is not None:
+            self._reject("publisher", f"refusing to drop motor {motor} (complete failure in a status stamped "
+                                      f"{ns * 1e-9:.3f} s): {why}")
+            return
+        if self.sim.apply_fault_report(np.array([3]), np.array([motor - 1])).any():
+            self.dropped_motors.add(motor)
+            t_status, t_now = ns * 1e-9, self.latest_ns * 1e-9
+            self.reconfigurations.append((motor, t_status, t_now))
+            self.get_logger().warn(
+                f"complete failure of motor {motor} reported (status stamped {t_status:.3f} s): allocation "
+                f"reconfigured without it at sample t = {t_now:.3f} s, {1e3 * (t_now - t_status):.0f} ms of "
+                f"simulated time after the status (yaw given up first)")
+
+    def _writers(self) -> list[tuple[str, str]]:
+        """(node's absolute name, GID hex) of every writer on fault_status the graph shows."""
+        return [(qualified(i.node_namespace, i.node_name), bytes(i.endpoint_gid).hex())
+                for i in self.get_publishers_info_by_topic(self.status_sub.topic_name)]
+
+    def _writers_text(self) -> str:
+        return ", ".join(n for n, _ in self._writers()) or "none seen"
+
+    def _reject(self, key: str, text: str) -> None:
+        """A dropped status or a refused reconfiguration: WARN (once a second per kind) and /diagnostics."""
+        self.throttled.warn(key, text + f" [dropped so far: {self._guard_counts_text()}]")
+        self._last_rejection = text
+        self.publish_guard_status()
+
+    def _guard_counts_text(self) -> str:
+        c = self.guard.counts
+        return (f"{c['future_stamp']} stamped in the future, {c['stale_stamp']} stale, "
+                f"{c['refused_reconfiguration']} reconfigurations refused")
+
+    def publish_guard_status(self, force: bool = False) -> None:
+        """``simulator: fault_status guard`` on /diagnostics (at most once a second unless ``force``)."""
+        now = time.monotonic()
+        if not force and now - self._t_guard_diag < 1.0:
+            return
+        self._t_guard_diag = now
+        c = self.guard.counts
+        bad = c["future_stamp"] + c["stale_stamp"] + c["refused_reconfiguration"]
+        kv = [*c.items(), ("expected_publisher", self.guard.expected_node), ("writers", self._writers_text()),
+              ("last_rejection", getattr(self, "_last_rejection", "none"))]
+        st = diagnostic_status(WARN if bad else OK, f"{self.get_name()}: fault_status guard",
+                               f"{c['accepted']} statuses taken; {self._guard_counts_text()}", kv, "pifdi_multirotor")
+        from diagnostic_msgs.msg import DiagnosticArray
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.outputs_report.pub.publish(arr)
 
     def _on_start(self, request, response):
         if self.started:
@@ -306,9 +386,27 @@ class SimulatorNode(Node):
             executor.spin_once(timeout_sec=0.1)
         self._wait_for_chain(executor)
         self.outputs_report.stop()
+        foreign = self.guard.foreign(self._writers(), self.status_sub.get_publisher_count())
+        if foreign:
+            log.warn(f"fault_status has writers other than {self.guard.expected_node}: {', '.join(foreign)}; "
+                     "no reconfiguration will be made while they are there")
         log.info("run started")
-        dt = self.sim.dt_imu_s
         wall0 = time.monotonic()
+        late = self._run_samples(executor, wall0)
+        if late is None:
+            return EXIT_ERROR
+        # let the last statuses come back
+        want = stamp_ns(to_stamp((self.n_steps - 1) * self.sim.dt_imu_s))
+        deadline = time.monotonic() + 2.0
+        while self.status_ns < want and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        self._summary(time.monotonic() - wall0, late)
+        return EXIT_OK
+
+    def _run_samples(self, executor, wall0: float) -> int | None:
+        """Publish every sample (paced); the number of late samples, None on a lockstep timeout."""
+        log = self.get_logger()
+        dt = self.sim.dt_imu_s
         next_report = 0
         lockstep = self.pacing == "lockstep"
         late = 0
@@ -316,48 +414,67 @@ class SimulatorNode(Node):
         for k in range(self.n_steps):
             s = nxt
             if not lockstep:
-                target = wall0 + s.t_s / self.factor
-                while True:
-                    now = time.monotonic()
-                    if now >= target:
-                        break
-                    executor.spin_once(timeout_sec=target - now)
-                if time.monotonic() - target > dt / self.factor:
-                    late += 1
+                late += self._pace(executor, wall0 + s.t_s / self.factor, dt / self.factor)
             if self.serialized is not None:
                 for pub, data in self.serialized[k]:
                     pub.publish(data)
             else:
                 self.publish_sample(s)
+            want = stamp_ns(to_stamp(s.t_s))
+            self.latest_ns = want
             # the plant does not depend on the estimators: step it while they work
             if k + 1 < self.n_steps:
                 nxt = self.samples[k + 1] if self.samples is not None else self.sim.step()
             if lockstep:
-                want = stamp_ns(to_stamp(s.t_s))
                 deadline = time.monotonic() + self.timeout_s
                 while self.status_ns < want:
                     if time.monotonic() > deadline:
                         log.error(f"lockstep: no fault_status for t={s.t_s:.4f} s within {self.timeout_s:g} s "
                                   f"(sample {k + 1}/{self.n_steps}); is the estimator chain running?")
-                        return EXIT_ERROR
+                        return None
                     executor.spin_once(timeout_sec=0.05)
             if k >= next_report:
                 log.info(f"t = {s.t_s:6.2f} s ({100 * k / self.n_steps:3.0f} %)")
                 next_report += max(1, self.n_steps // 10)
-        # let the last statuses come back
-        want = stamp_ns(to_stamp((self.n_steps - 1) * dt))
-        deadline = time.monotonic() + 2.0
-        while self.status_ns < want and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        wall = time.monotonic() - wall0
-        sim_t = (self.n_steps - 1) * dt
-        lost = self.n_steps - self.n_status
+        return late
+
+    #: realtime pacing behind schedule: at most this many callbacks dispatched between two samples
+    MAX_DISPATCH_BEHIND = 50
+
+    def _pace(self, executor, target: float, late_s: float) -> bool:
+        """Wait for the sample's wall time ``target`` [s, monotonic], dispatching callbacks;
+        behind schedule, dispatch what has arrived without waiting (timeout 0), so a
+        reported failure is acted on now and not when the run catches up. True: more than
+        ``late_s`` late."""
+        now = time.monotonic()
+        if now >= target:
+            for _ in range(self.MAX_DISPATCH_BEHIND):
+                before = self.n_status
+                executor.spin_once(timeout_sec=0.0)
+                if self.n_status == before:
+                    break
+        while now < target:
+            executor.spin_once(timeout_sec=target - now)
+            now = time.monotonic()
+        return now - target > late_s
+
+    def _summary(self, wall: float, late: int) -> None:
+        """The end-of-run log: samples, wall time, statuses taken and lost (LossCounts), the guard's counts."""
+        log = self.get_logger()
+        sim_t = (self.n_steps - 1) * self.sim.dt_imu_s
+        losses = LossCounts(self.n_steps, {"/fault_status": len(self.received)})
         log.info(f"scenario finished: {self.n_steps} samples, {sim_t:.2f} s simulated in {wall:.2f} s wall "
-                 f"({sim_t / wall:.2f}x real time), fault_status received {self.n_status}/{self.n_steps}"
-                 + (f", late samples {late}" if not lockstep else ""))
-        if lost and not lockstep:
-            log.warn(f"{lost} fault_status messages never arrived")
-        return EXIT_OK
+                 f"({sim_t / wall:.2f}x real time), fault_status received {self.n_status}, taken for "
+                 f"{len(self.received)}/{self.n_steps} samples"
+                 + (f", late samples {late}" if self.pacing != "lockstep" else ""))
+        for motor, t_status, t_now in self.reconfigurations:
+            log.info(f"reconfiguration: motor {motor} dropped at t = {t_now:.3f} s, status stamped "
+                     f"{t_status:.3f} s ({1e3 * (t_now - t_status):.0f} ms)")
+        if losses.lost():
+            log.warn(f"fault_status lost: {losses.describe()}")
+        self.publish_guard_status(force=True)
+        if any(v for k, v in self.guard.counts.items() if k != "accepted"):
+            log.warn(f"fault_status guard: {self._guard_counts_text()}")
 
 
 def _spin(node: SimulatorNode, executor) -> int:
