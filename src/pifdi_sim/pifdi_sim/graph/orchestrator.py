@@ -9,7 +9,10 @@ prints the Case 1 results table built from what the graph published, writes the 
 and, on request, JSON.
 
 If a node dies, the orchestrator names it and its exit reason, stops the others and
-exits non-zero (2 when the node rejected its parameters, else 1). Ctrl-C stops
+exits non-zero (2 when the node rejected its parameters, else 1). Another pifdi graph
+already on the domain: exit 2 before any node starts, naming the domain and its nodes.
+More samples lost on a recorded topic than ``--max-loss`` allows (default none): the
+results are printed, then exit 3 naming the counts. Ctrl-C stops
 everything (exit 130). Every child runs in its own process group, which is killed
 on the way out; children also get SIGTERM if the orchestrator itself dies.
 """
@@ -27,6 +30,8 @@ import sys
 import threading
 import time
 from pathlib import Path
+
+from .losses import LossCounts
 
 log = logging.getLogger("pifdi.orchestrator")
 
@@ -60,10 +65,32 @@ def _is_truth(topic: str) -> bool:
 
 EXIT_NODE_FAILED = 1
 EXIT_CONFIG = 2
+EXIT_LOST = 3
 EXIT_INTERRUPTED = 130
+
+#: node names (any namespace) that tell another pifdi graph is on the domain
+GRAPH_NODE_NAMES = tuple(name for name, _, _ in NODES) + ("bag_player", "pifdi_orchestrator", "pifdi_replay")
+CLASH_DISCOVERY_S = 1.0   # how long to look for another graph before starting the nodes [s, wall]
 
 
 QUIET_S = 4.0        # drain: give up on a missing recording after this long without news [s]
+
+class GraphClash(RuntimeError):
+    """Another pifdi graph on this run's ROS_DOMAIN_ID."""
+
+    def __init__(self, domain: int, nodes: list[str]):
+        super().__init__(f"another pifdi graph is running on ROS_DOMAIN_ID {domain} (nodes {', '.join(nodes)}): "
+                         "use --domain-id or ROS_DOMAIN_ID")
+
+
+def other_graph_nodes(names_and_namespaces, own: dict[str, int]) -> list[str]:
+    """The pifdi graph nodes (absolute names) seen beyond ``own`` {name: how many are ours}."""
+    seen: dict[str, list[str]] = {}
+    for name, ns in names_and_namespaces:
+        if name in GRAPH_NODE_NAMES:
+            seen.setdefault(name, []).append((ns.rstrip("/") or "") + "/" + name)
+    return sorted({n for name, full in seen.items() if len(full) > own.get(name, 0) for n in full})
+
 
 class NodeFailed(RuntimeError):
     def __init__(self, child: "Child", reason: str):
@@ -197,6 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="publish /clock at most this often in simulated time (default 0: every IMU sample)")
     ap.add_argument("--precompute", action="store_true",
                     help="simulate the whole trial before starting, so publishing is not limited by the plant's cost")
+    ap.add_argument("--max-loss", type=float, default=0.0, metavar="X",
+                    help="samples a recorded topic may lose (fault_status and the estimators' outputs; every topic "
+                         "with --record): below 1 a fraction of the samples, else a count; more -> exit 3 naming "
+                         "the counts (default 0: none)")
     ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn",
                     help="which lines of the nodes' output to show (default: warnings and errors)")
     ap.add_argument("--record", metavar="DIR",
@@ -227,6 +258,7 @@ class Orchestrator:
         self.args = args
         self.children: list[Child] = []
         self.node = None
+        self.foreign_writers: list[str] = []     # writers on /fault_status other than the isolator
 
     # ------------------------------------------------------------ set-up
     def param_files(self) -> list[str]:
@@ -280,6 +312,7 @@ class Orchestrator:
         last_report = time.monotonic()
         while True:
             self.check_children()
+            self._check_no_other_graph({name: 1 for name, _, _ in NODES} | {self.node.get_name(): 1})
             missing = []
             for topic, n_pub, n_sub in CONNECTIONS:
                 p, s = self.node.count_publishers(topic), self.node.count_subscribers(topic)
@@ -336,6 +369,7 @@ class Orchestrator:
             self.spin(0.05)
         res = fut.result()
         if not res.success:
+            self._check_no_other_graph({name: 1 for name, _, _ in NODES} | {self.node.get_name(): 1})
             raise RuntimeError(f"the simulator refused to start: {res.message}")
         log.info("%s", res.message)
 
@@ -356,6 +390,10 @@ class Orchestrator:
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         try:
             wall_run = self._run_graph(scenario, files, env)
+        except GraphClash as exc:
+            log.error("%s", exc)
+            stop_children(self.children)
+            return EXIT_CONFIG
         except NodeFailed as exc:
             ch = exc.child
             log.error("%s; stopping the other nodes", exc)
@@ -444,8 +482,22 @@ class Orchestrator:
         self.executor = make_executor()
         self.executor.add_node(self.node)
         client = self.node.create_client(Trigger, "/simulator/start")
+        t_end = time.monotonic() + CLASH_DISCOVERY_S       # another graph's nodes, before ours start
+        while time.monotonic() < t_end:
+            self._check_no_other_graph({self.node.get_name(): 1})
+            self.spin(0.05)
         self.start_nodes(env, files)
         return client
+
+    def _check_no_other_graph(self, own: dict[str, int]) -> None:
+        """GraphClash when the domain shows pifdi graph nodes beyond ``own`` {name: ours}."""
+        other = other_graph_nodes(self.node.get_node_names_and_namespaces(), own)
+        if other:
+            t_more = time.monotonic() + 0.5          # the rest of that graph's nodes, to name them all
+            while time.monotonic() < t_more:
+                self.spin(0.05)
+            other = other_graph_nodes(self.node.get_node_names_and_namespaces(), own) or other
+            raise GraphClash(int(os.environ.get("ROS_DOMAIN_ID", "0")), other)
 
     def _follow_run(self, prog, files, duration) -> None:
         """Dispatch the recorder's messages and show progress until the simulator exits 0."""
@@ -457,11 +509,23 @@ class Orchestrator:
             self.spin(0.05)                          # check per message cost a tenth of a core
             while time.monotonic() < t_check:
                 self.spin(max(0.0, t_check - time.monotonic()))
+            self._note_status_writers()
             n = self.node.count("fault_status")
             if dt is None and n > 1:
                 dt = 1.0 / self._imu_rate(files)
             if dt:
                 prog(n, int(round(duration / dt)) + 1)
+
+    def _note_status_writers(self) -> None:
+        """Remember every writer on /fault_status other than the graph's isolator (rclpy gives
+        no writer per message, so the recorder cannot tell their statuses from the isolator's)."""
+        own = "/fault_isolator"
+        for i in self.node.get_publishers_info_by_topic("/fault_status"):
+            name = (i.node_namespace.rstrip("/") or "") + "/" + i.node_name
+            if name != own and name not in self.foreign_writers:
+                self.foreign_writers.append(name)
+                log.warning("/fault_status has a writer other than %s: %s (gid %s)", own, name,
+                            bytes(i.endpoint_gid).hex())
 
     def _drain_recording(self, n_expected: int) -> None:
         """Dispatch what is still queued for the recorder, until every topic has ``n_expected``."""
@@ -526,13 +590,17 @@ class Orchestrator:
         msgs = self.node.decode()
         if a.record:
             self.write_bag(scenario, files)
+        if self.foreign_writers:
+            log.error("/fault_status had writers other than /fault_isolator during the run (%s): the recording "
+                      "holds their statuses too, so no results are given", ", ".join(self.foreign_writers))
+            return EXIT_NODE_FAILED
         rec, info = build_record(msgs, cfg)
         duration = a.duration if a.duration is not None else scenario.duration_s
         n_expected = self._expected_samples(files, duration)
-        lost = {t: n_expected - c for t, c in info["counts"].items() if c < n_expected}
+        losses = LossCounts(n_expected, dict(info["counts"]))
+        lost = losses.lost()
         if lost:
-            log.warning("messages missing from the recording (expected %d each): %s", n_expected,
-                        ", ".join(f"{t}: {n}" for t, n in lost.items()))
+            log.warning("messages missing from the recording: %s", losses.describe())
         sim_t = float(rec["t_s"][-1] - rec["t_s"][0])
         run_info = dict(mode=f"graph-{a.pacing}", wall_time_s=wall_run, samples=info["samples"],
                         samples_expected=n_expected, messages_missing=lost, simulated_s=sim_t)
@@ -551,7 +619,7 @@ class Orchestrator:
                 Path(a.json).parent.mkdir(parents=True, exist_ok=True)
                 write_json(a.json, dict(run_info, detection_time_s=float(t_det),
                                         isolated_motor=int(rec["detected_motor"])))
-            return 0
+            return self._loss_verdict(losses)
         m.update(run_info)
         seed = a.seed if a.seed is not None else scenario.seed
         print(results_table(m, f"{scenario.name} (ROS 2 graph, {a.pacing}, seed {seed})"))
@@ -567,7 +635,16 @@ class Orchestrator:
             Path(a.json).parent.mkdir(parents=True, exist_ok=True)
             write_json(a.json, m)
             print(f"results: {a.json}")
-        return 0
+        return self._loss_verdict(losses)
+
+    def _loss_verdict(self, losses) -> int:
+        """EXIT_LOST (naming the counts) when a topic lost more samples than --max-loss allows, else 0."""
+        over = losses.exceeded(self.args.max_loss)
+        if not over:
+            return 0
+        log.error("lost more samples than --max-loss %g allows (%d a topic): %s", self.args.max_loss,
+                  losses.allowed(self.args.max_loss), losses.describe(over))
+        return EXIT_LOST
 
 
 def install_stop_signals() -> None:
@@ -585,6 +662,8 @@ def main(argv=None) -> int:
     for s in args.set:
         if "=" not in s:
             raise SystemExit(f"--set expects NAME=VALUE, got {s!r}")
+    if not (args.max_loss >= 0):
+        raise SystemExit(f"--max-loss must be >= 0, got {args.max_loss:g}")
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, stream=sys.stderr,
                         format="[%(levelname)s] [orchestrator]: %(message)s")
     orch = Orchestrator(args)
