@@ -52,7 +52,7 @@ def _orchestrate(domain: int, *args: str, timeout: float = 600) -> tuple[dict, f
                             "--json", str(out), *args], cwd=REPO, env=_env(domain), capture_output=True, text=True,
                            timeout=timeout)
         wall = time.monotonic() - t0
-        if p.returncode != 0 or not out.exists():
+        if p.returncode not in (0, 3) or not out.exists():   # 3: messages lost (measured here)
             raise RuntimeError(f"orchestrator failed (rc {p.returncode}):\n{p.stderr[-3000:]}")
         return json.loads(out.read_text()), wall, p
 

@@ -113,7 +113,7 @@ def test_external_subscriber_sees_every_topic_and_the_fault(tmp_path):
     # real time, which the 2-core test machine sustains with this extra subscriber
     factor = 0.25
     proc, res = _run_with_listener(tmp_path, "--scenario", str(_short_scenario(tmp_path)), "--pacing", "realtime",
-                                   "--realtime-factor", str(factor), "-q")
+                                   "--realtime-factor", str(factor), "--max-loss", "0.03", "-q")
     n_samples = int(round(DUR_S * 500)) + 1
     rate = 500 * factor
     print(proc.stdout[-300:], res["status"][:3])

@@ -17,6 +17,9 @@ class LossCounts:
     expected: int
     received: dict[str, int] = field(default_factory=dict)
 
+    def __post_init__(self):
+        self.received = {"/" + t.lstrip("/"): int(n) for t, n in self.received.items()}   # '/topic' names
+
     def lost(self) -> dict[str, int]:
         """{topic: lost samples} of the topics that lost any."""
         return {t: self.expected - n for t, n in self.received.items() if n < self.expected}
