@@ -49,7 +49,7 @@ def test_behind_schedule_the_reconfiguration_follows_the_status_within_50_ms(rea
 
 def test_the_exit_code_says_whether_the_realtime_run_lost_anything(realtime_failure):
     p = realtime_failure
-    lost = re.search(r"messages missing from the recording: (.*)", p.stderr)
+    lost = re.search(r"messages missing from the recording\b(.*)", p.stderr)    # (any wording)
     print(lost.group(1) if lost else "nothing lost", "rc", p.returncode)
     if lost:
         assert p.returncode == 3, p.stderr[-3000:]
