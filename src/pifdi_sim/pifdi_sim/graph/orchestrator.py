@@ -200,8 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn",
                     help="which lines of the nodes' output to show (default: warnings and errors)")
     ap.add_argument("--record", metavar="DIR",
-                    help="record every topic of the run into a rosbag2 bag DIR (must not exist); "
-                         "replay it with pifdi-replay")
+                    help="record every topic of the run into a rosbag2 bag DIR (must not exist; checked before "
+                         "any node starts), written while the run goes: SIGKILL loses at most the last second, "
+                         "SIGTERM / Ctrl-C close the bag; replay it with pifdi-replay")
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                     help="storage of the --record bag (default: mcap)")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress output")
@@ -227,6 +228,7 @@ class Orchestrator:
         self.args = args
         self.children: list[Child] = []
         self.node = None
+        self.bag = self.sink = None      # --record: bags.BagStream, recording.BagSink
 
     # ------------------------------------------------------------ set-up
     def param_files(self) -> list[str]:
@@ -341,12 +343,9 @@ class Orchestrator:
 
     # ------------------------------------------------------------ run
     def run(self) -> int:
-        a = self.args
-        if a.record and Path(a.record).exists():
-            log.error("--record %s: exists already", a.record)
-            return EXIT_CONFIG
         try:
             scenario, files = self._load_config()
+            self.bag = self._open_bag(scenario, files)     # the --record path is tried before any node starts
         except (FileNotFoundError, ValueError) as exc:
             log.error("%s", exc)
             return EXIT_CONFIG
@@ -374,6 +373,7 @@ class Orchestrator:
         finally:
             if any(ch.poll() is None for ch in self.children):
                 stop_children(self.children)
+            self._close_bag()
         try:
             return self.report(scenario, files, wall_run)
         finally:
@@ -440,6 +440,9 @@ class Orchestrator:
         if a.no_truth:
             topics = tuple(t for t in topics if not _is_truth(t))
         self.node = GraphRecorder(topics=topics)
+        if self.bag is not None:
+            from .recording import BagSink
+            self.sink = BagSink(self.node, self.bag, log)
         self.watch = WriterMatchWatch(self.node, [name for name, _, _ in NODES])
         self.executor = make_executor()
         self.executor.add_node(self.node)
@@ -497,18 +500,36 @@ class Orchestrator:
     def _expected_samples(self, files, duration) -> int:
         return int(round(duration * self._imu_rate(files))) + 1
 
-    def write_bag(self, scenario, files) -> None:
-        from .bags import write_bag
+    def _open_bag(self, scenario, files):
+        """The --record bag, opened now (``None`` without --record): a path that exists or
+        cannot be written is a one-line error (BagError) before anything starts. Its messages
+        are written while they come (recording.BagSink), its run info first."""
+        from .bags import BagStream
         a = self.args
+        self.sink = None
+        if not a.record:
+            return None
         run_info = dict(scenario=scenario.name, scenario_path=self.scenario_path,
                         phases={k: list(v) for k, v in scenario.phases.items()},
                         seed=a.seed if a.seed is not None else scenario.seed,
                         duration_s=a.duration if a.duration is not None else scenario.duration_s,
                         pacing=a.pacing, imu_rate_hz=self._imu_rate(files), params=self._params(files))
-        t0 = time.monotonic()
-        n = write_bag(a.record, self.node.bag_records(), storage=a.storage, run_info=run_info)
-        log.info("recorded %d messages into %s (%s) in %.1f s", n, a.record, a.storage, time.monotonic() - t0)
-        print(f"bag: {a.record} ({a.storage}, {n} messages)")
+        return BagStream(a.record, storage=a.storage, run_info=run_info, pace_topic="/imu")
+
+    def _close_bag(self) -> None:
+        """Write the rest of the --record bag and close it (after a failure or an interruption too)."""
+        from .bags import BagError
+        bag, self.bag = getattr(self, "bag", None), None
+        if bag is None:
+            return
+        a, t0 = self.args, time.monotonic()
+        try:
+            n = self.sink.close() if self.sink is not None else bag.close()
+        except BagError as exc:
+            log.error("%s", exc)
+            return
+        log.info("recorded %d messages into %s (%s); closed in %.1f s", n, a.record, a.storage, time.monotonic() - t0)
+        print(f"bag: {a.record} ({a.storage}, {n} messages)", flush=True)
 
     # ------------------------------------------------------------ results
     def report(self, scenario, files, wall_run: float) -> int:
@@ -524,8 +545,6 @@ class Orchestrator:
             log.error("%s", exc)
             return EXIT_CONFIG
         msgs = self.node.decode()
-        if a.record:
-            self.write_bag(scenario, files)
         rec, info = build_record(msgs, cfg)
         duration = a.duration if a.duration is not None else scenario.duration_s
         n_expected = self._expected_samples(files, duration)

@@ -4,7 +4,8 @@
 estimators' outputs (``fault_status``, ``fault_residual``, ``disturbance``,
 ``wind_moment``, ``wind_velocity``) and to the simulator's truth topics, keeps the
 serialized messages (raw subscriptions: the callbacks stay cheap at 500 Hz) and
-decodes them at the end. :func:`build_record` aligns everything by header stamp into the
+decodes them at the end; with a bag, :class:`BagSink` writes them as they come.
+:func:`build_record` aligns everything by header stamp into the
 per-trial dict that :func:`pifdi_sim.experiments.case1_metrics.case1_metrics` and
 :func:`pifdi_sim.experiments.figures.write_case1_figures` take, with the standard-DOB baseline
 computed from the recorded ``disturbance`` (as the in-process run computes it from the
@@ -79,23 +80,78 @@ class GraphRecorder(Node):
         """Recorded topics without a matched publisher yet."""
         return [t for t, s in self.subs.items() if s.get_publisher_count() < 1]
 
-    def bag_records(self):
-        """``(topic, msgtype, t_ns, cdr)`` of everything recorded, for :func:`pifdi_sim.graph.bags.write_bag`;
-        t_ns = the header stamp (``/clock``: its value)."""
-        from rclpy.serialization import deserialize_message
-        from .bags import message_time_ns
-        for t, lst in self.raw.items():
-            typ = self.msg_types[t]
-            name = t if t.startswith("/") else "/" + t
-            msgtype = f"{typ.__module__.split('.')[0]}/msg/{typ.__name__}"
-            for b in lst:
-                yield name, msgtype, message_time_ns(name, deserialize_message(b, typ)), b
+    def msgtype(self, topic: str) -> str:
+        """'pkg/msg/Type' of a recorded topic."""
+        typ = self.msg_types[topic]
+        return f"{typ.__module__.split('.')[0]}/msg/{typ.__name__}"
 
     def decode(self) -> dict[str, dict[int, Any]]:
         """{topic: {stamp_ns: message}} (see :func:`index_by_stamp`)."""
         from rclpy.serialization import deserialize_message
         return {t: index_by_stamp(t, (deserialize_message(b, self.msg_types[t]) for b in lst))
                 for t, lst in self.raw.items() if t in RECORDED_TOPICS}
+
+
+class BagSink:
+    """Writes what a :class:`GraphRecorder` receives into a :class:`pifdi_sim.graph.bags.BagStream`
+    while the run goes on, from a thread of its own: the subscription callbacks only append
+    to the recorder's lists, as without a bag (cheap at 500 Hz). Every ``tick_s`` the thread
+    takes what is new on every topic, sorts it by time (ties in the recorder's topic order,
+    as the bag written at the end had them) and writes it; the stream closes and flushes a
+    chunk per ``CHUNK_S`` of message or wall time. :meth:`close` writes the rest and closes
+    the bag (its summary, metadata.yaml): call it once the nodes are stopped, also on
+    SIGTERM / Ctrl-C. A write error (a full disk) stops the writing: logged, and raised by
+    :meth:`close` as :class:`pifdi_sim.graph.bags.BagError`."""
+
+    def __init__(self, recorder: GraphRecorder, stream, log, tick_s: float = 0.05):
+        import threading
+        self.recorder, self.stream, self.log, self.tick_s = recorder, stream, log, tick_s
+        self.names = {t: (t if t.startswith("/") else "/" + t, recorder.msgtype(t)) for t in recorder.raw}
+        self.done = {t: 0 for t in recorder.raw}
+        self.error: Exception | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="bag-writer", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while not self._stop.wait(self.tick_s):
+            try:
+                self._write_new()
+                self.stream.tick()
+            except Exception as exc:         # noqa: BLE001  (an OSError, a rosbags error: reported at close)
+                self.error = exc
+                self.log.error("recording into %s stopped: %s", self.stream.path, exc)
+                return
+
+    def _write_new(self) -> None:
+        from .bags import cdr_stamp_ns
+        recs = []
+        for t, lst in self.recorder.raw.items():
+            n = len(lst)
+            name, msgtype = self.names[t]
+            recs += [(name, msgtype, cdr_stamp_ns(b), b) for b in lst[self.done[t]:n]]
+            self.done[t] = n
+        recs.sort(key=lambda r: r[2])
+        for r in recs:
+            self.stream.write(*r)
+
+    def close(self) -> int:
+        """Stop the thread, write what is left, close the bag; the message count."""
+        from .bags import BagError, one_line
+        self._stop.set()
+        self._thread.join()
+        try:
+            if self.error is None:
+                self._write_new()
+        except Exception as exc:             # noqa: BLE001
+            self.error = exc
+        try:
+            n = self.stream.close()
+        except Exception as exc:             # noqa: BLE001
+            self.error = self.error or exc
+        if self.error is not None:
+            raise BagError(f"recording into {self.stream.path} failed: {one_line(self.error)}")
+        return n
 
 
 SOFT_MATCH_WAIT_S = 5.0   # start: how long to wait for readers beyond the graph's own to be matched [s]
