@@ -289,10 +289,13 @@ def bag_run_info(path) -> dict[str, Any]:
         return json.loads(raw) if raw else {}
     if p.is_file():                    # a single .db3
         return {}
-    meta = yaml.safe_load((p / "metadata.yaml").read_text())
-    custom = (meta.get("rosbag2_bagfile_information") or {}).get("custom_data") or {}
-    raw = custom.get(RUN_INFO_KEY)
-    return json.loads(raw) if raw else {}
+    try:
+        meta = yaml.safe_load((p / "metadata.yaml").read_text())
+        custom = (meta.get("rosbag2_bagfile_information") or {}).get("custom_data") or {}
+        raw = custom.get(RUN_INFO_KEY)
+        return json.loads(raw) if raw else {}
+    except (yaml.YAMLError, AttributeError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BagError(f"{p / 'metadata.yaml'}: unreadable ({one_line(exc)})") from None
 
 
 def decode_bag(path, topics: Iterable[str] | None = None) -> dict[str, list]:
@@ -402,8 +405,8 @@ def _scan_cached(path: str, size: int, mtime_ns: int) -> McapScan:
             raise BagError(f"{path}: truncated MCAP without one complete chunk ({len(buf)} bytes): "
                            "nothing to recover")
         log.warning("%s: truncated MCAP (a recording that was killed?): recovered %d messages from %d complete "
-                    "chunks (%s); the last %d bytes are lost", path, len(scan.messages), scan.chunks,
-                    _last_stamp(scan), scan.lost_bytes)
+                    "chunks (%s)%s", path, len(scan.messages), scan.chunks, _last_stamp(scan),
+                    f"; the {scan.lost_bytes} bytes after them are lost" if scan.lost_bytes else "")
     return scan
 
 

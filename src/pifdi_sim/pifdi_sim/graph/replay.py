@@ -353,7 +353,8 @@ class GraphReplay:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="pifdi-replay", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("bag", help="rosbag2 bag directory (MCAP or sqlite3)")
+    ap.add_argument("bag", help="rosbag2 bag directory (MCAP or sqlite3), or a single .mcap file; a truncated "
+                                "MCAP (a killed recording) is read up to its last complete chunk")
     ap.add_argument("--in-process", action="store_true", help="analyse the bag in this process, without DDS")
     ap.add_argument("--map", action="append", default=[], metavar="FROM:=TO",
                     help="rename a bag topic to an estimator input, e.g. --map /mavros/imu/data:=/imu (repeatable)")
@@ -412,15 +413,16 @@ def main(argv=None) -> int:
 
 def _inputs(a) -> tuple[dict, dict, dict]:
     """(topic map, --set overrides, merged parameters) of the command line; _ExitCode(2), after
-    one error line, for a missing bag, a bad option or a bag without the inputs the estimators read."""
+    one error line, for a path that is not a readable bag (bags.BagError: missing, empty,
+    random bytes, truncated before its first complete chunk, a directory without a bag), a bad
+    option, or a bag without the inputs the estimators read or with one of another type."""
     from .bags import bag_topics, parse_topic_map
 
     def fail(msg, *args):
         log.error(msg, *args)
         raise _ExitCode(2)
-    if not Path(a.bag).exists():
-        fail("bag not found: %s", a.bag)
     try:
+        topics = bag_topics(a.bag)     # a truncated MCAP: read up to its last complete chunk, with a warning
         tmap = parse_topic_map(a.map)
         sets = parse_sets(a.set)
         params = replay_params(a.bag, a.params, sets)
@@ -433,17 +435,45 @@ def _inputs(a) -> tuple[dict, dict, dict]:
              "" if a.fault_time is not None else " without --fault-time")
     if a.event_window is not None and not a.event_window >= 0:
         fail("--event-window must be >= 0 s, got %s", a.event_window)
-    lacking, optional = missing_inputs(graph_links(params), bag_topics(a.bag), tmap)
-    if optional:
-        log.warning("the bag has no %s: the estimators run without it", ", ".join(optional))
-    if lacking:
-        fail("the bag has no %s, which the estimators read with command_source=%s (bag topics: %s; "
-             "--map FROM:=TO renames one)", ", ".join(lacking), params.get("command_source", "wrench"),
-             ", ".join(sorted(bag_topics(a.bag))))
+    problem = input_topics_problem(params, topics, tmap)
+    if problem:
+        fail("%s", problem)
     problem = input_rate_problem(params, _lock_stamps(a.bag, {v: k for k, v in tmap.items()}.get("/imu", "/imu")))
     if problem:
         fail("%s", problem)
     return tmap, sets, params
+
+
+def input_topics_problem(params: Mapping[str, Any], topics: Mapping[str, str], tmap: Mapping[str, str]) -> str | None:
+    """The bag's topics ({topic: type}, renamed by ``tmap``) against the inputs the estimators
+    read with these ``params`` (:func:`graph_links`): "topic /odom missing: ..." or "/imu is
+    geometry_msgs/msg/WrenchStamped, expected sensor_msgs/msg/Imu" (every one named), else
+    None; a missing optional input (/battery) is only logged."""
+    links = graph_links(params)
+    lacking, optional = missing_inputs(links, topics, tmap)
+    if optional:
+        log.warning("the bag has no %s: the estimators run without it", ", ".join(optional))
+    if lacking:
+        return (f"topic{'s' if len(lacking) > 1 else ''} {', '.join(lacking)} missing: the bag has no "
+                f"{', '.join(lacking)}, which the estimators read with command_source="
+                f"{params.get('command_source', 'wrench')} (bag topics: {', '.join(sorted(topics))}; "
+                "--map FROM:=TO renames one)")
+    wrong = wrong_types(links, topics, tmap)
+    return "; ".join(wrong) if wrong else None
+
+
+def wrong_types(links, topics: Mapping[str, str], tmap: Mapping[str, str]) -> list[str]:
+    """"/imu is geometry_msgs/msg/WrenchStamped, expected sensor_msgs/msg/Imu" for each input
+    of ``links`` that the bag (``topics`` {topic: type}, renamed by ``tmap``) holds with
+    another type than the estimator nodes subscribe it with (bags.INPUT_TYPES)."""
+    from .bags import INPUT_TYPES
+    have = {tmap.get(t, t): (t, mt) for t, mt in topics.items()}
+    out = []
+    for t, _, _ in links:
+        if t in have and t in INPUT_TYPES and have[t][1] != INPUT_TYPES[t]:
+            src, mt = have[t]
+            out.append(f"{t if src == t else f'{src} (as {t})'} is {mt}, expected {INPUT_TYPES[t]}")
+    return out
 
 
 def input_rate_problem(params: Mapping[str, Any], imu_stamps_ns) -> str | None:
