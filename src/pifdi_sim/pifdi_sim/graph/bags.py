@@ -97,11 +97,13 @@ def bag_qos(reliability: str = "reliable", depth: int = 100):
 
 
 def write_bag(path, records: Iterable[tuple[str, str, int, bytes]], *, storage: str = "mcap",
-              run_info: Mapping[str, Any] | None = None, qos: Mapping[str, str] | None = None) -> int:
+              run_info: Mapping[str, Any] | None = None, qos: Mapping[str, str] | None = None,
+              chunk_s: float = float("inf")) -> int:
     """Write ``(topic, msgtype, t_ns, cdr_bytes)`` records (any order; sorted by time here)
     into a new rosbag2 bag directory ``path``. ``qos``: topic -> reliable|best_effort
-    (offered QoS stored with the connection; default reliable). Returns the message count."""
-    bag = BagStream(path, storage=storage, run_info=run_info, qos=qos, chunk_s=float("inf"))
+    (offered QoS stored with the connection; default reliable); ``chunk_s``: MCAP chunks of at
+    most that much time (default: 1 MiB ones). Returns the message count."""
+    bag = BagStream(path, storage=storage, run_info=run_info, qos=qos, chunk_s=chunk_s)
     for rec in sorted(records, key=lambda r: r[2]):
         bag.write(*rec)
     return bag.close()
@@ -138,8 +140,9 @@ class BagStream:
     anything runs. :meth:`write` adds a message; the current MCAP chunk is closed and the
     file flushed (sqlite3: committed) once the chunk holds ``chunk_s`` of ``pace_topic``'s
     time (its stamps: the simulated time; other topics may carry other clocks, /diagnostics
-    the wall clock), or when :meth:`tick` finds its first message ``chunk_s`` of wall time old. A process killed
-    with SIGKILL therefore loses the open chunk at most, and :func:`read_bag` reads the rest
+    the wall clock; None: of every message's, for messages written in time order), or when
+    :meth:`tick` finds its first message ``chunk_s`` of wall time old. A process killed with
+    SIGKILL therefore loses the open chunk at most, and :func:`read_bag` reads the rest
     (up to the last complete chunk). With MCAP the run info is written first, as a metadata
     record ``pifdi.run``, so that a killed recording keeps it. :meth:`close` writes the
     summary and metadata.yaml (custom data ``pifdi.run`` too) and returns the message count.
@@ -185,7 +188,7 @@ class BagStream:
 
     def write(self, topic: str, msgtype: str, t_ns: int, data) -> None:
         con = self.conns.get(topic) or self._connection(topic, msgtype)
-        if topic == self.pace_topic:
+        if self.pace_topic is None or topic == self.pace_topic:
             if self._pace_t0 is not None and t_ns - self._pace_t0 >= self.chunk_ns:
                 self.flush()
             if self._pace_t0 is None:
