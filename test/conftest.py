@@ -34,6 +34,8 @@ FULL_MODULES = {
     "test_log_replay": "imports public logs, replays them in-process (one at 250 Hz) and one through the graph (~25 s)",
     "test_log_table": "scripts/log_table.py on two public failure logs: import, identify, replay (~30 s)",
     "test_log_vehicle": "pifdi-identify and pifdi-calibrate --bag on public logs (~30 s)",
+    "test_reconfiguration_guard": "a lockstep graph run with an intruder process and a second orchestrator",
+    "test_load": "real-time graph runs at 500 Hz with a complete failure, and one that loses messages",
 }
 
 FULL_TESTS = {
@@ -82,6 +84,27 @@ FULL_TESTS = {
         "test_watch_waits_for_the_writers_own_match": "rclpy nodes matching over DDS, waits on discovery (~3 s)",
     },
 }
+
+
+# --- Shared fixtures ----------------------------------------------------------------------
+#: simulated seconds of the shared Case 1 recording (the fault at 10 s, settled by 11.5 s)
+CASE1_BAG_S = 11.5
+
+
+@pytest.fixture(scope="session")
+def case1_recorded(tmp_path_factory):
+    """Case 1 (cut at CASE1_BAG_S) recorded through the node graph into an MCAP bag, once per
+    session (test_bag_replay and test_bad_input share it; nobody may modify it):
+    (bag directory, the run's --json results)."""
+    import json
+    import uuid
+    import graph_helpers as gh
+    d = tmp_path_factory.mktemp("case1_recorded")
+    bag, js = d / "case1_bag", d / "live.json"
+    p = gh.run_orchestrator("--duration", str(CASE1_BAG_S), "--no-figures", "--json", str(js), "--record",
+                            str(bag), "-q", domain=gh.new_domain_id(), tag=uuid.uuid4().hex)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    return bag, json.loads(js.read_text())
 
 
 def _full_reason(item):
