@@ -11,13 +11,15 @@ import pytest
 from graph_helpers import BIN, REPO
 
 N = 6     # faulty and fault-free trials: the report's content, not the paper's statistics
+N_COMPLETE = 2     # closed-loop complete-failure trials per strategy and wind (--complete-trials)
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     r = subprocess.run([str(BIN / "pifdi-report"), "--out", str(out), "--trials", str(N), "--fault-free", str(N),
-                        "--workers", "1", "--quiet"], cwd=REPO, capture_output=True, text=True, timeout=600)
+                        "--complete-trials", str(N_COMPLETE), "--workers", "1", "--quiet"],
+                       cwd=REPO, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     return out, (out / "report.md").read_text()
 
@@ -59,9 +61,10 @@ def test_report_numbers_are_the_runs_numbers(report):
     cf = json.loads((out / "case2_complete.json").read_text())
     for key in ("weathervane", "drift", "weathervane_steady", "drift_steady"):
         c = cf[key]
-        assert c["n"] == N and 0 <= c["held_within_tolerance"] <= N and 0 <= c["detected"] <= N
+        assert c["n"] == N_COMPLETE and 0 <= c["held_within_tolerance"] <= N_COMPLETE
+        assert 0 <= c["detected"] <= N_COMPLETE
         wind = "steady 10 m/s" if key.endswith("_steady") else "10 m/s, turbulence, gust"
-        assert (f"| `{key.removesuffix('_steady')}` | {wind} | {c['detected']} / {N} | "
-                f"{c['isolated_as_complete']} / {N} | {c['held_within_tolerance']} / {N} |") in md
+        assert (f"| `{key.removesuffix('_steady')}` | {wind} | {c['detected']} / {N_COMPLETE} | "
+                f"{c['isolated_as_complete']} / {N_COMPLETE} | {c['held_within_tolerance']} / {N_COMPLETE} |") in md
     trials = (out / "case2_trials.csv").read_text().splitlines()
     assert len(trials) == 1 + 2 * N                                 # header + one row per trial

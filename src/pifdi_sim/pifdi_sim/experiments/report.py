@@ -79,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", default="out/report", help="report directory (default: out/report)")
     ap.add_argument("--trials", type=int, default=None, help="Monte Carlo faulty trials (default: the scenario's 300)")
     ap.add_argument("--fault-free", type=int, default=None, help="Monte Carlo fault-free trials (default: 300)")
+    ap.add_argument("--complete-trials", type=int, default=None, metavar="N",
+                    help="closed-loop complete-failure trials per strategy and wind (default: --trials, at most "
+                         "case2_complete's)")
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     ap.add_argument("--robust", default="config/presets/robust.yaml", metavar="PRESET",
                     help="params preset compared with the paper-faithful default on the same trials "
@@ -137,7 +140,8 @@ def _run_complete(args):
     # complete failures with the loop closed: holding the position or drifting with the wind
     # (case2_complete's gusty wind, and the same trials in a steady 10 m/s: the condition)
     mcc = McScenario.load("case2_complete")
-    n_c = mcc.n_trials if args.trials is None else min(args.trials, mcc.n_trials)
+    n_c = args.complete_trials if args.complete_trials is not None else args.trials
+    n_c = mcc.n_trials if n_c is None else min(n_c, mcc.n_trials)
     cf_runs = {}
     for scenario in ("case2_complete", "case2_complete_steady"):
         sc_c = McScenario.load(scenario)
