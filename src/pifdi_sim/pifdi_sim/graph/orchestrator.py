@@ -31,7 +31,9 @@ import threading
 import time
 from pathlib import Path
 
+from ..nodes.status_guard import qualified
 from .losses import LossCounts
+from .namespace import add_namespace_argument, graph_topic
 
 log = logging.getLogger("pifdi.orchestrator")
 
@@ -42,7 +44,8 @@ NODES = (  # (node name, console script, uses sim time)
     ("fault_isolator", "pifdi-fault-isolator", True),
 )
 
-# (topic, min publishers, min subscribers) the graph needs before the run can start
+# (topic, min publishers, min subscribers) the graph needs before the run can start; these and
+# OWN_SUBSCRIBERS are the bag's names, the graph's are under --namespace (namespace.graph_topic)
 CONNECTIONS = (
     ("/imu", 1, 2), ("/odom", 1, 1), ("/cmd_wrench", 1, 2), ("/motor_commands", 1, 1),
     ("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2),
@@ -76,11 +79,15 @@ CLASH_DISCOVERY_S = 1.0   # how long to look for another graph before starting t
 QUIET_S = 4.0        # drain: give up on a missing recording after this long without news [s]
 
 class GraphClash(RuntimeError):
-    """Another pifdi graph on this run's ROS_DOMAIN_ID."""
+    """Another pifdi graph on this run's ROS_DOMAIN_ID, in any namespace: /clock (the
+    simulation time every estimator node follows) and /diagnostics are domain-wide."""
 
-    def __init__(self, domain: int, nodes: list[str]):
-        super().__init__(f"another pifdi graph is running on ROS_DOMAIN_ID {domain} (nodes {', '.join(nodes)}): "
-                         "use --domain-id or ROS_DOMAIN_ID")
+    def __init__(self, domain: int, nodes: list[str], namespace: str = "/"):
+        others = sorted({n.rsplit("/", 1)[0] or "/" for n in nodes} - {namespace})
+        why = (f" (in namespace {', '.join(others)}; /clock and /diagnostics are shared by every namespace)"
+               if others else "")
+        super().__init__(f"another pifdi graph is running on ROS_DOMAIN_ID {domain} (nodes {', '.join(nodes)})"
+                         f"{why}: use --domain-id or ROS_DOMAIN_ID")
 
 
 def other_graph_nodes(names_and_namespaces, own: dict[str, int]) -> list[str]:
@@ -88,7 +95,7 @@ def other_graph_nodes(names_and_namespaces, own: dict[str, int]) -> list[str]:
     seen: dict[str, list[str]] = {}
     for name, ns in names_and_namespaces:
         if name in GRAPH_NODE_NAMES:
-            seen.setdefault(name, []).append((ns.rstrip("/") or "") + "/" + name)
+            seen.setdefault(name, []).append(qualified(ns, name))
     return sorted({n for name, full in seen.items() if len(full) > own.get(name, 0) for n in full})
 
 
@@ -208,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     ap.add_argument("--domain-id", type=int, default=None, metavar="N",
                     help="ROS_DOMAIN_ID of the run (default: derived from the pid, 1..100)")
+    add_namespace_argument(ap)
     ap.add_argument("--discovery-range", default="LOCALHOST", choices=("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT"),
                     help="ROS_AUTOMATIC_DISCOVERY_RANGE of the run (default: LOCALHOST)")
     ap.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
@@ -240,9 +248,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def node_command(script: str, name: str, sim_time: bool, param_files: list[str], sets: list[str],
-                 extra: list[str]) -> list[str]:
+                 extra: list[str], namespace: str = "/") -> list[str]:
+    """The command line of one node: named ``name`` in ``namespace`` (``-r __ns:=``)."""
     exe = str(Path(sys.executable).parent / script)
-    cmd = [exe, "--ros-args", "-r", f"__node:={name}"]
+    cmd = [exe, "--ros-args", "-r", f"__ns:={namespace}", "-r", f"__node:={name}"]
     for f in param_files:
         cmd += ["--params-file", f]
     if sim_time:
@@ -287,7 +296,7 @@ class Orchestrator:
                     extra += ["-p", "publish_truth:=false"]
                 if a.clock_rate:
                     extra += ["-p", f"clock_rate_hz:={float(a.clock_rate)!r}"]
-            cmd = node_command(script, name, sim_time, files, a.set, extra)
+            cmd = node_command(script, name, sim_time, files, a.set, extra, a.namespace)
             self.children.append(Child(name, script, cmd, env, a.node_output))
             log.debug("started %s (pid %d): %s", name, self.children[-1].pid, " ".join(cmd))
 
@@ -314,7 +323,8 @@ class Orchestrator:
             self.check_children()
             self._check_no_other_graph({name: 1 for name, _, _ in NODES} | {self.node.get_name(): 1})
             missing = []
-            for topic, n_pub, n_sub in CONNECTIONS:
+            for bag_name, n_pub, n_sub in CONNECTIONS:
+                topic = graph_topic(bag_name, self.args.namespace)
                 p, s = self.node.count_publishers(topic), self.node.count_subscribers(topic)
                 if p < n_pub or s < n_sub:
                     missing.append(f"{topic} ({p}/{n_pub} pub, {s}/{n_sub} sub)")
@@ -326,7 +336,7 @@ class Orchestrator:
                     if s < n:
                         missing.append(f"{topic} ({s}/{n} sub)")
             if not client.service_is_ready():
-                missing.append("/simulator/start service")
+                missing.append(f"{client.srv_name} service")
             if not missing:
                 # the recorder sees every reader; the writers must have matched them too
                 # (discovery is not symmetric, and a reliable volatile writer drops what it
@@ -355,7 +365,7 @@ class Orchestrator:
                        and topic.lstrip("/") not in ("fault_status", "fault_residual", "disturbance",
                                                      "wind_moment", "wind_velocity") and not topic.startswith("/truth")
                        and topic != "/attitude_setpoint")
-            out[topic] = own + a.extra_subscribers
+            out[graph_topic(topic, a.namespace)] = own + a.extra_subscribers
         return out
 
     def call_start(self, client) -> None:
@@ -443,8 +453,8 @@ class Orchestrator:
             os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
         else:
             os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        log.info("scenario %s, pacing %s, ROS_DOMAIN_ID=%d, discovery %s", scenario.name, a.pacing, domain,
-                 a.discovery_range)
+        log.info("scenario %s, pacing %s, ROS_DOMAIN_ID=%d, discovery %s, namespace %s", scenario.name, a.pacing,
+                 domain, a.discovery_range, a.namespace)
         return env
 
     def _run_graph(self, scenario, files, env) -> float:
@@ -477,11 +487,11 @@ class Orchestrator:
         topics = ALL_TOPICS if a.record else RECORDED_TOPICS
         if a.no_truth:
             topics = tuple(t for t in topics if not _is_truth(t))
-        self.node = GraphRecorder(topics=topics)
+        self.node = GraphRecorder(topics=topics, namespace=a.namespace)
         self.watch = WriterMatchWatch(self.node, [name for name, _, _ in NODES])
         self.executor = make_executor()
         self.executor.add_node(self.node)
-        client = self.node.create_client(Trigger, "/simulator/start")
+        client = self.node.create_client(Trigger, "simulator/start")      # in the graph's namespace
         t_end = time.monotonic() + CLASH_DISCOVERY_S       # another graph's nodes, before ours start
         while time.monotonic() < t_end:
             self._check_no_other_graph({self.node.get_name(): 1})
@@ -497,7 +507,7 @@ class Orchestrator:
             while time.monotonic() < t_more:
                 self.spin(0.05)
             other = other_graph_nodes(self.node.get_node_names_and_namespaces(), own) or other
-            raise GraphClash(int(os.environ.get("ROS_DOMAIN_ID", "0")), other)
+            raise GraphClash(int(os.environ.get("ROS_DOMAIN_ID", "0")), other, self.args.namespace)
 
     def _follow_run(self, prog, files, duration) -> None:
         """Dispatch the recorder's messages and show progress until the simulator exits 0."""
@@ -517,15 +527,19 @@ class Orchestrator:
                 prog(n, int(round(duration / dt)) + 1)
 
     def _note_status_writers(self) -> None:
-        """Remember every writer on /fault_status other than the graph's isolator (rclpy gives
+        """Remember every writer on fault_status other than the graph's isolator (rclpy gives
         no writer per message, so the recorder cannot tell their statuses from the isolator's)."""
-        own = "/fault_isolator"
-        for i in self.node.get_publishers_info_by_topic("/fault_status"):
-            name = (i.node_namespace.rstrip("/") or "") + "/" + i.node_name
+        own, topic = self._own_isolator()
+        for i in self.node.get_publishers_info_by_topic(topic):
+            name = qualified(i.node_namespace, i.node_name)
             if name != own and name not in self.foreign_writers:
                 self.foreign_writers.append(name)
-                log.warning("/fault_status has a writer other than %s: %s (gid %s)", own, name,
+                log.warning("%s has a writer other than %s: %s (gid %s)", topic, own, name,
                             bytes(i.endpoint_gid).hex())
+
+    def _own_isolator(self) -> tuple[str, str]:
+        """(the graph's isolator, its fault_status topic), both absolute in --namespace."""
+        return qualified(self.args.namespace, "fault_isolator"), graph_topic("fault_status", self.args.namespace)
 
     def _drain_recording(self, n_expected: int) -> None:
         """Dispatch what is still queued for the recorder, until every topic has ``n_expected``."""
@@ -591,8 +605,9 @@ class Orchestrator:
         if a.record:
             self.write_bag(scenario, files)
         if self.foreign_writers:
-            log.error("/fault_status had writers other than /fault_isolator during the run (%s): the recording "
-                      "holds their statuses too, so no results are given", ", ".join(self.foreign_writers))
+            own, topic = self._own_isolator()
+            log.error("%s had writers other than %s during the run (%s): the recording holds their statuses "
+                      "too, so no results are given", topic, own, ", ".join(self.foreign_writers))
             return EXIT_NODE_FAILED
         rec, info = build_record(msgs, cfg)
         duration = a.duration if a.duration is not None else scenario.duration_s

@@ -58,10 +58,11 @@ def _per_sample(append):
 
 
 class GraphRecorder(Node):
-    """Raw subscriptions on RECORDED_TOPICS; ``raw[topic]`` is the list of CDR payloads."""
+    """Raw subscriptions on RECORDED_TOPICS; ``raw[topic]`` is the list of CDR payloads.
+    In ``namespace`` (the graph's): the relative names land under it; the bag keeps them without."""
 
-    def __init__(self, name: str = "pifdi_orchestrator", topics=RECORDED_TOPICS):
-        super().__init__(name)
+    def __init__(self, name: str = "pifdi_orchestrator", topics=RECORDED_TOPICS, namespace: str = "/"):
+        super().__init__(name, namespace=namespace)
         self.msg_types = _types()
         self.raw: dict[str, list[bytes]] = {t: [] for t in topics}
         self.subs = {}

@@ -241,7 +241,9 @@ class GraphReplay:
 
     def __init__(self, args, params_file: Path, player_file: Path, links):
         self.args, self.params_file, self.player_file = args, params_file, player_file
-        self.links = tuple(links)       # (topic, publishers, subscribers) of the graph: graph_links()
+        # (topic, publishers, subscribers) of the graph (graph_links(), bag names) as named in --namespace
+        from .namespace import graph_topic
+        self.links = tuple((graph_topic(t, args.namespace), p, n) for t, p, n in links)
         self.children = []
 
     def run(self, n_expected: int) -> dict[str, dict[int, Any]]:
@@ -283,7 +285,7 @@ class GraphReplay:
         from .recording import GraphRecorder, WriterMatchWatch
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         node = GraphRecorder("pifdi_replay", topics=("fault_status", "fault_residual", "disturbance", "wind_moment",
-                                                      "wind_velocity"))
+                                                      "wind_velocity"), namespace=self.args.namespace)
         watch = WriterMatchWatch(node, [name for name, _ in ESTIMATORS] + ["bag_player"])
         ex = make_executor()
         ex.add_node(node)
@@ -295,11 +297,12 @@ class GraphReplay:
         from .orchestrator import Child, node_command
         a = self.args
         for name, script in ESTIMATORS:
-            cmd = node_command(script, name, True, files, [], [])
+            cmd = node_command(script, name, True, files, [], [], a.namespace)
             self.children.append(Child(name, script, cmd, env, a.node_output))
-        cmd = node_command("pifdi-bag-player", "bag_player", False, files + [str(self.player_file)], [], [])
+        cmd = node_command("pifdi-bag-player", "bag_player", False, files + [str(self.player_file)], [], [],
+                           a.namespace)
         self.children.append(Child("bag_player", "pifdi-bag-player", cmd, env, a.node_output))
-        return node.create_client(Trigger, "/bag_player/start")
+        return node.create_client(Trigger, "bag_player/start")       # in the graph's namespace
 
     def _check(self) -> bool:
         """Raise NodeFailed for a child that died; True when the bag player exited 0."""
@@ -373,6 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--event-window", type=float, default=None, metavar="S",
                     help="mark the log events within S seconds of the declaration (default 2)")
     ap.add_argument("--domain-id", type=int, default=None, metavar="N", help="ROS_DOMAIN_ID (default from the pid)")
+    from .namespace import add_namespace_argument
+    add_namespace_argument(ap, "the replay graph's nodes (the bag's /imu is played on NS/imu)")
     ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn")
     ap.add_argument("-q", "--quiet", action="store_true")
     return ap

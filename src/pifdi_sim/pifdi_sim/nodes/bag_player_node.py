@@ -4,7 +4,8 @@ nodes, without the simulator.
 Reads the rosbag2 bag ``bag`` (MCAP or sqlite3, with rosbags), selects ``topics`` (bag
 names; default the estimators' inputs /imu /odom /cmd_wrench /motor_commands), renames
 them with ``topic_map`` (``["/px4/imu:=/imu", ...]``) and publishes the stored CDR bytes
-as they are (no re-serialization), in bag order, with the QoS ``qos`` (reliable, or
+as they are (no re-serialization) under its namespace (``-r __ns:=/pifdi``: the bag's ``/imu``
+on ``/pifdi/imu``; ``/clock`` stays global), in bag order, with the QoS ``qos`` (reliable, or
 best_effort as PX4 / MAVROS publish). Before the first message of every new bag time it
 publishes ``/clock`` = that time (the bag's own /clock is not replayed).
 
@@ -36,6 +37,13 @@ from ..schema import NODE_SCHEMAS, PROJECT_SCHEMA
 NODE_NAME = "bag_player"
 
 
+def _in_namespace(name: str) -> str:
+    """A bag topic name ('/imu') as the name the player publishes: relative ('imu', so under the
+    node's namespace), except the names every namespace shares (/clock, /diagnostics)."""
+    from ..graph.namespace import GLOBAL_TOPICS
+    return name if name in GLOBAL_TOPICS else name.lstrip("/")
+
+
 class BagPlayerNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
@@ -63,8 +71,8 @@ class BagPlayerNode(Node):
                                            f"(it has {', '.join(sorted(available))})")
         qos = input_qos(self.qos_kind, 100)
         self.pubs = {}
-        for t in topics:
-            self.pubs[t] = self.create_publisher(ros_class(available[t]), mapping.get(t, t), qos)
+        for t in topics:          # bag names are the graph's names relative to its namespace
+            self.pubs[t] = self.create_publisher(ros_class(available[t]), _in_namespace(mapping.get(t, t)), qos)
         self.out_name = {t: mapping.get(t, t) for t in topics}
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.Clock = Clock
