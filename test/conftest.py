@@ -76,6 +76,12 @@ FULL_TESTS = {
     "test_writer_match": {
         "test_watch_waits_for_the_writers_own_match": "rclpy nodes matching over DDS, waits on discovery (~3 s)",
     },
+    "test_namespace": {
+        "test_the_graph_publishes_under_pifdi_and_nothing_global": "a recorded graph run in /pifdi and a second "
+                                                                   "orchestrator on its domain (~35 s fixture)",
+        "test_the_bag_keeps_the_names_without_the_namespace": "the same graph run",
+        "test_a_second_graph_in_another_namespace_runs_beside_it": "the same graph run",
+    },
 }
 
 

@@ -17,7 +17,8 @@ REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 _counter = itertools.count()
 
-# every topic the graph publishes: (name, type, per IMU sample?)
+# every topic the graph publishes: (bag name, type, per IMU sample?); the graph's names are
+# under the orchestrator's --namespace (default /pifdi: /pifdi/imu), except /clock, /diagnostics
 TOPICS = (
     ("/clock", "rosgraph_msgs/msg/Clock", True),
     ("/imu", "sensor_msgs/msg/Imu", True),
@@ -107,15 +108,17 @@ def write_scenario(path: Path, **changes) -> Path:
 
 
 # ---------------------------------------------------------------- listener process
-def listen(out_path: str, duration_s: float) -> None:
-    """Subscribe to every topic of TOPICS (with its documented type) for ``duration_s``
-    and write counts, receive-time spans, fault_status and diagnostics transitions as JSON."""
+def listen(out_path: str, duration_s: float, namespace: str = "/pifdi") -> None:
+    """Subscribe to every topic of TOPICS (with its documented type) in ``namespace`` for
+    ``duration_s`` and write counts, receive-time spans, fault_status and diagnostics
+    transitions as JSON (keyed by the bag names of TOPICS)."""
     import importlib
 
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from pifdi_sim.graph.namespace import graph_topic
 
     rclpy.init()
     node = Node("graph_test_listener")
@@ -150,7 +153,7 @@ def listen(out_path: str, duration_s: float) -> None:
         raw = topic not in ("/fault_status", "/diagnostics")
         qos = (QoSProfile(depth=1000) if topic != "/clock"
                else QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-        node.create_subscription(T, topic, counter(topic), qos, raw=raw)
+        node.create_subscription(T, graph_topic(topic, namespace), counter(topic), qos, raw=raw)
     ex = EventsExecutor()
     ex.add_node(node)
     t_end = time.monotonic() + duration_s
@@ -166,10 +169,10 @@ def listen(out_path: str, duration_s: float) -> None:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) >= 4 and sys.argv[1] == "listen":
-        listen(sys.argv[2], float(sys.argv[3]))
+    if len(sys.argv) in (4, 5) and sys.argv[1] == "listen":
+        listen(sys.argv[2], float(sys.argv[3]), *sys.argv[4:])
     else:
-        sys.exit("usage: graph_helpers.py listen OUT.json DURATION_S")
+        sys.exit("usage: graph_helpers.py listen OUT.json DURATION_S [NAMESPACE (default /pifdi)]")
 
 
 def interrupt(p: subprocess.Popen, timeout: float = 30.0) -> int:

@@ -173,7 +173,7 @@ def test_deployment_inputs_only_no_truth_and_a_slower_clock(tmp_path):
 
 def test_a_foreign_reader_that_never_matches_delays_the_start_with_a_warning(tmp_path):
     """A subscriber outside the graph with an incompatible QoS (transient-local on the
-    volatile /imu) is seen but never matched: the run starts after a bounded wait, names it
+    volatile /pifdi/imu: the default namespace) is seen but never matched: the run starts after a bounded wait, names it
     in a warning, and still records every sample."""
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     env = gh.graph_env(domain, tag)
@@ -181,7 +181,7 @@ def test_a_foreign_reader_that_never_matches_delays_the_start_with_a_warning(tmp
             "from rclpy.qos import QoSProfile, DurabilityPolicy\n"
             "from sensor_msgs.msg import Imu\n"
             "rclpy.init(); n = rclpy.create_node('foreign_reader')\n"
-            "n.create_subscription(Imu, '/imu', lambda m: None, QoSProfile(depth=10, "
+            "n.create_subscription(Imu, '/pifdi/imu', lambda m: None, QoSProfile(depth=10, "
             "durability=DurabilityPolicy.TRANSIENT_LOCAL))\n"
             "t = time.monotonic()\n"
             "while time.monotonic() - t < 90: rclpy.spin_once(n, timeout_sec=0.1)\n")
@@ -199,7 +199,7 @@ def test_a_foreign_reader_that_never_matches_delays_the_start_with_a_warning(tmp
         reader.wait(timeout=10)
     assert proc.returncode == 0, _fail_msg(proc)
     assert ("not every subscriber is matched" in proc.stderr
-            and "/imu (simulator's writer matched 2 of 3" in proc.stderr), _fail_msg(proc)
+            and "/pifdi/imu (simulator's writer matched 2 of 3" in proc.stderr), _fail_msg(proc)
     r = json.loads(out.read_text())
     assert r["samples"] == r["samples_expected"] == 501 and not r["messages_missing"]
 

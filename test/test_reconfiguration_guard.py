@@ -79,7 +79,7 @@ def test_a_fake_status_from_another_node_drops_no_motor(guarded_run):
     assert r["intruder"]["sent"] > 10, r["intruder_out"]
     refusals = re.findall(r"refusing to drop motor (\d)", err)
     assert refusals and set(refusals) == {"3"}, err[-4000:]
-    assert "/status_intruder" in err                    # the writer is named
+    assert "/pifdi/status_intruder" in err              # the writer is named
     assert "allocation reconfigured without it" not in err.split("refusing to drop motor 3")[0]
     assert not re.search(r"complete failure of motor 3 reported", err), err[-4000:]
     print(re.findall(r"refusing to drop motor 3.*", err)[:1])
@@ -99,8 +99,8 @@ def test_the_orchestrator_names_the_intruder_and_gives_no_results(guarded_run):
     r = guarded_run
     err = r["stderr"]
     assert r["rc"] == 1, err[-3000:]
-    assert re.search(r"/fault_status had writers other than /fault_isolator during the run \(/status_intruder\)",
-                     err), err[-3000:]
+    assert re.search(r"/pifdi/fault_status had writers other than /pifdi/fault_isolator during the run "
+                     r"\(/pifdi/status_intruder\)", err), err[-3000:]
     assert "Traceback" not in err and "PI-FDI results" not in r["stdout"] and not r["json_written"]
 
 
@@ -137,7 +137,7 @@ def intrude(out_path: str) -> None:
     from pifdi_estimators.ros.qos import data_qos
 
     rclpy.init()
-    node = Node("status_intruder")
+    node = Node("status_intruder", namespace="/pifdi")      # in the graph's (default) namespace
     pub = node.create_publisher(FaultStatus, "fault_status", data_qos())
     state = {"sent": 0, "ticks": 0, "future": False, "done": False}
 

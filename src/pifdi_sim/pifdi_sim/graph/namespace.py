@@ -72,3 +72,16 @@ def bag_topic(name: str, ns: str) -> str:
         return name[len(ns):]
     return name
 
+
+
+def namespaces_overlap(a: str, b: str) -> bool:
+    """Whether graphs in namespaces ``a`` and ``b`` share names: the same, or one inside the
+    other ('/' holds every namespace; /v1 holds /v1/x). Two graphs whose namespaces do not
+    overlap share only :data:`GLOBAL_TOPICS` and may run on one domain."""
+    a, b = a.rstrip("/") + "/", b.rstrip("/") + "/"
+    return a.startswith(b) or b.startswith(a)
+
+
+def in_namespace(topic: str, ns: str) -> bool:
+    """Whether ``topic`` (absolute) is one of the graph's in ``ns`` or a global one."""
+    return topic in GLOBAL_TOPICS or ns == "/" or topic.startswith(ns + "/")

@@ -9,8 +9,11 @@ prints the Case 1 results table built from what the graph published, writes the 
 and, on request, JSON.
 
 If a node dies, the orchestrator names it and its exit reason, stops the others and
-exits non-zero (2 when the node rejected its parameters, else 1). Another pifdi graph
-already on the domain: exit 2 before any node starts, naming the domain and its nodes.
+exits non-zero (2 when the node rejected its parameters, else 1). Every node runs in the
+ROS namespace ``--namespace`` (default /pifdi: /pifdi/imu, /pifdi/fault_status; /clock and
+/diagnostics stay global); the bag of ``--record`` keeps the names without it. Another pifdi
+graph already on the domain in the same namespace (or one inside the other): exit 2 before
+any node starts, naming the domain and its nodes; graphs in namespaces apart may share a domain.
 More samples lost on a recorded topic than ``--max-loss`` allows (default none): the
 results are printed, then exit 3 naming the counts. Ctrl-C stops
 everything (exit 130). Every child runs in its own process group, which is killed
@@ -33,7 +36,7 @@ from pathlib import Path
 
 from ..nodes.status_guard import qualified
 from .losses import LossCounts
-from .namespace import add_namespace_argument, graph_topic
+from .namespace import add_namespace_argument, graph_topic, namespaces_overlap
 
 log = logging.getLogger("pifdi.orchestrator")
 
@@ -79,22 +82,21 @@ CLASH_DISCOVERY_S = 1.0   # how long to look for another graph before starting t
 QUIET_S = 4.0        # drain: give up on a missing recording after this long without news [s]
 
 class GraphClash(RuntimeError):
-    """Another pifdi graph on this run's ROS_DOMAIN_ID, in any namespace: /clock (the
-    simulation time every estimator node follows) and /diagnostics are domain-wide."""
+    """Another pifdi graph on this run's ROS_DOMAIN_ID in an overlapping namespace (the same,
+    or one inside the other: namespace.namespaces_overlap), whose nodes and topics it shares."""
 
     def __init__(self, domain: int, nodes: list[str], namespace: str = "/"):
-        others = sorted({n.rsplit("/", 1)[0] or "/" for n in nodes} - {namespace})
-        why = (f" (in namespace {', '.join(others)}; /clock and /diagnostics are shared by every namespace)"
-               if others else "")
-        super().__init__(f"another pifdi graph is running on ROS_DOMAIN_ID {domain} (nodes {', '.join(nodes)})"
-                         f"{why}: use --domain-id or ROS_DOMAIN_ID")
+        super().__init__(f"another pifdi graph is running on ROS_DOMAIN_ID {domain} (nodes {', '.join(nodes)}): "
+                         f"use --domain-id or ROS_DOMAIN_ID, or a --namespace apart from {namespace} (neither "
+                         "inside the other)")
 
 
-def other_graph_nodes(names_and_namespaces, own: dict[str, int]) -> list[str]:
-    """The pifdi graph nodes (absolute names) seen beyond ``own`` {name: how many are ours}."""
+def other_graph_nodes(names_and_namespaces, own: dict[str, int], namespace: str = "/") -> list[str]:
+    """The pifdi graph nodes (absolute names) seen beyond ``own`` {name: how many are ours} in a
+    namespace that overlaps ``namespace`` (a graph in a namespace apart is no clash)."""
     seen: dict[str, list[str]] = {}
     for name, ns in names_and_namespaces:
-        if name in GRAPH_NODE_NAMES:
+        if name in GRAPH_NODE_NAMES and namespaces_overlap(ns, namespace):
             seen.setdefault(name, []).append(qualified(ns, name))
     return sorted({n for name, full in seen.items() if len(full) > own.get(name, 0) for n in full})
 
@@ -488,7 +490,7 @@ class Orchestrator:
         if a.no_truth:
             topics = tuple(t for t in topics if not _is_truth(t))
         self.node = GraphRecorder(topics=topics, namespace=a.namespace)
-        self.watch = WriterMatchWatch(self.node, [name for name, _, _ in NODES])
+        self.watch = WriterMatchWatch(self.node, [name for name, _, _ in NODES], a.namespace)
         self.executor = make_executor()
         self.executor.add_node(self.node)
         client = self.node.create_client(Trigger, "simulator/start")      # in the graph's namespace
@@ -501,12 +503,12 @@ class Orchestrator:
 
     def _check_no_other_graph(self, own: dict[str, int]) -> None:
         """GraphClash when the domain shows pifdi graph nodes beyond ``own`` {name: ours}."""
-        other = other_graph_nodes(self.node.get_node_names_and_namespaces(), own)
+        other = other_graph_nodes(self.node.get_node_names_and_namespaces(), own, self.args.namespace)
         if other:
             t_more = time.monotonic() + 0.5          # the rest of that graph's nodes, to name them all
             while time.monotonic() < t_more:
                 self.spin(0.05)
-            other = other_graph_nodes(self.node.get_node_names_and_namespaces(), own) or other
+            other = other_graph_nodes(self.node.get_node_names_and_namespaces(), own, self.args.namespace) or other
             raise GraphClash(int(os.environ.get("ROS_DOMAIN_ID", "0")), other, self.args.namespace)
 
     def _follow_run(self, prog, files, duration) -> None:

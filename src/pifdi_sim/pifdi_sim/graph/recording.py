@@ -112,17 +112,18 @@ class WriterMatchWatch:
     /diagnostics (:func:`pifdi_estimators.ros.diagnostics.outputs_status`); this watch
     subscribes to /diagnostics on ``node`` and compares them with the harness's view."""
 
-    def __init__(self, node: Node, nodes):
+    def __init__(self, node: Node, nodes, namespace: str = "/"):
         from diagnostic_msgs.msg import DiagnosticArray
-        self.node, self.nodes = node, tuple(nodes)
+        self.node, self.nodes, self.namespace = node, tuple(nodes), namespace
         self.counts: dict[str, dict[str, int]] = {}
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, data_qos(100))
 
     def _on_diag(self, arr) -> None:
         from pifdi_estimators.ros.diagnostics import parse_outputs_status
+        from .namespace import in_namespace
         for st in arr.status:
-            got = parse_outputs_status(st)
-            if got is not None:
+            got = parse_outputs_status(st)      # (a graph in another namespace has nodes of the same names)
+            if got is not None and all(in_namespace(t, self.namespace) for t in got[1]):
                 self.counts[got[0]] = got[1]
 
     def unmatched(self, required=None) -> list[str]:

@@ -286,7 +286,7 @@ class GraphReplay:
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         node = GraphRecorder("pifdi_replay", topics=("fault_status", "fault_residual", "disturbance", "wind_moment",
                                                       "wind_velocity"), namespace=self.args.namespace)
-        watch = WriterMatchWatch(node, [name for name, _ in ESTIMATORS] + ["bag_player"])
+        watch = WriterMatchWatch(node, [name for name, _ in ESTIMATORS] + ["bag_player"], self.args.namespace)
         ex = make_executor()
         ex.add_node(node)
         return node, watch, ex
