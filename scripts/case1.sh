@@ -3,7 +3,8 @@
 # graph (simulator, wind EKF, DOB and fault isolator as separate processes over DDS on a
 # private localhost domain, lockstep pacing), printing the results table beside the
 # paper's figures and writing out/case1/*.png and out/case1/case1.json.
-# Extra arguments go to pifdi-orchestrator (see --help); for the in-process run use
+# The nodes run in the ROS namespace /pifdi (/pifdi/imu, /pifdi/fault_status; --namespace NS
+# to change it). Extra arguments go to pifdi-orchestrator (see --help); for the in-process run use
 # `.venv/bin/pifdi-case1`.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

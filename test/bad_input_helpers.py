@@ -211,9 +211,9 @@ class Injector:
 
     def call_reset(self, timeout_s: float = 10.0) -> tuple[bool, str]:
         from std_srvs.srv import Trigger
-        cli = self.node.create_client(Trigger, "/fault_isolator/reset")
+        cli = self.node.create_client(Trigger, "fault_isolator/reset")   # its ~/reset, in our namespace
         if not cli.wait_for_service(timeout_sec=timeout_s):
-            return False, "no /fault_isolator/reset service"
+            return False, "no fault_isolator/reset service"
         fut = cli.call_async(Trigger.Request())
         t_end = time.monotonic() + timeout_s
         while not fut.done() and time.monotonic() < t_end:
