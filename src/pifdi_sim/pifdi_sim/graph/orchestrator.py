@@ -77,6 +77,7 @@ EXIT_INTERRUPTED = 130
 #: node names (any namespace) that tell another pifdi graph is on the domain
 GRAPH_NODE_NAMES = tuple(name for name, _, _ in NODES) + ("bag_player", "pifdi_orchestrator", "pifdi_replay")
 CLASH_DISCOVERY_S = 1.0   # how long to look for another graph before starting the nodes [s, wall]
+CLASH_SETTLE_S = 1.0      # found one: name it once no more of its nodes appeared for this long [s, wall]
 
 
 QUIET_S = 4.0        # drain: give up on a missing recording after this long without news [s]
@@ -503,12 +504,18 @@ class Orchestrator:
 
     def _check_no_other_graph(self, own: dict[str, int]) -> None:
         """GraphClash when the domain shows pifdi graph nodes beyond ``own`` {name: ours}."""
-        other = other_graph_nodes(self.node.get_node_names_and_namespaces(), own, self.args.namespace)
+        def seen():
+            return other_graph_nodes(self.node.get_node_names_and_namespaces(), own, self.args.namespace)
+        other = seen()
         if other:
-            t_more = time.monotonic() + 0.5          # the rest of that graph's nodes, to name them all
-            while time.monotonic() < t_more:
+            # the rest of that graph's nodes, to name them all: until none is new for CLASH_SETTLE_S
+            # (discovery brings them one participant at a time; 3 s at most)
+            t_end, t_quiet = time.monotonic() + 3.0, time.monotonic() + CLASH_SETTLE_S
+            while time.monotonic() < min(t_end, t_quiet):
                 self.spin(0.05)
-            other = other_graph_nodes(self.node.get_node_names_and_namespaces(), own, self.args.namespace) or other
+                now = seen()
+                if len(now) > len(other):
+                    other, t_quiet = now, time.monotonic() + CLASH_SETTLE_S
             raise GraphClash(int(os.environ.get("ROS_DOMAIN_ID", "0")), other, self.args.namespace)
 
     def _follow_run(self, prog, files, duration) -> None:
