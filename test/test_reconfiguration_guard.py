@@ -121,7 +121,11 @@ def test_a_second_graph_on_the_domain_is_named_as_such(guarded_run):
     d = guarded_run["domain"]
     m = re.search(rf"another pifdi graph is running on ROS_DOMAIN_ID {d} \(nodes ([^)]*)\): use --domain-id or "
                   r"ROS_DOMAIN_ID", p.stderr)
-    assert m and "/simulator" in m.group(1) and "/fault_isolator" in m.group(1), p.stderr[-3000:]
+    # the nodes seen: those of the first graph still up when the second looked (the first may be
+    # ending its short run then, so not necessarily all five)
+    named = set(m.group(1).split(", ")) if m else set()
+    assert named and named <= {"/pifdi/simulator", "/pifdi/fault_isolator", "/pifdi/dob", "/pifdi/wind_ekf",
+                               "/pifdi/pifdi_orchestrator"}, p.stderr[-3000:]
     assert "Traceback" not in p.stderr
 
 
