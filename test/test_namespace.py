@@ -116,6 +116,15 @@ def _watch(ctx, domain_out: dict, proc: subprocess.Popen, second_cmd, env):
 def ns_run(tmp_path_factory):
     from rclpy.context import Context
     import rclpy
+    mp = pytest.MonkeyPatch()
+    mp.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")     # the listener sees the graph's processes
+    try:
+        return _ns_run(tmp_path_factory, Context, rclpy)
+    finally:
+        mp.undo()
+
+
+def _ns_run(tmp_path_factory, Context, rclpy):
     tmp = tmp_path_factory.mktemp("ns")
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     env = gh.graph_env(domain, tag)

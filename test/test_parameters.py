@@ -111,13 +111,12 @@ def test_a_node_refuses_a_misspelled_or_invalid_p_by_name(exe, arg, expect):
     assert f"parameter '{name}'" in r.stderr and expect in r.stderr, r.stderr
 
 
-def test_nodes_declare_typed_parameters_with_ranges_read_only_unless_live():
+def test_nodes_declare_typed_parameters_with_ranges_read_only_unless_live(monkeypatch):
     """What `ros2 param describe /fault_isolator detector.threshold_n_m` shows (live: writable)."""
-    import os
     import rclpy
     from rcl_interfaces.msg import ParameterType
     from pifdi_estimators.nodes.fault_isolator_node import FaultIsolatorNode
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")      # this test's node only
     rclpy.init(args=["fault_isolator", "--ros-args", "-p", "detector.debounce_samples:=3"])
     try:
         node = FaultIsolatorNode()
