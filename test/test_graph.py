@@ -24,9 +24,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import graph_helpers as gh  # noqa: E402
+from conftest import CASE1_BAG_S as CUT_S  # noqa: E402  (the shared recorded Case 1 is cut there too)
 
-
-CUT_S = 11.5
 DUR_S, FAULT_S = 4.0, 2.5
 
 
@@ -36,23 +35,28 @@ def _fail_msg(proc) -> str:
 
 # ---------------------------------------------------------------- 1. equivalence
 @pytest.mark.parametrize("preset", [None, "config/presets/robust.yaml"], ids=["paper", "robust"])
-def test_case1_graph_matches_in_process(tmp_path, preset):
+def test_case1_graph_matches_in_process(tmp_path, preset, request):
     """Paper-faithful defaults, and the robust preset, whose isolator pairs the wind node's
-    air_data (airspeed schedule, sign test) and whose wind node takes fault_status back."""
+    air_data (airspeed schedule, sign test) and whose wind node takes fault_status back.
+    The paper-faithful run is the session's recorded Case 1 (conftest.case1_recorded: the
+    same lockstep run, cut at CUT_S, recording too)."""
     from pifdi_sim.experiments.case1 import metrics_for
     from pifdi_sim.experiments.scenario import load_scenario
     from pifdi_sim.plant.simulation import merged_params, run_in_process
 
-    domain, tag = gh.new_domain_id(), uuid.uuid4().hex
-    out = tmp_path / "graph.json"
-    extra = ("--params", str(gh.REPO / preset)) if preset else ()
     t0 = time.monotonic()
-    proc = gh.run_orchestrator("--scenario", "case1", "--duration", str(CUT_S), "--pacing", "lockstep",
-                               "--no-figures", "--json", str(out), "-q", *extra, domain=domain, tag=tag)
+    if preset is None:
+        g = request.getfixturevalue("case1_recorded")[1]
+    else:
+        domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+        out = tmp_path / "graph.json"
+        proc = gh.run_orchestrator("--scenario", "case1", "--duration", str(CUT_S), "--pacing", "lockstep",
+                                   "--no-figures", "--json", str(out), "-q", "--params", str(gh.REPO / preset),
+                                   domain=domain, tag=tag)
+        assert proc.returncode == 0, _fail_msg(proc)
+        assert "PI-FDI results" in proc.stdout
+        g = json.loads(out.read_text())
     wall_graph = time.monotonic() - t0
-    assert proc.returncode == 0, _fail_msg(proc)
-    assert "PI-FDI results" in proc.stdout
-    g = json.loads(out.read_text())
 
     sc = load_scenario("case1")
     sc.duration_s = CUT_S
