@@ -75,9 +75,9 @@ def killed(tmp_path_factory):
     return _stop_when_recorded(tmp_path_factory.mktemp("killed"), signal.SIGKILL, listen=True)
 
 
-@pytest.fixture(scope="module")
-def terminated(tmp_path_factory):
-    return _stop_when_recorded(tmp_path_factory.mktemp("terminated"), signal.SIGTERM, listen=False)
+@pytest.fixture(scope="module", params=[signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT (Ctrl-C)"])
+def terminated(tmp_path_factory, request):
+    return _stop_when_recorded(tmp_path_factory.mktemp("terminated"), request.param, listen=False)
 
 
 def _counts(bag):
@@ -123,13 +123,13 @@ def test_a_killed_recording_replays_in_process_and_through_the_graph_with_a_warn
     assert (g["declaration_time_s"], g["declared_motor"]) == (ip["declaration_time_s"], ip["declared_motor"])
 
 
-def test_sigterm_closes_the_bag(terminated):
+def test_sigterm_or_ctrl_c_closes_the_bag(terminated):
     from rclpy.serialization import deserialize_message
     from rosbags.highlevel import AnyReader
     from pifdi_sim.graph.bags import bag_source, message_time_ns, read_bag, ros_class
     bag, rc, text, _ = terminated
     line = [x for x in text.splitlines() if x.startswith("bag: ")]
-    print(f"SIGTERM: exit {rc}; {line}")
+    print(f"stopped by a signal: exit {rc}; {line}")
     assert rc == 130 and len(line) == 1
     assert bag_source(bag)[0] == "rosbag2"                      # metadata.yaml and a complete MCAP
     with AnyReader([bag]) as r:
