@@ -51,7 +51,6 @@ break frequencies are below 2 rad/s at low altitude) with little lag.
 from __future__ import annotations
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from ._checks import batch_array, positive_dt
 
@@ -109,6 +108,10 @@ class WindEKF:
         B, n = self.batch_size, self.dim
         P0 = np.eye(n) * self.initial_std_m_s ** 2
         if self.backend == "filterpy":
+            # imported here: filterpy brings scipy.stats (about 1 s), which the processes that
+            # build no filterpy EKF (the DOB and isolator nodes, the simulator, Monte Carlo
+            # workers on the vectorized backend) do not need
+            from filterpy.kalman import ExtendedKalmanFilter
             self._kf = []
             for _ in range(B):
                 kf = ExtendedKalmanFilter(dim_x=n, dim_z=n)

@@ -76,7 +76,7 @@ EXIT_INTERRUPTED = 130
 
 #: node names (any namespace) that tell another pifdi graph is on the domain
 GRAPH_NODE_NAMES = tuple(name for name, _, _ in NODES) + ("bag_player", "pifdi_orchestrator", "pifdi_replay")
-CLASH_DISCOVERY_S = 1.0   # how long to look for another graph before starting the nodes [s, wall]
+CLASH_DISCOVERY_S = 0.5   # how long to look for another graph before starting the nodes [s, wall]
 CLASH_SETTLE_S = 1.0      # found one: name it once no more of its nodes appeared for this long [s, wall]
 
 
