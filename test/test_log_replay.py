@@ -86,10 +86,14 @@ def test_sitl_hexa_through_the_graph_gives_the_in_process_report(tmp_path):
     args = [str(bag), "--params", str(pfile), "--fault-time", "79.847", "--fault-motor", "1", "-q"]
     assert replay.main(args + ["--in-process", "--json", str(tmp_path / "ref.json")]) == 0
     domain = gh.new_domain_id()
+    tmpdir = tmp_path / "tmp"                    # the replay's own temporary files go here
+    tmpdir.mkdir()
     p = subprocess.run([str(gh.BIN / "pifdi-replay"), *args, "--json", str(tmp_path / "graph.json"),
-                        "--domain-id", str(domain)], cwd=gh.REPO, env=gh.graph_env(domain, uuid.uuid4().hex),
+                        "--domain-id", str(domain)], cwd=gh.REPO,
+                       env=dict(gh.graph_env(domain, uuid.uuid4().hex), TMPDIR=str(tmpdir)),
                        capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert list(tmpdir.iterdir()) == []          # its params files removed (a directory was left per run)
     ref, got = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("ref", "graph"))
     print(p.stdout[:1500])
     assert not got["lost"] and got["samples"] == ref["samples"]

@@ -28,6 +28,7 @@ import argparse
 import logging
 import math
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -561,6 +562,8 @@ def _replay_through_graph(a, params, tmap) -> tuple[dict[str, dict[int, Any]], d
     except KeyboardInterrupt:
         log.warning("interrupted; the nodes are stopped")
         raise _ExitCode(EXIT_INTERRUPTED) from None
+    finally:
+        shutil.rmtree(params_file.parent, ignore_errors=True)     # the run's two params files
     lost = _report_lost(msgs, lock_stamps)
     truth = [t for t in available if t.startswith("/truth/") or t == "/attitude_setpoint"]
     for t, lst in decode_bag(a.bag, truth).items():
