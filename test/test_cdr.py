@@ -96,3 +96,34 @@ def test_fault_status_head_reads_stamp_motor_and_kind():
         h, motor, kind = cdr.read_fault_status_head(serialize_message(m))
         assert (h.stamp.sec, h.stamp.nanosec, h.frame_id, motor, kind) == (
             m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id, m.faulty_motor, m.fault_kind)
+
+
+def _fill_more(msg, rng):
+    """:func:`_fill`, plus sequences of 0-7 values, small integers, flags and strings."""
+    _fill(msg, rng)
+    for name, typ in msg.get_fields_and_field_types().items():
+        if typ in ("sequence<double>", "sequence<float>"):
+            setattr(msg, name, [rng.uniform(-1, 1) for _ in range(rng.randint(0, 7))])
+        elif typ in ("uint8", "int32"):
+            setattr(msg, name, rng.randint(0, 3))
+        elif typ == "boolean":
+            setattr(msg, name, rng.random() < 0.5)
+        elif typ == "string":
+            setattr(msg, name, "s" * rng.randint(0, 9))
+        elif typ == "builtin_interfaces/Time":
+            setattr(getattr(msg, name), "sec", rng.randint(0, 2**31 - 1))
+            setattr(getattr(msg, name), "nanosec", rng.randint(0, 999_999_999))
+    return msg
+
+
+def test_the_bag_readers_read_what_rclpy_deserializes():
+    """The in-process replay's readers (cdr.BAG_READERS: the other inputs and the truth
+    topics), field by field against rclpy, float32 fields and empty sequences included."""
+    from pifdi_sim.graph.bags import ros_class
+    rng = random.Random(11)
+    for name, read in cdr.BAG_READERS.items():
+        typ = ros_class(name)
+        for _ in range(40):
+            buf = serialize_message(_fill_more(typ(), rng))
+            _same(read(buf), deserialize_message(buf, typ))
+        assert cdr.read_light(read, buf[:len(buf) // 3]) is None and cdr.read_light(read, b"\x00\x00" + buf[2:]) is None

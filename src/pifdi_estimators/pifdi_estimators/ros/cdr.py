@@ -11,6 +11,11 @@ extractors, and what they compute, stay exactly the same. Likewise they publish 
 WrenchStamped and Vector3Stamped outputs as bytes packed here (building the message
 object and converting it costs about 25 us more each).
 
+:data:`BAG_READERS` adds the other types a bag holds for the in-process replay
+(MotorCommands, BatteryState, the truth topics' Vector3Stamped, QuaternionStamped and
+FaultTruth), and ``light_*`` build the estimators' outputs as these light objects (what the
+next node reads from the packed bytes) without packing them.
+
 Layout (XCDR1, as rmw_fastrtps and rmw_cyclonedds write it): a 4-byte encapsulation
 header (``00 01 00 00``: little endian), then the fields in order, each aligned to its
 own size counted from the end of the encapsulation header; a string is a uint32 length
@@ -29,6 +34,8 @@ _STAMP = struct.Struct("<iI")
 _IMU = struct.Struct("<37d")          # orientation 4, cov 9, angular velocity 3, cov 9, linear acceleration 3, cov 9
 _ODOM = struct.Struct("<85d")         # position 3, orientation 4, cov 36, linear 3, angular 3, cov 36
 _WRENCH = struct.Struct("<6d")        # force 3, torque 3
+_Q4 = struct.Struct("<4d")
+_V3 = struct.Struct("<3d")
 
 
 def _header(buf: bytes):
@@ -85,6 +92,113 @@ def read_wrench_stamped(buf: bytes):
     return _NS(header=h, wrench=_NS(force=_v3(d, 0), torque=_v3(d, 3)))
 
 
+def read_vector3_stamped(buf: bytes):
+    h, off = _header(buf)
+    d, _ = _doubles(_V3, buf, off)
+    return _NS(header=h, vector=_v3(d, 0))
+
+
+def read_quaternion_stamped(buf: bytes):
+    h, off = _header(buf)
+    d, _ = _doubles(_Q4, buf, off)
+    return _NS(header=h, quaternion=_quat(d, 0))
+
+
+def _sequence(buf: bytes, off: int, size: int, code: str):
+    """A sequence of ``size``-byte numbers (struct ``code``): uint32 count, then the items
+    aligned to their size (no alignment when empty, as Fast-CDR writes it)."""
+    off = (off + 3) & ~3
+    n = _U32.unpack_from(buf, 4 + off)[0]
+    off += 4
+    if n == 0:
+        return (), off
+    off = (off + size - 1) & ~(size - 1)
+    if 4 + off + n * size > len(buf):
+        raise ValueError("bad sequence length")
+    return struct.unpack_from(f"<{n}{code}", buf, 4 + off), off + n * size
+
+
+def read_motor_commands(buf: bytes):
+    """pifdi_msgs/MotorCommands: header, float64[] thrust_n, float64[] normalized."""
+    h, off = _header(buf)
+    thrust, off = _sequence(buf, off, 8, "d")
+    normalized, _ = _sequence(buf, off, 8, "d")
+    return _NS(header=h, thrust_n=thrust, normalized=normalized)
+
+
+_BATTERY = struct.Struct("<7f3B?")    # voltage .. percentage [float32], supply status, health, technology, present
+
+
+def read_battery_state(buf: bytes):
+    """sensor_msgs/BatteryState, every field (float32 values as Python floats)."""
+    h, off = _header(buf)
+    off = (off + 3) & ~3
+    d = _BATTERY.unpack_from(buf, 4 + off)
+    cells, off = _sequence(buf, off + _BATTERY.size, 4, "f")
+    temps, off = _sequence(buf, off, 4, "f")
+    location, off = _string(buf, off)
+    serial, _ = _string(buf, off)
+    names = ("voltage", "temperature", "current", "charge", "capacity", "design_capacity", "percentage",
+             "power_supply_status", "power_supply_health", "power_supply_technology", "present")
+    return _NS(header=h, **dict(zip(names, d)), cell_voltage=cells, cell_temperature=temps, location=location,
+               serial_number=serial)
+
+
+_I32 = struct.Struct("<i")
+_D2 = struct.Struct("<2d")
+
+
+def read_fault_truth(buf: bytes):
+    """pifdi_msgs/FaultTruth: header, uint8 mode, bool active, int32 motor, float64
+    loss_fraction, float64 bias_n, Time start_time (its fields; not the MODE_* constants)."""
+    h, off = _header(buf)
+    mode, active = buf[4 + off], buf[5 + off]
+    m = (off + 2 + 3) & ~3
+    motor = _I32.unpack_from(buf, 4 + m)[0]
+    (loss, bias), off = _doubles(_D2, buf, m + 4)
+    sec, nanosec = _STAMP.unpack_from(buf, 4 + off)
+    return _NS(header=h, mode=mode, active=bool(active), motor=motor, loss_fraction=loss, bias_n=bias,
+               start_time=_NS(sec=sec, nanosec=nanosec))
+
+
+#: the fast reader of each message type (by name) that a bag holds for the estimators (their
+#: inputs) or for the results (the truth topics); the in-process replay reads them here
+BAG_READERS: dict[str, Callable[[bytes], Any]] = {
+    "sensor_msgs/msg/Imu": read_imu, "nav_msgs/msg/Odometry": read_odometry,
+    "geometry_msgs/msg/WrenchStamped": read_wrench_stamped, "geometry_msgs/msg/Vector3Stamped": read_vector3_stamped,
+    "geometry_msgs/msg/QuaternionStamped": read_quaternion_stamped, "pifdi_msgs/msg/MotorCommands": read_motor_commands,
+    "sensor_msgs/msg/BatteryState": read_battery_state, "pifdi_msgs/msg/FaultTruth": read_fault_truth}
+
+
+def read_light(read: Callable[[bytes], Any], buf: bytes):
+    """``read(buf)``, or None where the fast reader does not apply (not little-endian CDR, a
+    short or malformed buffer): the caller deserializes those bytes with rclpy."""
+    if buf[:2] != _LE:
+        return None
+    try:
+        return read(buf)
+    except (struct.error, ValueError, UnicodeDecodeError, IndexError):
+        return None
+
+
+def light_header(ns: int, frame_id: str):
+    """A std_msgs/Header as the readers give it, stamped ``ns`` [ns] (what
+    ``conversions.header(stamp_from_ns(ns), frame_id)`` holds)."""
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return _NS(stamp=_NS(sec=sec, nanosec=nanosec), frame_id=frame_id)
+
+
+def light_wrench_stamped(ns: int, frame_id: str, force, torque):
+    """The WrenchStamped :func:`wrench_stamped_bytes` packs, as :func:`read_wrench_stamped` reads it back."""
+    f, t = (float(force[0]), float(force[1]), float(force[2])), (float(torque[0]), float(torque[1]), float(torque[2]))
+    return _NS(header=light_header(ns, frame_id), wrench=_NS(force=_v3(f, 0), torque=_v3(t, 0)))
+
+
+def light_vector3_stamped(ns: int, frame_id: str, v):
+    """The Vector3Stamped :func:`vector3_stamped_bytes` packs, read back."""
+    return _NS(header=light_header(ns, frame_id), vector=_v3((float(v[0]), float(v[1]), float(v[2])), 0))
+
+
 def _readers() -> dict:
     from geometry_msgs.msg import WrenchStamped
     from nav_msgs.msg import Odometry
@@ -110,12 +224,7 @@ def raw_callback(msg_type, callback: Callable[[Any], None]) -> Callable[[bytes],
     read = reader_for(msg_type)
 
     def on_bytes(buf: bytes) -> None:
-        msg = None
-        if read is not None and buf[:2] == _LE:
-            try:
-                msg = read(buf)
-            except (struct.error, ValueError, UnicodeDecodeError):
-                msg = None
+        msg = read_light(read, buf) if read is not None else None
         callback(msg if msg is not None else deserialize_message(buf, msg_type))
 
     return on_bytes
@@ -124,7 +233,6 @@ def raw_callback(msg_type, callback: Callable[[Any], None]) -> Callable[[bytes],
 # ------------------------------------------------------------------ writing the outputs
 _PREFIX = struct.Struct("<4siiI")     # encapsulation, stamp sec, nanosec, frame_id length
 _V6 = struct.Struct("<6d")
-_V3 = struct.Struct("<3d")
 
 
 def _stamped(ns: int, frame_id: str) -> bytes:
@@ -144,9 +252,6 @@ def wrench_stamped_bytes(ns: int, frame_id: str, force, torque) -> bytes:
 def vector3_stamped_bytes(ns: int, frame_id: str, v) -> bytes:
     """CDR of a geometry_msgs/Vector3Stamped."""
     return _stamped(ns, frame_id) + _V3.pack(float(v[0]), float(v[1]), float(v[2]))
-
-
-_I32 = struct.Struct("<i")
 
 
 def read_fault_status_head(buf: bytes):
