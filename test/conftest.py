@@ -70,6 +70,11 @@ FULL_TESTS = {
     "test_wind": {
         "test_stationary_covariance_is_exact_and_dt_independent": "long turbulence statistics (~20 s)",
     },
+    "test_fast_replay": {
+        "test_the_fast_path_equals_the_message_path_in_latest_pairing_and_with_battery":
+            "two more configurations of the same bag, both paths (~6 s)",
+        "test_the_case1_bag_replays_the_same_on_both_paths": "the session's Case 1 bag on both paths (~10 s)",
+    },
     "test_msgs": {
         "test_pub_sub_across_processes": "publishes the messages from another process over DDS",
     },

@@ -80,11 +80,17 @@ def edge_options(params: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | None = None,
-                opts: Mapping[str, Any] | None = None) -> dict[str, dict[int, Any]]:
+                opts: Mapping[str, Any] | None = None, fast: bool = True) -> dict[str, dict[int, Any]]:
     """Run the bag's inputs through the estimator classes in this process.
 
     Returns {topic: {stamp_ns: message}} like GraphRecorder.decode(): the estimators'
-    outputs plus the bag's truth topics."""
+    outputs plus the bag's truth topics. ``fast`` (the default): only the estimators' input
+    topics (:func:`graph_links`) and the truth are read, decoded from their CDR bytes into
+    light objects (:data:`pifdi_estimators.ros.cdr.BAG_READERS`; rclpy for bytes those do not
+    read, counted in a log line), and the estimators' WrenchStamped / Vector3Stamped outputs
+    are such objects too (what the next node reads from the bytes the node publishes);
+    fault_status and air_data stay rclpy messages. ``fast=False``: every message through
+    rclpy (the message path). Both feed the same front end and stages: the same outputs."""
     from pifdi_estimators.ros.parameters import edge_defaults, check_edge_options
     from .recording import RECORDED_TOPICS, index_by_stamp
 
@@ -92,19 +98,34 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
     o.update(opts or {})
     check_edge_options(o)
     out: dict[str, list] = {t: [] for t in RECORDED_TOPICS}
-    route = _estimator_routes(params, o, out)
+    route = _estimator_routes(params, o, out, light=fast)
     truth = {"/" + t for t in RECORDED_TOPICS if t.startswith("truth/") or t == "attitude_setpoint"}
-    _feed_bag(bag, dict(topic_map or {}), route, truth, out)
+    if fast:
+        inputs = {t for t, _, _ in graph_links({**params, **o}) if t.lstrip("/") not in ESTIMATOR_OUTPUTS}
+        _feed_light(bag, dict(topic_map or {}), route, truth, out, inputs | set(route))
+    else:
+        _feed_bag(bag, dict(topic_map or {}), route, truth, out)
     return {t: index_by_stamp(t, lst) for t, lst in out.items()}
 
 
-def _estimator_routes(params, o, out: dict[str, list]) -> dict[str, list]:
-    """The three estimators wired as in the graph (outputs into ``out``); {input topic: handlers}."""
+def _light_outputs(est) -> None:
+    """``est`` emits its WrenchStamped / Vector3Stamped outputs as cdr's light objects."""
+    from pifdi_estimators.ros import cdr
+    est.emit_wrench = lambda name, ns, frame, torque, force=(0.0, 0.0, 0.0): est.emit(
+        name, cdr.light_wrench_stamped(ns, frame, force, torque))
+    est.emit_vector3 = lambda name, ns, frame, v: est.emit(name, cdr.light_vector3_stamped(ns, frame, v))
+
+
+def _estimator_routes(params, o, out: dict[str, list], light: bool = False) -> dict[str, list]:
+    """The three estimators wired as in the graph (outputs into ``out``; ``light``: as
+    :func:`_light_outputs`); {input topic: handlers}."""
     from pifdi_estimators.nodes.dob_node import DobEstimator
     from pifdi_estimators.nodes.fault_isolator_node import IsolatorEstimator
     from pifdi_estimators.nodes.wind_ekf_node import WindEstimator
     elog = logging.getLogger("pifdi.replay.estimators")
     wind, dob, iso = WindEstimator(params, o, elog), DobEstimator(params, o, elog), IsolatorEstimator(params, o, elog)
+    for est in (wind, dob, iso) if light else ():
+        _light_outputs(est)
     h_iso_wind, h_iso_dist = iso.handler("wind"), iso.handler("dist")
 
     h_iso_air = iso.handler("air") if "air" in iso.input_types else None
@@ -156,6 +177,44 @@ def _feed_bag(bag, tmap: Mapping[str, str], route: Mapping[str, list], truth: se
         else:
             for h in route[name]:
                 h(m)
+
+
+def _feed_light(bag, tmap: Mapping[str, str], route: Mapping[str, list], truth: set[str],
+                out: dict[str, list], inputs: set[str]) -> None:
+    """:func:`_feed_bag` reading only the ``inputs`` and ``truth`` topics (estimator names;
+    the bag's renamed by ``tmap``), decoded by cdr's readers (rclpy where they do not apply)."""
+    from pifdi_estimators.ros.cdr import BAG_READERS, read_light
+    from rclpy.serialization import deserialize_message
+    from .bags import read_bag, ros_class
+    plan: dict[str, tuple] = {}     # bag topic -> (fast reader or None, rclpy class, handlers, truth list or None)
+    wanted = {t for t in _bag_names(bag, tmap) if tmap.get(t, t) in inputs or tmap.get(t, t) in truth}
+    slow = 0
+    for topic, msgtype, _, data in read_bag(bag, wanted):
+        step = plan.get(topic)
+        if step is None:
+            name = tmap.get(topic, topic)
+            step = plan[topic] = (BAG_READERS.get(msgtype), ros_class(msgtype), route.get(name, ()),
+                                  out[name[1:]] if name in truth else None)
+        read, cls, handlers, sink = step
+        m = read_light(read, data) if read is not None else None
+        if m is None:
+            slow += 1
+            m = deserialize_message(data, cls)
+        if sink is not None:
+            sink.append(m)
+        else:
+            for h in handlers:
+                h(m)
+    if slow:
+        log.info("in-process replay: %d messages decoded by rclpy (no fast reader for their type, or not "
+                 "little-endian CDR)", slow)
+
+
+def _bag_names(bag, tmap: Mapping[str, str]) -> set[str]:
+    """The bag topics that could be renamed to an estimator input or a truth topic: every
+    ``tmap`` source and the graph's own names (no second open of the bag to list them)."""
+    from .bags import GRAPH_TOPICS, INPUT_TYPES
+    return set(tmap) | set(GRAPH_TOPICS) | set(INPUT_TYPES)
 
 
 # ------------------------------------------------------------------ table
