@@ -73,7 +73,7 @@ def _same(fast, ref, path: str) -> int:
             pairs = list(zip(a, b)) if hasattr(b, "__len__") else [(a, b)]
             assert not hasattr(b, "__len__") or len(a) == len(b), where
             for x, y in pairs:
-                assert (math.isnan(x) and math.isnan(y)) or x == pytest.approx(y, abs=1e-9), (where, x, y)
+                assert x == y or abs(x - y) <= 1e-9 or (math.isnan(x) and math.isnan(y)), (where, x, y)
                 n += 1
     return n
 

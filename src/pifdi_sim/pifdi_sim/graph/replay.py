@@ -655,15 +655,10 @@ def _write_results(a, m: dict, text: str, mode: str, wall: float, lost) -> None:
 
 
 def _lock_stamps(bag, topic) -> list[int]:
-    """Header stamps [ns] of the bag's lockstep topic (the samples the graph must answer)."""
-    from rclpy.serialization import deserialize_message
-    from pifdi_estimators.ros.conversions import stamp_ns
-    from .bags import read_bag, ros_class
-    out, cls = [], None
-    for _, msgtype, _, data in read_bag(bag, [topic]):
-        cls = cls or ros_class(msgtype)
-        out.append(stamp_ns(deserialize_message(data, cls).header.stamp))
-    return out
+    """Header stamps [ns] of the bag's lockstep topic (the samples the graph must answer),
+    read from the CDR bytes (bags.cdr_stamp_ns: the header's stamp comes first)."""
+    from .bags import cdr_stamp_ns, read_bag
+    return [cdr_stamp_ns(data) for _, _, _, data in read_bag(bag, [topic])]
 
 
 def _report_lost(msgs, stamps) -> dict[str, list[float]]:
