@@ -6,7 +6,7 @@ For each bag it times, in this process:
 * reading the bag alone (every message's bytes, no decoding): the floor any replay pays;
 * the in-process replay (:func:`pifdi_sim.graph.replay.analyse_bag`: decode, pair the
   inputs as the nodes do, the three estimator stages per IMU sample) on its two paths: the
-  message path (``fast=False``: every message through rclpy's message objects) and the fast
+  message path (``fast=False``: the inputs and truth through rclpy's message objects) and the fast
   path (the default: the estimators' topics only, read from their CDR bytes);
 * on the fast path, the estimator core alone (the stages' ``step`` calls, timed around
   each call) per IMU sample, and the rest (reading, front end, outputs);
