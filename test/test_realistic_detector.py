@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from pifdi_estimators.airframe import build_airframe
-from pifdi_estimators.isolator.noise_threshold import NoiseThreshold, NoNoiseThreshold, make_noise_threshold
+from pifdi_estimators.isolator.noise_threshold import (NoiseThreshold, NormalisedThreshold, NoNoiseThreshold,
+                                                       make_noise_threshold, make_normalised_threshold)
 from pifdi_estimators.isolator.online_trim import NoOnlineTrim, OnlineTrim, make_online_trim
 from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
@@ -105,11 +106,46 @@ def test_the_noise_threshold_does_not_learn_a_fault():
     np.testing.assert_array_equal(nt.s2, before)
 
 
+def test_the_normalised_threshold_is_off_by_default(af):
+    cfg = _cfg()
+    assert isinstance(make_normalised_threshold(cfg.normalised_threshold, 2), NoNoiseThreshold)
+    assert isinstance(IsolatorStage(af, cfg, 2).normalised_threshold, NoNoiseThreshold)
+
+
+def test_the_normalised_threshold_is_the_mean_plus_k_sd_not_k_times_the_level():
+    """A statistic that sits at a level (0.05 N m, sd 0.005): k x rms puts the threshold at
+    k x the level, mu + k sd just above it."""
+    over = {"time_constant_s": 100.0, "sigmas": 5.0}
+    nt = NoiseThreshold(_cfg(**{f"noise_threshold.{k}": v for k, v in over.items()}).noise_threshold, 1)
+    nn = NormalisedThreshold(_cfg(**{f"normalised_threshold.{k}": v for k, v in over.items()}).normalised_threshold, 1)
+    s = 0.05 + np.random.default_rng(1).normal(0.0, 0.005, size=(4000, 1))
+    floor = np.full(1, 0.01)
+    for k in range(len(s)):
+        nt.learn(DT, s[k], np.zeros(1, dtype=bool), nt.at(floor), armed=False)
+        nn.learn(DT, s[k], np.zeros(1, dtype=bool), nn.at(floor), armed=False)
+    mu, sd = float(np.mean(s)), float(np.std(s))
+    assert nn.at(floor)[0] == pytest.approx(mu + 5.0 * sd, rel=0.03)     # 0.075 N m
+    assert nt.at(floor)[0] == pytest.approx(5.0 * np.sqrt(np.mean(s * s)), rel=0.03)   # 0.25 N m
+    assert nn.at(np.full(1, 0.2))[0] == 0.2                               # the floor still holds
+
+
+def test_the_normalised_threshold_does_not_learn_a_fault():
+    nn = NormalisedThreshold(_cfg(**{"normalised_threshold.sigmas": 5.0}).normalised_threshold, 2)
+    for _ in range(500):
+        nn.learn(DT, np.full(2, 0.01), np.zeros(2, dtype=bool), np.full(2, 0.1), armed=False)
+    before = nn.at(np.zeros(2)).copy()
+    for _ in range(500):                            # near the threshold, or declared: frozen
+        nn.learn(DT, np.full(2, 0.08), np.array([True, False]), np.full(2, 0.1), armed=True)
+    np.testing.assert_array_equal(nn.at(np.zeros(2)), before)
+
+
 def test_bad_values_are_refused_by_name():
     with pytest.raises(ParameterError, match="online_trim.freeze_fraction"):
         _cfg(**{"online_trim.freeze_fraction": 1.5})
     with pytest.raises(ParameterError, match="noise_threshold.time_constant_s"):
         _cfg(**{"noise_threshold.time_constant_s": 0.0})
+    with pytest.raises(ParameterError, match="normalised_threshold.freeze_fraction"):
+        _cfg(**{"normalised_threshold.freeze_fraction": -0.1})
 
 
 def _run(stage, d_total, t_end, fault_at=None, fault=None):

@@ -256,3 +256,14 @@
       # noise-scaled threshold: the rms learns only while the statistic is below this fraction of
       # the threshold in force (and nothing is detected) range [0, 1]
       freeze_fraction: 0.5
+    normalised_threshold:
+      # normalised threshold (isolator/noise_threshold.py): the threshold is raised to the
+      # detector statistic's online mean plus this many of its online standard deviations (0: off,
+      # the paper) range [0, inf)
+      sigmas: 0.0
+      # normalised threshold: time constant of the statistic's mean and mean square [s] range (0,
+      # inf)
+      time_constant_s: 2.0
+      # normalised threshold: the mean and mean square learn only while the statistic is below
+      # this fraction of the threshold in force (and nothing is detected) range [0, 1]
+      freeze_fraction: 0.5

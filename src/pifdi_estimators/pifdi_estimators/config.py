@@ -14,7 +14,7 @@ from .params import ParameterError
 from .schema import ESTIMATOR_SCHEMA, Section, make_section
 
 SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim", "airborne", "baseline",
-            "online_trim", "noise_threshold")
+            "online_trim", "noise_threshold", "normalised_threshold")
 
 
 @dataclass(frozen=True)
@@ -32,6 +32,7 @@ class FdiConfig:
     baseline: Section
     online_trim: Section
     noise_threshold: Section
+    normalised_threshold: Section
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any] | None = None) -> "FdiConfig":

@@ -434,9 +434,20 @@ NOISE_THRESHOLD = [
        "is below this fraction of the threshold in force (and nothing is detected)", min=0.0, max=1.0),
 ]
 
+NORMALISED_THRESHOLD = [
+    _f("normalised_threshold.sigmas", 0.0, "-", "normalised threshold (isolator/noise_threshold.py): the threshold "
+       "is raised to the detector statistic's online mean plus this many of its online standard deviations "
+       "(0: off, the paper)", min=0.0),
+    _f("normalised_threshold.time_constant_s", 2.0, "s", "normalised threshold: time constant of the statistic's "
+       "mean and mean square", min=0.0, min_open=True),
+    _f("normalised_threshold.freeze_fraction", 0.5, "-", "normalised threshold: the mean and mean square learn "
+       "only while the statistic is below this fraction of the threshold in force (and nothing is detected)",
+       min=0.0, max=1.0),
+]
+
 #: the estimators' parameters
 ESTIMATOR_SCHEMA = Schema([*AIRFRAME, *EDGE, *WIND_EKF, *DOB, *DETECTOR, *ISOLATION, *CALIBRATION, *TRIM, *AIRBORNE,
-                           *BASELINE, *ONLINE_TRIM, *NOISE_THRESHOLD],
+                           *BASELINE, *ONLINE_TRIM, *NOISE_THRESHOLD, *NORMALISED_THRESHOLD],
                           foreign_sections=FOREIGN_SECTIONS)
 
 #: why a parameter stays read-only on a running node, by section ("": the edge options);
@@ -454,6 +465,7 @@ READ_ONLY_REASONS = {
     "baseline": "the baseline's reference window is an offline setting",
     "online_trim": "the online trim is built at start-up",
     "noise_threshold": "the noise-scaled threshold is built at start-up",
+    "normalised_threshold": "the normalised threshold is built at start-up",
     "input_qos": "the subscriptions are created with their QoS at start-up",
     "thrust_curve": "the thrust curve of the motor commands is built at start-up",
     "input_limits": "the input plausibility limits are built at start-up",
@@ -476,7 +488,7 @@ LIVE_PARAMETERS = tuple(p.name for p in ESTIMATOR_SCHEMA if p.live)
 #: each node builds the whole FdiConfig, whose checks and stages read across sections
 #: (ros/parameters.py MODEL_SECTIONS)
 _MODEL_SECTIONS = ("airframe", "fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim",
-                   "airborne", "baseline", "online_trim", "noise_threshold")
+                   "airborne", "baseline", "online_trim", "noise_threshold", "normalised_threshold")
 NODE_SECTIONS = {node: _MODEL_SECTIONS for node in ("wind_ekf", "dob", "fault_isolator")}
 
 

@@ -43,6 +43,11 @@ class NoiseThreshold:
     def learn(self, dt_s: float, stat_n_m, detected, threshold_n_m, armed) -> None:
         """One update of s2 on the statistic (B,) [N m] where quiet (module docstring); the
         threshold ``threshold_n_m`` (B,) [N m] is thr' of this sample."""
+        quiet, alpha, s = self._weights(dt_s, stat_n_m, detected, threshold_n_m, armed)
+        self.s2 = np.where(quiet, alpha * self.s2 + (1.0 - alpha) * s * s, self.s2)
+
+    def _weights(self, dt_s, stat_n_m, detected, threshold_n_m, armed):
+        """(quiet (B,) bool, alpha (B,), stat (B,) [N m]) of this sample; counts the quiet samples."""
         quiet = ~np.asarray(detected, dtype=bool)
         if armed:
             quiet = quiet & (np.asarray(stat_n_m) < self.freeze_fraction * np.asarray(threshold_n_m))
@@ -51,9 +56,30 @@ class NoiseThreshold:
             a = self._alpha[dt_s] = float(np.exp(-dt_s / self.tau_s)) if dt_s > 0 else 1.0
         n = np.where(quiet, self.n + 1.0, self.n)
         alpha = np.minimum(a, 1.0 - 1.0 / np.maximum(n, 1.0))
-        s = np.asarray(stat_n_m, dtype=float)
-        self.s2 = np.where(quiet, alpha * self.s2 + (1.0 - alpha) * s * s, self.s2)
         self.n = n
+        return quiet, alpha, np.asarray(stat_n_m, dtype=float)
+
+
+class NormalisedThreshold(NoiseThreshold):
+    """The threshold ``normalised_threshold`` section: thr' = max(thr, mu + k sd), with mu and
+    sd the statistic's online mean and standard deviation (module docstring of
+    :func:`make_normalised_threshold`). State: ``s1`` (B,) [N m] the mean, ``s2`` (B,)
+    [N² m²] the mean square, ``n`` (B,) samples learnt."""
+
+    def __init__(self, normalised_threshold, batch_size: int):
+        super().__init__(normalised_threshold, batch_size)
+        self.s1 = np.zeros(self.B)
+
+    def at(self, threshold_n_m) -> np.ndarray:
+        """thr' = max(thr, mu + k sd) (B,) [N m] for the threshold ``thr`` (B,) [N m] in force."""
+        sd = np.sqrt(np.maximum(self.s2 - self.s1 * self.s1, 0.0))
+        return np.maximum(threshold_n_m, self.s1 + self.k * sd)
+
+    def learn(self, dt_s: float, stat_n_m, detected, threshold_n_m, armed) -> None:
+        """One update of the mean and the mean square where quiet (as :class:`NoiseThreshold`)."""
+        quiet, alpha, s = self._weights(dt_s, stat_n_m, detected, threshold_n_m, armed)
+        self.s1 = np.where(quiet, alpha * self.s1 + (1.0 - alpha) * s, self.s1)
+        self.s2 = np.where(quiet, alpha * self.s2 + (1.0 - alpha) * s * s, self.s2)
 
 
 class NoNoiseThreshold:
@@ -73,3 +99,24 @@ def make_noise_threshold(noise_threshold, batch_size: int) -> NoiseThreshold | N
     if noise_threshold.sigmas <= 0:
         return NoNoiseThreshold()
     return NoiseThreshold(noise_threshold, batch_size)
+
+
+def make_normalised_threshold(normalised_threshold, batch_size: int) -> NormalisedThreshold | NoNoiseThreshold:
+    r"""The threshold of the ``normalised_threshold`` section (``sigmas`` > 0), else absent.
+
+    ``k x rms`` counts the statistic's mean as noise: the norm of a zero-mean residual has a
+    mean of its own (about 0.9 of its rms for three equal Gaussian axes), and a residual
+    whose norm sits steadily at a level (what the trim left) gets a threshold k times that
+    level. This one centres the statistic on its own mean::
+
+        thr'  = max(thr, mu + k sd)                        k = normalised_threshold.sigmas [-]
+        mu   <- alpha mu + (1 - alpha) stat                 where quiet, as NoiseThreshold
+        s2   <- alpha s2 + (1 - alpha) stat^2               sd = sqrt(max(s2 - mu^2, 0))
+
+    (time constant ``normalised_threshold.time_constant_s``, frozen above
+    ``normalised_threshold.freeze_fraction`` thr' and after a detection). For three equal
+    Gaussian axes of std s, mu = 1.60 s and sd = 0.67 s: ``k x rms`` of noise_threshold with
+    k = 5 (8.7 s) is mu + 10.5 sd. Off (``sigmas`` 0, the default) it is absent."""
+    if normalised_threshold.sigmas <= 0:
+        return NoNoiseThreshold()
+    return NormalisedThreshold(normalised_threshold, batch_size)

@@ -8,6 +8,7 @@ One sample, body FRD, batch B, the components of this subpackage composed::
     S, i*    = eq. 6 on r_smooth                       (the motor latched at the detection)
     stat     = ||W d_fault|| vs thr                    threshold      (fixed or airspeed-scheduled)
     thr     <- max(thr, k sigma(stat))                 noise_threshold (online rms of stat, optional)
+    thr     <- max(thr, mu + k sd (stat))              normalised_threshold (online mean, std; optional)
     enabled  = armed and airborne and not blocked      airborne       (min_thrust_fraction > 0, optional),
                                                        saturation     (inhibit_on_saturation, optional)
     declared = debounce or CUSUM on stat / thr         detector       (detection.py)
@@ -34,7 +35,7 @@ from ..rotor import RotorLag
 from .airborne import make_airborne_gate
 from .clock import SampleClock
 from .complete_failure import COMPLETE_IDLE_FRACTION, CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
-from .noise_threshold import make_noise_threshold
+from .noise_threshold import make_noise_threshold, make_normalised_threshold
 from .online_trim import make_online_trim
 from .residual import make_smoother, make_trim, make_wind_moment
 from .saturation import CompleteSignatureExemption, SaturationGuard
@@ -68,7 +69,7 @@ class IsolatorStage:
     """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector (module docstring).
 
     Components (``None`` when their feature is off): ``trim`` (a null object when zero),
-    ``online_trim``, ``noise_threshold`` (null objects when off),
+    ``online_trim``, ``noise_threshold``, ``normalised_threshold`` (null objects when off),
     ``moment`` (online C_moment or the nominal one), ``smoother``, ``threshold``,
     ``airborne_gate``, ``saturation`` (with its ``exemption``),
     ``detector``, ``severity``, ``sign_test``, ``complete_test``, ``lead``, ``hold``.
@@ -93,6 +94,7 @@ class IsolatorStage:
         self.trim = make_trim(cfg.trim)
         self.online_trim = make_online_trim(cfg.online_trim, B)
         self.noise_threshold = make_noise_threshold(cfg.noise_threshold, B)
+        self.normalised_threshold = make_normalised_threshold(cfg.normalised_threshold, B)
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
         self.airborne_gate = make_airborne_gate(cfg.airborne, af.mass_kg * af.gravity_m_s2, B)
         self.smoother = make_smoother(cfg.isolation)
@@ -142,7 +144,7 @@ class IsolatorStage:
         best = isolate(scores)
         armed = (t - self.clock.t0) >= self._arm_time_s
         stat = norm if self._weights is None else _row_norm(d_fault * self._weights)
-        thr = self.noise_threshold.at(self.threshold.at(airspeed_m_s))
+        thr = self.normalised_threshold.at(self.noise_threshold.at(self.threshold.at(airspeed_m_s)))
         enabled, airborne = armed, True
         if self.airborne_gate is not None:                             # (raises without f_cmd_n)
             airborne = self.airborne_gate.step(t, f_cmd_n)
@@ -153,6 +155,7 @@ class IsolatorStage:
         self.moment.learn(self.online_trim.remove(d_total), self.detector.detected, stat, thr, armed, airborne)
         self.online_trim.learn(t, dt, d_raw, self.detector.detected, stat, thr, armed)
         self.noise_threshold.learn(dt, stat, self.detector.detected, thr, armed)
+        self.normalised_threshold.learn(dt, stat, self.detector.detected, thr, armed)
         det = self.detector.detected
         any_det = bool(det.any())
         motor, r_for_sev, f_for_sev = self._isolate(t, dt, det, any_det, new, best, d_fault, r_smooth, f_model,
