@@ -5,6 +5,7 @@ import pytest
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.isolator.noise_threshold import (NoiseThreshold, NormalisedThreshold, NoNoiseThreshold,
                                                        make_noise_threshold, make_normalised_threshold)
+from pifdi_estimators.isolator.whitened import WhitenedTest, make_whitened_test
 from pifdi_estimators.isolator.online_trim import NoOnlineTrim, OnlineTrim, make_online_trim
 from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
@@ -139,11 +140,52 @@ def test_the_normalised_threshold_does_not_learn_a_fault():
     np.testing.assert_array_equal(nn.at(np.zeros(2)), before)
 
 
+def _whitened(B=1, weights=(1.0, 1.0, 0.25), **over):
+    cfg = _cfg(**{f"whitened_test.{k}": v for k, v in {"sigmas": 5.0, **over}.items()})
+    return WhitenedTest(cfg.whitened_test, weights, B)
+
+
+def test_the_whitened_test_is_off_by_default_and_the_weighted_norm_at_its_floor(af):
+    assert make_whitened_test(_cfg().whitened_test, (1.0, 1.0, 1.0), 2) is None
+    assert IsolatorStage(af, _cfg(), 2).whitened is None
+    wt = _whitened(B=2)                             # nothing learnt: every axis at its floor
+    r = np.array([[0.03, -0.02, 0.08], [0.0, 0.01, 0.0]])
+    np.testing.assert_allclose(wt.statistic(r, np.full(2, 0.04)), np.linalg.norm(r * [1.0, 1.0, 0.25], axis=1))
+
+
+def test_the_whitened_test_divides_each_axis_by_its_own_noise():
+    """Yaw noise 0.1 N m, roll and pitch 0.005: the same 0.05 N m is 10 sigmas in roll and
+    half a sigma in yaw."""
+    wt = _whitened(time_constant_s=100.0)
+    rng = np.random.default_rng(2)
+    r = rng.normal(0.0, [0.005, 0.005, 0.1], size=(4000, 3))
+    thr = np.full(1, 0.001)                         # a floor far below the noise
+    for k in range(len(r)):
+        wt.learn(DT, r[k:k + 1], np.zeros(1), np.zeros(1, dtype=bool), thr, armed=False)
+    np.testing.assert_allclose(np.sqrt(wt.v[0]), np.sqrt(np.mean(r * r, axis=0)), rtol=0.03)
+    z_roll = wt.statistic(np.array([[0.05, 0.0, 0.0]]), thr)[0] * 5.0 / thr[0]
+    z_yaw = wt.statistic(np.array([[0.0, 0.0, 0.05]]), thr)[0] * 5.0 / thr[0]
+    assert z_roll == pytest.approx(10.0, rel=0.05) and z_yaw == pytest.approx(0.5, rel=0.05)
+
+
+def test_the_whitened_test_does_not_learn_a_fault():
+    wt = _whitened(B=2)
+    r = np.full((2, 3), 0.01)
+    for _ in range(500):
+        wt.learn(DT, r, np.zeros(2), np.zeros(2, dtype=bool), np.full(2, 0.1), armed=False)
+    before = wt.v.copy()
+    for _ in range(500):                            # near the threshold, or declared: frozen
+        wt.learn(DT, 8 * r, np.full(2, 0.08), np.array([True, False]), np.full(2, 0.1), armed=True)
+    np.testing.assert_array_equal(wt.v, before)
+
+
 def test_bad_values_are_refused_by_name():
     with pytest.raises(ParameterError, match="online_trim.freeze_fraction"):
         _cfg(**{"online_trim.freeze_fraction": 1.5})
     with pytest.raises(ParameterError, match="noise_threshold.time_constant_s"):
         _cfg(**{"noise_threshold.time_constant_s": 0.0})
+    with pytest.raises(ParameterError, match="whitened_test.sigmas"):
+        _cfg(**{"whitened_test.sigmas": -1.0})
     with pytest.raises(ParameterError, match="normalised_threshold.freeze_fraction"):
         _cfg(**{"normalised_threshold.freeze_fraction": -0.1})
 

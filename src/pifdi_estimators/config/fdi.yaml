@@ -267,3 +267,13 @@
       # normalised threshold: the mean and mean square learn only while the statistic is below
       # this fraction of the threshold in force (and nothing is detected) range [0, 1]
       freeze_fraction: 0.5
+    whitened_test:
+      # whitened test (isolator/whitened.py): declare when the residual, each axis divided by its
+      # online rms (floored at threshold / (sigmas w_a)), has a norm above this many (0: off, the
+      # paper) range [0, inf)
+      sigmas: 0.0
+      # whitened test: time constant of the per-axis mean square [s] range (0, inf)
+      time_constant_s: 2.0
+      # whitened test: the per-axis mean square learns only while the statistic is below this
+      # fraction of the threshold (and nothing is detected) range [0, 1]
+      freeze_fraction: 0.5

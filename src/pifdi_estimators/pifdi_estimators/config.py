@@ -14,7 +14,7 @@ from .params import ParameterError
 from .schema import ESTIMATOR_SCHEMA, Section, make_section
 
 SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim", "airborne", "baseline",
-            "online_trim", "noise_threshold", "normalised_threshold")
+            "online_trim", "noise_threshold", "normalised_threshold", "whitened_test")
 
 
 @dataclass(frozen=True)
@@ -33,6 +33,7 @@ class FdiConfig:
     online_trim: Section
     noise_threshold: Section
     normalised_threshold: Section
+    whitened_test: Section
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any] | None = None) -> "FdiConfig":

@@ -445,9 +445,20 @@ NORMALISED_THRESHOLD = [
        min=0.0, max=1.0),
 ]
 
+WHITENED_TEST = [
+    _f("whitened_test.sigmas", 0.0, "-", "whitened test (isolator/whitened.py): declare when the residual, each axis "
+       "divided by its online rms (floored at threshold / (sigmas w_a)), has a norm above this many (0: off, the "
+       "paper)", min=0.0),
+    _f("whitened_test.time_constant_s", 2.0, "s", "whitened test: time constant of the per-axis mean square",
+       min=0.0, min_open=True),
+    _f("whitened_test.freeze_fraction", 0.5, "-", "whitened test: the per-axis mean square learns only while the "
+       "statistic is below this fraction of the threshold (and nothing is detected)", min=0.0, max=1.0),
+]
+
 #: the estimators' parameters
 ESTIMATOR_SCHEMA = Schema([*AIRFRAME, *EDGE, *WIND_EKF, *DOB, *DETECTOR, *ISOLATION, *CALIBRATION, *TRIM, *AIRBORNE,
-                           *BASELINE, *ONLINE_TRIM, *NOISE_THRESHOLD, *NORMALISED_THRESHOLD],
+                           *BASELINE, *ONLINE_TRIM, *NOISE_THRESHOLD, *NORMALISED_THRESHOLD,
+                           *WHITENED_TEST],
                           foreign_sections=FOREIGN_SECTIONS)
 
 #: why a parameter stays read-only on a running node, by section ("": the edge options);
@@ -466,6 +477,7 @@ READ_ONLY_REASONS = {
     "online_trim": "the online trim is built at start-up",
     "noise_threshold": "the noise-scaled threshold is built at start-up",
     "normalised_threshold": "the normalised threshold is built at start-up",
+    "whitened_test": "the whitened test is built at start-up",
     "input_qos": "the subscriptions are created with their QoS at start-up",
     "thrust_curve": "the thrust curve of the motor commands is built at start-up",
     "input_limits": "the input plausibility limits are built at start-up",
@@ -488,7 +500,8 @@ LIVE_PARAMETERS = tuple(p.name for p in ESTIMATOR_SCHEMA if p.live)
 #: each node builds the whole FdiConfig, whose checks and stages read across sections
 #: (ros/parameters.py MODEL_SECTIONS)
 _MODEL_SECTIONS = ("airframe", "fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim",
-                   "airborne", "baseline", "online_trim", "noise_threshold", "normalised_threshold")
+                   "airborne", "baseline", "online_trim", "noise_threshold", "normalised_threshold",
+                   "whitened_test")
 NODE_SECTIONS = {node: _MODEL_SECTIONS for node in ("wind_ekf", "dob", "fault_isolator")}
 
 

@@ -9,6 +9,7 @@ One sample, body FRD, batch B, the components of this subpackage composed::
     stat     = ||W d_fault|| vs thr                    threshold      (fixed or airspeed-scheduled)
     thr     <- max(thr, k sigma(stat))                 noise_threshold (online rms of stat, optional)
     thr     <- max(thr, mu + k sd (stat))              normalised_threshold (online mean, std; optional)
+    stat    <- (thr / k) ||d_fault / sigma_axis||      whitened_test (per-axis online rms; optional)
     enabled  = armed and airborne and not blocked      airborne       (min_thrust_fraction > 0, optional),
                                                        saturation     (inhibit_on_saturation, optional)
     declared = debounce or CUSUM on stat / thr         detector       (detection.py)
@@ -42,6 +43,7 @@ from .saturation import CompleteSignatureExemption, SaturationGuard
 from .severity import SettledSeverity, loss_size_of
 from .sign_test import SignTest, corrected_deficit
 from .threshold import make_threshold
+from .whitened import make_whitened_test
 
 
 @dataclass
@@ -69,7 +71,7 @@ class IsolatorStage:
     """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector (module docstring).
 
     Components (``None`` when their feature is off): ``trim`` (a null object when zero),
-    ``online_trim``, ``noise_threshold``, ``normalised_threshold`` (null objects when off),
+    ``online_trim``, ``noise_threshold``, ``normalised_threshold`` (null objects when off), ``whitened``,
     ``moment`` (online C_moment or the nominal one), ``smoother``, ``threshold``,
     ``airborne_gate``, ``saturation`` (with its ``exemption``),
     ``detector``, ``severity``, ``sign_test``, ``complete_test``, ``lead``, ``hold``.
@@ -95,6 +97,7 @@ class IsolatorStage:
         self.online_trim = make_online_trim(cfg.online_trim, B)
         self.noise_threshold = make_noise_threshold(cfg.noise_threshold, B)
         self.normalised_threshold = make_normalised_threshold(cfg.normalised_threshold, B)
+        self.whitened = make_whitened_test(cfg.whitened_test, cfg.detector.axis_weights, B)
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
         self.airborne_gate = make_airborne_gate(cfg.airborne, af.mass_kg * af.gravity_m_s2, B)
         self.smoother = make_smoother(cfg.isolation)
@@ -145,6 +148,8 @@ class IsolatorStage:
         armed = (t - self.clock.t0) >= self._arm_time_s
         stat = norm if self._weights is None else _row_norm(d_fault * self._weights)
         thr = self.normalised_threshold.at(self.noise_threshold.at(self.threshold.at(airspeed_m_s)))
+        if self.whitened is not None:
+            stat = self.whitened.statistic(d_fault, thr)
         enabled, airborne = armed, True
         if self.airborne_gate is not None:                             # (raises without f_cmd_n)
             airborne = self.airborne_gate.step(t, f_cmd_n)
@@ -156,6 +161,8 @@ class IsolatorStage:
         self.online_trim.learn(t, dt, d_raw, self.detector.detected, stat, thr, armed)
         self.noise_threshold.learn(dt, stat, self.detector.detected, thr, armed)
         self.normalised_threshold.learn(dt, stat, self.detector.detected, thr, armed)
+        if self.whitened is not None:
+            self.whitened.learn(dt, d_fault, stat, self.detector.detected, thr, armed)
         det = self.detector.detected
         any_det = bool(det.any())
         motor, r_for_sev, f_for_sev = self._isolate(t, dt, det, any_det, new, best, d_fault, r_smooth, f_model,

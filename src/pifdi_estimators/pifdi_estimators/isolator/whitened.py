@@ -1,0 +1,67 @@
+r"""The whitened test (``whitened_test.sigmas`` > 0): each axis of the residual in units of its own noise.
+
+The detector's statistic ``||W r||`` adds roll, pitch and yaw with fixed weights; a vehicle
+whose noise is in one axis (yaw through a drag error, roll through vibration) has its
+threshold set by that axis and loses sensitivity in the others. Per vehicle, body FRD, with
+``r = d_fault`` (after the online trim), the threshold ``thr`` (B,) [N m] in force and the
+weights ``w_a`` of ``detector.axis_weights``::
+
+    v_a     <- alpha v_a + (1 - alpha) r_a^2           where quiet (as noise_threshold)
+    sigma_a  = max(sqrt(v_a), thr / (k w_a))            the floor: the calibrated threshold
+    z        = sqrt(sum_a r_a^2 / sigma_a^2)            ~ chi(3) for Gaussian noise [-]
+    stat'    = z thr / k                                what the detector compares with thr [N m]
+
+``k = whitened_test.sigmas``, ``alpha`` from ``whitened_test.time_constant_s`` (a
+growing-window mean at the start), quiet = not detected and ``stat' < freeze_fraction thr``
+(or not armed). ``stat' > thr`` is ``z > k``, a chi-square test of the whitened residual;
+with every axis at its floor ``stat' = ||W r||`` (the test of today). Everything downstream
+(debounce, CUSUM on stat / thr, the freezes, the saturation guard) sees ``stat'``. An axis
+of weight 0 is left out. Off (``sigmas`` 0, the default) it is absent (None: the statistic
+as it comes).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class WhitenedTest:
+    """The statistic of the module docstring, batch B. State: ``v`` (B,3) [N² m²] the
+    per-axis mean square, ``n`` (B,) samples learnt."""
+
+    def __init__(self, whitened_test, axis_weights, batch_size: int):
+        self.k = float(whitened_test.sigmas)
+        self.tau_s = float(whitened_test.time_constant_s)
+        self.freeze_fraction = float(whitened_test.freeze_fraction)
+        w = np.asarray(axis_weights, dtype=float)
+        self._inv_w = np.where(w > 0, 1.0 / np.where(w > 0, w, 1.0), np.inf)   # 1 / w_a (inf: left out)
+        self.B = int(batch_size)
+        self.v = np.zeros((self.B, 3))
+        self.n = np.zeros(self.B)
+        self._alpha: dict[float, float] = {}
+
+    def statistic(self, d_fault_n_m, threshold_n_m) -> np.ndarray:
+        """stat' (B,) [N m] of the residual (B,3) [N m] against the threshold (B,) [N m]."""
+        thr = np.asarray(threshold_n_m, dtype=float)
+        sigma = np.maximum(np.sqrt(self.v), (thr / self.k)[:, None] * self._inv_w)
+        z = np.sqrt(np.sum((d_fault_n_m / sigma) ** 2, axis=1))
+        return z * thr / self.k
+
+    def learn(self, dt_s: float, d_fault_n_m, stat_n_m, detected, threshold_n_m, armed) -> None:
+        """One update of v on the residual (B,3) [N m] where quiet (module docstring)."""
+        quiet = ~np.asarray(detected, dtype=bool)
+        if armed:
+            quiet = quiet & (np.asarray(stat_n_m) < self.freeze_fraction * np.asarray(threshold_n_m))
+        a = self._alpha.get(dt_s)
+        if a is None:
+            a = self._alpha[dt_s] = float(np.exp(-dt_s / self.tau_s)) if dt_s > 0 else 1.0
+        self.n = np.where(quiet, self.n + 1.0, self.n)
+        alpha = np.minimum(a, 1.0 - 1.0 / np.maximum(self.n, 1.0))[:, None]
+        r = np.asarray(d_fault_n_m, dtype=float)
+        self.v = np.where(quiet[:, None], alpha * self.v + (1.0 - alpha) * r * r, self.v)
+
+
+def make_whitened_test(whitened_test, axis_weights, batch_size: int) -> WhitenedTest | None:
+    """The whitened test of the ``whitened_test`` section, or None when ``sigmas`` is 0."""
+    if whitened_test.sigmas <= 0:
+        return None
+    return WhitenedTest(whitened_test, axis_weights, batch_size)
