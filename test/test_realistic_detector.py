@@ -5,6 +5,7 @@ import pytest
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.isolator.noise_threshold import (NoiseThreshold, NormalisedThreshold, NoNoiseThreshold,
                                                        make_noise_threshold, make_normalised_threshold)
+from pifdi_estimators.isolator.residual import make_statistic_filter
 from pifdi_estimators.isolator.whitened import WhitenedTest, make_whitened_test
 from pifdi_estimators.isolator.online_trim import NoOnlineTrim, OnlineTrim, make_online_trim
 from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
@@ -179,11 +180,39 @@ def test_the_whitened_test_does_not_learn_a_fault():
     np.testing.assert_array_equal(wt.v, before)
 
 
+def _noisy_stats(stage, d, fault_at=1.5, fault=0.0):
+    """The detector statistics of a stage fed the DOB outputs ``d`` (n,1,3) [N m], no wind,
+    with ``fault`` [N m of roll] added from ``fault_at`` [s]."""
+    out = []
+    for k in range(len(d)):
+        t = k * DT
+        dk = d[k] + (np.array([[fault, 0.0, 0.0]]) if t >= fault_at else 0.0)
+        out.append(stage.step(t, dk, np.zeros((1, 3)), np.full((1, 6), 2.5), np.zeros(1), np.zeros(1)).statistic_n_m[0])
+    return np.array(out)
+
+
+def test_the_statistic_filter_averages_the_noise_out_and_keeps_a_step(af):
+    assert make_statistic_filter(_cfg().statistic_filter) is None
+    assert IsolatorStage(af, _cfg(), 1).statistic_filter is None
+    d = np.random.default_rng(3).normal(0.0, 0.03, size=(1000, 1, 3))      # white, 0.03 N m per axis
+    over = {"detector.threshold_n_m": 10.0}                                # never declared
+    raw = _noisy_stats(IsolatorStage(af, _cfg(**over), 1), d, fault=0.1)
+    filt = _noisy_stats(IsolatorStage(af, _cfg(**over, **{"statistic_filter.time_constant_s": 0.05}), 1), d,
+                        fault=0.1)
+    quiet, step = slice(250, 750), slice(850, 1000)                         # 0.5-1.5 s, 1.7-2 s
+    assert np.sqrt(np.mean(filt[quiet] ** 2)) < 0.3 * np.sqrt(np.mean(raw[quiet] ** 2))
+    assert np.mean(filt[step]) == pytest.approx(0.1, abs=0.01)              # the 0.1 N m step stays
+    assert np.min(filt[step]) > 3 * np.max(filt[quiet])                     # and stands out of the noise
+    assert np.min(raw[step]) < np.max(raw[quiet])                           # which the raw statistic's does not
+
+
 def test_bad_values_are_refused_by_name():
     with pytest.raises(ParameterError, match="online_trim.freeze_fraction"):
         _cfg(**{"online_trim.freeze_fraction": 1.5})
     with pytest.raises(ParameterError, match="noise_threshold.time_constant_s"):
         _cfg(**{"noise_threshold.time_constant_s": 0.0})
+    with pytest.raises(ParameterError, match="statistic_filter.time_constant_s"):
+        _cfg(**{"statistic_filter.time_constant_s": -0.1})
     with pytest.raises(ParameterError, match="whitened_test.sigmas"):
         _cfg(**{"whitened_test.sigmas": -1.0})
     with pytest.raises(ParameterError, match="normalised_threshold.freeze_fraction"):

@@ -14,7 +14,8 @@ from .params import ParameterError
 from .schema import ESTIMATOR_SCHEMA, Section, make_section
 
 SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim", "airborne", "baseline",
-            "online_trim", "noise_threshold", "normalised_threshold", "whitened_test")
+            "online_trim", "noise_threshold", "normalised_threshold", "whitened_test",
+            "statistic_filter")
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,7 @@ class FdiConfig:
     noise_threshold: Section
     normalised_threshold: Section
     whitened_test: Section
+    statistic_filter: Section
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any] | None = None) -> "FdiConfig":

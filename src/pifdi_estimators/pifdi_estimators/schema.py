@@ -455,10 +455,15 @@ WHITENED_TEST = [
        "statistic is below this fraction of the threshold (and nothing is detected)", min=0.0, max=1.0),
 ]
 
+STATISTIC_FILTER = [
+    _f("statistic_filter.time_constant_s", 0.0, "s", "the detector's own low-pass of the residual vector before "
+       "its norm (isolator/residual.py make_statistic_filter; 0: off, the paper's raw residual)", min=0.0),
+]
+
 #: the estimators' parameters
 ESTIMATOR_SCHEMA = Schema([*AIRFRAME, *EDGE, *WIND_EKF, *DOB, *DETECTOR, *ISOLATION, *CALIBRATION, *TRIM, *AIRBORNE,
                            *BASELINE, *ONLINE_TRIM, *NOISE_THRESHOLD, *NORMALISED_THRESHOLD,
-                           *WHITENED_TEST],
+                           *WHITENED_TEST, *STATISTIC_FILTER],
                           foreign_sections=FOREIGN_SECTIONS)
 
 #: why a parameter stays read-only on a running node, by section ("": the edge options);
@@ -478,6 +483,7 @@ READ_ONLY_REASONS = {
     "noise_threshold": "the noise-scaled threshold is built at start-up",
     "normalised_threshold": "the normalised threshold is built at start-up",
     "whitened_test": "the whitened test is built at start-up",
+    "statistic_filter": "the detector's low-pass is built at start-up",
     "input_qos": "the subscriptions are created with their QoS at start-up",
     "thrust_curve": "the thrust curve of the motor commands is built at start-up",
     "input_limits": "the input plausibility limits are built at start-up",
@@ -501,7 +507,7 @@ LIVE_PARAMETERS = tuple(p.name for p in ESTIMATOR_SCHEMA if p.live)
 #: (ros/parameters.py MODEL_SECTIONS)
 _MODEL_SECTIONS = ("airframe", "fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim",
                    "airborne", "baseline", "online_trim", "noise_threshold", "normalised_threshold",
-                   "whitened_test")
+                   "whitened_test", "statistic_filter")
 NODE_SECTIONS = {node: _MODEL_SECTIONS for node in ("wind_ekf", "dob", "fault_isolator")}
 
 

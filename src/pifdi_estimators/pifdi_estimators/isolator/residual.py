@@ -182,3 +182,21 @@ class Unsmoothed:
 def make_smoother(isolation):
     """The residual low-pass of the ``isolation`` section (``smoothing_s``)."""
     return ExponentialSmoother(isolation.smoothing_s) if isolation.smoothing_s > 0 else Unsmoothed()
+
+
+def make_statistic_filter(statistic_filter) -> ExponentialSmoother | None:
+    r"""The detector's own low-pass of d_fault (``statistic_filter.time_constant_s`` > 0), else None.
+
+    The detector statistic ``||W d_fault||`` of the raw residual carries its full noise (IMU
+    noise through the DOB's inverse model has the DOB's bandwidth, 1 / dob.tau_s). A thrust
+    fault is a step, which a low-pass keeps while it averages the noise out; the *vector* is
+    filtered, before the norm, so zero-mean noise cancels instead of adding its norm::
+
+        r_det = low-pass(d_fault, statistic_filter.time_constant_s)
+        stat  = ||W r_det||
+
+    (an :class:`ExponentialSmoother`; the noise-scaled thresholds, the freezes and the CUSUM
+    see this statistic). The step reaches 1 - 1/e of its size one time constant later: the
+    price is latency. Isolation and severity keep their own residuals."""
+    tau = statistic_filter.time_constant_s
+    return ExponentialSmoother(tau) if tau > 0 else None

@@ -6,7 +6,8 @@ One sample, body FRD, batch B, the components of this subpackage composed::
     d_fault <- d_fault - b                             online_trim    (baseline learnt while quiet, optional)
     r_smooth = low-pass(d_fault, smoothing_s)          residual
     S, i*    = eq. 6 on r_smooth                       (the motor latched at the detection)
-    stat     = ||W d_fault|| vs thr                    threshold      (fixed or airspeed-scheduled)
+    r_det    = low-pass(d_fault) or d_fault            statistic_filter (the detector's low-pass, optional)
+    stat     = ||W r_det|| vs thr                      threshold      (fixed or airspeed-scheduled)
     thr     <- max(thr, k sigma(stat))                 noise_threshold (online rms of stat, optional)
     thr     <- max(thr, mu + k sd (stat))              normalised_threshold (online mean, std; optional)
     stat    <- (thr / k) ||d_fault / sigma_axis||      whitened_test (per-axis online rms; optional)
@@ -38,7 +39,7 @@ from .clock import SampleClock
 from .complete_failure import COMPLETE_IDLE_FRACTION, CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
 from .noise_threshold import make_noise_threshold, make_normalised_threshold
 from .online_trim import make_online_trim
-from .residual import make_smoother, make_trim, make_wind_moment
+from .residual import make_smoother, make_statistic_filter, make_trim, make_wind_moment
 from .saturation import CompleteSignatureExemption, SaturationGuard
 from .severity import SettledSeverity, loss_size_of
 from .sign_test import SignTest, corrected_deficit
@@ -72,6 +73,7 @@ class IsolatorStage:
 
     Components (``None`` when their feature is off): ``trim`` (a null object when zero),
     ``online_trim``, ``noise_threshold``, ``normalised_threshold`` (null objects when off), ``whitened``,
+    ``statistic_filter``,
     ``moment`` (online C_moment or the nominal one), ``smoother``, ``threshold``,
     ``airborne_gate``, ``saturation`` (with its ``exemption``),
     ``detector``, ``severity``, ``sign_test``, ``complete_test``, ``lead``, ``hold``.
@@ -101,6 +103,7 @@ class IsolatorStage:
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
         self.airborne_gate = make_airborne_gate(cfg.airborne, af.mass_kg * af.gravity_m_s2, B)
         self.smoother = make_smoother(cfg.isolation)
+        self.statistic_filter = make_statistic_filter(cfg.statistic_filter)
         self._isolation = iso = MixerIsolation(af.mixer, self._iso_weights)
         self._loss_size = loss_size_of(iso, COMPLETE_IDLE_FRACTION * af.hover_thrust_n)
         self.complete_test = CompleteFailureTest(cfg.isolation)
@@ -146,10 +149,14 @@ class IsolatorStage:
         scores = self._isolation.scores(r_smooth)                      # eq. (6)
         best = isolate(scores)
         armed = (t - self.clock.t0) >= self._arm_time_s
-        stat = norm if self._weights is None else _row_norm(d_fault * self._weights)
+        r_det = d_fault if self.statistic_filter is None else self.statistic_filter.step(dt, d_fault)
+        if self._weights is not None:
+            stat = _row_norm(r_det * self._weights)
+        else:
+            stat = norm if self.statistic_filter is None else _row_norm(r_det)
         thr = self.normalised_threshold.at(self.noise_threshold.at(self.threshold.at(airspeed_m_s)))
         if self.whitened is not None:
-            stat = self.whitened.statistic(d_fault, thr)
+            stat = self.whitened.statistic(r_det, thr)
         enabled, airborne = armed, True
         if self.airborne_gate is not None:                             # (raises without f_cmd_n)
             airborne = self.airborne_gate.step(t, f_cmd_n)
@@ -162,7 +169,7 @@ class IsolatorStage:
         self.noise_threshold.learn(dt, stat, self.detector.detected, thr, armed)
         self.normalised_threshold.learn(dt, stat, self.detector.detected, thr, armed)
         if self.whitened is not None:
-            self.whitened.learn(dt, d_fault, stat, self.detector.detected, thr, armed)
+            self.whitened.learn(dt, r_det, stat, self.detector.detected, thr, armed)
         det = self.detector.detected
         any_det = bool(det.any())
         motor, r_for_sev, f_for_sev = self._isolate(t, dt, det, any_det, new, best, d_fault, r_smooth, f_model,
