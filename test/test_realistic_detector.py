@@ -180,15 +180,20 @@ def test_the_whitened_test_does_not_learn_a_fault():
     np.testing.assert_array_equal(wt.v, before)
 
 
-def _noisy_stats(stage, d, fault_at=1.5, fault=0.0):
-    """The detector statistics of a stage fed the DOB outputs ``d`` (n,1,3) [N m], no wind,
-    with ``fault`` [N m of roll] added from ``fault_at`` [s]."""
+def _feed(stage, d, fault_at=1.5, fault=0.0):
+    """The outputs of a stage fed the DOB outputs ``d`` (n,1,3) [N m], no wind, with
+    ``fault`` [N m of roll] added from ``fault_at`` [s]."""
     out = []
     for k in range(len(d)):
         t = k * DT
         dk = d[k] + (np.array([[fault, 0.0, 0.0]]) if t >= fault_at else 0.0)
-        out.append(stage.step(t, dk, np.zeros((1, 3)), np.full((1, 6), 2.5), np.zeros(1), np.zeros(1)).statistic_n_m[0])
-    return np.array(out)
+        out.append(stage.step(t, dk, np.zeros((1, 3)), np.full((1, 6), 2.5), np.zeros(1), np.zeros(1)))
+    return out
+
+
+def _noisy_stats(stage, d, fault_at=1.5, fault=0.0):
+    """The detector statistics of :func:`_feed`."""
+    return np.array([o.statistic_n_m[0] for o in _feed(stage, d, fault_at, fault)])
 
 
 def test_the_statistic_filter_averages_the_noise_out_and_keeps_a_step(af):
@@ -241,3 +246,20 @@ def test_the_realistic_preset_ignores_a_trim_the_robust_one_declares_and_detects
     loss = np.array([[0.2, 0.0, 0.0]])              # an abrupt 0.2 N m of roll at 4.5 s
     det_t = _run(IsolatorStage(af, realistic, 1), cog, 6.0, fault_at=4.5, fault=loss)
     assert det_t is not None and 4.5 <= det_t < 4.6
+
+
+def test_the_whitened_preset_detects_a_roll_step_that_yaw_noise_hides_from_the_rms_threshold(af):
+    """Yaw noise 0.1 N m (0.025 after its 0.25 weight), roll and pitch 0.005 N m, on a CoG
+    trim; a 0.08 N m roll step at 4 s. 5 x the weighted norm's rms (0.13 N m) is above the
+    step; the whitened test sees it in roll's own units (about 15 sigmas)."""
+    rms_cfg, white_cfg = _cfg([PRESET]), _cfg([config_dir() / "presets" / "realistic_whitened.yaml"])
+    assert white_cfg.noise_threshold.sigmas == 0 and white_cfg.whitened_test.sigmas > 0
+    n = int(4.3 / DT)
+    d = np.array([[0.12, -0.05, 0.01]]) + np.random.default_rng(4).normal(0.0, [0.005, 0.005, 0.1], size=(n, 1, 3))
+    det = {}
+    for name, cfg in (("rms", rms_cfg), ("whitened", white_cfg)):
+        out = _feed(IsolatorStage(af, cfg, 1), d, fault_at=4.0, fault=0.08)
+        times = [o.t_s for o in out if o.new_detection[0]]
+        det[name] = times[0] if times else None
+    assert det["rms"] is None
+    assert det["whitened"] is not None and 4.0 <= det["whitened"] < 4.05     # not before the step: no false alarm
