@@ -154,6 +154,13 @@ def test_the_whitened_test_is_off_by_default_and_the_weighted_norm_at_its_floor(
     np.testing.assert_allclose(wt.statistic(r, np.full(2, 0.04)), np.linalg.norm(r * [1.0, 1.0, 0.25], axis=1))
 
 
+def test_a_live_change_of_the_axis_weights_reaches_the_whitened_floor(af):
+    stage = IsolatorStage(af, _cfg(**{"whitened_test.sigmas": 5.0}), 1)
+    stage.tune(axis_weights=[1.0, 1.0, 0.5])
+    r = np.array([[0.0, 0.0, 0.08]])
+    assert stage.whitened.statistic(r, np.full(1, 0.04))[0] == pytest.approx(0.04)   # ||W r|| at the floor
+
+
 def test_the_whitened_test_divides_each_axis_by_its_own_noise():
     """Yaw noise 0.1 N m, roll and pitch 0.005: the same 0.05 N m is 10 sigmas in roll and
     half a sigma in yaw."""

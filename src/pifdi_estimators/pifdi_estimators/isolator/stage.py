@@ -261,6 +261,8 @@ class IsolatorStage:
             self.lead.debounce_samples = cfg.detector.debounce_samples
         w = np.asarray(cfg.detector.axis_weights, dtype=float)
         self._weights = None if np.all(w == 1.0) else w
+        if self.whitened is not None:
+            self.whitened.set_weights(w)
 
     # ------------------------------------------------------------------ queries
     def counts_for_calibration(self, t_s: float) -> np.ndarray:

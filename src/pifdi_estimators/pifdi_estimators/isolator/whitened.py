@@ -32,12 +32,16 @@ class WhitenedTest:
         self.k = float(whitened_test.sigmas)
         self.tau_s = float(whitened_test.time_constant_s)
         self.freeze_fraction = float(whitened_test.freeze_fraction)
-        w = np.asarray(axis_weights, dtype=float)
-        self._inv_w = np.where(w > 0, 1.0 / np.where(w > 0, w, 1.0), np.inf)   # 1 / w_a (inf: left out)
+        self.set_weights(axis_weights)
         self.B = int(batch_size)
         self.v = np.zeros((self.B, 3))
         self.n = np.zeros(self.B)
         self._alpha: dict[float, float] = {}
+
+    def set_weights(self, axis_weights) -> None:
+        """The detector's axis weights w_a (3,) [-] of the floor (a live ``detector.axis_weights``)."""
+        w = np.asarray(axis_weights, dtype=float)
+        self._inv_w = np.where(w > 0, 1.0 / np.where(w > 0, w, 1.0), np.inf)   # 1 / w_a (inf: left out)
 
     def statistic(self, d_fault_n_m, threshold_n_m) -> np.ndarray:
         """stat' (B,) [N m] of the residual (B,3) [N m] against the threshold (B,) [N m]."""
