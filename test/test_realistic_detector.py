@@ -6,7 +6,7 @@ from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.isolator.noise_threshold import (NoiseThreshold, NormalisedThreshold, NoNoiseThreshold,
                                                        make_noise_threshold, make_normalised_threshold)
 from pifdi_estimators.isolator.residual import make_statistic_filter
-from pifdi_estimators.isolator.whitened import WhitenedTest, make_whitened_test
+from pifdi_estimators.isolator.whitened import FullCovarianceTest, WhitenedTest, make_whitened_test
 from pifdi_estimators.isolator.online_trim import NoOnlineTrim, OnlineTrim, make_online_trim
 from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
@@ -143,7 +143,7 @@ def test_the_normalised_threshold_does_not_learn_a_fault():
 
 def _whitened(B=1, weights=(1.0, 1.0, 0.25), **over):
     cfg = _cfg(**{f"whitened_test.{k}": v for k, v in {"sigmas": 5.0, **over}.items()})
-    return WhitenedTest(cfg.whitened_test, weights, B)
+    return make_whitened_test(cfg.whitened_test, weights, B)
 
 
 def test_the_whitened_test_is_off_by_default_and_the_weighted_norm_at_its_floor(af):
@@ -174,6 +174,25 @@ def test_the_whitened_test_divides_each_axis_by_its_own_noise():
     z_roll = wt.statistic(np.array([[0.05, 0.0, 0.0]]), thr)[0] * 5.0 / thr[0]
     z_yaw = wt.statistic(np.array([[0.0, 0.0, 0.05]]), thr)[0] * 5.0 / thr[0]
     assert z_roll == pytest.approx(10.0, rel=0.05) and z_yaw == pytest.approx(0.5, rel=0.05)
+
+
+def test_the_full_covariance_test_sees_a_step_across_correlated_noise():
+    """Roll and pitch noise that moves together (0.05 N m): a 0.02 N m step along roll = -pitch
+    is half a sigma per axis and about 20 sigmas across the correlation."""
+    full, diag = _whitened(full_covariance=True, time_constant_s=100.0), _whitened(time_constant_s=100.0)
+    assert isinstance(full, FullCovarianceTest) and type(diag) is WhitenedTest
+    rng = np.random.default_rng(5)
+    common = rng.normal(0.0, 0.05, size=(4000, 1))
+    r = np.hstack([common, common, np.zeros_like(common)]) + rng.normal(0.0, 0.001, size=(4000, 3))
+    thr = np.full(1, 0.001)
+    for k in range(len(r)):
+        for wt in (full, diag):
+            wt.learn(DT, r[k:k + 1], np.zeros(1), np.zeros(1, dtype=bool), thr, armed=False)
+    step = np.array([[0.02, -0.02, 0.0]])
+    z_full, z_diag = (wt.statistic(step, thr)[0] * 5.0 / thr[0] for wt in (full, diag))
+    assert z_diag < 1.0 and z_full > 15.0
+    fresh = _whitened(full_covariance=True)                                 # nothing learnt: the floor
+    np.testing.assert_allclose(fresh.statistic(step, np.full(1, 0.04)), np.linalg.norm(step * [1.0, 1.0, 0.25]))
 
 
 def test_the_whitened_test_does_not_learn_a_fault():

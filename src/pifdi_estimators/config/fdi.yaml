@@ -277,6 +277,9 @@
       # whitened test: the per-axis mean square learns only while the statistic is below this
       # fraction of the threshold (and nothing is detected) range [0, 1]
       freeze_fraction: 0.5
+      # whitened test: whiten by the residual's online 3x3 mean square (correlated axes) instead
+      # of each axis's own, with the same floor
+      full_covariance: false
     statistic_filter:
       # the detector's own low-pass of the residual vector before its norm (isolator/residual.py
       # make_statistic_filter; 0: off, the paper's raw residual) [s] range [0, inf)

@@ -453,6 +453,8 @@ WHITENED_TEST = [
        min=0.0, min_open=True),
     _f("whitened_test.freeze_fraction", 0.5, "-", "whitened test: the per-axis mean square learns only while the "
        "statistic is below this fraction of the threshold (and nothing is detected)", min=0.0, max=1.0),
+    _b("whitened_test.full_covariance", False, "whitened test: whiten by the residual's online 3x3 mean square "
+       "(correlated axes) instead of each axis's own, with the same floor"),
 ]
 
 STATISTIC_FILTER = [

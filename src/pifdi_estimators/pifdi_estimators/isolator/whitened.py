@@ -52,6 +52,12 @@ class WhitenedTest:
 
     def learn(self, dt_s: float, d_fault_n_m, stat_n_m, detected, threshold_n_m, armed) -> None:
         """One update of v on the residual (B,3) [N m] where quiet (module docstring)."""
+        quiet, alpha = self._quiet_alpha(dt_s, stat_n_m, detected, threshold_n_m, armed)
+        r = np.asarray(d_fault_n_m, dtype=float)
+        self.v = np.where(quiet[:, None], alpha[:, None] * self.v + (1.0 - alpha[:, None]) * r * r, self.v)
+
+    def _quiet_alpha(self, dt_s, stat_n_m, detected, threshold_n_m, armed):
+        """(quiet (B,) bool, alpha (B,)) of this sample; counts the quiet samples."""
         quiet = ~np.asarray(detected, dtype=bool)
         if armed:
             quiet = quiet & (np.asarray(stat_n_m) < self.freeze_fraction * np.asarray(threshold_n_m))
@@ -59,13 +65,47 @@ class WhitenedTest:
         if a is None:
             a = self._alpha[dt_s] = float(np.exp(-dt_s / self.tau_s)) if dt_s > 0 else 1.0
         self.n = np.where(quiet, self.n + 1.0, self.n)
-        alpha = np.minimum(a, 1.0 - 1.0 / np.maximum(self.n, 1.0))[:, None]
+        return quiet, np.minimum(a, 1.0 - 1.0 / np.maximum(self.n, 1.0))
+
+
+class FullCovarianceTest(WhitenedTest):
+    r"""``whitened_test.full_covariance``: the residual whitened by its online 3x3 mean square
+    M (correlated axes: a gust on a drag error moves roll and pitch together), with the same
+    floor. In the floor's units u = r k w / thr (u_a = 0 on an axis of weight 0)::
+
+        M   <- alpha M + (1 - alpha) r r^T                 where quiet
+        M_u  = M (.) s s^T,  s = k w / thr                  (u's mean square)
+        M_u  = V diag(lambda) V^T,   z^2 = sum_j (V^T u)_j^2 / max(lambda_j, 1)
+
+    so an eigen-direction below the floor keeps it (z = ||u||, stat' = ||W r||, at the floor)."""
+
+    def __init__(self, whitened_test, axis_weights, batch_size: int):
+        super().__init__(whitened_test, axis_weights, batch_size)
+        self.M = np.zeros((self.B, 3, 3))
+
+    def set_weights(self, axis_weights) -> None:
+        super().set_weights(axis_weights)
+        self._w = np.asarray(axis_weights, dtype=float)
+
+    def statistic(self, d_fault_n_m, threshold_n_m) -> np.ndarray:
+        thr = np.asarray(threshold_n_m, dtype=float)
+        sc = (self.k / thr)[:, None] * self._w                       # (B,3) [1/(N m)]
+        u = d_fault_n_m * sc
+        lam, V = np.linalg.eigh(self.M * sc[:, :, None] * sc[:, None, :])
+        proj = np.einsum("bji,bj->bi", V, u)                         # V^T u
+        z = np.sqrt(np.sum(proj * proj / np.maximum(lam, 1.0), axis=1))
+        return z * thr / self.k
+
+    def learn(self, dt_s: float, d_fault_n_m, stat_n_m, detected, threshold_n_m, armed) -> None:
+        quiet, alpha = self._quiet_alpha(dt_s, stat_n_m, detected, threshold_n_m, armed)
         r = np.asarray(d_fault_n_m, dtype=float)
-        self.v = np.where(quiet[:, None], alpha * self.v + (1.0 - alpha) * r * r, self.v)
+        a = alpha[:, None, None]
+        self.M = np.where(quiet[:, None, None], a * self.M + (1.0 - a) * r[:, :, None] * r[:, None, :], self.M)
 
 
 def make_whitened_test(whitened_test, axis_weights, batch_size: int) -> WhitenedTest | None:
     """The whitened test of the ``whitened_test`` section, or None when ``sigmas`` is 0."""
     if whitened_test.sigmas <= 0:
         return None
-    return WhitenedTest(whitened_test, axis_weights, batch_size)
+    test = FullCovarianceTest if whitened_test.full_covariance else WhitenedTest
+    return test(whitened_test, axis_weights, batch_size)
