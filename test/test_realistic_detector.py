@@ -3,7 +3,10 @@ import numpy as np
 import pytest
 
 from pifdi_estimators.airframe import build_airframe
-from pifdi_estimators.isolator.noise_threshold import NoiseThreshold, NoNoiseThreshold, make_noise_threshold
+from pifdi_estimators.isolator.noise_threshold import (NoiseThreshold, NormalisedThreshold, NoNoiseThreshold,
+                                                       make_noise_threshold, make_normalised_threshold)
+from pifdi_estimators.isolator.residual import make_statistic_filter
+from pifdi_estimators.isolator.whitened import FullCovarianceTest, WhitenedTest, make_whitened_test
 from pifdi_estimators.isolator.online_trim import NoOnlineTrim, OnlineTrim, make_online_trim
 from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
@@ -105,11 +108,146 @@ def test_the_noise_threshold_does_not_learn_a_fault():
     np.testing.assert_array_equal(nt.s2, before)
 
 
+def test_the_normalised_threshold_is_off_by_default(af):
+    cfg = _cfg()
+    assert isinstance(make_normalised_threshold(cfg.normalised_threshold, 2), NoNoiseThreshold)
+    assert isinstance(IsolatorStage(af, cfg, 2).normalised_threshold, NoNoiseThreshold)
+
+
+def test_the_normalised_threshold_is_the_mean_plus_k_sd_not_k_times_the_level():
+    """A statistic that sits at a level (0.05 N m, sd 0.005): k x rms puts the threshold at
+    k x the level, mu + k sd just above it."""
+    over = {"time_constant_s": 100.0, "sigmas": 5.0}
+    nt = NoiseThreshold(_cfg(**{f"noise_threshold.{k}": v for k, v in over.items()}).noise_threshold, 1)
+    nn = NormalisedThreshold(_cfg(**{f"normalised_threshold.{k}": v for k, v in over.items()}).normalised_threshold, 1)
+    s = 0.05 + np.random.default_rng(1).normal(0.0, 0.005, size=(4000, 1))
+    floor = np.full(1, 0.01)
+    for k in range(len(s)):
+        nt.learn(DT, s[k], np.zeros(1, dtype=bool), nt.at(floor), armed=False)
+        nn.learn(DT, s[k], np.zeros(1, dtype=bool), nn.at(floor), armed=False)
+    mu, sd = float(np.mean(s)), float(np.std(s))
+    assert nn.at(floor)[0] == pytest.approx(mu + 5.0 * sd, rel=0.03)     # 0.075 N m
+    assert nt.at(floor)[0] == pytest.approx(5.0 * np.sqrt(np.mean(s * s)), rel=0.03)   # 0.25 N m
+    assert nn.at(np.full(1, 0.2))[0] == 0.2                               # the floor still holds
+
+
+def test_the_normalised_threshold_does_not_learn_a_fault():
+    nn = NormalisedThreshold(_cfg(**{"normalised_threshold.sigmas": 5.0}).normalised_threshold, 2)
+    for _ in range(500):
+        nn.learn(DT, np.full(2, 0.01), np.zeros(2, dtype=bool), np.full(2, 0.1), armed=False)
+    before = nn.at(np.zeros(2)).copy()
+    for _ in range(500):                            # near the threshold, or declared: frozen
+        nn.learn(DT, np.full(2, 0.08), np.array([True, False]), np.full(2, 0.1), armed=True)
+    np.testing.assert_array_equal(nn.at(np.zeros(2)), before)
+
+
+def _whitened(B=1, weights=(1.0, 1.0, 0.25), **over):
+    cfg = _cfg(**{f"whitened_test.{k}": v for k, v in {"sigmas": 5.0, **over}.items()})
+    return make_whitened_test(cfg.whitened_test, weights, B)
+
+
+def test_the_whitened_test_is_off_by_default_and_the_weighted_norm_at_its_floor(af):
+    assert make_whitened_test(_cfg().whitened_test, (1.0, 1.0, 1.0), 2) is None
+    assert IsolatorStage(af, _cfg(), 2).whitened is None
+    wt = _whitened(B=2)                             # nothing learnt: every axis at its floor
+    r = np.array([[0.03, -0.02, 0.08], [0.0, 0.01, 0.0]])
+    np.testing.assert_allclose(wt.statistic(r, np.full(2, 0.04)), np.linalg.norm(r * [1.0, 1.0, 0.25], axis=1))
+
+
+def test_a_live_change_of_the_axis_weights_reaches_the_whitened_floor(af):
+    stage = IsolatorStage(af, _cfg(**{"whitened_test.sigmas": 5.0}), 1)
+    stage.tune(axis_weights=[1.0, 1.0, 0.5])
+    r = np.array([[0.0, 0.0, 0.08]])
+    assert stage.whitened.statistic(r, np.full(1, 0.04))[0] == pytest.approx(0.04)   # ||W r|| at the floor
+
+
+def test_the_whitened_test_divides_each_axis_by_its_own_noise():
+    """Yaw noise 0.1 N m, roll and pitch 0.005: the same 0.05 N m is 10 sigmas in roll and
+    half a sigma in yaw."""
+    wt = _whitened(time_constant_s=100.0)
+    rng = np.random.default_rng(2)
+    r = rng.normal(0.0, [0.005, 0.005, 0.1], size=(4000, 3))
+    thr = np.full(1, 0.001)                         # a floor far below the noise
+    for k in range(len(r)):
+        wt.learn(DT, r[k:k + 1], np.zeros(1), np.zeros(1, dtype=bool), thr, armed=False)
+    np.testing.assert_allclose(np.sqrt(wt.v[0]), np.sqrt(np.mean(r * r, axis=0)), rtol=0.03)
+    z_roll = wt.statistic(np.array([[0.05, 0.0, 0.0]]), thr)[0] * 5.0 / thr[0]
+    z_yaw = wt.statistic(np.array([[0.0, 0.0, 0.05]]), thr)[0] * 5.0 / thr[0]
+    assert z_roll == pytest.approx(10.0, rel=0.05) and z_yaw == pytest.approx(0.5, rel=0.05)
+
+
+def test_the_full_covariance_test_sees_a_step_across_correlated_noise():
+    """Roll and pitch noise that moves together (0.05 N m): a 0.02 N m step along roll = -pitch
+    is half a sigma per axis and about 20 sigmas across the correlation."""
+    full, diag = _whitened(full_covariance=True, time_constant_s=100.0), _whitened(time_constant_s=100.0)
+    assert isinstance(full, FullCovarianceTest) and type(diag) is WhitenedTest
+    rng = np.random.default_rng(5)
+    common = rng.normal(0.0, 0.05, size=(4000, 1))
+    r = np.hstack([common, common, np.zeros_like(common)]) + rng.normal(0.0, 0.001, size=(4000, 3))
+    thr = np.full(1, 0.001)
+    for k in range(len(r)):
+        for wt in (full, diag):
+            wt.learn(DT, r[k:k + 1], np.zeros(1), np.zeros(1, dtype=bool), thr, armed=False)
+    step = np.array([[0.02, -0.02, 0.0]])
+    z_full, z_diag = (wt.statistic(step, thr)[0] * 5.0 / thr[0] for wt in (full, diag))
+    assert z_diag < 1.0 and z_full > 15.0
+    fresh = _whitened(full_covariance=True)                                 # nothing learnt: the floor
+    np.testing.assert_allclose(fresh.statistic(step, np.full(1, 0.04)), np.linalg.norm(step * [1.0, 1.0, 0.25]))
+
+
+def test_the_whitened_test_does_not_learn_a_fault():
+    wt = _whitened(B=2)
+    r = np.full((2, 3), 0.01)
+    for _ in range(500):
+        wt.learn(DT, r, np.zeros(2), np.zeros(2, dtype=bool), np.full(2, 0.1), armed=False)
+    before = wt.v.copy()
+    for _ in range(500):                            # near the threshold, or declared: frozen
+        wt.learn(DT, 8 * r, np.full(2, 0.08), np.array([True, False]), np.full(2, 0.1), armed=True)
+    np.testing.assert_array_equal(wt.v, before)
+
+
+def _feed(stage, d, fault_at=1.5, fault=0.0):
+    """The outputs of a stage fed the DOB outputs ``d`` (n,1,3) [N m], no wind, with
+    ``fault`` [N m of roll] added from ``fault_at`` [s]."""
+    out = []
+    for k in range(len(d)):
+        t = k * DT
+        dk = d[k] + (np.array([[fault, 0.0, 0.0]]) if t >= fault_at else 0.0)
+        out.append(stage.step(t, dk, np.zeros((1, 3)), np.full((1, 6), 2.5), np.zeros(1), np.zeros(1)))
+    return out
+
+
+def _noisy_stats(stage, d, fault_at=1.5, fault=0.0):
+    """The detector statistics of :func:`_feed`."""
+    return np.array([o.statistic_n_m[0] for o in _feed(stage, d, fault_at, fault)])
+
+
+def test_the_statistic_filter_averages_the_noise_out_and_keeps_a_step(af):
+    assert make_statistic_filter(_cfg().statistic_filter) is None
+    assert IsolatorStage(af, _cfg(), 1).statistic_filter is None
+    d = np.random.default_rng(3).normal(0.0, 0.03, size=(1000, 1, 3))      # white, 0.03 N m per axis
+    over = {"detector.threshold_n_m": 10.0}                                # never declared
+    raw = _noisy_stats(IsolatorStage(af, _cfg(**over), 1), d, fault=0.1)
+    filt = _noisy_stats(IsolatorStage(af, _cfg(**over, **{"statistic_filter.time_constant_s": 0.05}), 1), d,
+                        fault=0.1)
+    quiet, step = slice(250, 750), slice(850, 1000)                         # 0.5-1.5 s, 1.7-2 s
+    assert np.sqrt(np.mean(filt[quiet] ** 2)) < 0.3 * np.sqrt(np.mean(raw[quiet] ** 2))
+    assert np.mean(filt[step]) == pytest.approx(0.1, abs=0.01)              # the 0.1 N m step stays
+    assert np.min(filt[step]) > 3 * np.max(filt[quiet])                     # and stands out of the noise
+    assert np.min(raw[step]) < np.max(raw[quiet])                           # which the raw statistic's does not
+
+
 def test_bad_values_are_refused_by_name():
     with pytest.raises(ParameterError, match="online_trim.freeze_fraction"):
         _cfg(**{"online_trim.freeze_fraction": 1.5})
     with pytest.raises(ParameterError, match="noise_threshold.time_constant_s"):
         _cfg(**{"noise_threshold.time_constant_s": 0.0})
+    with pytest.raises(ParameterError, match="statistic_filter.time_constant_s"):
+        _cfg(**{"statistic_filter.time_constant_s": -0.1})
+    with pytest.raises(ParameterError, match="whitened_test.sigmas"):
+        _cfg(**{"whitened_test.sigmas": -1.0})
+    with pytest.raises(ParameterError, match="normalised_threshold.freeze_fraction"):
+        _cfg(**{"normalised_threshold.freeze_fraction": -0.1})
 
 
 def _run(stage, d_total, t_end, fault_at=None, fault=None):
@@ -134,3 +272,20 @@ def test_the_realistic_preset_ignores_a_trim_the_robust_one_declares_and_detects
     loss = np.array([[0.2, 0.0, 0.0]])              # an abrupt 0.2 N m of roll at 4.5 s
     det_t = _run(IsolatorStage(af, realistic, 1), cog, 6.0, fault_at=4.5, fault=loss)
     assert det_t is not None and 4.5 <= det_t < 4.6
+
+
+def test_the_whitened_preset_detects_a_roll_step_that_yaw_noise_hides_from_the_rms_threshold(af):
+    """Yaw noise 0.1 N m (0.025 after its 0.25 weight), roll and pitch 0.005 N m, on a CoG
+    trim; a 0.08 N m roll step at 4 s. 5 x the weighted norm's rms (0.13 N m) is above the
+    step; the whitened test sees it in roll's own units (about 15 sigmas)."""
+    rms_cfg, white_cfg = _cfg([PRESET]), _cfg([config_dir() / "presets" / "realistic_whitened.yaml"])
+    assert white_cfg.noise_threshold.sigmas == 0 and white_cfg.whitened_test.sigmas > 0
+    n = int(4.3 / DT)
+    d = np.array([[0.12, -0.05, 0.01]]) + np.random.default_rng(4).normal(0.0, [0.005, 0.005, 0.1], size=(n, 1, 3))
+    det = {}
+    for name, cfg in (("rms", rms_cfg), ("whitened", white_cfg)):
+        out = _feed(IsolatorStage(af, cfg, 1), d, fault_at=4.0, fault=0.08)
+        times = [o.t_s for o in out if o.new_detection[0]]
+        det[name] = times[0] if times else None
+    assert det["rms"] is None
+    assert det["whitened"] is not None and 4.0 <= det["whitened"] < 4.05     # not before the step: no false alarm

@@ -256,3 +256,31 @@
       # noise-scaled threshold: the rms learns only while the statistic is below this fraction of
       # the threshold in force (and nothing is detected) range [0, 1]
       freeze_fraction: 0.5
+    normalised_threshold:
+      # normalised threshold (isolator/noise_threshold.py): the threshold is raised to the
+      # detector statistic's online mean plus this many of its online standard deviations (0: off,
+      # the paper) range [0, inf)
+      sigmas: 0.0
+      # normalised threshold: time constant of the statistic's mean and mean square [s] range (0,
+      # inf)
+      time_constant_s: 2.0
+      # normalised threshold: the mean and mean square learn only while the statistic is below
+      # this fraction of the threshold in force (and nothing is detected) range [0, 1]
+      freeze_fraction: 0.5
+    whitened_test:
+      # whitened test (isolator/whitened.py): declare when the residual, each axis divided by its
+      # online rms (floored at threshold / (sigmas w_a)), has a norm above this many (0: off, the
+      # paper) range [0, inf)
+      sigmas: 0.0
+      # whitened test: time constant of the per-axis mean square [s] range (0, inf)
+      time_constant_s: 2.0
+      # whitened test: the per-axis mean square learns only while the statistic is below this
+      # fraction of the threshold (and nothing is detected) range [0, 1]
+      freeze_fraction: 0.5
+      # whitened test: whiten by the residual's online 3x3 mean square (correlated axes) instead
+      # of each axis's own, with the same floor
+      full_covariance: false
+    statistic_filter:
+      # the detector's own low-pass of the residual vector before its norm (isolator/residual.py
+      # make_statistic_filter; 0: off, the paper's raw residual) [s] range [0, inf)
+      time_constant_s: 0.0

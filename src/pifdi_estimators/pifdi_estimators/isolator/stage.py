@@ -6,8 +6,11 @@ One sample, body FRD, batch B, the components of this subpackage composed::
     d_fault <- d_fault - b                             online_trim    (baseline learnt while quiet, optional)
     r_smooth = low-pass(d_fault, smoothing_s)          residual
     S, i*    = eq. 6 on r_smooth                       (the motor latched at the detection)
-    stat     = ||W d_fault|| vs thr                    threshold      (fixed or airspeed-scheduled)
+    r_det    = low-pass(d_fault) or d_fault            statistic_filter (the detector's low-pass, optional)
+    stat     = ||W r_det|| vs thr                      threshold      (fixed or airspeed-scheduled)
     thr     <- max(thr, k sigma(stat))                 noise_threshold (online rms of stat, optional)
+    thr     <- max(thr, mu + k sd (stat))              normalised_threshold (online mean, std; optional)
+    stat    <- (thr / k) ||d_fault / sigma_axis||      whitened_test (per-axis online rms; optional)
     enabled  = armed and airborne and not blocked      airborne       (min_thrust_fraction > 0, optional),
                                                        saturation     (inhibit_on_saturation, optional)
     declared = debounce or CUSUM on stat / thr         detector       (detection.py)
@@ -34,13 +37,14 @@ from ..rotor import RotorLag
 from .airborne import make_airborne_gate
 from .clock import SampleClock
 from .complete_failure import COMPLETE_IDLE_FRACTION, CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
-from .noise_threshold import make_noise_threshold
+from .noise_threshold import make_noise_threshold, make_normalised_threshold
 from .online_trim import make_online_trim
-from .residual import make_smoother, make_trim, make_wind_moment
+from .residual import make_smoother, make_statistic_filter, make_trim, make_wind_moment
 from .saturation import CompleteSignatureExemption, SaturationGuard
 from .severity import SettledSeverity, loss_size_of
 from .sign_test import SignTest, corrected_deficit
 from .threshold import make_threshold
+from .whitened import make_whitened_test
 
 
 @dataclass
@@ -68,7 +72,8 @@ class IsolatorStage:
     """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector (module docstring).
 
     Components (``None`` when their feature is off): ``trim`` (a null object when zero),
-    ``online_trim``, ``noise_threshold`` (null objects when off),
+    ``online_trim``, ``noise_threshold``, ``normalised_threshold`` (null objects when off), ``whitened``,
+    ``statistic_filter``,
     ``moment`` (online C_moment or the nominal one), ``smoother``, ``threshold``,
     ``airborne_gate``, ``saturation`` (with its ``exemption``),
     ``detector``, ``severity``, ``sign_test``, ``complete_test``, ``lead``, ``hold``.
@@ -93,9 +98,12 @@ class IsolatorStage:
         self.trim = make_trim(cfg.trim)
         self.online_trim = make_online_trim(cfg.online_trim, B)
         self.noise_threshold = make_noise_threshold(cfg.noise_threshold, B)
+        self.normalised_threshold = make_normalised_threshold(cfg.normalised_threshold, B)
+        self.whitened = make_whitened_test(cfg.whitened_test, cfg.detector.axis_weights, B)
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
         self.airborne_gate = make_airborne_gate(cfg.airborne, af.mass_kg * af.gravity_m_s2, B)
         self.smoother = make_smoother(cfg.isolation)
+        self.statistic_filter = make_statistic_filter(cfg.statistic_filter)
         self._isolation = iso = MixerIsolation(af.mixer, self._iso_weights)
         self._loss_size = loss_size_of(iso, COMPLETE_IDLE_FRACTION * af.hover_thrust_n)
         self.complete_test = CompleteFailureTest(cfg.isolation)
@@ -141,8 +149,14 @@ class IsolatorStage:
         scores = self._isolation.scores(r_smooth)                      # eq. (6)
         best = isolate(scores)
         armed = (t - self.clock.t0) >= self._arm_time_s
-        stat = norm if self._weights is None else _row_norm(d_fault * self._weights)
-        thr = self.noise_threshold.at(self.threshold.at(airspeed_m_s))
+        r_det = d_fault if self.statistic_filter is None else self.statistic_filter.step(dt, d_fault)
+        if self._weights is not None:
+            stat = _row_norm(r_det * self._weights)
+        else:
+            stat = norm if self.statistic_filter is None else _row_norm(r_det)
+        thr = self.normalised_threshold.at(self.noise_threshold.at(self.threshold.at(airspeed_m_s)))
+        if self.whitened is not None:
+            stat = self.whitened.statistic(r_det, thr)
         enabled, airborne = armed, True
         if self.airborne_gate is not None:                             # (raises without f_cmd_n)
             airborne = self.airborne_gate.step(t, f_cmd_n)
@@ -153,6 +167,9 @@ class IsolatorStage:
         self.moment.learn(self.online_trim.remove(d_total), self.detector.detected, stat, thr, armed, airborne)
         self.online_trim.learn(t, dt, d_raw, self.detector.detected, stat, thr, armed)
         self.noise_threshold.learn(dt, stat, self.detector.detected, thr, armed)
+        self.normalised_threshold.learn(dt, stat, self.detector.detected, thr, armed)
+        if self.whitened is not None:
+            self.whitened.learn(dt, r_det, stat, self.detector.detected, thr, armed)
         det = self.detector.detected
         any_det = bool(det.any())
         motor, r_for_sev, f_for_sev = self._isolate(t, dt, det, any_det, new, best, d_fault, r_smooth, f_model,
@@ -244,6 +261,8 @@ class IsolatorStage:
             self.lead.debounce_samples = cfg.detector.debounce_samples
         w = np.asarray(cfg.detector.axis_weights, dtype=float)
         self._weights = None if np.all(w == 1.0) else w
+        if self.whitened is not None:
+            self.whitened.set_weights(w)
 
     # ------------------------------------------------------------------ queries
     def counts_for_calibration(self, t_s: float) -> np.ndarray:
