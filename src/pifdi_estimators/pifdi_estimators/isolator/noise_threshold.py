@@ -48,16 +48,26 @@ class NoiseThreshold:
 
     def _weights(self, dt_s, stat_n_m, detected, threshold_n_m, armed):
         """(quiet (B,) bool, alpha (B,), stat (B,) [N m]) of this sample; counts the quiet samples."""
-        quiet = ~np.asarray(detected, dtype=bool)
-        if armed:
-            quiet = quiet & (np.asarray(stat_n_m) < self.freeze_fraction * np.asarray(threshold_n_m))
-        a = self._alpha.get(dt_s)
-        if a is None:
-            a = self._alpha[dt_s] = float(np.exp(-dt_s / self.tau_s)) if dt_s > 0 else 1.0
-        n = np.where(quiet, self.n + 1.0, self.n)
-        alpha = np.minimum(a, 1.0 - 1.0 / np.maximum(n, 1.0))
-        self.n = n
+        quiet, alpha = quiet_weights(self, dt_s, stat_n_m, detected, threshold_n_m, armed)
         return quiet, alpha, np.asarray(stat_n_m, dtype=float)
+
+
+def quiet_weights(learner, dt_s, stat_n_m, detected, threshold_n_m, armed):
+    """The learning weights of an online mean square of this module's kind (``learner`` has
+    ``freeze_fraction``, ``tau_s``, ``n`` (B,) and an ``_alpha`` cache): (quiet (B,) bool,
+    alpha (B,)) of this sample, ``learner.n`` counting its quiet samples::
+
+        quiet   = not detected and (stat < freeze_fraction thr or not armed)
+        alpha_k = min(exp(-dt_k / tau), 1 - 1 / n_k)
+    """
+    quiet = ~np.asarray(detected, dtype=bool)
+    if armed:
+        quiet = quiet & (np.asarray(stat_n_m) < learner.freeze_fraction * np.asarray(threshold_n_m))
+    a = learner._alpha.get(dt_s)
+    if a is None:
+        a = learner._alpha[dt_s] = float(np.exp(-dt_s / learner.tau_s)) if dt_s > 0 else 1.0
+    learner.n = np.where(quiet, learner.n + 1.0, learner.n)
+    return quiet, np.minimum(a, 1.0 - 1.0 / np.maximum(learner.n, 1.0))
 
 
 class NormalisedThreshold(NoiseThreshold):

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .noise_threshold import quiet_weights
+
 
 class WhitenedTest:
     """The statistic of the module docstring, batch B. State: ``v`` (B,3) [N² m²] the
@@ -58,14 +60,7 @@ class WhitenedTest:
 
     def _quiet_alpha(self, dt_s, stat_n_m, detected, threshold_n_m, armed):
         """(quiet (B,) bool, alpha (B,)) of this sample; counts the quiet samples."""
-        quiet = ~np.asarray(detected, dtype=bool)
-        if armed:
-            quiet = quiet & (np.asarray(stat_n_m) < self.freeze_fraction * np.asarray(threshold_n_m))
-        a = self._alpha.get(dt_s)
-        if a is None:
-            a = self._alpha[dt_s] = float(np.exp(-dt_s / self.tau_s)) if dt_s > 0 else 1.0
-        self.n = np.where(quiet, self.n + 1.0, self.n)
-        return quiet, np.minimum(a, 1.0 - 1.0 / np.maximum(self.n, 1.0))
+        return quiet_weights(self, dt_s, stat_n_m, detected, threshold_n_m, armed)
 
 
 class FullCovarianceTest(WhitenedTest):
