@@ -93,8 +93,9 @@ def _listen(out_path: str, duration_s: float) -> None:
             store.setdefault(sec * 1_000_000_000 + nsec, time.monotonic())   # first receipt (not a later
             # "no data" status carrying the last sample's stamp)
         return cb
-    node.create_subscription(Imu, "/imu", rec(t_imu), QoSProfile(depth=1000), raw=True)
-    node.create_subscription(FaultStatus, "/fault_status", rec(t_st), QoSProfile(depth=1000), raw=True)
+    from pifdi_sim.graph.namespace import DEFAULT_NAMESPACE as NS      # the orchestrator's default
+    node.create_subscription(Imu, f"{NS}/imu", rec(t_imu), QoSProfile(depth=1000), raw=True)
+    node.create_subscription(FaultStatus, f"{NS}/fault_status", rec(t_st), QoSProfile(depth=1000), raw=True)
     ex = EventsExecutor()
     ex.add_node(node)
     t_end = time.monotonic() + duration_s
