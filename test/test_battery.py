@@ -189,23 +189,18 @@ def test_off_or_not_applicable_means_no_battery_input(opts, caplog):
 
 
 def _node_topics(cls, *params):
-    import os
     import rclpy
-    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"       # this node only: restored for the tests after
     args = ["x", "--ros-args"] + [a for p in params for a in ("-p", p)]
-    try:
-        rclpy.init(args=args)
-        node = cls()
-        subs = {s.topic_name: s.msg_type.__name__ for s in node.subscriptions}
-        declared = set(node._parameters)
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
-        if saved is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")      # this node only: restored for the tests after
+        try:
+            rclpy.init(args=args)
+            node = cls()
+            subs = {s.topic_name: s.msg_type.__name__ for s in node.subscriptions}
+            declared = set(node._parameters)
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
     return subs, declared
 
 

@@ -258,8 +258,8 @@ def tuned(tmp_path_factory):
                                  "-p", "stale_timeout_s:=30.0"],
                                 cwd=gh.REPO, env=gh.graph_env(domain, tag), stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
-    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    mp = pytest.MonkeyPatch()
+    mp.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")      # the feeder sees the isolator process
     f = Feeder(domain)
     out = {}
     try:
@@ -285,10 +285,7 @@ def tuned(tmp_path_factory):
                             s.threshold_n_m, s.message) for s in f.statuses if _from_data(s)]
     finally:
         f.close()
-        if saved is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+        mp.undo()
         os.killpg(proc.pid, signal.SIGTERM)
         try:
             out["exit_code"] = proc.wait(timeout=15)
