@@ -2,10 +2,14 @@
 
 * 500 Hz at 1x real time with the Python plant and a complete failure of motor 2 at 2.5 s
   (``controller.reconfigure_on_failure``): the simulator is behind schedule much of the
-  run on 2 cores, and still dispatches its subscriptions between samples, so the
-  allocation drops the motor within 50 ms of simulated time of the complete-failure
-  status. Before: no callback while behind; the reconfiguration came ~0.2 s of simulated
-  time (and, on a busier machine, 8.9 s of wall time) after the declaration.
+  run on 2 cores, and still dispatches its subscriptions between samples: fault_status
+  messages are handled while behind schedule (counted), and the complete failure
+  reconfigures the allocation. Before: no callback while behind, so none was handled
+  behind schedule and the status waited until the run caught up (8.9 s of wall time on a
+  busy machine). The simulated time from the status' stamp to the reconfiguration is
+  printed, not asserted: it adds the estimator chain's own lag, which is the machine's
+  load (12 ms here with the chain keeping up; 126-222 ms measured when it lagged and lost
+  statuses). A run that kept real time throughout is skipped, as not exercising the path.
 * A run that must lose messages (precomputed samples published at 4x real time, 2000
   samples/s): exit 3 naming the counts, with ``--max-loss`` 0 (the default), counted the
   same way by the simulator and the orchestrator (:class:`pifdi_sim.graph.losses.
@@ -36,15 +40,22 @@ def realtime_failure(tmp_path_factory):
                                domain=gh.new_domain_id(), tag=uuid.uuid4().hex)
 
 
-def test_behind_schedule_the_reconfiguration_follows_the_status_within_50_ms(realtime_failure):
+def test_behind_schedule_the_simulator_still_handles_the_statuses(realtime_failure):
     err = realtime_failure.stderr
     m = re.search(r"complete failure of motor 2 reported \(status stamped ([\d.]+) s\): allocation reconfigured "
-                  r"without it at sample t = ([\d.]+) s", err)
+                  r"without it at sample t = ([\d.]+) s.*; handled ([\d.]+) ms behind schedule", err)
     assert m, err[-4000:]
     t_status, t_sample = float(m.group(1)), float(m.group(2))
-    print(f"status {t_status:.3f} s, reconfigured at sample {t_sample:.3f} s "
-          f"({1e3 * (t_sample - t_status):.0f} ms); rc {realtime_failure.returncode}")
-    assert FAULT_S < t_status <= t_sample <= t_status + 0.050
+    print(f"status {t_status:.3f} s, reconfigured at sample {t_sample:.3f} s ({1e3 * (t_sample - t_status):.0f} ms "
+          f"of simulated time, the chain's lag included), handled {m.group(3)} ms behind schedule; "
+          f"rc {realtime_failure.returncode}")
+    assert FAULT_S < t_status <= t_sample
+    late = re.search(r"realtime pacing: (\d+) of (\d+) samples more than a period late; (\d+) of (\d+) "
+                     r"fault_status messages handled while behind schedule", err)
+    if not late:
+        pytest.skip("the run kept real time on this machine: the behind-schedule path was not exercised")
+    print(late.group(0))
+    assert int(late.group(3)) > 0, late.group(0)
 
 
 def test_the_exit_code_says_whether_the_realtime_run_lost_anything(realtime_failure):

@@ -637,9 +637,11 @@ class Orchestrator:
             log.error("%s had writers other than %s during the run (%s): the recording holds their statuses "
                       "too, so no results are given", topic, own, ", ".join(self.foreign_writers))
             return EXIT_NODE_FAILED
-        rec, info = build_record(msgs, cfg)
         duration = a.duration if a.duration is not None else scenario.duration_s
         n_expected = self._expected_samples(files, duration)
+        if not msgs.get("fault_status"):
+            return self._nothing_recorded(LossCounts(n_expected, {t: len(d) for t, d in msgs.items()}))
+        rec, info = build_record(msgs, cfg)
         losses = LossCounts(n_expected, dict(info["counts"]))
         lost = losses.lost()
         if lost:
@@ -679,6 +681,13 @@ class Orchestrator:
             write_json(a.json, m)
             print(f"results: {a.json}")
         return self._loss_verdict(losses)
+
+    def _nothing_recorded(self, losses) -> int:
+        """No fault_status reached the recorder: no results; EXIT_LOST naming the counts (every
+        sample of fault_status is lost, whatever ``--max-loss`` allows)."""
+        log.error("no fault_status message was recorded, so no results are given; lost: %s",
+                  losses.describe())
+        return self._loss_verdict(losses) or EXIT_LOST
 
     def _loss_verdict(self, losses) -> int:
         """EXIT_LOST (naming the counts) when a topic lost more samples than --max-loss allows, else 0."""

@@ -82,6 +82,8 @@ class SimulatorNode(Node):
         self.n_status = 0             # fault_status messages received (any)
         self.latest_ns = None         # newest sample stamp published [ns]
         self.received: set[int] = set()   # sample stamps whose fault_status was taken
+        self.behind_s = 0.0           # realtime pacing: how late the current sample is [s, wall]
+        self.n_status_behind = 0      # fault_status messages handled while the run was behind schedule
         self.guard = StatusGuard(resolve_node_name(own["status_publisher"], self.get_namespace()),
                                  int(round(own["status_window_s"] * 1e9)))
         self.dropped_motors: set[int] = set()
@@ -286,6 +288,7 @@ class SimulatorNode(Node):
 
     def _on_status(self, header, faulty_motor: int, fault_kind: int) -> None:
         self.n_status += 1
+        self.n_status_behind += self.behind_s > 0.0
         ns = stamp_ns(header.stamp)
         if self.latest_ns is None:        # before the first sample: start-up statuses, nothing to act on
             return
@@ -314,7 +317,14 @@ class SimulatorNode(Node):
             self.get_logger().warn(
                 f"complete failure of motor {motor} reported (status stamped {t_status:.3f} s): allocation "
                 f"reconfigured without it at sample t = {t_now:.3f} s, {1e3 * (t_now - t_status):.0f} ms of "
-                f"simulated time after the status (yaw given up first)")
+                f"simulated time after the status (yaw given up first); {self._waited_text()}")
+
+    def _waited_text(self) -> str:
+        """Realtime pacing: how late the run was when this status was handled."""
+        if self.pacing == "lockstep":
+            return "lockstep"
+        return (f"handled {1e3 * self.behind_s:.1f} ms behind schedule ({self.n_status_behind} statuses "
+                f"handled behind schedule so far)")
 
     def _writers(self) -> list[tuple[str, str]]:
         """(node's absolute name, GID hex) of every writer on fault_status the graph shows."""
@@ -447,12 +457,14 @@ class SimulatorNode(Node):
         reported failure is acted on now and not when the run catches up. True: more than
         ``late_s`` late."""
         now = time.monotonic()
+        self.behind_s = max(0.0, now - target)
         if now >= target:
             for _ in range(self.MAX_DISPATCH_BEHIND):
                 before = self.n_status
                 executor.spin_once(timeout_sec=0.0)
                 if self.n_status == before:
                     break
+        self.behind_s = 0.0
         while now < target:
             executor.spin_once(timeout_sec=target - now)
             now = time.monotonic()
@@ -470,6 +482,10 @@ class SimulatorNode(Node):
         for motor, t_status, t_now in self.reconfigurations:
             log.info(f"reconfiguration: motor {motor} dropped at t = {t_now:.3f} s, status stamped "
                      f"{t_status:.3f} s ({1e3 * (t_now - t_status):.0f} ms)")
+        if late:
+            log.warn(f"realtime pacing: {late} of {self.n_steps} samples more than a period late; "
+                     f"{self.n_status_behind} of {self.n_status} fault_status messages handled while behind "
+                     f"schedule")
         if losses.lost():
             log.warn(f"fault_status lost: {losses.describe()}")
         self.publish_guard_status(force=True)
