@@ -18,7 +18,7 @@ N_COMPLETE = 2     # closed-loop complete-failure trials per strategy and wind (
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     r = subprocess.run([str(BIN / "pifdi-report"), "--out", str(out), "--trials", str(N), "--fault-free", str(N),
-                        "--complete-trials", str(N_COMPLETE), "--workers", "1", "--quiet"],
+                        "--complete-trials", str(N_COMPLETE), "--workers", "2", "--quiet"],
                        cwd=REPO, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     return out, (out / "report.md").read_text()

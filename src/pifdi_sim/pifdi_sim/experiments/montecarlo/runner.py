@@ -14,6 +14,7 @@ for the standard-DOB baseline.
 from __future__ import annotations
 
 import multiprocessing as mp
+import math
 import os
 from typing import Any, Mapping, Sequence
 
@@ -305,11 +306,15 @@ def _worker(args):
 
 def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_s: float, threshold_n_m: float,
                *, workers: int | None = None, chunk_size: int = 150, progress=None) -> dict[str, np.ndarray]:
-    """Run trials in fixed-size chunks on ``workers`` processes; concatenate in trial order."""
+    """Run trials in chunks of at most ``chunk_size`` on ``workers`` processes (fewer trials than
+    ``workers`` full chunks: one chunk per worker); concatenate in trial order. A trial's
+    results do not depend on its chunk (test_montecarlo)."""
     p = dict(params)
     p["wind_ekf.backend"] = "vectorized"   # the batched twin of filterpy's EKF (tested equal to 1e-9)
-    chunks = [list(trials[i:i + chunk_size]) for i in range(0, len(trials), chunk_size)]
-    workers = max(1, min(workers or os.cpu_count() or 1, len(chunks)))
+    workers = max(1, workers or os.cpu_count() or 1)
+    size = max(1, min(chunk_size, math.ceil(len(trials) / workers)))
+    chunks = [list(trials[i:i + size]) for i in range(0, len(trials), size)]
+    workers = min(workers, len(chunks))
     jobs = [(p, c, duration_s, threshold_n_m) for c in chunks]
     results = []
     if workers == 1:
