@@ -12,7 +12,7 @@ from pifdi_estimators.isolator.residual import (ExponentialSmoother, NominalWind
                                                 Unsmoothed, make_smoother, make_wind_moment)
 from pifdi_estimators.isolator.saturation import SATURATION_LEAD_S, CompleteSignatureExemption, SaturationGuard
 from pifdi_estimators.isolator.severity import SettledSeverity, loss_size_of
-from pifdi_estimators.isolator.sign_test import SignTest, corrected_deficit
+from pifdi_estimators.isolator.sign_test import GAIN_EVIDENCE, SignTest, corrected_deficit
 from pifdi_estimators.isolator.threshold import FixedThreshold, ScheduledThreshold, make_threshold
 from pifdi_estimators.params import default_param_files, load_params
 from pifdi_estimators.pipeline import FdiConfig, IsolatorOutput, IsolatorStage, lost_thrust
@@ -242,6 +242,35 @@ def test_sign_test_decides_a_mirror_pair_by_the_deficit(af):
     assert sev_n.tolist() == [1.0, -1.0] and frac.tolist() == [0.3, -0.3]
     st.clear()
     assert not st.gain.any() and not st.deficit_sev.any()
+
+
+def test_at_the_declaration_a_mirror_pair_is_a_gain_only_on_clear_deficit_evidence(af):
+    """Loss on motor 1 or gain on its mirror motor 2 (the same moment): the declared motor is
+    the loss hypothesis unless the mean deficit of the samples that triggered the detection
+    (above the threshold while enabled) is below -GAIN_EVIDENCE times the loss size dF."""
+    iso = MixerIsolation(af.mixer)
+    d_f = 1.0                                                   # [N]
+    r = np.repeat(-af.mixer[:, 0][None] * d_f, 4, axis=0)
+    scores = iso.scores(r)
+    best = np.argmax(scores, axis=1)
+    assert best.tolist() == [0, 0, 0, 0]
+    st = SignTest(af.mixer, af.c_drag_n_s_m, 4, signed_size=False)
+    # rows: a clear gain (-1 N), a weak one (-0.3 N: below the evidence), a loss (+1 N), and a
+    # clear gain whose first samples were on the ground (not enabled: -8 N, not counted)
+    enabled = np.array([True, True, True, False])
+    st.track(enabled, np.array([-1.0, -0.3, 1.0, -8.0]))
+    st.track(np.ones(4, dtype=bool), np.array([-1.0, -0.3, 1.0, 1.0]))
+    new = np.ones(4, dtype=bool)
+    motor = st.declare(new, new, scores, best, r)
+    assert motor.tolist() == [1, 0, 0, 0]
+    assert st.declared_gain.tolist() == [True, False, False, False]
+    st.clear()                                                  # nothing settled: the declared gain holds
+    assert st.gain.tolist() == [True, False, False, False]
+    sev_n, _ = st.sign(np.ones(4), np.full(4, 0.3))
+    assert sev_n.tolist() == [-1.0, 1.0, 1.0, 1.0]
+    st.declare(np.zeros(4, dtype=bool), np.zeros(4, dtype=bool), scores, best, r)   # the fault cleared
+    assert not st.declared_gain.any()
+    assert GAIN_EVIDENCE == 0.5
 
 
 def test_corrected_deficit_takes_the_vertical_wind_error_out_through_yaw(af):

@@ -1,10 +1,11 @@
 """scripts/log_table.py, the script behind docs/logs.md's tables, on public failure logs.
 
 It runs the user's commands (pifdi-import, pifdi-identify, pifdi-replay) with nothing
-written by hand. Here on one ArduPilot SITL and one PX4 log (the whole folder takes about
-two minutes: ``scripts/log_table.py --out DIR --write-docs``): the fault is declared on the
-right motor, nothing before the injection, within 0.25 s of it at the log's IMU rate, and
-the rows equal those docs/logs.md shows. Skipped when ../shared/logs is absent.
+written by hand. Here on two ArduPilot SITL logs (a loss; a gain, whose moment is a loss on
+the mirror motor's) and one PX4 log (the whole folder takes about two minutes:
+``scripts/log_table.py --out DIR --write-docs``): the fault is declared on the right motor
+with the right kind, nothing before the injection, within 0.25 s of it at the log's IMU
+rate, and the rows equal those docs/logs.md shows. Skipped when ../shared/logs is absent.
 """
 from __future__ import annotations
 
@@ -17,7 +18,10 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 LOGS = REPO.parent / "shared" / "logs"
-ONLY = ("ardupilot_sitl/hexa-x_m1.bin", "px4_rflymad/TestCase_3_1000000002.ulg")
+ONLY = ("ardupilot_sitl/hexa-x_m1.bin", "ardupilot_sitl/hexa-x_m5.bin", "px4_rflymad/TestCase_3_1000000002.ulg")
+# hexa-x_m5: the passthrough first drives motor 5 *up*, a gain whose moment is that of a loss
+# on its mirror motor 2; the thrust deficit at the declaration tells them apart
+KIND = {"ardupilot_sitl/hexa-x_m5.bin": "GAIN"}
 
 
 @pytest.fixture(scope="module")
@@ -41,14 +45,16 @@ def test_each_failure_is_declared_on_the_right_motor_in_time_without_false_alarm
         assert r["false_alarms"] == 0, r
         assert r["declared_motor"] == r["motor"] and r["motor_correct"] is True, r
         assert 0.0 < r["latency_s"] <= 0.25, r
-        assert r["after_1"].startswith(f"motor {r['motor']} LOSS"), r
+        kind = KIND.get(r["log"], "LOSS")
+        assert r["declared_kind"] == kind, r
+        assert r["after_1"].startswith(f"motor {r['motor']} {kind}"), r
 
 
 def test_the_rate_follows_the_log(table):
     res, _ = table
     rates = {r["log"]: (r["imu_hz"], r["tau_s"]) for r in res["failures"]}
     assert rates[ONLY[0]][0] == pytest.approx(25.0, abs=0.5) and rates[ONLY[0]][1] >= 2 / 25.5
-    assert rates[ONLY[1]][0] == pytest.approx(250.0, abs=5) and rates[ONLY[1]][1] == pytest.approx(0.02)
+    assert rates[ONLY[-1]][0] == pytest.approx(250.0, abs=5) and rates[ONLY[-1]][1] == pytest.approx(0.02)
 
 
 def test_docs_show_the_same_rows(table):

@@ -172,18 +172,24 @@ class IsolatorStage:
             self.whitened.learn(dt, r_det, stat, self.detector.detected, thr, armed)
         det = self.detector.detected
         any_det = bool(det.any())
-        motor, r_for_sev, f_for_sev = self._isolate(t, dt, det, any_det, new, best, d_fault, r_smooth, f_model,
-                                                    thrust_deficit_n)
+        if self.sign_test is not None and thrust_deficit_n is not None:
+            self.sign_test.track(enabled & (stat > thr), thrust_deficit_n)   # the samples the debounce counts
+            best_new = self.sign_test.declare(new, det, scores, best, r_smooth)
+        else:
+            best_new = best
+        motor, r_for_sev, f_for_sev = self._isolate(t, dt, det, any_det, new, best, best_new, d_fault, r_smooth,
+                                                    f_model, thrust_deficit_n)
         kind, sev_n, frac, motor = self._classify(det, any_det, motor, r_for_sev, f_for_sev, f_model)
         return IsolatorOutput(t, d_fault, norm, scores, motor, sev_n, frac, armed,
                               det.copy(), new, self.detector.detection_time_s.copy(),
                               stat, thr, kind, None if self.airborne_gate is None else airborne)
 
-    def _isolate(self, t, dt, det, any_det, new, best, d_fault, r_smooth, f_model, thrust_deficit_n):
-        """The motor (B,) and the residual and thrusts eq. 7 uses: latch at the detection,
-        the settled mean and its refined isolation, the lead test before it settles."""
+    def _isolate(self, t, dt, det, any_det, new, best, best_new, d_fault, r_smooth, f_model, thrust_deficit_n):
+        """The motor (B,) and the residual and thrusts eq. 7 uses: latch at the detection
+        (``best_new``: eq. 6, or the sign test's gain motor), the settled mean and its refined
+        isolation, the lead test before it settles."""
         if any_det:
-            self.latched_motor = np.where(new, best, self.latched_motor)
+            self.latched_motor = np.where(new, best_new, self.latched_motor)
             settled = self.severity.settled(t, det, self.detector.detection_time_s)
             any_settled = bool(settled.any())
         else:     # new is all False: latched_motor is unchanged
