@@ -39,6 +39,7 @@ setup(
             "pifdi-wind-ekf = pifdi_estimators.nodes.wind_ekf_node:main",
             "pifdi-dob = pifdi_estimators.nodes.dob_node:main",
             "pifdi-fault-isolator = pifdi_estimators.nodes.fault_isolator_node:main",
+            "pifdi-fdi = pifdi_estimators.nodes.fdi_node:main",
         ],
     },
 )

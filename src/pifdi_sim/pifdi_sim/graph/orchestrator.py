@@ -1,7 +1,8 @@
 """``pifdi-orchestrator``: run a scenario through the pifdi ROS 2 node graph.
 
 Starts each node as its own process (pifdi-simulator, pifdi-wind-ekf, pifdi-dob,
-pifdi-fault-isolator) with the project's params files, on a private DDS domain
+pifdi-fault-isolator; with ``--fdi-process single`` pifdi-fdi instead of the last three)
+with the project's params files, on a private DDS domain
 (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless told otherwise), records
 the estimators' outputs and the truth topics with its own node, waits until the graph is
 connected, starts the simulator (its ~/start service), shows progress and at the end
@@ -46,6 +47,11 @@ NODES = (  # (node name, console script, uses sim time)
     ("dob", "pifdi-dob", True),
     ("fault_isolator", "pifdi-fault-isolator", True),
 )
+#: --fdi-process single: the three estimator stages in one process (pifdi-fdi, node "fdi")
+SINGLE_NODES = (NODES[0], ("fdi", "pifdi-fdi", True))
+GRAPH_NODES = {"separate": NODES, "single": SINGLE_NODES}
+#: the node whose fault_status the simulator acts on and the recorder trusts, per --fdi-process
+STATUS_NODE = {"separate": "fault_isolator", "single": "fdi"}
 
 # (topic, min publishers, min subscribers) the graph needs before the run can start; these and
 # OWN_SUBSCRIBERS are the bag's names, the graph's are under --namespace (namespace.graph_topic)
@@ -63,6 +69,18 @@ OWN_SUBSCRIBERS = {
     "/fault_status": 2, "/diagnostics": 0,
 }
 
+#: --fdi-process single: readers the graph has fewer than the separate nodes (one node reads /imu and
+#: /cmd_wrench once and runs on /clock once; /disturbance and /wind_moment stay inside it)
+SINGLE_FEWER_SUBSCRIBERS = {"/clock": 2, "/imu": 1, "/cmd_wrench": 1, "/disturbance": 1, "/wind_moment": 1}
+
+
+def graph_readers(fdi_process: str = "separate") -> tuple[tuple, dict[str, int]]:
+    """(CONNECTIONS, OWN_SUBSCRIBERS) of the graph with ``--fdi-process``."""
+    fewer = SINGLE_FEWER_SUBSCRIBERS if fdi_process == "single" else {}
+    return (tuple((t, p, s - fewer.get(t, 0)) for t, p, s in CONNECTIONS),
+            {t: n - fewer.get(t, 0) for t, n in OWN_SUBSCRIBERS.items()})
+
+
 def _is_truth(topic: str) -> bool:
     """A simulator topic for evaluation only (not published with --no-truth)."""
     t = topic.lstrip("/")
@@ -75,7 +93,8 @@ EXIT_LOST = 3
 EXIT_INTERRUPTED = 130
 
 #: node names (any namespace) that tell another pifdi graph is on the domain
-GRAPH_NODE_NAMES = tuple(name for name, _, _ in NODES) + ("bag_player", "pifdi_orchestrator", "pifdi_replay")
+GRAPH_NODE_NAMES = tuple(name for name, _, _ in NODES + SINGLE_NODES[1:]) + ("bag_player", "pifdi_orchestrator",
+                                                                              "pifdi_replay")
 CLASH_DISCOVERY_S = 0.5   # how long to look for another graph before starting the nodes [s, wall]
 CLASH_SETTLE_S = 1.0      # found one: name it once no more of its nodes appeared for this long [s, wall]
 
@@ -228,6 +247,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--extra-subscribers", type=int, default=0, metavar="N",
                     help="start only when every topic also has N subscribers outside the graph "
                          "(an external recorder or monitor), so they miss nothing (default 0)")
+    ap.add_argument("--fdi-process", choices=("separate", "single"), default="separate",
+                    help="separate: the wind EKF, DOB and fault isolator as three node processes (default, the "
+                         "design's graph); single: the three stages in one process (pifdi-fdi, node 'fdi': the "
+                         "same topics and messages, fewer DDS hops; the simulator acts on fdi's fault_status)")
     ap.add_argument("--no-truth", action="store_true",
                     help="the simulator publishes only the estimators' inputs (no truth topics, as in deployment); "
                          "the results are a summary instead of the Case 1 table")
@@ -273,6 +296,10 @@ class Orchestrator:
         self.node = None
         self.foreign_writers: list[str] = []     # writers on /fault_status other than the isolator
         self.bag = self.sink = None      # --record: bags.BagStream, recording.BagSink
+        fdi = getattr(args, "fdi_process", "separate")
+        self.nodes = GRAPH_NODES[fdi]
+        self.status_node = STATUS_NODE[fdi]
+        self.connections, self.own_subscribers = graph_readers(fdi)
 
     # ------------------------------------------------------------ set-up
     def param_files(self) -> list[str]:
@@ -285,7 +312,7 @@ class Orchestrator:
 
     def start_nodes(self, env: dict, files: list[str]) -> None:
         a = self.args
-        for name, script, sim_time in NODES:
+        for name, script, sim_time in self.nodes:
             extra = []
             if name == "simulator":
                 extra = ["-p", f"scenario:={self.scenario_path}", "-p", f"pacing:={a.pacing}",
@@ -301,6 +328,8 @@ class Orchestrator:
                     extra += ["-p", "publish_truth:=false"]
                 if a.clock_rate:
                     extra += ["-p", f"clock_rate_hz:={float(a.clock_rate)!r}"]
+                if self.status_node != STATUS_NODE["separate"]:
+                    extra += ["-p", f"status_publisher:={self.status_node}"]
             cmd = node_command(script, name, sim_time, files, a.set, extra, a.namespace)
             self.children.append(Child(name, script, cmd, env, a.node_output))
             log.debug("started %s (pid %d): %s", name, self.children[-1].pid, " ".join(cmd))
@@ -326,9 +355,9 @@ class Orchestrator:
         last_report = time.monotonic()
         while True:
             self.check_children()
-            self._check_no_other_graph({name: 1 for name, _, _ in NODES} | {self.node.get_name(): 1})
+            self._check_no_other_graph({name: 1 for name, _, _ in self.nodes} | {self.node.get_name(): 1})
             missing = []
-            for bag_name, n_pub, n_sub in CONNECTIONS:
+            for bag_name, n_pub, n_sub in self.connections:
                 topic = graph_topic(bag_name, self.args.namespace)
                 p, s = self.node.count_publishers(topic), self.node.count_subscribers(topic)
                 if p < n_pub or s < n_sub:
@@ -363,7 +392,7 @@ class Orchestrator:
         """{topic: subscribers} the run needs: the graph's own (OWN_SUBSCRIBERS, the recorder's
         with --record) plus --extra-subscribers."""
         a, out = self.args, {}
-        for topic, own in OWN_SUBSCRIBERS.items():
+        for topic, own in self.own_subscribers.items():
             if a.no_truth and _is_truth(topic):
                 continue
             own += int(bool(a.record) and topic.lstrip("/") in self.node.raw
@@ -384,7 +413,7 @@ class Orchestrator:
             self.spin(0.05)
         res = fut.result()
         if not res.success:
-            self._check_no_other_graph({name: 1 for name, _, _ in NODES} | {self.node.get_name(): 1})
+            self._check_no_other_graph({name: 1 for name, _, _ in self.nodes} | {self.node.get_name(): 1})
             raise RuntimeError(f"the simulator refused to start: {res.message}")
         log.info("%s", res.message)
 
@@ -494,7 +523,7 @@ class Orchestrator:
         if self.bag is not None:
             from .recording import BagSink
             self.sink = BagSink(self.node, self.bag, log)
-        self.watch = WriterMatchWatch(self.node, [name for name, _, _ in NODES], a.namespace)
+        self.watch = WriterMatchWatch(self.node, [name for name, _, _ in self.nodes], a.namespace)
         self.executor = make_executor()
         self.executor.add_node(self.node)
         client = self.node.create_client(Trigger, "simulator/start")      # in the graph's namespace
@@ -551,7 +580,7 @@ class Orchestrator:
 
     def _own_isolator(self) -> tuple[str, str]:
         """(the graph's isolator, its fault_status topic), both absolute in --namespace."""
-        return qualified(self.args.namespace, "fault_isolator"), graph_topic("fault_status", self.args.namespace)
+        return qualified(self.args.namespace, self.status_node), graph_topic("fault_status", self.args.namespace)
 
     def _drain_recording(self, n_expected: int) -> None:
         """Dispatch what is still queued for the recorder, until every topic has ``n_expected``."""
