@@ -36,6 +36,7 @@ FULL_MODULES = {
     "test_log_vehicle": "pifdi-identify and pifdi-calibrate --bag on public logs (~30 s)",
     "test_reconfiguration_guard": "a lockstep graph run with an intruder process and a second orchestrator",
     "test_load": "real-time graph runs at 500 Hz with a complete failure, and one that loses messages",
+    "test_fdi_process": "a lockstep graph run with the stages in one process, against the session's Case 1 bag",
 }
 
 FULL_TESTS = {
