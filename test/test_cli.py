@@ -18,7 +18,7 @@ def _help(cmd: str, *extra: str) -> subprocess.CompletedProcess:
 
 
 def test_the_commands_are_the_packages_entry_points():
-    assert len(COMMANDS) == 15 and "pifdi-import" in COMMANDS and "pifdi-identify" in COMMANDS
+    assert len(COMMANDS) == 16 and "pifdi-import" in COMMANDS and "pifdi-identify" in COMMANDS
     assert "pifdi-dob" in COMMANDS and "pifdi-report" in COMMANDS
 
 
