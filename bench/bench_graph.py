@@ -11,15 +11,21 @@ Prints:
    publishes six truth topics and /clock every sample, all recorded), and the inputs as an
    autopilot gives them (``--no-truth --clock-rate 100``: imu, odom, cmd_wrench,
    motor_commands per sample, /clock at 100 Hz), which is what a drop-in FDI node sees;
-3. Case 1 wall time in lockstep next to the in-process run's.
+3. Case 1 wall time in lockstep next to the in-process run's;
+4. the estimator stages in three processes against one (``--fdi-process separate`` /
+   ``single``, pifdi-fdi) at 500 and 1000 Hz with the deployment inputs, each run both
+   ways: the sustained-rate verdict of 1. and the latency of 2. from the same run, the
+   medians over ``--repeat`` runs and the ratios single / separate.
 
 Usage: .venv/bin/python bench/bench_graph.py [--quick] [--rates 250,500,1000] [--repeat N]
-(--quick skips the Case 1 comparison). A few minutes on 2 cores.
+[--fdi-only] [--fdi-rates 500,1000] (--quick skips the Case 1 comparison; --fdi-only runs
+only 4.). A few minutes on 2 cores.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import statistics
@@ -62,6 +68,12 @@ def rate_run(rate: int, duration: float, domain: int) -> dict:
     r, _, p = _orchestrate(domain, "--pacing", "realtime", "--realtime-factor", "1.0", "--precompute",
                            "--node-output", "all", "--duration", str(duration),
                            "--set", f"sensors.imu_rate_hz={float(rate)}", "--set", f"fdi.rate_hz={float(rate)}")
+    return _rate_verdict(rate, r, p)
+
+
+def _rate_verdict(rate: int, r: dict, p: subprocess.CompletedProcess) -> dict:
+    """Messages lost, publication speed, late samples and the sustained verdict of one run
+    (``r`` its --json, ``p`` the orchestrator, run with ``--node-output all``)."""
     lost = sum(r["messages_missing"].values()) if r["messages_missing"] else 0
     # the simulator's own account: publication speed and samples published late
     m = re.search(r"\(([\d.]+)x real time\).*?late samples (\d+)", p.stderr)
@@ -116,8 +128,8 @@ def latency_run(rate: int, duration: float, domain: int, extra: tuple = ()) -> d
         lst = subprocess.Popen([sys.executable, __file__, "_listen", out, "300"], env=_env(domain), cwd=REPO)
         try:
             time.sleep(3.0)   # the listener is discovered while the graph starts (~5 s)
-            r, _, _ = _orchestrate(domain, "--pacing", "realtime", "--realtime-factor", "1.0", "--precompute",
-                                   "--duration", str(duration), *extra,
+            r, _, p = _orchestrate(domain, "--pacing", "realtime", "--realtime-factor", "1.0", "--precompute",
+                                   "--node-output", "all", "--duration", str(duration), *extra,
                                    "--set", f"sensors.imu_rate_hz={float(rate)}", "--set", f"fdi.rate_hz={float(rate)}")
             Path(out + ".stop").write_text("")
             lst.wait(timeout=30)
@@ -126,11 +138,12 @@ def latency_run(rate: int, duration: float, domain: int, extra: tuple = ()) -> d
                 lst.kill()
         d = json.loads(Path(out).read_text())
     lat = sorted(d["latency_s"])
+    verdict = _rate_verdict(rate, r, p)
     if not lat:
-        return {"rate_hz": rate, "n": 0}
+        return {**verdict, "n": 0}
     p99 = lat[min(len(lat) - 1, int(round(0.99 * (len(lat) - 1))))]
-    return {"rate_hz": rate, "n": len(lat), "median_ms": 1e3 * statistics.median(lat), "p99_ms": 1e3 * p99,
-            "max_ms": 1e3 * lat[-1], "speed": r["simulated_s"] / r["wall_time_s"]}
+    return {**verdict, "n": len(lat), "median_ms": 1e3 * statistics.median(lat), "p99_ms": 1e3 * p99,
+            "max_ms": 1e3 * lat[-1]}
 
 
 # ------------------------------------------------------------------ 3. Case 1 wall time
@@ -146,6 +159,39 @@ def case1_run(domain: int) -> dict:
             "graph_severity": r["severity_fraction"]}
 
 
+# ------------------------------------------------------------------ 4. one process against three
+FDI_MODES = ("separate", "single")
+
+
+def fdi_process_comparison(rates, duration: float, repeat: int, first_domain: int) -> int:
+    """4.: per rate, ``repeat`` runs of each --fdi-process, alternated (the VM's drift is shared);
+    prints the medians and the ratios single / separate. Returns the next domain index."""
+    med, i = statistics.median, first_domain
+    print("== 4. estimator stages in three processes vs one (--fdi-process), deployment inputs "
+          f"({' '.join(DEPLOY)}), precomputed plant, real time, {duration:g} s a run, medians of {repeat}")
+    for rate in rates:
+        runs: dict[str, list] = {m: [] for m in FDI_MODES}
+        for _ in range(repeat):
+            for mode in FDI_MODES:
+                i += 1
+                runs[mode].append(latency_run(rate, duration, _domain(i), DEPLOY + ("--fdi-process", mode)))
+        got = {}
+        for mode, rs in runs.items():
+            lat = [x for x in rs if x.get("n")]
+            got[mode] = g = {"speed": med([x["speed"] for x in rs]), "lost": med([x["lost"] for x in rs]),
+                             "late": med([x["late"] for x in rs]), "sustained": sum(x["ok"] for x in rs),
+                             "median_ms": med([x["median_ms"] for x in lat]) if lat else math.nan,
+                             "p99_ms": med([x["p99_ms"] for x in lat]) if lat else math.nan}
+            print(f"  {rate:5d} Hz {mode:8s}: speed {g['speed']:.2f}x, lost {g['lost']:.0f} messages, "
+                  f"{g['late']:.0f} samples >1 period late, sustained in {g['sustained']}/{len(rs)} runs; "
+                  f"latency median {g['median_ms']:.2f} ms, p99 {g['p99_ms']:.2f} ms "
+                  f"(p99 of the runs: {', '.join('%.1f' % x['p99_ms'] for x in lat)} ms)")
+        a, b = got["single"], got["separate"]
+        print(f"  {rate:5d} Hz single / separate: latency median x{a['median_ms'] / b['median_ms']:.2f}, "
+              f"p99 x{a['p99_ms'] / b['p99_ms']:.2f}; lost {a['lost']:.0f} vs {b['lost']:.0f}")
+    return i
+
+
 def main(argv=None) -> int:
     if argv is None and len(sys.argv) > 1 and sys.argv[1] == "_listen":
         _listen(sys.argv[2], float(sys.argv[3]))
@@ -158,8 +204,13 @@ def main(argv=None) -> int:
     ap.add_argument("--latency-rates", default="250,500",
                     help="IMU rates of the latency measurement [Hz] "
                          "(default 250,500: one the graph sustains, and the target)")
+    ap.add_argument("--fdi-rates", default="500,1000", help="IMU rates of 4. [Hz] (default 500,1000)")
+    ap.add_argument("--fdi-only", action="store_true", help="run only 4. (one process against three)")
     a = ap.parse_args(argv)
     med = statistics.median
+    if a.fdi_only:
+        fdi_process_comparison([int(x) for x in a.fdi_rates.split(",")], a.duration, a.repeat, 0)
+        return 0
     i = 0
     print("== 1. real-time IMU rate without loss (precomputed plant, realtime factor 1)")
     best = None
@@ -204,6 +255,7 @@ def main(argv=None) -> int:
         c = cs[0]
         print(f"  graph result: detection {c['graph_t_det']:.3f} s, motor {c['graph_motor']}, "
               f"severity {c['graph_severity']:.3f}")
+    fdi_process_comparison([int(x) for x in a.fdi_rates.split(",") if x.strip()], a.duration, a.repeat, i)
     return 0
 
 
