@@ -37,6 +37,7 @@ FULL_MODULES = {
     "test_reconfiguration_guard": "a lockstep graph run with an intruder process and a second orchestrator",
     "test_load": "real-time graph runs at 500 Hz with a complete failure, and one that loses messages",
     "test_fdi_process": "a lockstep graph run with the stages in one process, against the session's Case 1 bag",
+    "test_fdi_chain": "the one-process chain against the three estimators on three configurations (~8 s)",
 }
 
 FULL_TESTS = {
