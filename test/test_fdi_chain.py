@@ -86,3 +86,19 @@ def test_the_chain_gives_the_three_estimators_outputs_with_the_robust_preset(bag
     assert params["wind_ekf.measurement"] == "body_3d" and params["wind_ekf.publish_air_data"]
     got = _compare(bag, {}, params)
     assert any(s.detected for s in got["fault_status"].values())
+
+
+def test_live_tuning_reaches_the_isolator_and_every_stages_stale_timeout():
+    from pifdi_estimators.nodes.fdi_node import FdiChain
+    from pifdi_estimators.ros.parameters import edge_defaults
+    from pifdi_estimators.schema import ESTIMATOR_SCHEMA
+    chain = FdiChain(ESTIMATOR_SCHEMA.defaults(), edge_defaults(("imu", "odom", "cmd_wrench", "motor_commands")),
+                     logging.getLogger("test.fdi_chain"))
+    assert set(chain.live_parameters) == {"stale_timeout_s", "detector.threshold_n_m", "detector.debounce_samples",
+                                          "detector.axis_weights"}
+    chain.tune({"detector.threshold_n_m": 0.5, "detector.debounce_samples": 3, "stale_timeout_s": 0.7})
+    assert chain.iso.stage.threshold_n_m == 0.5 and chain.iso.cfg.detector.debounce_samples == 3
+    assert [est.front.stale_s for est in chain.stages] == [0.7, 0.7, 0.7]
+    with pytest.raises(ValueError):
+        chain.tune({"stale_timeout_s": -1.0})
+    assert [est.front.stale_s for est in chain.stages] == [0.7, 0.7, 0.7]
