@@ -289,3 +289,39 @@ def test_the_whitened_preset_detects_a_roll_step_that_yaw_noise_hides_from_the_r
         det[name] = times[0] if times else None
     assert det["rms"] is None
     assert det["whitened"] is not None and 4.0 <= det["whitened"] < 4.05     # not before the step: no false alarm
+
+
+def _gusty_wind_moment(t: float) -> np.ndarray:
+    """An estimated wind moment (1,3) [N m] in gusts: roll and pitch up to ~0.4 N m."""
+    return np.array([[0.35 * np.sin(2 * np.pi * t / 1.7) + 0.1 * np.sin(2 * np.pi * t / 0.45),
+                      0.3 * np.sin(2 * np.pi * t / 2.3 + 1.0), 0.05 * np.sin(t)]])
+
+
+def _first_detection(af, cfg, c_moment_scale, fault_at=None, t_end=8.0):
+    """The true wind moment ``c_moment_scale`` x the estimated one (a C_moment error), on a CoG
+    trim with noise; a 0.2 N m roll step from ``fault_at``. The first declaration [s] or None."""
+    stage, rng = IsolatorStage(af, cfg, 1), np.random.default_rng(3)
+    for k in range(int(t_end / DT)):
+        t = k * DT
+        d_wind = _gusty_wind_moment(t)
+        d = c_moment_scale * d_wind + np.array([[0.12, -0.05, 0.01]]) + rng.normal(0.0, [0.005, 0.005, 0.02], (1, 3))
+        if fault_at is not None and t >= fault_at:
+            d = d + np.array([[0.2, 0.0, 0.0]])
+        if stage.step(t, d, d_wind, np.full((1, 6), 2.5), np.zeros(1), np.zeros(1)).new_detection[0]:
+            return t
+    return None
+
+
+def test_the_joint_preset_learns_a_c_moment_error_that_hides_a_step_from_the_whitened_one(af):
+    """C_moment 30 % above the model in gusts: the whitened preset's per-axis rms fills with the
+    unmodelled moment and the 0.2 N m roll step at 6 s goes unseen; the joint trim / C_moment
+    RLS (realistic_joint) learns the coefficient and declares the step within 10 ms. Without
+    the error both declare it; with it, neither declares anything before the step."""
+    white = _cfg([config_dir() / "presets" / "realistic_whitened.yaml"])
+    joint = _cfg([config_dir() / "presets" / "realistic_joint.yaml"])
+    assert joint.calibration.online and joint.calibration.learn_trim and not white.calibration.online
+    for cfg in (white, joint):
+        assert _first_detection(af, cfg, 1.3) is None                     # no false alarm
+        assert 6.0 <= _first_detection(af, cfg, 1.0, fault_at=6.0) < 6.01
+    assert _first_detection(af, white, 1.3, fault_at=6.0) is None
+    assert 6.0 <= _first_detection(af, joint, 1.3, fault_at=6.0) < 6.01
