@@ -192,6 +192,49 @@ def fdi_process_comparison(rates, duration: float, repeat: int, first_domain: in
     return i
 
 
+def _sustained_rates(a, i: int) -> int:
+    """Part 1: the highest rate sustained without loss; returns the runs' domain counter."""
+    med = statistics.median
+    print("== 1. real-time IMU rate without loss (precomputed plant, realtime factor 1)")
+    best = None
+    for rate in (int(x) for x in a.rates.split(",")):
+        runs = []
+        for _ in range(a.repeat):
+            i += 1
+            runs.append(rate_run(rate, a.duration, _domain(i)))
+        ok = all(r["ok"] for r in runs)
+        print(f"  {rate:5d} Hz: speed {med([r['speed'] for r in runs]):.2f}x real time, lost "
+              f"{med([r['lost'] for r in runs]):.0f} messages, {med([r['late'] for r in runs]):.0f} samples published "
+              f">1 period late (fault_status recorded {runs[0]['samples']}/{runs[0]['expected']}) "
+              f"-> {'sustained' if ok else 'NOT sustained'}")
+        if ok:
+            best = rate
+    print(f"  highest sustained IMU rate: {best or 'none'}{' Hz' if best else ''}")
+    return i
+
+
+def _latencies(a, i: int) -> int:
+    """Part 2: IMU-to-status latency, full graph and deployment inputs; returns the counter."""
+    med = statistics.median
+    for rate in [int(x) for x in a.latency_rates.split(",") if x.strip()]:
+        print(f"== 2. end-to-end latency, IMU publication -> fault_status ({rate} Hz, real time; "
+              "target at 500 Hz: p99 <= 10 ms)")
+        for label, extra in (("full graph (11 simulator topics, /clock per sample)", ()),
+                             ("deployment inputs (--no-truth --clock-rate 100)", DEPLOY)):
+            lats = []
+            for _ in range(a.repeat):
+                i += 1
+                lats.append(latency_run(rate, a.duration, _domain(i), extra))
+            if lats[0].get("n"):
+                print(f"  {label}: median {med([x['median_ms'] for x in lats]):.2f} ms, "
+                      f"p99 {med([x['p99_ms'] for x in lats]):.2f} ms, max {med([x['max_ms'] for x in lats]):.2f} ms "
+                      f"over {lats[0]['n']} samples (p99 of the runs: "
+                      f"{', '.join('%.1f' % x['p99_ms'] for x in lats)} ms)")
+            else:
+                print(f"  {label}: no sample received")
+    return i
+
+
 def main(argv=None) -> int:
     if argv is None and len(sys.argv) > 1 and sys.argv[1] == "_listen":
         _listen(sys.argv[2], float(sys.argv[3]))
@@ -211,38 +254,8 @@ def main(argv=None) -> int:
     if a.fdi_only:
         fdi_process_comparison([int(x) for x in a.fdi_rates.split(",")], a.duration, a.repeat, 0)
         return 0
-    i = 0
-    print("== 1. real-time IMU rate without loss (precomputed plant, realtime factor 1)")
-    best = None
-    for rate in (int(x) for x in a.rates.split(",")):
-        runs = []
-        for _ in range(a.repeat):
-            i += 1
-            runs.append(rate_run(rate, a.duration, _domain(i)))
-        ok = all(r["ok"] for r in runs)
-        print(f"  {rate:5d} Hz: speed {med([r['speed'] for r in runs]):.2f}x real time, lost "
-              f"{med([r['lost'] for r in runs]):.0f} messages, {med([r['late'] for r in runs]):.0f} samples published "
-              f">1 period late (fault_status recorded {runs[0]['samples']}/{runs[0]['expected']}) "
-              f"-> {'sustained' if ok else 'NOT sustained'}")
-        if ok:
-            best = rate
-    print(f"  highest sustained IMU rate: {best or 'none'}{' Hz' if best else ''}")
-    for rate in [int(x) for x in a.latency_rates.split(",") if x.strip()]:
-        print(f"== 2. end-to-end latency, IMU publication -> fault_status ({rate} Hz, real time; "
-              "target at 500 Hz: p99 <= 10 ms)")
-        for label, extra in (("full graph (11 simulator topics, /clock per sample)", ()),
-                             ("deployment inputs (--no-truth --clock-rate 100)", DEPLOY)):
-            lats = []
-            for _ in range(a.repeat):
-                i += 1
-                lats.append(latency_run(rate, a.duration, _domain(i), extra))
-            if lats[0].get("n"):
-                print(f"  {label}: median {med([x['median_ms'] for x in lats]):.2f} ms, "
-                      f"p99 {med([x['p99_ms'] for x in lats]):.2f} ms, max {med([x['max_ms'] for x in lats]):.2f} ms "
-                      f"over {lats[0]['n']} samples (p99 of the runs: "
-                      f"{', '.join('%.1f' % x['p99_ms'] for x in lats)} ms)")
-            else:
-                print(f"  {label}: no sample received")
+    i = _sustained_rates(a, 0)
+    i = _latencies(a, i)
     if not a.quick:
         print("== 3. Case 1 (20 s) wall time")
         cs = []

@@ -244,6 +244,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="give up when the graph is not connected after S seconds (default 60)")
     ap.add_argument("--lockstep-timeout", type=float, default=10.0, metavar="S",
                     help="lockstep: the simulator gives up when a sample's fault_status takes longer (default 10)")
+    _add_graph_arguments(ap)
+    return ap
+
+
+def _add_graph_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options of the graph's make-up, its outputs and recording (build_parser's second half)."""
     ap.add_argument("--extra-subscribers", type=int, default=0, metavar="N",
                     help="start only when every topic also has N subscribers outside the graph "
                          "(an external recorder or monitor), so they miss nothing (default 0)")
@@ -271,7 +277,6 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                     help="storage of the --record bag (default: mcap)")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress output")
-    return ap
 
 
 def node_command(script: str, name: str, sim_time: bool, param_files: list[str], sets: list[str],
@@ -699,6 +704,13 @@ class Orchestrator:
         print(results_table(m, f"{scenario.name} (ROS 2 graph, {a.pacing}, seed {seed})"))
         print(f"\nsimulated {sim_t:.1f} s in {wall_run:.1f} s wall ({sim_t / max(wall_run, 1e-9):.2f}x real time); "
               f"{info['samples']}/{n_expected} fault_status samples recorded")
+        self._write_outputs(m, rec, scenario, info)
+        return self._loss_verdict(losses)
+
+    def _write_outputs(self, m, rec, scenario, info) -> None:
+        """The Case 1 figures (unless --no-figures; a run with a fault) and the --json file."""
+        from ..experiments.case1_metrics import write_json
+        a = self.args
         if not a.no_figures and math.isfinite(info["fault_t_s"]):
             from ..experiments.figures import write_case1_figures
             paths = write_case1_figures(rec, scenario.phases, info["fault_t_s"], m["threshold_n_m"], a.figures,
@@ -709,7 +721,6 @@ class Orchestrator:
             Path(a.json).parent.mkdir(parents=True, exist_ok=True)
             write_json(a.json, m)
             print(f"results: {a.json}")
-        return self._loss_verdict(losses)
 
     def _nothing_recorded(self, losses) -> int:
         """No fault_status reached the recorder: no results; EXIT_LOST naming the counts (every
