@@ -219,11 +219,15 @@ def test_a_paused_dob_re_arms_the_estimators_with_a_warning_instead_of_declaring
     ref, got = _first(bi.in_process("pause")), _first(st)
     print(f"declared {got[:4] if got else None} (without the pause {ref[:4]})")
     assert got is not None and got[0] >= 3.5 and got[3] == ref[3], got          # after the fault, none before
-    assert "stamps of '/imu' jumped forward by" in logs["dob"] or "stamps of '/cmd_wrench' jumped forward by" \
-        in logs["dob"], logs["dob"][-2000:]
+    # the isolator's /disturbance always jumps; the DOB's own inputs jump when its reader queue
+    # dropped part of the backlog, and not when DDS delivered all of it after SIGCONT (its burst
+    # of outputs then overflows the isolator's queue instead): either way the gap is named
     assert "stamps of '/disturbance' jumped forward by" in logs["fault_isolator"], logs["fault_isolator"][-2000:]
-    assert any(_named(dg, f"dob: input {t}", 1, "estimators re-armed") for t in ("/imu", "/cmd_wrench"))
     assert _named(dg, "fault_isolator: input /disturbance", 1, "estimators re-armed")
+    dob_jumped = any(f"stamps of '{t}' jumped forward by" in logs["dob"] for t in ("/imu", "/cmd_wrench"))
+    print(f"the DOB's own inputs jumped: {dob_jumped}")
+    if dob_jumped:
+        assert any(_named(dg, f"dob: input {t}", 1, "estimators re-armed") for t in ("/imu", "/cmd_wrench"))
     assert int(_last(dg, "fault_isolator: fault isolation")[4]["resets"]) >= 1
     silent = [s for s in st if s[5].startswith("no data: /disturbance silent")]
     assert silent and not any(s[2] for s in silent)                            # said while it was silent
