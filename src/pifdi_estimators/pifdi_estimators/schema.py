@@ -504,13 +504,13 @@ def read_only_reason(name: str) -> str:
 #: the parameters settable on a running node (``ros2 param set``), from their ``live`` flag
 LIVE_PARAMETERS = tuple(p.name for p in ESTIMATOR_SCHEMA if p.live)
 
-#: the sections each estimator node declares (besides its edge options): all of them, since
-#: each node builds the whole FdiConfig, whose checks and stages read across sections
-#: (ros/parameters.py MODEL_SECTIONS)
+#: the sections each estimator node (and pifdi-fdi, which runs the three) declares besides its
+#: edge options: all of them, since each node builds the whole FdiConfig, whose checks and
+#: stages read across sections (ros/parameters.py MODEL_SECTIONS)
 _MODEL_SECTIONS = ("airframe", "fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim",
                    "airborne", "baseline", "online_trim", "noise_threshold", "normalised_threshold",
                    "whitened_test", "statistic_filter")
-NODE_SECTIONS = {node: _MODEL_SECTIONS for node in ("wind_ekf", "dob", "fault_isolator")}
+NODE_SECTIONS = {node: _MODEL_SECTIONS for node in ("wind_ekf", "dob", "fault_isolator", "fdi")}
 
 
 def section_values(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
