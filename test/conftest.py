@@ -32,7 +32,7 @@ FULL_MODULES = {
     "test_report": "pifdi-report runs Case 1 and Monte Carlo batches of Case 2",
     "test_threshold_calibration": "pifdi-calibrate runs Case 1 and a Monte Carlo batch (~30 s)",
     "test_log_replay": "imports public logs, replays them in-process (one at 250 Hz) and one through the graph (~25 s)",
-    "test_log_table": "scripts/log_table.py on two public failure logs: import, identify, replay (~30 s)",
+    "test_log_table": "scripts/log_table.py on three public failure logs: import, identify, replay (~30 s)",
     "test_log_vehicle": "pifdi-identify and pifdi-calibrate --bag on public logs (~30 s)",
     "test_reconfiguration_guard": "a lockstep graph run with an intruder process and a second orchestrator",
     "test_load": "real-time graph runs at 500 Hz with a complete failure, and one that loses messages",

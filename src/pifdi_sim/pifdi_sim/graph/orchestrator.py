@@ -35,7 +35,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..nodes.status_guard import qualified
+from ..nodes.status_guard import ForeignWriterWatch, qualified
 from .losses import LossCounts
 from .namespace import add_namespace_argument, graph_topic, namespaces_overlap
 
@@ -299,11 +299,12 @@ class Orchestrator:
         self.args = args
         self.children: list[Child] = []
         self.node = None
-        self.foreign_writers: list[str] = []     # writers on /fault_status other than the isolator
         self.bag = self.sink = None      # --record: bags.BagStream, recording.BagSink
         fdi = getattr(args, "fdi_process", "separate")
         self.nodes = GRAPH_NODES[fdi]
         self.status_node = STATUS_NODE[fdi]
+        # writers on /fault_status other than the isolator
+        self.writer_watch = ForeignWriterWatch(self._own_isolator()[0])
         self.connections, self.own_subscribers = graph_readers(fdi)
 
     # ------------------------------------------------------------ set-up
@@ -576,12 +577,10 @@ class Orchestrator:
         """Remember every writer on fault_status other than the graph's isolator (rclpy gives
         no writer per message, so the recorder cannot tell their statuses from the isolator's)."""
         own, topic = self._own_isolator()
-        for i in self.node.get_publishers_info_by_topic(topic):
-            name = qualified(i.node_namespace, i.node_name)
-            if name != own and name not in self.foreign_writers:
-                self.foreign_writers.append(name)
-                log.warning("%s has a writer other than %s: %s (gid %s)", topic, own, name,
-                            bytes(i.endpoint_gid).hex())
+        endpoints = [(qualified(i.node_namespace, i.node_name), bytes(i.endpoint_gid).hex())
+                     for i in self.node.get_publishers_info_by_topic(topic)]
+        for name, gid in self.writer_watch.update(endpoints, time.monotonic()):
+            log.warning("%s has a writer other than %s: %s (gid %s)", topic, own, name, gid)
 
     def _own_isolator(self) -> tuple[str, str]:
         """(the graph's isolator, its fault_status topic), both absolute in --namespace."""
@@ -666,10 +665,10 @@ class Orchestrator:
             log.error("%s", exc)
             return EXIT_CONFIG
         msgs = self.node.decode()
-        if self.foreign_writers:
+        if self.writer_watch.foreign:
             own, topic = self._own_isolator()
             log.error("%s had writers other than %s during the run (%s): the recording holds their statuses "
-                      "too, so no results are given", topic, own, ", ".join(self.foreign_writers))
+                      "too, so no results are given", topic, own, ", ".join(self.writer_watch.foreign))
             return EXIT_NODE_FAILED
         duration = a.duration if a.duration is not None else scenario.duration_s
         n_expected = self._expected_samples(files, duration)

@@ -75,3 +75,44 @@ class StatusGuard:
         self.counts["refused_reconfiguration"] += 1
         return (f"fault_status has writers other than {self.expected_node}: {', '.join(bad)}; rclpy gives no "
                 "publisher per message, so no status on it can be trusted")
+
+
+#: how long an endpoint may stay under rmw's unknown node name before it counts as a writer [s]
+UNNAMED_GRACE_S = 2.0
+
+
+def _unnamed(name: str) -> bool:
+    return UNKNOWN_NODE in name
+
+
+class ForeignWriterWatch:
+    """The writers on a topic other than ``expected`` (absolute node name) seen over a run.
+
+    The ROS graph can list an endpoint under rmw's unknown node name
+    (``_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_``): its node not yet known from
+    ros_discovery_info, or for a moment a second copy of an endpoint it also lists by name
+    (seen while another participant joined the domain). Such an endpoint counts only when its
+    GID is not that of a named endpoint and it stays unnamed for ``grace_s``."""
+
+    def __init__(self, expected: str, grace_s: float = UNNAMED_GRACE_S):
+        self.expected, self.grace_s = expected, float(grace_s)
+        self.foreign: list[str] = []
+        self._named: dict[str, str] = {}           # GID hex -> node name, once seen named
+        self._unnamed_since: dict[str, float] = {}  # GID hex -> first time seen unnamed [s]
+
+    def update(self, endpoints: list[tuple[str, str]], now_s: float) -> list[tuple[str, str]]:
+        """``endpoints``: (node's absolute name, GID hex) the graph lists now; returns the
+        (name, GID) counted as foreign for the first time."""
+        self._named.update({g: n for n, g in endpoints if not _unnamed(n)})
+        new = []
+        for name, gid in endpoints:
+            if _unnamed(name):
+                if gid in self._named:
+                    continue                          # a copy of a named endpoint
+                if now_s - self._unnamed_since.setdefault(gid, now_s) < self.grace_s:
+                    continue
+            if name != self.expected and name not in self.foreign:
+                self.foreign.append(name)
+                new.append((name, gid))
+        return new
+
