@@ -4,7 +4,7 @@ isolator's topic with a second writer under rmw's unknown node name, for a momen
 another participant joined the domain; the orchestrator counted it as an intruder and gave
 no results. An unnamed endpoint now counts only when its GID is not a named endpoint's and
 it stays unnamed for the grace time."""
-from pifdi_sim.nodes.status_guard import UNNAMED_GRACE_S, ForeignWriterWatch
+from pifdi_sim.nodes.status_guard import UNNAMED_GRACE_S, ForeignWriterWatch, StatusGuard
 
 OWN = "/pifdi/fault_isolator"
 UNNAMED = "_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_"
@@ -39,3 +39,11 @@ def test_an_endpoint_that_stays_unnamed_counts_after_the_grace_time():
     assert w.update([(OWN, "aa"), (UNNAMED, "dd")], 0.9 * UNNAMED_GRACE_S) == []
     assert w.update([(OWN, "aa"), (UNNAMED, "dd")], 1.1 * UNNAMED_GRACE_S) == [(UNNAMED, "dd")]
     assert w.foreign == [UNNAMED]
+
+
+def test_the_simulators_guard_ignores_an_unnamed_copy_but_not_an_unnamed_writer():
+    g = StatusGuard(OWN, 10**9)
+    assert g.check_publishers([(OWN, "aa"), (UNNAMED, "aa")], 1) is None
+    why = g.check_publishers([(OWN, "aa"), (UNNAMED, "dd")], 2)
+    assert why is not None and "gid dd" in why
+    assert g.counts["refused_reconfiguration"] == 1

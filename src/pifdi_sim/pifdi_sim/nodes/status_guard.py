@@ -58,7 +58,9 @@ class StatusGuard:
     def foreign(self, endpoints: list[tuple[str, str]], matched: int) -> list[str]:
         """The writers on the topic other than the expected isolator: ``endpoints`` are
         (node's absolute name, GID hex) from the graph, ``matched`` the writers the
-        subscription has matched (more than the graph shows = writers of unknown nodes)."""
+        subscription has matched (more than the graph shows = writers of unknown nodes); an
+        unnamed copy of a named endpoint is not a writer (:func:`without_unnamed_copies`)."""
+        endpoints = without_unnamed_copies(endpoints)
         out = [f"{n} (gid {g})" for n, g in endpoints if n != self.expected_node]
         own = sum(1 for n, _ in endpoints if n == self.expected_node)
         if matched > len(endpoints):
@@ -83,6 +85,13 @@ UNNAMED_GRACE_S = 2.0
 
 def _unnamed(name: str) -> bool:
     return UNKNOWN_NODE in name
+
+
+def without_unnamed_copies(endpoints: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """``endpoints`` (node's absolute name, GID hex) without the entries listed under rmw's
+    unknown node name whose GID the graph also lists by name (a transient second copy)."""
+    named = {g for n, g in endpoints if not _unnamed(n)}
+    return [(n, g) for n, g in endpoints if not (_unnamed(n) and g in named)]
 
 
 class ForeignWriterWatch:
