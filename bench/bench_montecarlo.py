@@ -6,7 +6,14 @@ machine's cores) on the 300 faulty trials of config/scenarios/case2.yaml, and, a
 baseline run in the same process, the plain per-trial path (B = 1, filterpy EKF, one
 trial after another) on a few trials, extrapolated to 300. No assertion.
 
-    .venv/bin/python bench/bench_montecarlo.py [--repeats 3] [--baseline-trials 2]
+With ``--presets`` (or ``--presets-only``) it also times, in the same run, the 300 + 300
+Monte Carlo (300 faulty and 300 fault-free trials of 10 s, ``run_case2``, the engine of
+``pifdi-montecarlo``) per preset: the paper-faithful default and the robust preset in
+today's world (``case2``) and in ``case2_realistic``, and the realistic presets there
+(issue 16's benchmark; vehicle-seconds simulated per wall second beside each).
+
+    .venv/bin/python bench/bench_montecarlo.py [--repeats 3] [--baseline-trials 2] [--presets]
+    .venv/bin/python bench/bench_montecarlo.py --presets-only [--repeats 3]
 """
 from __future__ import annotations
 
@@ -16,9 +23,44 @@ import statistics
 import time
 
 from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
-from pifdi_sim.experiments.montecarlo.runner import run_trials
+from pifdi_sim.experiments.montecarlo.runner import run_case2, run_trials
 from pifdi_sim.experiments.scenario import Scenario
+from pifdi_sim.config_paths import find_params_file
 from pifdi_sim.plant.simulation import merged_params, run_in_process
+
+#: (label, scenario, preset file or None) of the per-preset part
+PRESET_RUNS = [
+    ("paper-faithful", "case2", None),
+    ("robust", "case2", "robust.yaml"),
+    ("paper-faithful", "case2_realistic", None),
+    ("robust", "case2_realistic", "robust.yaml"),
+    ("realistic_joint", "case2_realistic", "realistic_joint.yaml"),
+    ("realistic_direction", "case2_realistic", "realistic_direction.yaml"),
+]
+
+
+def bench_presets(repeats: int, workers, n: int = 300) -> None:
+    """Median wall time of the n + n Monte Carlo per (preset, scenario) of PRESET_RUNS."""
+    rows = []
+    for label, scenario, preset in PRESET_RUNS:
+        params = merged_params([] if preset is None else [str(find_params_file(preset))])
+        sc = McScenario.load(scenario)
+        walls = []
+        for i in range(repeats):
+            t0 = time.perf_counter()
+            run_case2(params, sc, n_faulty=n, n_free=n, seed=sc.seed, threshold=sc.threshold_n_m, workers=workers, chunk_size=150)
+            walls.append(time.perf_counter() - t0)
+            print(f"{label} on {scenario}, run {i + 1}/{repeats}: {walls[-1]:.1f} s", flush=True)
+        rows.append((label, scenario, walls))
+    base = statistics.median(rows[0][2])
+    print(f"\nMonte Carlo {n} + {n} trials of 10 s per preset, {workers or os.cpu_count()} workers, "
+          f"median of {repeats}:")
+    print("| preset | scenario | wall (runs) | vehicle-s / s | vs paper-faithful on case2 |")
+    print("|---|---|---|---|---|")
+    for label, scenario, walls in rows:
+        med = statistics.median(walls)
+        runs = ", ".join(f"{w:.1f}" for w in walls)
+        print(f"| {label} | {scenario} | {med:.1f} s ({runs}) | {2 * n * 10.0 / med:.0f} | {med / base:.2f}x |")
 
 
 def main() -> None:
@@ -27,7 +69,12 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=300)
     ap.add_argument("--baseline-trials", type=int, default=2)
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--presets", action="store_true", help="also time the 300 + 300 Monte Carlo per preset")
+    ap.add_argument("--presets-only", action="store_true", help="only the per-preset part")
     args = ap.parse_args()
+    if args.presets_only:
+        bench_presets(args.repeats, args.workers)
+        return
     params = merged_params()
     sc = McScenario.load("case2")
     trials = make_trials(sc, sc.seed, args.trials, True, 6)
@@ -51,6 +98,9 @@ def main() -> None:
     print(f"  baseline, per-trial loop (B = 1): {per_trial:.1f} s per trial -> {per_trial * args.trials / 60:.1f} min "
           f"for {args.trials} (extrapolated from {len(base)} trials)")
     print(f"  speed-up of the batched engine over the per-trial loop: {per_trial * args.trials / med:.1f}x")
+    if args.presets:
+        print()
+        bench_presets(args.repeats, args.workers)
 
 
 if __name__ == "__main__":

@@ -325,3 +325,43 @@ def test_the_joint_preset_learns_a_c_moment_error_that_hides_a_step_from_the_whi
         assert 6.0 <= _first_detection(af, cfg, 1.0, fault_at=6.0) < 6.01
     assert _first_detection(af, white, 1.3, fault_at=6.0) is None
     assert 6.0 <= _first_detection(af, joint, 1.3, fault_at=6.0) < 6.01
+
+
+def _sharp_gust(t: float, t0: float = 4.0, rise_s: float = 0.6, peak: float = 1.0) -> np.ndarray:
+    """An estimated wind moment (1,3) [N m]: calm, then from t0 a 1-cosine gust to ``peak`` in
+    roll (0.6 of it in pitch) in ``rise_s``, held: the gust of a weak mean wind, before the
+    RLS has seen any airspeed."""
+    g = 0.0 if t < t0 else peak * 0.5 * (1.0 - np.cos(np.pi * min((t - t0) / rise_s, 1.0)))
+    return np.array([[g + 0.01 * np.sin(2 * np.pi * t / 0.7), 0.6 * g + 0.01 * np.sin(2 * np.pi * t / 1.1), 0.1 * g]])
+
+
+def _gust_detection(af, cfg, c_moment_scale=1.3, fault_at=None, t_end=9.0):
+    stage, rng = IsolatorStage(af, cfg, 1), np.random.default_rng(3)
+    for k in range(int(t_end / DT)):
+        t = k * DT
+        d_wind = _sharp_gust(t)
+        d = c_moment_scale * d_wind + np.array([[0.12, -0.05, 0.01]]) + rng.normal(0.0, [0.005, 0.005, 0.02], (1, 3))
+        if fault_at is not None and t >= fault_at:
+            d = d + np.array([[0.2, 0.0, 0.0]])
+        if stage.step(t, d, d_wind, np.full((1, 6), 2.5), np.zeros(1), np.zeros(1)).new_detection[0]:
+            return t
+    return None
+
+
+def test_the_wind_moment_uncertainty_keeps_a_sharp_gust_on_an_unlearnt_law_from_declaring(af):
+    """C_moment 30 % above the model and a sharp gust after calm air: the RLS has had no airspeed
+    to learn from, and the direction preset declares the gust's unmodelled moment at once. With
+    whitened_test.wind_moment_uncertainty 0.3 the test widens by what the law may get wrong
+    there and stays silent, and still declares a 0.2 N m roll step 3 s later within 10 ms."""
+    preset = [config_dir() / "presets" / "realistic_direction.yaml"]
+    plain = _cfg(preset)
+    aware = _cfg(preset, **{"whitened_test.wind_moment_uncertainty": 0.3})
+    assert isinstance(IsolatorStage(af, plain, 1).whitened, WhitenedTest)
+    assert IsolatorStage(af, aware, 1).whitened.u == 0.3
+    t_false = _gust_detection(af, plain)
+    assert t_false is not None and 4.0 < t_false < 4.6             # the gust, declared
+    assert _gust_detection(af, aware) is None
+    assert 7.0 <= _gust_detection(af, aware, fault_at=7.0) < 7.01
+    assert 7.0 <= _gust_detection(af, aware, c_moment_scale=1.0, fault_at=7.0) < 7.01
+    with pytest.raises(ParameterError, match="wind_moment_uncertainty.*calibration.online"):
+        _cfg(**{"whitened_test.sigmas": 8.0, "whitened_test.wind_moment_uncertainty": 0.3})

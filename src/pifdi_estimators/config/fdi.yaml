@@ -277,9 +277,24 @@
       # whitened test: the per-axis mean square learns only while the statistic is below this
       # fraction of the threshold (and nothing is detected) range [0, 1]
       freeze_fraction: 0.5
+      # whitened test: each axis' noise includes the wind moment's uncertainty, this relative
+      # 1-sigma error of the nominal C_moment scaled by how well the online RLS has learnt it
+      # (sqrt(P / p0); 0: off; needs calibration.online) range [0, inf)
+      wind_moment_uncertainty: 0.0
       # whitened test: whiten by the residual's online 3x3 mean square (correlated axes) instead
       # of each axis's own, with the same floor
       full_covariance: false
+    direction_test:
+      # direction test (isolator/direction_test.py): a CUSUM per motor of the whitened residual
+      # along that motor's loss signature, less this drift in noise standard deviations (0: off;
+      # needs whitened_test.sigmas > 0) range [0, inf)
+      drift: 0.0
+      # direction test: declare when a motor's CUSUM exceeds this many standard-deviation
+      # seconds [s] range (0, inf)
+      limit_s: 0.2
+      # direction test: the learners (online trim, RLS, the whitened rms) freeze while a motor's
+      # CUSUM is above this fraction of the limit range [0, 1]
+      freeze_fraction: 0.1
     statistic_filter:
       # the detector's own low-pass of the residual vector before its norm (isolator/residual.py
       # make_statistic_filter; 0: off, the paper's raw residual) [s] range [0, inf)

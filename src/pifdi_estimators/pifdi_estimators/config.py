@@ -15,7 +15,7 @@ from .schema import ESTIMATOR_SCHEMA, Section, make_section
 
 SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim", "airborne", "baseline",
             "online_trim", "noise_threshold", "normalised_threshold", "whitened_test",
-            "statistic_filter")
+            "direction_test", "statistic_filter")
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,7 @@ class FdiConfig:
     noise_threshold: Section
     normalised_threshold: Section
     whitened_test: Section
+    direction_test: Section
     statistic_filter: Section
 
     @classmethod
@@ -59,6 +60,14 @@ class FdiConfig:
                                      "needs one value per schedule_airspeed_m_s entry")
             if np.any(np.diff(sx) <= 0):
                 raise ParameterError("detector.schedule_airspeed_m_s", "must be strictly increasing")
+        if self.whitened_test.wind_moment_uncertainty > 0 and (
+                not self.calibration.online or self.whitened_test.full_covariance or self.whitened_test.sigmas <= 0):
+            raise ParameterError("whitened_test.wind_moment_uncertainty", "needs the per-axis whitened test "
+                                 "(whitened_test.sigmas > 0, full_covariance false) and the online RLS "
+                                 "(calibration.online true), whose P it reads")
+        if self.direction_test.drift > 0 and (self.whitened_test.sigmas <= 0 or self.whitened_test.full_covariance):
+            raise ParameterError("direction_test.drift", "the direction test needs the per-axis whitened test "
+                                 "(whitened_test.sigmas > 0, whitened_test.full_covariance false) for its noise")
         self._check_rate()
 
     def _check_rate(self) -> None:

@@ -69,6 +69,15 @@ class ThresholdDetector:
             self.detection_time_s = np.where(new, t_s, self.detection_time_s)
         return new
 
+    def declare(self, t_s: float, fired: np.ndarray) -> np.ndarray:
+        """Declare where another test ``fired`` (B,) bool (the direction test) and nothing is
+        declared yet; returns (B,) bool "declared at this sample" by it."""
+        new = fired & ~self.detected
+        if new.any():
+            self.detected |= new
+            self.detection_time_s = np.where(new, t_s, self.detection_time_s)
+        return new
+
 
 class CusumDetector(ThresholdDetector):
     """The threshold detector plus the CUSUM of the module docstring. ``g`` (B,) [s]."""

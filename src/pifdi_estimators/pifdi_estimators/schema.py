@@ -453,8 +453,21 @@ WHITENED_TEST = [
        min=0.0, min_open=True),
     _f("whitened_test.freeze_fraction", 0.5, "-", "whitened test: the per-axis mean square learns only while the "
        "statistic is below this fraction of the threshold (and nothing is detected)", min=0.0, max=1.0),
+    _f("whitened_test.wind_moment_uncertainty", 0.0, "-", "whitened test: each axis' noise includes the wind "
+       "moment's uncertainty, this relative 1-sigma error of the nominal C_moment scaled by how well the online RLS "
+       "has learnt it (sqrt(P / p0); 0: off; needs calibration.online)", min=0.0),
     _b("whitened_test.full_covariance", False, "whitened test: whiten by the residual's online 3x3 mean square "
        "(correlated axes) instead of each axis's own, with the same floor"),
+]
+
+DIRECTION_TEST = [
+    _f("direction_test.drift", 0.0, "-", "direction test (isolator/direction_test.py): a CUSUM per motor of the "
+       "whitened residual along that motor's loss signature, less this drift in noise standard deviations "
+       "(0: off; needs whitened_test.sigmas > 0)", min=0.0),
+    _f("direction_test.limit_s", 0.2, "s", "direction test: declare when a motor's CUSUM exceeds this many "
+       "standard-deviation seconds", min=0.0, min_open=True),
+    _f("direction_test.freeze_fraction", 0.1, "-", "direction test: the learners (online trim, RLS, the "
+       "whitened rms) freeze while a motor's CUSUM is above this fraction of the limit", min=0.0, max=1.0),
 ]
 
 STATISTIC_FILTER = [
@@ -465,7 +478,7 @@ STATISTIC_FILTER = [
 #: the estimators' parameters
 ESTIMATOR_SCHEMA = Schema([*AIRFRAME, *EDGE, *WIND_EKF, *DOB, *DETECTOR, *ISOLATION, *CALIBRATION, *TRIM, *AIRBORNE,
                            *BASELINE, *ONLINE_TRIM, *NOISE_THRESHOLD, *NORMALISED_THRESHOLD,
-                           *WHITENED_TEST, *STATISTIC_FILTER],
+                           *WHITENED_TEST, *DIRECTION_TEST, *STATISTIC_FILTER],
                           foreign_sections=FOREIGN_SECTIONS)
 
 #: why a parameter stays read-only on a running node, by section ("": the edge options);
@@ -485,6 +498,7 @@ READ_ONLY_REASONS = {
     "noise_threshold": "the noise-scaled threshold is built at start-up",
     "normalised_threshold": "the normalised threshold is built at start-up",
     "whitened_test": "the whitened test is built at start-up",
+    "direction_test": "the direction test is built at start-up",
     "statistic_filter": "the detector's low-pass is built at start-up",
     "input_qos": "the subscriptions are created with their QoS at start-up",
     "thrust_curve": "the thrust curve of the motor commands is built at start-up",
@@ -509,7 +523,7 @@ LIVE_PARAMETERS = tuple(p.name for p in ESTIMATOR_SCHEMA if p.live)
 #: stages read across sections (ros/parameters.py MODEL_SECTIONS)
 _MODEL_SECTIONS = ("airframe", "fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim",
                    "airborne", "baseline", "online_trim", "noise_threshold", "normalised_threshold",
-                   "whitened_test", "statistic_filter")
+                   "whitened_test", "direction_test", "statistic_filter")
 NODE_SECTIONS = {node: _MODEL_SECTIONS for node in ("wind_ekf", "dob", "fault_isolator", "fdi")}
 
 

@@ -113,6 +113,7 @@ class OnlineWindMoment:
         self.freeze_fraction = calibration.freeze_fraction
         self._has_c = c_nom != 0
         self._c_div = np.where(self._has_c, c_nom, 1.0)
+        self._c_abs = np.abs(c_nom)
         self.phi = None                                   # regressor of the last sample (B,3) [m/s]
         self.learning = np.zeros(self.B, dtype=bool)
 
@@ -131,6 +132,11 @@ class OnlineWindMoment:
     def c_yaw_n_s(self) -> np.ndarray:
         """(B,) yaw coefficient C_z [N s] per vehicle: the RLS estimate."""
         return self.rls.C[:, 2]
+
+    def coefficient_sd_n_m(self, rel_sd: float) -> np.ndarray:
+        """The wind moment's 1-sigma uncertainty (B,3) [N m] at the last regressor: ``rel_sd``
+        [-] of the nominal coefficient before learning, scaled by sqrt(P / p0) of the RLS."""
+        return rel_sd * self._c_abs * np.abs(self.phi) * np.sqrt(self.rls.P / self.rls.p0)
 
 
 def make_wind_moment(calibration, c_nominal_n_s, batch_size: int):

@@ -11,6 +11,7 @@ One sample, body FRD, batch B, the components of this subpackage composed::
     thr     <- max(thr, k sigma(stat))                 noise_threshold (online rms of stat, optional)
     thr     <- max(thr, mu + k sd (stat))              normalised_threshold (online mean, std; optional)
     stat    <- (thr / k) ||d_fault / sigma_axis||      whitened_test (per-axis online rms; optional)
+    g_i      = CUSUM of r_det along -m_i / sigma       direction_test (declares too; freezes the learners)
     enabled  = armed and airborne and not blocked      airborne       (min_thrust_fraction > 0, optional),
                                                        saturation     (inhibit_on_saturation, optional)
     declared = debounce or CUSUM on stat / thr         detector       (detection.py)
@@ -36,6 +37,7 @@ from ..isolation import MixerIsolation, _row_norm, isolate
 from ..rotor import RotorLag
 from .airborne import make_airborne_gate
 from .clock import SampleClock
+from .direction_test import make_direction_test
 from .complete_failure import COMPLETE_IDLE_FRACTION, CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
 from .noise_threshold import make_noise_threshold, make_normalised_threshold
 from .online_trim import make_online_trim
@@ -72,7 +74,8 @@ class IsolatorStage:
     """Residual (eq. 4), isolation (eq. 6), severity (eq. 7) and the detector (module docstring).
 
     Components (``None`` when their feature is off): ``trim`` (a null object when zero),
-    ``online_trim``, ``noise_threshold``, ``normalised_threshold`` (null objects when off), ``whitened``,
+    ``online_trim``, ``noise_threshold``, ``normalised_threshold``, ``direction`` (null objects when
+    off), ``whitened``,
     ``statistic_filter``,
     ``moment`` (online C_moment or the nominal one), ``smoother``, ``threshold``,
     ``airborne_gate``, ``saturation`` (with its ``exemption``),
@@ -99,8 +102,9 @@ class IsolatorStage:
         self.online_trim = make_online_trim(cfg.online_trim, B)
         self.noise_threshold = make_noise_threshold(cfg.noise_threshold, B)
         self.normalised_threshold = make_normalised_threshold(cfg.normalised_threshold, B)
-        self.whitened = make_whitened_test(cfg.whitened_test, cfg.detector.axis_weights, B)
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
+        self.whitened = make_whitened_test(cfg.whitened_test, cfg.detector.axis_weights, B, self.moment)
+        self.direction = make_direction_test(cfg.direction_test, af.mixer, B)
         self.airborne_gate = make_airborne_gate(cfg.airborne, af.mass_kg * af.gravity_m_s2, B)
         self.smoother = make_smoother(cfg.isolation)
         self.statistic_filter = make_statistic_filter(cfg.statistic_filter)
@@ -164,12 +168,17 @@ class IsolatorStage:
         if self.saturation is not None and f_cmd_n is not None:
             enabled = enabled & ~self.saturation.blocked(t, f_cmd_n, stat, thr, r_smooth, scores, best, f_model)
         new = self.detector.step(t, stat, enabled, threshold_n_m=thr)
-        self.moment.learn(self.online_trim.remove(d_total), self.detector.detected, stat, thr, armed, airborne)
-        self.online_trim.learn(t, dt, d_raw, self.detector.detected, stat, thr, armed)
-        self.noise_threshold.learn(dt, stat, self.detector.detected, thr, armed)
-        self.normalised_threshold.learn(dt, stat, self.detector.detected, thr, armed)
+        fired, dir_motor = self.direction.step(dt, r_det, self.whitened.sigma if self.whitened else None, enabled)
+        new_dir = self.detector.declare(t, fired)
+        best = np.where(new_dir & ~new, dir_motor, best)
+        new = new | new_dir
+        frozen = self.direction.frozen(self.detector.detected)
+        self.moment.learn(self.online_trim.remove(d_total), frozen, stat, thr, armed, airborne)
+        self.online_trim.learn(t, dt, d_raw, frozen, stat, thr, armed)
+        self.noise_threshold.learn(dt, stat, frozen, thr, armed)
+        self.normalised_threshold.learn(dt, stat, frozen, thr, armed)
         if self.whitened is not None:
-            self.whitened.learn(dt, r_det, stat, self.detector.detected, thr, armed)
+            self.whitened.learn(dt, r_det, stat, frozen, thr, armed)
         det = self.detector.detected
         any_det = bool(det.any())
         if self.sign_test is not None and thrust_deficit_n is not None:

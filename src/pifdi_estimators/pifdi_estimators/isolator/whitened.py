@@ -28,7 +28,8 @@ from .noise_threshold import quiet_weights
 
 class WhitenedTest:
     """The statistic of the module docstring, batch B. State: ``v`` (B,3) [N² m²] the
-    per-axis mean square, ``n`` (B,) samples learnt."""
+    per-axis mean square, ``n`` (B,) samples learnt; ``sigma`` (B,3) [N m] of the last
+    :meth:`statistic` (the direction test's noise)."""
 
     def __init__(self, whitened_test, axis_weights, batch_size: int):
         self.k = float(whitened_test.sigmas)
@@ -48,7 +49,7 @@ class WhitenedTest:
     def statistic(self, d_fault_n_m, threshold_n_m) -> np.ndarray:
         """stat' (B,) [N m] of the residual (B,3) [N m] against the threshold (B,) [N m]."""
         thr = np.asarray(threshold_n_m, dtype=float)
-        sigma = np.maximum(np.sqrt(self.v), (thr / self.k)[:, None] * self._inv_w)
+        self.sigma = sigma = np.maximum(np.sqrt(self.v), (thr / self.k)[:, None] * self._inv_w)
         z = np.sqrt(np.sum((d_fault_n_m / sigma) ** 2, axis=1))
         return z * thr / self.k
 
@@ -98,9 +99,40 @@ class FullCovarianceTest(WhitenedTest):
         self.M = np.where(quiet[:, None, None], a * self.M + (1.0 - a) * r[:, :, None] * r[:, None, :], self.M)
 
 
-def make_whitened_test(whitened_test, axis_weights, batch_size: int) -> WhitenedTest | None:
-    """The whitened test of the ``whitened_test`` section, or None when ``sigmas`` is 0."""
+class ModelAwareWhitenedTest(WhitenedTest):
+    r"""``whitened_test.wind_moment_uncertainty`` > 0: the per-axis noise includes the wind-moment
+    law's own uncertainty. The online RLS (``calibration.online``) knows how well it has learnt
+    each axis' coefficient: its P falls where the wind excites the axis and rises where it does
+    not. With ``u`` the law's relative 1-sigma error before anything is learnt, ``p0`` the RLS's
+    initial P and ``phi`` this sample's regressor [m/s]::
+
+        s_a     = u |C_nom,a| |phi_a| sqrt(P_a / p0)                       [N m]
+        sigma_a = sqrt(max(v_a, floor_a^2) + s_a^2)
+
+    A strong gust in a weak mean wind, before the coefficient is learnt, widens the test by
+    the moment the law may get wrong, instead of declaring it; once learnt (P small) the
+    test is as before. ``v_a`` still learns the residual only where quiet."""
+
+    def __init__(self, whitened_test, axis_weights, batch_size: int, moment):
+        super().__init__(whitened_test, axis_weights, batch_size)
+        self.moment = moment
+        self.u = float(whitened_test.wind_moment_uncertainty)
+
+    def statistic(self, d_fault_n_m, threshold_n_m) -> np.ndarray:
+        thr = np.asarray(threshold_n_m, dtype=float)
+        floor = (thr / self.k)[:, None] * self._inv_w
+        s = self.moment.coefficient_sd_n_m(self.u)
+        self.sigma = sigma = np.sqrt(np.maximum(self.v, floor * floor) + s * s)
+        z = np.sqrt(np.sum((d_fault_n_m / sigma) ** 2, axis=1))
+        return z * thr / self.k
+
+
+def make_whitened_test(whitened_test, axis_weights, batch_size: int, moment=None) -> WhitenedTest | None:
+    """The whitened test of the ``whitened_test`` section, or None when ``sigmas`` is 0;
+    ``moment`` the stage's wind-moment correction (the RLS, for ``wind_moment_uncertainty``)."""
     if whitened_test.sigmas <= 0:
         return None
+    if whitened_test.wind_moment_uncertainty > 0:
+        return ModelAwareWhitenedTest(whitened_test, axis_weights, batch_size, moment)
     test = FullCovarianceTest if whitened_test.full_covariance else WhitenedTest
     return test(whitened_test, axis_weights, batch_size)
