@@ -365,3 +365,33 @@ def test_the_wind_moment_uncertainty_keeps_a_sharp_gust_on_an_unlearnt_law_from_
     assert 7.0 <= _gust_detection(af, aware, c_moment_scale=1.0, fault_at=7.0) < 7.01
     with pytest.raises(ParameterError, match="wind_moment_uncertainty.*calibration.online"):
         _cfg(**{"whitened_test.sigmas": 8.0, "whitened_test.wind_moment_uncertainty": 0.3})
+
+
+def test_the_rls_learns_the_coefficient_only_above_the_minimum_airspeed(af):
+    """In a weak wind the regressor (the estimated air-relative wind) is mostly the wind
+    estimate's own noise, and least squares on a noisy regressor pulls the coefficient towards
+    zero (errors in variables). With calibration.min_airspeed_m_s the RLS learns only where the
+    airspeed reaches it, so the coefficient stays where it was; above it, it learns as before."""
+    from pifdi_estimators.isolator.residual import make_wind_moment
+    joint = [config_dir() / "presets" / "realistic_joint.yaml"]
+    plain = make_wind_moment(_cfg(joint).calibration, af.c_moment_n_s, 2)
+    gated = make_wind_moment(_cfg(joint, **{"calibration.min_airspeed_m_s": 2.0}).calibration, af.c_moment_n_s, 2)
+    c_nom = np.asarray(af.c_moment_n_s, dtype=float)
+    c_true = 1.2 * c_nom
+    rng = np.random.default_rng(5)
+    airspeed = np.array([0.9, 6.0])                 # vehicle 0 in a weak wind, vehicle 1 in a strong one
+    for _ in range(2500):                           # 5 s at 500 Hz
+        true_phi = np.array([[0.3, -0.8, 0.1], [4.0, -3.0, 1.0]]) + rng.normal(0.0, [[0.05], [1.0]], (2, 3))
+        phi_est = true_phi + rng.normal(0.0, 0.5, (2, 3))              # the wind estimate's noise
+        d_wind_est = phi_est * c_nom                                   # the nominal law on the estimate
+        y = true_phi * c_true + np.array([0.1, -0.08, 0.05])            # the DOB: true law plus a trim
+        for m in (plain, gated):
+            m.correct(d_wind_est)
+            m.learn(y, np.zeros(2, dtype=bool), np.zeros(2), np.ones(2), True, True, airspeed)
+    weak_plain, weak_gated = plain.rls.C[0, :2], gated.rls.C[0, :2]
+    assert np.all(weak_plain < 0.5 * c_nom[:2]), weak_plain                # pulled towards zero
+    np.testing.assert_allclose(weak_gated, c_nom[:2], rtol=1e-12)         # not learnt: still nominal
+    assert not gated.learning[0] and gated.learning[1]
+    np.testing.assert_allclose(gated.rls.C[1], plain.rls.C[1], rtol=1e-12)   # the strong wind: as before
+    with pytest.raises(ParameterError, match="calibration.min_airspeed_m_s"):
+        _cfg(**{"calibration.min_airspeed_m_s": 2.0})                    # no online RLS to gate

@@ -212,6 +212,11 @@
       # RLS forgetting factor per sample (time constant dt / (1 - lambda): 2 s at 500 Hz)
       # range [0.9, 1]
       forgetting: 0.999
+      # the RLS learns only while the estimated horizontal airspeed is at least this: in a weak
+      # wind its regressor is mostly the wind estimate's noise, which biases the coefficient
+      # towards zero (0: always; needs the air data, on with threshold_mode airspeed_schedule or
+      # isolation.sign_test) [m/s] range [0, inf)
+      min_airspeed_m_s: 0.0
       # with online calibration the detector arms this much later [s] range [0, inf)
       warmup_s: 3.0
       # the RLS learns only while the detector statistic is below this fraction of the threshold
@@ -277,9 +282,9 @@
       # whitened test: the per-axis mean square learns only while the statistic is below this
       # fraction of the threshold (and nothing is detected) range [0, 1]
       freeze_fraction: 0.5
-      # whitened test: each axis' noise includes the wind moment's uncertainty, this relative
-      # 1-sigma error of the nominal C_moment scaled by how well the online RLS has learnt it
-      # (sqrt(P / p0); 0: off; needs calibration.online) range [0, inf)
+      # whitened test: each axis' noise includes the wind moment's uncertainty: the posterior sd
+      # of the coefficient from a prior of this relative 1-sigma error of the nominal C_moment and
+      # what the online RLS has learnt (0: off; needs calibration.online) range [0, inf)
       wind_moment_uncertainty: 0.0
       # whitened test: whiten by the residual's online 3x3 mean square (correlated axes) instead
       # of each axis's own, with the same floor

@@ -388,6 +388,10 @@ CALIBRATION = [
        "(regressor [phi, 1]): the offset of a vehicle that is not its model is not read as a coefficient error"),
     _f("calibration.forgetting", 0.999, "-", "RLS forgetting factor per sample (time constant dt / (1 - lambda): "
        "2 s at 500 Hz)", min=0.9, max=1.0),
+    _f("calibration.min_airspeed_m_s", 0.0, "m/s", "the RLS learns only while the estimated horizontal airspeed "
+       "is at least this: in a weak wind its regressor is mostly the wind estimate's noise, which biases the "
+       "coefficient towards zero (0: always; needs the air data, on with threshold_mode airspeed_schedule or "
+       "isolation.sign_test)", min=0.0),
     _f("calibration.warmup_s", 3.0, "s", "with online calibration the detector arms this much later", min=0.0),
     _f("calibration.freeze_fraction", 0.5, "-", "the RLS learns only while the detector statistic is below this "
        "fraction of the threshold", min=0.0, max=1.0),
@@ -454,8 +458,8 @@ WHITENED_TEST = [
     _f("whitened_test.freeze_fraction", 0.5, "-", "whitened test: the per-axis mean square learns only while the "
        "statistic is below this fraction of the threshold (and nothing is detected)", min=0.0, max=1.0),
     _f("whitened_test.wind_moment_uncertainty", 0.0, "-", "whitened test: each axis' noise includes the wind "
-       "moment's uncertainty, this relative 1-sigma error of the nominal C_moment scaled by how well the online RLS "
-       "has learnt it (sqrt(P / p0); 0: off; needs calibration.online)", min=0.0),
+       "moment's uncertainty: the posterior sd of the coefficient from a prior of this relative 1-sigma error of the "
+       "nominal C_moment and what the online RLS has learnt (0: off; needs calibration.online)", min=0.0),
     _b("whitened_test.full_covariance", False, "whitened test: whiten by the residual's online 3x3 mean square "
        "(correlated axes) instead of each axis's own, with the same floor"),
 ]

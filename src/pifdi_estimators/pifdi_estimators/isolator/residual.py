@@ -91,7 +91,7 @@ class NominalWindMoment:
         """d_wind (B,3) [N m], unchanged."""
         return d_wind_n_m
 
-    def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed, airborne=True) -> None:
+    def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed, airborne=True, airspeed_m_s=None) -> None:
         """Nothing to learn."""
 
     def c_yaw_n_s(self) -> np.ndarray:
@@ -114,6 +114,8 @@ class OnlineWindMoment:
         self._has_c = c_nom != 0
         self._c_div = np.where(self._has_c, c_nom, 1.0)
         self._c_abs = np.abs(c_nom)
+        m = float(calibration.min_airspeed_m_s)
+        self._excited = (lambda a: np.asarray(a) >= m) if m > 0 else (lambda a: True)
         self.phi = None                                   # regressor of the last sample (B,3) [m/s]
         self.learning = np.zeros(self.B, dtype=bool)
 
@@ -122,10 +124,14 @@ class OnlineWindMoment:
         self.phi = np.where(self._has_c, d_wind_n_m / self._c_div, 0.0)
         return self._predict(self.phi)
 
-    def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed, airborne=True) -> None:
+    def learn(self, d_total_n_m, detected, stat_n_m, threshold_n_m, armed, airborne=True, airspeed_m_s=None) -> None:
         """One RLS update on this sample's (trimmed) DOB output (B,3) [N m], where nothing is
-        suspected and the vehicle is ``airborne`` ((B,) bool, or True without the gate)."""
-        quiet = (~detected) & ((stat_n_m < self.freeze_fraction * threshold_n_m) | (not armed)) & airborne
+        suspected, the vehicle is ``airborne`` ((B,) bool, or True without the gate) and, with
+        ``calibration.min_airspeed_m_s``, the estimated horizontal airspeed (B,) [m/s] reaches it:
+        in a weak wind the regressor is mostly the wind estimate's own noise, which biases the
+        coefficient towards zero (errors in variables)."""
+        quiet = ((~detected) & ((stat_n_m < self.freeze_fraction * threshold_n_m) | (not armed)) & airborne
+                 & self._excited(airspeed_m_s))
         self.rls.update(self.phi, d_total_n_m, quiet)
         self.learning = quiet
 
@@ -134,9 +140,22 @@ class OnlineWindMoment:
         return self.rls.C[:, 2]
 
     def coefficient_sd_n_m(self, rel_sd: float) -> np.ndarray:
-        """The wind moment's 1-sigma uncertainty (B,3) [N m] at the last regressor: ``rel_sd``
-        [-] of the nominal coefficient before learning, scaled by sqrt(P / p0) of the RLS."""
-        return rel_sd * self._c_abs * np.abs(self.phi) * np.sqrt(self.rls.P / self.rls.p0)
+        r"""The wind moment's 1-sigma uncertainty (B,3) [N m] at the last regressor phi [m/s]: the
+        posterior standard deviation of each coefficient from a prior of ``rel_sd`` [-] times the
+        nominal one and the information the RLS has taken in, I = 1/P - 1/p0 (its regressors'
+        sum of squares, forgotten as they are), with its innovation variance e2 as the noise::
+
+            sd_C = u |C_nom| / sqrt(1 + I (u C_nom)^2 / e2),     s = sd_C |phi|
+
+        Large before the RLS has learnt anything (in a weak wind with min_airspeed_m_s: I = 0),
+        a small fraction of the noise once it has."""
+        return self.coefficient_sd_n_s(rel_sd) * np.abs(self.phi)
+
+    def coefficient_sd_n_s(self, rel_sd: float) -> np.ndarray:
+        """sd_C (B,3) [N s] of :meth:`coefficient_sd_n_m`."""
+        prior = rel_sd * self._c_abs
+        info = np.maximum(1.0 / self.rls.P - 1.0 / self.rls.p0, 0.0)
+        return prior / np.sqrt(1.0 + info * prior * prior / self.rls.innov_var)
 
 
 def make_wind_moment(calibration, c_nominal_n_s, batch_size: int):

@@ -173,7 +173,7 @@ class IsolatorStage:
         best = np.where(new_dir & ~new, dir_motor, best)
         new = new | new_dir
         frozen = self.direction.frozen(self.detector.detected)
-        self.moment.learn(self.online_trim.remove(d_total), frozen, stat, thr, armed, airborne)
+        self.moment.learn(self.online_trim.remove(d_total), frozen, stat, thr, armed, airborne, airspeed_m_s)
         self.online_trim.learn(t, dt, d_raw, frozen, stat, thr, armed)
         self.noise_threshold.learn(dt, stat, frozen, thr, armed)
         self.normalised_threshold.learn(dt, stat, frozen, thr, armed)

@@ -101,27 +101,40 @@ class FullCovarianceTest(WhitenedTest):
 
 class ModelAwareWhitenedTest(WhitenedTest):
     r"""``whitened_test.wind_moment_uncertainty`` > 0: the per-axis noise includes the wind-moment
-    law's own uncertainty. The online RLS (``calibration.online``) knows how well it has learnt
-    each axis' coefficient: its P falls where the wind excites the axis and rises where it does
-    not. With ``u`` the law's relative 1-sigma error before anything is learnt, ``p0`` the RLS's
-    initial P and ``phi`` this sample's regressor [m/s]::
+    law's own uncertainty. The online RLS (``calibration.online``) knows how much it has learnt
+    of each axis' coefficient. With ``u`` the law's relative 1-sigma error before anything is
+    learnt and ``s_a`` the posterior standard deviation of the wind moment at this sample's
+    regressor (``OnlineWindMoment.coefficient_sd_n_m``: prior u |C_nom,a|, the RLS's information
+    and innovation variance)::
 
-        s_a     = u |C_nom,a| |phi_a| sqrt(P_a / p0)                       [N m]
         sigma_a = sqrt(max(v_a, floor_a^2) + s_a^2)
 
-    A strong gust in a weak mean wind, before the coefficient is learnt, widens the test by
-    the moment the law may get wrong, instead of declaring it; once learnt (P small) the
-    test is as before. ``v_a`` still learns the residual only where quiet."""
+    A strong gust in a weak mean wind, before the coefficient is learnt (with
+    ``calibration.min_airspeed_m_s`` nothing is learnt below that airspeed), widens the test by
+    the moment the law may get wrong, instead of declaring it; once learnt the term is a small
+    fraction of the noise. ``v_a`` still learns the residual only where quiet."""
 
     def __init__(self, whitened_test, axis_weights, batch_size: int, moment):
         super().__init__(whitened_test, axis_weights, batch_size)
         self.moment = moment
         self.u = float(whitened_test.wind_moment_uncertainty)
+        self.phi_bar = None
+
+    def learn(self, dt_s: float, d_fault_n_m, stat_n_m, detected, threshold_n_m, armed) -> None:
+        quiet, alpha = self._quiet_alpha(dt_s, stat_n_m, detected, threshold_n_m, armed)
+        r = np.asarray(d_fault_n_m, dtype=float)
+        a = alpha[:, None]
+        q = quiet[:, None]
+        self.v = np.where(q, a * self.v + (1.0 - a) * r * r, self.v)
+        self.phi_bar = np.where(q, a * self.phi_bar + (1.0 - a) * self.moment.phi, self.phi_bar)
 
     def statistic(self, d_fault_n_m, threshold_n_m) -> np.ndarray:
         thr = np.asarray(threshold_n_m, dtype=float)
         floor = (thr / self.k)[:, None] * self._inv_w
-        s = self.moment.coefficient_sd_n_m(self.u)
+        phi = self.moment.phi
+        if self.phi_bar is None:
+            self.phi_bar = phi.copy()
+        s = self.moment.coefficient_sd_n_s(self.u) * np.abs(phi - self.phi_bar)
         self.sigma = sigma = np.sqrt(np.maximum(self.v, floor * floor) + s * s)
         z = np.sqrt(np.sum((d_fault_n_m / sigma) ** 2, axis=1))
         return z * thr / self.k
