@@ -48,7 +48,8 @@ def bench_presets(repeats: int, workers, n: int = 300) -> None:
         walls = []
         for i in range(repeats):
             t0 = time.perf_counter()
-            run_case2(params, sc, n_faulty=n, n_free=n, seed=sc.seed, threshold=sc.threshold_n_m, workers=workers, chunk_size=150)
+            run_case2(params, sc, n_faulty=n, n_free=n, seed=sc.seed, threshold=sc.threshold_n_m,
+                      workers=workers, chunk_size=150)
             walls.append(time.perf_counter() - t0)
             print(f"{label} on {scenario}, run {i + 1}/{repeats}: {walls[-1]:.1f} s", flush=True)
         rows.append((label, scenario, walls))
