@@ -36,6 +36,7 @@ PRESET_RUNS = [
     ("robust", "case2_realistic", "robust.yaml"),
     ("realistic_joint", "case2_realistic", "realistic_joint.yaml"),
     ("realistic_direction", "case2_realistic", "realistic_direction.yaml"),
+    ("realistic_aware", "case2_realistic", "realistic_aware.yaml"),
 ]
 
 
