@@ -395,3 +395,33 @@ def test_the_rls_learns_the_coefficient_only_above_the_minimum_airspeed(af):
     np.testing.assert_allclose(gated.rls.C[1], plain.rls.C[1], rtol=1e-12)   # the strong wind: as before
     with pytest.raises(ParameterError, match="calibration.min_airspeed_m_s"):
         _cfg(**{"calibration.min_airspeed_m_s": 2.0})                    # no online RLS to gate
+
+
+def test_the_rotor_lag_uncertainty_widens_the_test_by_the_modelled_moment_rate(af):
+    """whitened_test.rotor_lag_uncertainty_s u: each axis' noise gains u (M f_dot_model)_a, the
+    moment a rotor u seconds slower or faster than the model leaves; nothing while the
+    commands hold still."""
+    from pifdi_estimators.rotor import RotorLag
+    cfg = _cfg([config_dir() / "presets" / "realistic_joint.yaml"], **{"whitened_test.rotor_lag_uncertainty_s": 0.01})
+    stage = IsolatorStage(af, cfg, 1)
+    test = stage.whitened
+    assert test.lag is stage.lag and test.u == 0.0
+    thr = np.array([0.04])
+    hover = np.full((1, af.n_motors), af.hover_thrust_n)
+    stage.lag.step(DT, hover)
+    stage.lag.step(DT, hover)
+    test.statistic(np.zeros((1, 3)), thr)
+    still = test.sigma.copy()
+    np.testing.assert_allclose(still, np.maximum(np.sqrt(test.v), (thr / test.k)[:, None] * test._inv_w))
+    step = hover.copy()
+    step[0, 0] += 1.0                                  # motor 1 asked for 1 N more
+    stage.lag.step(DT, step)
+    stage.lag.step(DT, step)
+    rate = stage.lag.rate
+    assert rate[0, 0] > 0 and np.allclose(rate[0, 1:], 0.0)
+    test.statistic(np.zeros((1, 3)), thr)
+    s_lag = 0.01 * (rate @ np.asarray(af.mixer).T)
+    np.testing.assert_allclose(test.sigma ** 2, still ** 2 + s_lag ** 2, rtol=1e-12)
+    assert RotorLag(1, 2, 0.02).rate is None
+    with pytest.raises(ParameterError, match="rotor_lag_uncertainty_s"):
+        _cfg(**{"whitened_test.rotor_lag_uncertainty_s": 0.01})

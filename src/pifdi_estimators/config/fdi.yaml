@@ -286,6 +286,9 @@
       # of the coefficient from a prior of this relative 1-sigma error of the nominal C_moment and
       # what the online RLS has learnt (0: off; needs calibration.online) range [0, inf)
       wind_moment_uncertainty: 0.0
+      # whitened test: each axis' noise includes this much uncertainty of the rotor time constant
+      # times the modelled moment's rate (0: off) [s] range [0, inf)
+      rotor_lag_uncertainty_s: 0.0
       # whitened test: whiten by the residual's online 3x3 mean square (correlated axes) instead
       # of each axis's own, with the same floor
       full_covariance: false

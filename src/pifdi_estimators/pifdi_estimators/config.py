@@ -69,6 +69,10 @@ class FdiConfig:
             raise ParameterError("calibration.min_airspeed_m_s", "needs the online RLS (calibration.online) and "
                                  "the estimated airspeed (detector.threshold_mode airspeed_schedule or "
                                  "isolation.sign_test)")
+        if self.whitened_test.rotor_lag_uncertainty_s > 0 and (
+                self.whitened_test.full_covariance or self.whitened_test.sigmas <= 0):
+            raise ParameterError("whitened_test.rotor_lag_uncertainty_s", "needs the per-axis whitened test "
+                                 "(whitened_test.sigmas > 0, full_covariance false)")
         if self.direction_test.drift > 0 and (self.whitened_test.sigmas <= 0 or self.whitened_test.full_covariance):
             raise ParameterError("direction_test.drift", "the direction test needs the per-axis whitened test "
                                  "(whitened_test.sigmas > 0, whitened_test.full_covariance false) for its noise")

@@ -47,3 +47,9 @@ class RotorLag:
             self.value = alpha * self.value + (1.0 - alpha) * self._cmd_prev
         self._cmd_prev = cmd.copy()
         return self.value
+
+    @property
+    def rate(self) -> np.ndarray | None:
+        """d value / dt (B, n) [unit/s] over the next sample: (command - value) / tau (None
+        before the first step)."""
+        return None if self.value is None else (self._cmd_prev - self.value) / self.tau_s

@@ -460,6 +460,8 @@ WHITENED_TEST = [
     _f("whitened_test.wind_moment_uncertainty", 0.0, "-", "whitened test: each axis' noise includes the wind "
        "moment's uncertainty: the posterior sd of the coefficient from a prior of this relative 1-sigma error of the "
        "nominal C_moment and what the online RLS has learnt (0: off; needs calibration.online)", min=0.0),
+    _f("whitened_test.rotor_lag_uncertainty_s", 0.0, "s", "whitened test: each axis' noise includes this much "
+       "uncertainty of the rotor time constant times the modelled moment's rate (0: off)", min=0.0),
     _b("whitened_test.full_covariance", False, "whitened test: whiten by the residual's online 3x3 mean square "
        "(correlated axes) instead of each axis's own, with the same floor"),
 ]

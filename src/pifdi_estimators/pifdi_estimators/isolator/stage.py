@@ -103,7 +103,8 @@ class IsolatorStage:
         self.noise_threshold = make_noise_threshold(cfg.noise_threshold, B)
         self.normalised_threshold = make_normalised_threshold(cfg.normalised_threshold, B)
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
-        self.whitened = make_whitened_test(cfg.whitened_test, cfg.detector.axis_weights, B, self.moment)
+        self.whitened = make_whitened_test(cfg.whitened_test, cfg.detector.axis_weights, B, self.moment,
+                                           self.lag, af.mixer)
         self.direction = make_direction_test(cfg.direction_test, af.mixer, B)
         self.airborne_gate = make_airborne_gate(cfg.airborne, af.mass_kg * af.gravity_m_s2, B)
         self.smoother = make_smoother(cfg.isolation)

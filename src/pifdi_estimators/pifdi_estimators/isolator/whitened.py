@@ -112,13 +112,20 @@ class ModelAwareWhitenedTest(WhitenedTest):
     A strong gust in a weak mean wind, before the coefficient is learnt (with
     ``calibration.min_airspeed_m_s`` nothing is learnt below that airspeed), widens the test by
     the moment the law may get wrong, instead of declaring it; once learnt the term is a small
-    fraction of the noise. ``v_a`` still learns the residual only where quiet."""
+    fraction of the noise. ``v_a`` still learns the residual only where quiet.
 
-    def __init__(self, whitened_test, axis_weights, batch_size: int, moment):
+    With ``rotor_lag_uncertainty_s`` u_tau [s] the rotor model's lag is taken as uncertain by
+    that much: a rotor slower or faster than the model leaves about u_tau times the modelled
+    moment's rate, so ``s_lag = u_tau (M f_dot_model)_a`` [N m] is added the same way
+    (``f_dot_model`` the rotor-lag model's thrust rate, :attr:`RotorLag.rate`)."""
+
+    def __init__(self, whitened_test, axis_weights, batch_size: int, moment, lag=None, mixer=None):
         super().__init__(whitened_test, axis_weights, batch_size)
         self.moment = moment
         self.u = float(whitened_test.wind_moment_uncertainty)
         self.phi_bar = None
+        self.lag_u_s = float(whitened_test.rotor_lag_uncertainty_s)
+        self.lag, self.M_t = lag, None if mixer is None else np.asarray(mixer, dtype=float).T
 
     def learn(self, dt_s: float, d_fault_n_m, stat_n_m, detected, threshold_n_m, armed) -> None:
         quiet, alpha = self._quiet_alpha(dt_s, stat_n_m, detected, threshold_n_m, armed)
@@ -126,26 +133,35 @@ class ModelAwareWhitenedTest(WhitenedTest):
         a = alpha[:, None]
         q = quiet[:, None]
         self.v = np.where(q, a * self.v + (1.0 - a) * r * r, self.v)
-        self.phi_bar = np.where(q, a * self.phi_bar + (1.0 - a) * self.moment.phi, self.phi_bar)
+        if self.u > 0:
+            self.phi_bar = np.where(q, a * self.phi_bar + (1.0 - a) * self.moment.phi, self.phi_bar)
 
     def statistic(self, d_fault_n_m, threshold_n_m) -> np.ndarray:
         thr = np.asarray(threshold_n_m, dtype=float)
         floor = (thr / self.k)[:, None] * self._inv_w
-        phi = self.moment.phi
-        if self.phi_bar is None:
-            self.phi_bar = phi.copy()
-        s = self.moment.coefficient_sd_n_s(self.u) * np.abs(phi - self.phi_bar)
-        self.sigma = sigma = np.sqrt(np.maximum(self.v, floor * floor) + s * s)
+        var = np.maximum(self.v, floor * floor)
+        if self.u > 0:
+            phi = self.moment.phi
+            if self.phi_bar is None:
+                self.phi_bar = phi.copy()
+            s = self.moment.coefficient_sd_n_s(self.u) * np.abs(phi - self.phi_bar)
+            var = var + s * s
+        if self.lag_u_s > 0 and self.lag.rate is not None:
+            s_lag = self.lag_u_s * (self.lag.rate @ self.M_t)                 # (B,3) [N m]
+            var = var + s_lag * s_lag
+        self.sigma = sigma = np.sqrt(var)
         z = np.sqrt(np.sum((d_fault_n_m / sigma) ** 2, axis=1))
         return z * thr / self.k
 
 
-def make_whitened_test(whitened_test, axis_weights, batch_size: int, moment=None) -> WhitenedTest | None:
+def make_whitened_test(whitened_test, axis_weights, batch_size: int, moment=None, lag=None,
+                       mixer=None) -> WhitenedTest | None:
     """The whitened test of the ``whitened_test`` section, or None when ``sigmas`` is 0;
-    ``moment`` the stage's wind-moment correction (the RLS, for ``wind_moment_uncertainty``)."""
+    ``moment`` the stage's wind-moment correction (the RLS, for ``wind_moment_uncertainty``),
+    ``lag`` its rotor-lag model and ``mixer`` (3, N) [m] (for ``rotor_lag_uncertainty_s``)."""
     if whitened_test.sigmas <= 0:
         return None
-    if whitened_test.wind_moment_uncertainty > 0:
-        return ModelAwareWhitenedTest(whitened_test, axis_weights, batch_size, moment)
+    if whitened_test.wind_moment_uncertainty > 0 or whitened_test.rotor_lag_uncertainty_s > 0:
+        return ModelAwareWhitenedTest(whitened_test, axis_weights, batch_size, moment, lag, mixer)
     test = FullCovarianceTest if whitened_test.full_covariance else WhitenedTest
     return test(whitened_test, axis_weights, batch_size)
