@@ -23,7 +23,7 @@ from ..cli_common import Progress, add_params_args, parse_overrides, setup_loggi
 from .figures import complete_failure_figure, mc_figures, write_case1_figures
 from .montecarlo.draw import McScenario
 from .montecarlo.metrics import closed_loop_metrics, mc_metrics
-from .montecarlo.runner import run_case2
+from .montecarlo.runner import case2_trials, run_batches, split_case2
 from .montecarlo.tables import metrics_table, table2, write_csv
 from .case1_metrics import results_table, write_json
 from .scenario import load_scenario
@@ -105,44 +105,42 @@ def _run_case1(params, out: Path, quiet: bool):
     return c1, c1_wall, figs1
 
 
-def _run_case2_default(params, args):
-    """Case 2 with the paper-faithful parameters: scenario, trial counts, results, wall time [s]."""
+def _batch(params, sc: McScenario, n_faulty: int, n_free: int, seed: int, threshold: float):
+    """One Monte Carlo batch of the report: ((params, trials, duration, threshold), n_faulty)."""
+    trials = case2_trials(params, sc, n_faulty=n_faulty, n_free=n_free, seed=seed)
+    return (params, trials, sc.duration_s, threshold), n_faulty
+
+
+def _plan_case2_default(params, args):
+    """Case 2 with the paper-faithful parameters: scenario, trial counts, {key: batch}."""
     mc = McScenario.load("case2")
     if mc.threshold_n_m is None or mc.threshold_n_m <= 0:
         raise ValueError("case2 has no calibrated threshold: run `pifdi-calibrate --scenario case2 --write`")
     n_f = mc.n_trials if args.trials is None else args.trials
     n_0 = mc.fault_free_trials if args.fault_free is None else args.fault_free
-    t0 = time.perf_counter()
-    prog = Progress(f"Case 2 ({n_f + n_0} trials)", not args.quiet)
-    faulty, free = run_case2(params, mc, n_faulty=n_f, n_free=n_0, seed=mc.seed, threshold=mc.threshold_n_m,
-                             workers=args.workers, chunk_size=150, progress=prog)
-    prog.done()
-    mc_wall = time.perf_counter() - t0
-    return mc, n_f, n_0, faulty, free, mc_wall
+    return mc, n_f, n_0, {"case2": _batch(params, mc, n_f, n_0, mc.seed, mc.threshold_n_m)}
 
 
-def _run_bias(args, params, params_r, mc, n_f):
+def _plan_bias(params, params_r, mc, n_f):
     """The Case 2 trials with a thrust bias instead of a loss, under both presets."""
     # fault modes beyond partial loss: the same trials with a thrust bias (gain or loss);
     # their fault-free trials are case2's, counted above
     mb = McScenario.load("case2_bias")
-    bias_runs = []
-    for label, p_b in (("paper-faithful", params), ("robust", params_r)):
-        prog = Progress(f"Case 2 thrust bias, {label} ({n_f} trials)", not args.quiet)
-        bias_runs.append(run_case2(p_b, mb, n_faulty=n_f, n_free=0, seed=mc.seed, threshold=mb.threshold_n_m,
-                                   workers=args.workers, chunk_size=150, progress=prog))
-        prog.done()
-    return mb, bias_runs
+    return mb, {f"bias {label}": _batch(p_b, mb, n_f, 0, mc.seed, mb.threshold_n_m)
+                for label, p_b in (("paper-faithful", params), ("robust", params_r))}
 
 
-def _run_complete(args):
+COMPLETE_KEYS = ("weathervane", "drift", "weathervane_steady", "drift_steady")
+
+
+def _plan_complete(args):
     """Complete failures with the loop closed, per failure strategy and wind (gusty, steady)."""
     # complete failures with the loop closed: holding the position or drifting with the wind
     # (case2_complete's gusty wind, and the same trials in a steady 10 m/s: the issue's condition)
     mcc = McScenario.load("case2_complete")
     n_c = args.complete_trials if args.complete_trials is not None else args.trials
     n_c = mcc.n_trials if n_c is None else min(n_c, mcc.n_trials)
-    cf_runs = {}
+    plan = {}
     for scenario in ("case2_complete", "case2_complete_steady"):
         sc_c = McScenario.load(scenario)
         for strategy in ("weathervane", "drift"):
@@ -150,24 +148,29 @@ def _run_complete(args):
             p_c = merged_params([*args.params, args.robust],
                                 {**parse_overrides(args.set), "controller.reconfigure_on_failure": True,
                                  "controller.failure_strategy": strategy})
-            prog = Progress(f"{scenario}, {strategy} ({n_c} trials)", not args.quiet)
-            cf_runs[key] = run_case2(p_c, sc_c, n_faulty=n_c, n_free=0, seed=mcc.seed,
-                                     threshold=sc_c.threshold_n_m, workers=args.workers, chunk_size=150,
-                                     progress=prog)[0]
-            prog.done()
-    return mcc, cf_runs
+            plan[f"complete {key}"] = _batch(p_c, sc_c, n_c, 0, mcc.seed, sc_c.threshold_n_m)
+    return mcc, plan
 
 
-def _run_robust(args, params, mc, n_f, n_0):
+def _plan_robust(args, params, mc, n_f, n_0):
     """The robust preset's runs: Case 2, thrust biases and complete failures."""
     params_r = merged_params([*args.params, args.robust], parse_overrides(args.set))
-    prog = Progress(f"Case 2, robust preset ({n_f + n_0} trials)", not args.quiet)
-    rf, r0 = run_case2(params_r, mc, n_faulty=n_f, n_free=n_0, seed=mc.seed, threshold=mc.threshold_n_m,
-                       workers=args.workers, chunk_size=150, progress=prog)
+    plan = {"robust": _batch(params_r, mc, n_f, n_0, mc.seed, mc.threshold_n_m)}
+    mb, plan_b = _plan_bias(params, params_r, mc, n_f)
+    mcc, plan_c = _plan_complete(args)
+    return params_r, mb, mcc, {**plan, **plan_b, **plan_c}
+
+
+def _run_plan(plan: dict, args):
+    """Every Monte Carlo batch of the report on one pool of workers (side by side, not one
+    after the other): {key: (faulty, fault-free results)} and the wall time [s]."""
+    keys = list(plan)
+    n = sum(len(plan[k][0][1]) for k in keys)
+    t0 = time.perf_counter()
+    prog = Progress(f"Monte Carlo ({n} trials in {len(keys)} batches)", not args.quiet)
+    res = run_batches([plan[k][0] for k in keys], workers=args.workers, chunk_size=150, progress=prog)
     prog.done()
-    mb, bias_runs = _run_bias(args, params, params_r, mc, n_f)
-    mcc, cf_runs = _run_complete(args)
-    return (params_r, rf, r0, mb, bias_runs, mcc, cf_runs)
+    return {k: split_case2(r, plan[k][1]) for k, r in zip(keys, res)}, time.perf_counter() - t0
 
 
 def _row(name, x, y):
@@ -194,7 +197,8 @@ def _main_sections(c1, c1_wall, figs1, mc, m2, figs2, n_f, n_0, mc_wall) -> list
     """The report's title, verdict, Case 1, Case 2 and Table 2 sections."""
     lines = ["# pifdi reproduction report", "",
              f"Generated by `pifdi-report` on {time.strftime('%Y-%m-%d %H:%M:%S')}. Case 1 ran in {c1_wall:.0f} s, "
-             f"Case 2 ({n_f} faulty + {n_0} fault-free trials) in {mc_wall:.0f} s.", "",
+             f"the Monte Carlo batches of this report (Case 2: {n_f} faulty + {n_0} fault-free trials and the "
+             f"runs of the sections below) side by side in {mc_wall:.0f} s.", "",
              "## Verdict", ""] + [f"- {v}" for v in verdicts(c1, m2)] + [
              "", "## Case 1 (seed 1, in-process)", "", "```", results_table(c1), "```", ""]
     lines += [f"![{Path(p).stem}]({Path(p).name})" for p in figs1]
@@ -324,10 +328,16 @@ def main(argv=None) -> int:
     try:
         params = merged_params(args.params, parse_overrides(args.set))
         c1, c1_wall, figs1 = _run_case1(params, out, args.quiet)
-        mc, n_f, n_0, faulty, free, mc_wall = _run_case2_default(params, args)
+        mc, n_f, n_0, plan = _plan_case2_default(params, args)
         robust = None
         if args.robust and args.robust != "none":
-            robust = _run_robust(args, params, mc, n_f, n_0)
+            params_r, mb, mcc, plan_r = _plan_robust(args, params, mc, n_f, n_0)
+            plan.update(plan_r)
+        runs, mc_wall = _run_plan(plan, args)
+        faulty, free = runs["case2"]
+        if args.robust and args.robust != "none":
+            robust = (params_r, *runs["robust"], mb, [runs["bias paper-faithful"], runs["bias robust"]], mcc,
+                      {key: runs[f"complete {key}"][0] for key in COMPLETE_KEYS})
     except (ParameterError, ValueError, FileNotFoundError) as exc:
         log.error("%s", exc)
         return 2

@@ -309,13 +309,62 @@ def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_
     """Run trials in chunks of at most ``chunk_size`` on ``workers`` processes (fewer trials than
     ``workers`` full chunks: one chunk per worker); concatenate in trial order. A trial's
     results do not depend on its chunk (test_montecarlo)."""
-    p = dict(params)
-    p["wind_ekf.backend"] = "vectorized"   # the batched twin of filterpy's EKF (tested equal to 1e-9)
+    return run_batches([(params, trials, duration_s, threshold_n_m)], workers=workers, chunk_size=chunk_size,
+                       progress=progress)[0]
+
+
+def run_batches(batches: Sequence[tuple[Mapping[str, Any], Sequence[TrialSpec], float, float]], *,
+                workers: int | None = None, chunk_size: int = 150, progress=None) -> list[dict[str, np.ndarray]]:
+    """Several batches ``(params, trials, duration_s, threshold_n_m)`` with their chunks on one
+    pool of ``workers`` processes: small batches run side by side instead of one after the
+    other, and batches with the same parameters, duration and threshold share their chunks
+    (a chunk of a few trials costs about as much as one of a single trial: the time steps,
+    not the trials, take the time). Chunks of at most ``chunk_size``, smaller when all the
+    trials are fewer than ``workers`` full chunks (one chunk per worker); each batch's
+    results in trial order, as :func:`run_trials` gives them for it alone."""
     workers = max(1, workers or os.cpu_count() or 1)
-    size = max(1, min(chunk_size, math.ceil(len(trials) / workers)))
-    chunks = [list(trials[i:i + size]) for i in range(0, len(trials), size)]
-    workers = min(workers, len(chunks))
-    jobs = [(p, c, duration_s, threshold_n_m) for c in chunks]
+    size = max(1, min(chunk_size, math.ceil(sum(len(b[1]) for b in batches) / workers)))
+    groups: list[list[int]] = []          # the batches that share their chunks
+    for i, b in enumerate(batches):
+        for g in groups:
+            if _same_run(batches[g[0]], b):
+                g.append(i)
+                break
+        else:
+            groups.append([i])
+    jobs, owner = [], []                  # owner: the group of each job
+    for gi, g in enumerate(groups):
+        params, _, duration_s, threshold_n_m = batches[g[0]]
+        p = dict(params)
+        p["wind_ekf.backend"] = "vectorized"   # the batched twin of filterpy's EKF (tested equal to 1e-9)
+        trials = [t for i in g for t in batches[i][1]]
+        for j in range(0, len(trials), size):
+            jobs.append((p, trials[j:j + size], duration_s, threshold_n_m))
+            owner.append(gi)
+    results = _run_jobs(jobs, min(workers, len(jobs)), progress)
+    out: list = [None] * len(batches)
+    for gi, g in enumerate(groups):
+        mine = [r for r, o in zip(results, owner) if o == gi]
+        res = {k: np.concatenate([r[k] for r in mine]) for k in mine[0]}
+        start = 0
+        for i in g:
+            n = len(batches[i][1])
+            out[i] = {k: v[start:start + n] for k, v in res.items()}
+            start += n
+    return out
+
+
+def _same_run(a, b) -> bool:
+    """Whether two batches have the same parameters, duration and threshold."""
+    try:
+        return bool(a[2] == b[2] and a[3] == b[3] and a[0] == b[0])
+    except (TypeError, ValueError):       # parameter values that do not compare (arrays)
+        return False
+
+
+def _run_jobs(jobs: list, workers: int, progress=None) -> list:
+    """run_summary of each job (params, trials, duration_s, threshold_n_m), in order; on
+    ``workers`` pool processes when more than one."""
     results = []
     if workers == 1:
         with _SingleThreadedBlas():
@@ -337,17 +386,27 @@ def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_
         for r in results:
             if isinstance(r, BaseException):
                 raise r
-    return {k: np.concatenate([r[k] for r in results]) for k in results[0]}
+    return results
 
 
-def run_case2(params, sc: McScenario, *, n_faulty, n_free, seed, threshold, workers, chunk_size, progress=None):
+def case2_trials(params, sc: McScenario, *, n_faulty, n_free, seed) -> list[TrialSpec]:
+    """The ``n_faulty`` faulty then ``n_free`` fault-free trials of ``sc`` drawn from ``seed``."""
     from pifdi_estimators.airframe import build_airframe
     af = build_airframe(params)
     n_motors = af.n_motors
     faulty_trials = make_trials(sc, seed, n_faulty, True, n_motors, hover_thrust_n=af.hover_thrust_n)
     free_trials = make_trials(sc, seed, n_free, False, n_motors)
-    allt = faulty_trials + free_trials
-    res = run_trials(params, allt, sc.duration_s, threshold, workers=workers, chunk_size=chunk_size, progress=progress)
+    return faulty_trials + free_trials
+
+
+def split_case2(res: dict[str, np.ndarray], n_faulty: int) -> tuple[dict, dict]:
+    """The results of :func:`case2_trials`' trials as (faulty, fault-free)."""
     faulty = {k: v[:n_faulty] for k, v in res.items()}
     free = {k: v[n_faulty:] for k, v in res.items()}
     return faulty, free
+
+
+def run_case2(params, sc: McScenario, *, n_faulty, n_free, seed, threshold, workers, chunk_size, progress=None):
+    allt = case2_trials(params, sc, n_faulty=n_faulty, n_free=n_free, seed=seed)
+    res = run_trials(params, allt, sc.duration_s, threshold, workers=workers, chunk_size=chunk_size, progress=progress)
+    return split_case2(res, n_faulty)
