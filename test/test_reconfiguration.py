@@ -8,11 +8,18 @@ import pytest
 
 from pifdi_estimators.airframe import build_airframe
 from pifdi_sim.plant.control import ReducedAllocation
-from pifdi_sim.experiments.montecarlo.runner import run_summary
+from pifdi_sim.experiments.montecarlo.runner import run_batches
 from pifdi_sim.experiments.scenario import load_scenario
 from pifdi_sim.plant.simulation import merged_params
 
 MOTORS = (2, 3, 5)          # the failures the remaining five motors can hold in Case 1's wind (see below)
+THR = 0.2327
+
+
+def _summaries(*batches):
+    """The per-trial summaries of each batch (params, trials, duration_s), the batches side by
+    side on two worker processes (a trial's results do not depend on its batch: test_montecarlo)."""
+    return run_batches([(p, trials, duration_s, THR) for p, trials, duration_s in batches], workers=2)
 
 
 def _trials():
@@ -44,12 +51,12 @@ def test_which_failures_can_be_held_at_all_in_10_m_s_wind():
 
 @pytest.fixture(scope="module")
 def runs():
-    out = {}
-    for reconf in (False, True):
-        p = merged_params(["config/presets/robust.yaml"], {"wind_ekf.backend": "vectorized",
-                                                             "controller.reconfigure_on_failure": reconf})
-        out[reconf] = run_summary(p, _trials(), 14.0, 0.2327)     # 8 s after the failure
-    return out
+    cases = (False, True)
+    return dict(zip(cases, _summaries(*[
+        (merged_params(["config/presets/robust.yaml"], {"wind_ekf.backend": "vectorized",
+                                                         "controller.reconfigure_on_failure": reconf}),
+         _trials(), 14.0)                                          # 8 s after the failure
+        for reconf in cases])))
 
 
 def test_complete_failure_is_reported_and_the_reconfigured_vehicle_holds_altitude(runs):
@@ -108,13 +115,13 @@ def flapping_runs():
     lead-compensated test (reported ~20 ms after it) yaw_last holds 4 and 5 and still
     loses motor 3: measured 36.3, 0.06 and 0.46 m."""
     trials = _trials_for((3, 4, 5))
-    out = {}
-    for strategy in ("yaw_last", "weathervane"):
-        p = merged_params(["config/presets/flapping.yaml", "config/presets/robust.yaml"],
-                          {"wind_ekf.backend": "vectorized", "controller.reconfigure_on_failure": True,
-                           "controller.failure_strategy": strategy})
-        out[strategy] = run_summary(p, trials, 12.0, 0.2327)      # 6 s after the failure
-    return out
+    cases = ("yaw_last", "weathervane")
+    return dict(zip(cases, _summaries(*[
+        (merged_params(["config/presets/flapping.yaml", "config/presets/robust.yaml"],
+                       {"wind_ekf.backend": "vectorized", "controller.reconfigure_on_failure": True,
+                        "controller.failure_strategy": strategy}),
+         trials, 12.0)                                             # 6 s after the failure
+        for strategy in cases])))
 
 
 def _trials_for(motors):
@@ -145,13 +152,12 @@ def test_drifting_with_the_wind_holds_every_failure_even_without_a_hover_trim():
     Measured: drift 0.06, 0.04, 0.06, 0.22, 0.04, 0.05 m; weathervane 1.09 (motor 1) and
     3.76 m (motor 4)."""
     trials = _trials_for(range(1, 7))
-    out = {}
-    for strategy in ("weathervane", "drift"):
-        p = merged_params(["config/presets/robust.yaml"],
-                          {"wind_ekf.backend": "vectorized", "controller.reconfigure_on_failure": True,
-                           "controller.failure_strategy": strategy})
-        out[strategy] = run_summary(p, trials, 14.0, 0.2327)      # 8 s after the failure
-    d, w = out["drift"], out["weathervane"]
+    w, d = _summaries(*[
+        (merged_params(["config/presets/robust.yaml"],
+                       {"wind_ekf.backend": "vectorized", "controller.reconfigure_on_failure": True,
+                        "controller.failure_strategy": strategy}),
+         trials, 14.0)                                             # 8 s after the failure
+        for strategy in ("weathervane", "drift")])
     assert d["det_motor"].tolist() == [1, 2, 3, 4, 5, 6] and np.all(d["det_kind"] == 3)
     assert np.all(d["max_alt_dev_after_fault_m"] < 1.0), d["max_alt_dev_after_fault_m"]
     assert w["max_alt_dev_after_fault_m"][3] > 1.0, w["max_alt_dev_after_fault_m"]
@@ -167,13 +173,12 @@ def test_lead_compensated_test_reports_a_complete_failure_sooner_and_not_a_parti
     trials = _trials() + [copy.deepcopy(t) for t in _trials()]
     for t in trials[3:]:
         t.fault = {"mode": "partial_loss", "motor": t.fault["motor"], "fraction": 0.4, "t_start_s": 6.0}
-    out = {}
-    for lead in (False, True):
-        p = merged_params(["config/presets/robust.yaml"],
-                          {"wind_ekf.backend": "vectorized", "controller.reconfigure_on_failure": True,
-                           "isolation.complete_failure_lead": lead})
-        out[lead] = run_summary(p, trials, 7.5, 0.2327)
-    on, off = out[True], out[False]
+    off, on = _summaries(*[
+        (merged_params(["config/presets/robust.yaml"],
+                       {"wind_ekf.backend": "vectorized", "controller.reconfigure_on_failure": True,
+                        "isolation.complete_failure_lead": lead}),
+         trials, 7.5)
+        for lead in (False, True)])
     for r in (on, off):
         assert r["det_motor"].tolist() == list(MOTORS) * 2
         assert r["det_kind"].tolist() == [3, 3, 3, 1, 1, 1], r["det_kind"]
