@@ -7,7 +7,7 @@ import pytest
 
 from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
-from pifdi_sim.experiments.montecarlo.runner import run_summary
+from pifdi_sim.experiments.montecarlo.runner import run_batches, run_summary
 from pifdi_sim.experiments.scenario import load_scenario
 from pifdi_sim.plant.simulation import merged_params
 
@@ -117,13 +117,11 @@ def test_a_complete_failure_while_another_motor_is_saturated_is_still_declared()
     mc = McScenario.load("case2_complete")
     trial = make_trials(mc, 2, 7, True, 6)[6]
     assert trial.fault["mode"] == "complete_failure" and trial.fault["motor"] == 1
-    out = {}
-    for exempt in (False, True):
-        p = merged_params(["config/presets/robust.yaml"], {"wind_ekf.backend": "vectorized",
-                                                             "detector.saturation_exempt_complete": exempt})
-        out[exempt] = run_summary(p, [trial], 8.0, mc.threshold_n_m)
-    assert np.isnan(out[False]["det_t"][0])
-    r = out[True]
+    off, r = run_batches([(merged_params(["config/presets/robust.yaml"],
+                                         {"wind_ekf.backend": "vectorized",
+                                          "detector.saturation_exempt_complete": exempt}),
+                           [trial], 8.0, mc.threshold_n_m) for exempt in (False, True)], workers=2)   # side by side
+    assert np.isnan(off["det_t"][0])
     assert r["det_t"][0] - trial.fault["t_start_s"] < 0.15, r["det_t"]
     assert r["det_motor"][0] == 1 and r["det_kind"][0] == 3
 
@@ -141,14 +139,12 @@ def test_a_bias_on_a_lightly_loaded_motor_is_not_taken_for_a_complete_failure():
     af = build_airframe(merged_params())
     trial = make_trials(mc, 2, 181, True, 6, hover_thrust_n=af.hover_thrust_n)[180]
     assert trial.fault["mode"] == "thrust_bias" and -1.3 < trial.fault["bias_n"] < -1.2
-    out = {}
-    for min_loss in (0.0, 2.0):
-        p = merged_params(["config/presets/robust.yaml"], {"wind_ekf.backend": "vectorized",
-                                                             "controller.reconfigure_on_failure": True,
-                                                             "isolation.complete_failure_min_loss_n": min_loss})
-        out[min_loss] = run_summary(p, [trial], 8.0, mc.threshold_n_m)
-    assert out[0.0]["reconfigured_t"][0] - trial.fault["t_start_s"] < 0.05
-    r = out[2.0]
+    no_min, r = run_batches([(merged_params(["config/presets/robust.yaml"],
+                                            {"wind_ekf.backend": "vectorized",
+                                             "controller.reconfigure_on_failure": True,
+                                             "isolation.complete_failure_min_loss_n": min_loss}),
+                              [trial], 8.0, mc.threshold_n_m) for min_loss in (0.0, 2.0)], workers=2)
+    assert no_min["reconfigured_t"][0] - trial.fault["t_start_s"] < 0.05
     assert np.isnan(r["reconfigured_t"][0]) and r["det_kind"][0] == 1
     assert r["det_motor"][0] == trial.fault["motor"]
 
