@@ -7,11 +7,21 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# One OpenBLAS thread per process (numpy's and scipy's), here and in every process the tests
+# start (the variable is inherited), as the Monte Carlo workers run (montecarlo/runner.py):
+# the suite's products are small batched ones, below OpenBLAS's threading threshold, so one
+# thread computes the same numbers; but the threads it wakes for each small call wait for a
+# core as soon as another process is busy (test_wind's 20000-vehicle Dryden set-up: 46 s with
+# its threads, 1.5 s without, another process on both cores).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 REPO = Path(__file__).resolve().parents[1]
 for sub in ("src/pifdi_estimators", "src/pifdi_sim"):
     p = str(REPO / sub)
     if p not in sys.path:
         sys.path.insert(0, p)
+if "numpy" in sys.modules:      # loaded before this file (a plugin): the variable came too late
+    from pifdi_sim.experiments.montecarlo.runner import _limit_blas_threads
+    _limit_blas_threads(int(os.environ["OPENBLAS_NUM_THREADS"]))
 
 
 # --- Test tiers ----------------------------------------------------------------------------

@@ -109,9 +109,15 @@ def test_blas_thread_limit_is_restored():
     from pifdi_sim.experiments.montecarlo.runner import _SingleThreadedBlas, _openblas_thread_controls
     controls = _openblas_thread_controls()
     before = [get() for _, get in controls]
-    with _SingleThreadedBlas():
-        assert all(get() == 1 for _, get in controls)
-    assert [get() for _, get in controls] == before
+    try:
+        for set_fn, _ in controls:      # the suite runs on one BLAS thread (conftest): two, to see the change
+            set_fn(2)
+        with _SingleThreadedBlas():
+            assert all(get() == 1 for _, get in controls)
+        assert all(get() == 2 for _, get in controls)
+    finally:
+        for (set_fn, _), n in zip(controls, before):
+            set_fn(n)
 
 
 def test_an_invalid_parameter_in_a_worker_process_is_raised_not_hung(params, short_mc):
