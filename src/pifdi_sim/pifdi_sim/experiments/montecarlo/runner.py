@@ -314,14 +314,16 @@ def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_
 
 
 def run_batches(batches: Sequence[tuple[Mapping[str, Any], Sequence[TrialSpec], float, float]], *,
-                workers: int | None = None, chunk_size: int = 150, progress=None) -> list[dict[str, np.ndarray]]:
+                workers: int | None = None, chunk_size: int = 150, progress=None,
+                meanwhile=None) -> list[dict[str, np.ndarray]]:
     """Several batches ``(params, trials, duration_s, threshold_n_m)`` with their chunks on one
     pool of ``workers`` processes: small batches run side by side instead of one after the
     other, and batches with the same parameters, duration and threshold share their chunks
     (a chunk of a few trials costs about as much as one of a single trial: the time steps,
     not the trials, take the time). Chunks of at most ``chunk_size``, smaller when all the
     trials are fewer than ``workers`` full chunks (one chunk per worker); each batch's
-    results in trial order, as :func:`run_trials` gives them for it alone."""
+    results in trial order, as :func:`run_trials` gives them for it alone. ``meanwhile``: a
+    function called in this process while the workers run (before the chunks with one worker)."""
     workers = max(1, workers or os.cpu_count() or 1)
     size = max(1, min(chunk_size, math.ceil(sum(len(b[1]) for b in batches) / workers)))
     groups: list[list[int]] = []          # the batches that share their chunks
@@ -341,7 +343,7 @@ def run_batches(batches: Sequence[tuple[Mapping[str, Any], Sequence[TrialSpec], 
         for j in range(0, len(trials), size):
             jobs.append((p, trials[j:j + size], duration_s, threshold_n_m))
             owner.append(gi)
-    results = _run_jobs(jobs, min(workers, len(jobs)), progress)
+    results = _run_jobs(jobs, min(workers, len(jobs)), progress, meanwhile)
     out: list = [None] * len(batches)
     for gi, g in enumerate(groups):
         mine = [r for r, o in zip(results, owner) if o == gi]
@@ -362,11 +364,13 @@ def _same_run(a, b) -> bool:
         return False
 
 
-def _run_jobs(jobs: list, workers: int, progress=None) -> list:
+def _run_jobs(jobs: list, workers: int, progress=None, meanwhile=None) -> list:
     """run_summary of each job (params, trials, duration_s, threshold_n_m), in order; on
-    ``workers`` pool processes when more than one."""
+    ``workers`` pool processes when more than one, while ``meanwhile()`` runs here."""
     results = []
     if workers == 1:
+        if meanwhile is not None:
+            meanwhile()
         with _SingleThreadedBlas():
             for i, j in enumerate(jobs):
                 results.append(run_summary(*j))
@@ -379,7 +383,11 @@ def _run_jobs(jobs: list, workers: int, progress=None) -> list:
         ctx.set_forkserver_preload([__name__])
         with ctx.Pool(workers, initializer=_worker_init) as pool:
             # every chunk is collected before the pool is left (_worker); the first error is then raised
-            for i, r in enumerate(pool.imap(_worker, jobs)):
+            chunks = pool.imap(_worker, jobs)          # handed out to the workers from here on
+            if meanwhile is not None:
+                with _SingleThreadedBlas():            # (the cores are the workers')
+                    meanwhile()
+            for i, r in enumerate(chunks):
                 results.append(r)
                 if progress and not isinstance(r, BaseException):
                     progress(i + 1, len(jobs))
