@@ -34,6 +34,14 @@ def _fail_msg(proc) -> str:
 
 
 # ---------------------------------------------------------------- 1. equivalence
+def _in_process(params, sc):
+    """The scenario in-process: (its data, the wall time [s])."""
+    from pifdi_sim.plant.simulation import run_in_process
+    t0 = time.monotonic()
+    data = run_in_process(params, sc)
+    return data, time.monotonic() - t0
+
+
 @pytest.mark.parametrize("preset", [None, "config/presets/robust.yaml"], ids=["paper", "robust"])
 def test_case1_graph_matches_in_process(tmp_path, preset, request):
     """Paper-faithful defaults, and the robust preset, whose isolator pairs the wind node's
@@ -42,28 +50,39 @@ def test_case1_graph_matches_in_process(tmp_path, preset, request):
     same lockstep run, cut at CUT_S, recording too)."""
     from pifdi_sim.experiments.case1 import metrics_for
     from pifdi_sim.experiments.scenario import load_scenario
-    from pifdi_sim.plant.simulation import merged_params, run_in_process
-
-    t0 = time.monotonic()
-    if preset is None:
-        g = request.getfixturevalue("case1_recorded")[1]
-    else:
-        domain, tag = gh.new_domain_id(), uuid.uuid4().hex
-        out = tmp_path / "graph.json"
-        proc = gh.run_orchestrator("--scenario", "case1", "--duration", str(CUT_S), "--pacing", "lockstep",
-                                   "--no-figures", "--json", str(out), "-q", "--params", str(gh.REPO / preset),
-                                   domain=domain, tag=tag)
-        assert proc.returncode == 0, _fail_msg(proc)
-        assert "PI-FDI results" in proc.stdout
-        g = json.loads(out.read_text())
-    wall_graph = time.monotonic() - t0
+    from pifdi_sim.plant.simulation import merged_params
 
     sc = load_scenario("case1")
     sc.duration_s = CUT_S
     params = merged_params([str(gh.REPO / preset)] if preset else [])
     t0 = time.monotonic()
-    data = run_in_process(params, sc)
-    wall_ip = time.monotonic() - t0
+    if preset is None:
+        g = request.getfixturevalue("case1_recorded")[1]
+        wall_graph = time.monotonic() - t0
+        data, wall_ip = _in_process(params, sc)
+    else:
+        # the graph in its own processes, the in-process run here meanwhile (lockstep: the
+        # graph's processes take turns, they leave a core free most of the time)
+        domain, tag = gh.new_domain_id(), uuid.uuid4().hex
+        out = tmp_path / "graph.json"
+        cmd = gh.orchestrator_cmd("--scenario", "case1", "--duration", str(CUT_S), "--pacing", "lockstep",
+                                  "--no-figures", "--json", str(out), "-q", "--params", str(gh.REPO / preset),
+                                  domain=domain)
+        with open(tmp_path / "orch.out", "w+") as fo, open(tmp_path / "orch.err", "w+") as fe:
+            p = subprocess.Popen(cmd, cwd=gh.REPO, env=gh.graph_env(domain, tag), stdout=fo, stderr=fe, text=True)
+            try:
+                data, wall_ip = _in_process(params, sc)
+                p.wait(timeout=240)
+            finally:
+                if p.poll() is None:
+                    p.kill()
+            wall_graph = time.monotonic() - t0
+            fo.seek(0)
+            fe.seek(0)
+            proc = subprocess.CompletedProcess(cmd, p.returncode, fo.read(), fe.read())
+        assert proc.returncode == 0, _fail_msg(proc)
+        assert "PI-FDI results" in proc.stdout
+        g = json.loads(out.read_text())
     m = metrics_for(data, sc, params)
     print(f"graph: t_det {g['detection_time_s']} motor {g['isolated_motor']} severity {g['severity_fraction']} "
           f"({wall_graph:.1f} s wall); in-process: t_det {m['detection_time_s']} motor {m['isolated_motor']} "
@@ -97,8 +116,7 @@ def _run_with_listener(tmp_path, *orch_args):
     env = gh.graph_env(domain, tag)
     listener = subprocess.Popen([sys.executable, str(Path(gh.__file__)), "listen", str(listen_out), "90"],
                                 cwd=gh.REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        time.sleep(2.0)
+    try:       # (no head start for the listener: the orchestrator waits for it, --extra-subscribers)
         proc = subprocess.run(gh.orchestrator_cmd(*orch_args, "--no-figures", "--extra-subscribers", "1",
                                                   domain=domain),
                               cwd=gh.REPO, env=env, capture_output=True, text=True, timeout=150)
