@@ -285,13 +285,33 @@ def _cut(src, dst, t0_s, t1_s):
     return dst
 
 
-def _replay(tmp_path, bag, name, *args):
+def _start_replay(tmp_path, bag, name, *args):
+    """pifdi-replay of ``bag`` started (its output into files): finish it with :func:`_replayed`."""
     js, domain = tmp_path / f"{name}.json", gh.new_domain_id()
-    p = subprocess.run([str(gh.BIN / "pifdi-replay"), str(bag), "--json", str(js), "--node-output", "warn",
-                        "--domain-id", str(domain), *args], cwd=gh.REPO, env=gh.graph_env(domain, uuid.uuid4().hex),
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
-    return json.loads(js.read_text()), p.stdout + p.stderr
+    out, err = open(tmp_path / f"{name}.out", "w+"), open(tmp_path / f"{name}.err", "w+")
+    p = subprocess.Popen([str(gh.BIN / "pifdi-replay"), str(bag), "--json", str(js), "--node-output", "warn",
+                          "--domain-id", str(domain), *args], cwd=gh.REPO, env=gh.graph_env(domain, uuid.uuid4().hex),
+                         stdout=out, stderr=err, text=True)
+    return p, js, out, err
+
+
+def _replayed(started):
+    """(its --json results, its stdout + stderr) of a replay :func:`_start_replay` started."""
+    p, js, *files = started
+    try:
+        p.wait(timeout=300)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    stdout, stderr = [f.seek(0) or f.read() for f in files]
+    for f in files:
+        f.close()
+    assert p.returncode == 0, stdout[-3000:] + stderr[-3000:]
+    return json.loads(js.read_text()), stdout + stderr
+
+
+def _replay(tmp_path, bag, name, *args):
+    return _replayed(_start_replay(tmp_path, bag, name, *args))
 
 
 def test_a_bag_with_2_s_cut_re_arms_in_process_and_through_the_graph(case1_bag, tmp_path):
@@ -299,10 +319,11 @@ def test_a_bag_with_2_s_cut_re_arms_in_process_and_through_the_graph(case1_bag, 
     "thrust fault on motor 3: 70.7 % (1.26 N) lost, declared at 8.008 s", in process and
     through the graph. Now the estimators re-arm at the gap, say so, and the real fault (10 s)
     is declared as in the whole bag; the graph gives what the in-process replay gives."""
-    whole, _ = _replay(tmp_path, case1_bag, "whole", "--in-process")
     cut = _cut(case1_bag, tmp_path / "cut", 6.0, 8.0)
+    through_graph = _start_replay(tmp_path, cut, "graph")      # (its lockstep processes take turns:)
+    whole, _ = _replay(tmp_path, case1_bag, "whole", "--in-process")     # the in-process replays meanwhile
     ip, ip_out = _replay(tmp_path, cut, "in_process", "--in-process")
-    graph, graph_out = _replay(tmp_path, cut, "graph")
+    graph, graph_out = _replayed(through_graph)
     print(f"[cut] whole / cut in process / cut graph: "
           f"{[(r['detection_time_s'], r['isolated_motor'], r['severity_fraction']) for r in (whole, ip, graph)]}; "
           f"graph lost: {graph.get('lost')}; {[x for x in graph_out.splitlines() if 'jumped' in x][:2]}")
