@@ -71,13 +71,25 @@ def _stop_when_recorded(tmp, sig, listen: bool):
 
 
 @pytest.fixture(scope="module")
-def killed(tmp_path_factory):
-    return _stop_when_recorded(tmp_path_factory.mktemp("killed"), signal.SIGKILL, listen=True)
+def stopped(tmp_path_factory):
+    """The three recordings stopped by a signal (SIGKILL with the listener, SIGTERM, SIGINT),
+    side by side (each on its own domain; threads that wait on their processes): {signal: run}."""
+    from concurrent.futures import ThreadPoolExecutor
+    runs = {signal.SIGKILL: (tmp_path_factory.mktemp("killed"), True)}
+    runs.update({sig: (tmp_path_factory.mktemp("terminated"), False) for sig in (signal.SIGTERM, signal.SIGINT)})
+    with ThreadPoolExecutor(len(runs)) as ex:
+        futures = {sig: ex.submit(_stop_when_recorded, tmp, sig, listen) for sig, (tmp, listen) in runs.items()}
+    return {sig: f.result() for sig, f in futures.items()}
 
 
-@pytest.fixture(scope="module", params=[signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT (Ctrl-C)"])
-def terminated(tmp_path_factory, request):
-    return _stop_when_recorded(tmp_path_factory.mktemp("terminated"), request.param, listen=False)
+@pytest.fixture(scope="module")
+def killed(stopped):
+    return stopped[signal.SIGKILL]
+
+
+@pytest.fixture(params=[signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT (Ctrl-C)"])
+def terminated(stopped, request):
+    return stopped[request.param]
 
 
 def _counts(bag):
@@ -105,18 +117,31 @@ def test_sigkill_loses_at_most_the_last_second(killed):
 def test_a_killed_recording_replays_in_process_and_through_the_graph_with_a_warning(killed, tmp_path):
     bag, _, _, _ = killed
     n = _counts(bag)
-    res = {}
-    for mode in ("in-process", "graph"):
-        js = tmp_path / f"{mode}.json"
+    res, procs = {}, {}
+    for mode in ("graph", "in-process"):          # side by side (the graph's lockstep processes take turns)
         domain = gh.new_domain_id()
-        p = subprocess.run([str(gh.BIN / "pifdi-replay"), str(bag), "--json", str(js), "--domain-id", str(domain)]
-                           + (["--in-process"] if mode == "in-process" else []), cwd=gh.REPO,
-                           env=gh.graph_env(domain), capture_output=True, text=True, timeout=240)
-        assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-3000:]
-        warn = [x for x in p.stderr.splitlines() if "truncated MCAP" in x]
+        out, err = open(tmp_path / f"{mode}.out", "w+"), open(tmp_path / f"{mode}.err", "w+")
+        cmd = [str(gh.BIN / "pifdi-replay"), str(bag), "--json", str(tmp_path / f"{mode}.json"),
+               "--domain-id", str(domain)] + (["--in-process"] if mode == "in-process" else [])
+        procs[mode] = (subprocess.Popen(cmd, cwd=gh.REPO, env=gh.graph_env(domain), stdout=out, stderr=err,
+                                        text=True), out, err)
+    try:
+        for q, _, _ in procs.values():
+            q.wait(timeout=240)
+    finally:
+        for q, _, _ in procs.values():
+            if q.poll() is None:
+                q.kill()
+    for mode in ("in-process", "graph"):
+        q, out, err = procs[mode]
+        stdout, stderr = out.seek(0) or out.read(), err.seek(0) or err.read()
+        out.close()
+        err.close()
+        assert q.returncode == 0, stdout[-2000:] + stderr[-3000:]
+        warn = [x for x in stderr.splitlines() if "truncated MCAP" in x]
         print(f"{mode}: {warn[0] if warn else 'no warning'}")
-        assert len(warn) == 1 and f"recovered {sum(n.values())} messages" in warn[0], p.stderr[-3000:]
-        res[mode] = json.loads(js.read_text())
+        assert len(warn) == 1 and f"recovered {sum(n.values())} messages" in warn[0], stderr[-3000:]
+        res[mode] = json.loads((tmp_path / f"{mode}.json").read_text())
     g, ip = res["graph"], res["in-process"]
     print(f"samples: in-process {ip['samples']}, graph {g['samples']} of {n['/imu']} /imu")
     assert n["/imu"] - 1 <= g["samples"] == ip["samples"]     # the last sample may have lost its odometry
