@@ -84,14 +84,22 @@ def test_sitl_hexa_through_the_graph_gives_the_in_process_report(tmp_path):
     from pifdi_sim.graph import replay
     bag, pfile = _imported(LOGS / "ardupilot_sitl" / "hexa-x_m1.bin", tmp_path)
     args = [str(bag), "--params", str(pfile), "--fault-time", "79.847", "--fault-motor", "1", "-q"]
-    assert replay.main(args + ["--in-process", "--json", str(tmp_path / "ref.json")]) == 0
     domain = gh.new_domain_id()
     tmpdir = tmp_path / "tmp"                    # the replay's own temporary files go here
     tmpdir.mkdir()
-    p = subprocess.run([str(gh.BIN / "pifdi-replay"), *args, "--json", str(tmp_path / "graph.json"),
-                        "--domain-id", str(domain)], cwd=gh.REPO,
-                       env=dict(gh.graph_env(domain, uuid.uuid4().hex), TMPDIR=str(tmpdir)),
-                       capture_output=True, text=True, timeout=240)
+    cmd = [str(gh.BIN / "pifdi-replay"), *args, "--json", str(tmp_path / "graph.json"), "--domain-id", str(domain)]
+    with open(tmp_path / "graph.out", "w+") as fo, open(tmp_path / "graph.err", "w+") as fe:
+        q = subprocess.Popen(cmd, cwd=gh.REPO, env=dict(gh.graph_env(domain, uuid.uuid4().hex), TMPDIR=str(tmpdir)),
+                             stdout=fo, stderr=fe, text=True)
+        try:     # the in-process replay while the graph replays (its lockstep processes take turns)
+            assert replay.main(args + ["--in-process", "--json", str(tmp_path / "ref.json")]) == 0
+            q.wait(timeout=240)
+        finally:
+            if q.poll() is None:
+                q.kill()
+        fo.seek(0)
+        fe.seek(0)
+        p = subprocess.CompletedProcess(cmd, q.returncode, fo.read(), fe.read())
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     assert list(tmpdir.iterdir()) == []          # its params files removed (a directory was left per run)
     ref, got = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("ref", "graph"))
