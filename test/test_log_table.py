@@ -29,13 +29,36 @@ def table(tmp_path_factory):
     for rel in ONLY:
         if not (LOGS / rel).exists():
             pytest.skip(f"public log {LOGS / rel} not found (the logs live outside the repository in ../shared/logs)")
+    # one run of the script per log, side by side (each log's rows are its own: import,
+    # identify and replay of that log alone); their rows and tables put together in ONLY's order
     out = tmp_path_factory.mktemp("logtable")
-    cmd = [sys.executable, str(REPO / "scripts" / "log_table.py"), "--out", str(out), "--json", str(out / "t.json")]
-    for rel in ONLY:
-        cmd += ["--only", rel]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return json.loads((out / "t.json").read_text()), p.stdout
+    procs = []
+    for i, rel in enumerate(ONLY):
+        d = out / str(i)
+        d.mkdir()
+        o, e = open(d / "stdout", "w+"), open(d / "stderr", "w+")
+        cmd = [sys.executable, str(REPO / "scripts" / "log_table.py"), "--out", str(d), "--json", str(d / "t.json"),
+               "--only", rel]
+        procs.append((subprocess.Popen(cmd, stdout=o, stderr=e, text=True), d, o, e))
+    res, text = {"failures": [], "flights": []}, ""
+    try:
+        for p, d, o, e in procs:
+            p.wait(timeout=600)
+            o.seek(0)
+            e.seek(0)
+            stdout, stderr = o.read(), e.read()
+            assert p.returncode == 0, stderr[-3000:]
+            part = json.loads((d / "t.json").read_text())
+            for k in res:
+                res[k] += part[k]
+            text += stdout
+    finally:
+        for p, _, o, e in procs:
+            if p.poll() is None:
+                p.kill()
+            o.close()
+            e.close()
+    return res, text
 
 
 def test_each_failure_is_declared_on_the_right_motor_in_time_without_false_alarm(table):
