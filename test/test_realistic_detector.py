@@ -297,13 +297,15 @@ def _gusty_wind_moment(t: float) -> np.ndarray:
                       0.3 * np.sin(2 * np.pi * t / 2.3 + 1.0), 0.05 * np.sin(t)]])
 
 
-def _first_detection(af, cfg, c_moment_scale, fault_at=None, t_end=8.0):
-    """The true wind moment ``c_moment_scale`` x the estimated one (a C_moment error), on a CoG
-    trim with noise; a 0.2 N m roll step from ``fault_at``. The first declaration [s] or None."""
+def _first_detection(af, cfg, c_moment_scale, fault_at=None, t_end=8.0, wind=None):
+    """The true wind moment ``c_moment_scale`` x the estimated one ``wind(t)`` (default
+    :func:`_gusty_wind_moment`; a C_moment error), on a CoG trim with noise; a 0.2 N m roll
+    step from ``fault_at``. The first declaration [s] or None."""
+    wind = _gusty_wind_moment if wind is None else wind
     stage, rng = IsolatorStage(af, cfg, 1), np.random.default_rng(3)
     for k in range(int(t_end / DT)):
         t = k * DT
-        d_wind = _gusty_wind_moment(t)
+        d_wind = wind(t)
         d = c_moment_scale * d_wind + np.array([[0.12, -0.05, 0.01]]) + rng.normal(0.0, [0.005, 0.005, 0.02], (1, 3))
         if fault_at is not None and t >= fault_at:
             d = d + np.array([[0.2, 0.0, 0.0]])
@@ -336,16 +338,7 @@ def _sharp_gust(t: float, t0: float = 4.0, rise_s: float = 0.6, peak: float = 1.
 
 
 def _gust_detection(af, cfg, c_moment_scale=1.3, fault_at=None, t_end=9.0):
-    stage, rng = IsolatorStage(af, cfg, 1), np.random.default_rng(3)
-    for k in range(int(t_end / DT)):
-        t = k * DT
-        d_wind = _sharp_gust(t)
-        d = c_moment_scale * d_wind + np.array([[0.12, -0.05, 0.01]]) + rng.normal(0.0, [0.005, 0.005, 0.02], (1, 3))
-        if fault_at is not None and t >= fault_at:
-            d = d + np.array([[0.2, 0.0, 0.0]])
-        if stage.step(t, d, d_wind, np.full((1, 6), 2.5), np.zeros(1), np.zeros(1)).new_detection[0]:
-            return t
-    return None
+    return _first_detection(af, cfg, c_moment_scale, fault_at, t_end, wind=_sharp_gust)
 
 
 def test_the_wind_moment_uncertainty_keeps_a_sharp_gust_on_an_unlearnt_law_from_declaring(af):
