@@ -126,6 +126,24 @@ class ModelAwareWhitenedTest(WhitenedTest):
         self.phi_bar = None
         self.lag_u_s = float(whitened_test.rotor_lag_uncertainty_s)
         self.lag, self.M_t = lag, None if mixer is None else np.asarray(mixer, dtype=float).T
+        # the model terms that are on, chosen here: the per-sample path tests no flag
+        self._terms = ([self._wind_term] if self.u > 0 else []) + ([self._lag_term] if self.lag_u_s > 0 else [])
+        self._learners = [self._learn_phi_bar] if self.u > 0 else []
+
+    def _wind_term(self) -> np.ndarray:
+        """s_a (B,3) [N m] of the wind-moment law: sd_C |phi - phi_bar|."""
+        phi = self.moment.phi
+        if self.phi_bar is None:
+            self.phi_bar = phi.copy()
+        return self.moment.coefficient_sd_n_s(self.u) * np.abs(phi - self.phi_bar)
+
+    def _lag_term(self) -> np.ndarray:
+        """s_lag (B,3) [N m] = u_tau (M f_dot_model)_a (0 before the lag model's first step)."""
+        rate = self.lag.rate
+        return 0.0 if rate is None else self.lag_u_s * (rate @ self.M_t)
+
+    def _learn_phi_bar(self, q, a) -> None:
+        self.phi_bar = np.where(q, a * self.phi_bar + (1.0 - a) * self.moment.phi, self.phi_bar)
 
     def learn(self, dt_s: float, d_fault_n_m, stat_n_m, detected, threshold_n_m, armed) -> None:
         quiet, alpha = self._quiet_alpha(dt_s, stat_n_m, detected, threshold_n_m, armed)
@@ -133,22 +151,16 @@ class ModelAwareWhitenedTest(WhitenedTest):
         a = alpha[:, None]
         q = quiet[:, None]
         self.v = np.where(q, a * self.v + (1.0 - a) * r * r, self.v)
-        if self.u > 0:
-            self.phi_bar = np.where(q, a * self.phi_bar + (1.0 - a) * self.moment.phi, self.phi_bar)
+        for learn in self._learners:
+            learn(q, a)
 
     def statistic(self, d_fault_n_m, threshold_n_m) -> np.ndarray:
         thr = np.asarray(threshold_n_m, dtype=float)
         floor = (thr / self.k)[:, None] * self._inv_w
         var = np.maximum(self.v, floor * floor)
-        if self.u > 0:
-            phi = self.moment.phi
-            if self.phi_bar is None:
-                self.phi_bar = phi.copy()
-            s = self.moment.coefficient_sd_n_s(self.u) * np.abs(phi - self.phi_bar)
+        for term in self._terms:
+            s = term()
             var = var + s * s
-        if self.lag_u_s > 0 and self.lag.rate is not None:
-            s_lag = self.lag_u_s * (self.lag.rate @ self.M_t)                 # (B,3) [N m]
-            var = var + s_lag * s_lag
         self.sigma = sigma = np.sqrt(var)
         z = np.sqrt(np.sum((d_fault_n_m / sigma) ** 2, axis=1))
         return z * thr / self.k
