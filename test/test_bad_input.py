@@ -69,14 +69,39 @@ def _run(tmp_path, mode, extra=(), pid_of=None):
     return res, text
 
 
+#: the injector tests: their mode and _run options. The module fixture `injected` runs the
+#: selected ones two at a time (each its own nodes and domain; an injector run is paced by its
+#: wall clock and keeps well under a core busy), the longest first.
+MODES = {"test_a_declared_fault_stays_through_silence_and_a_restart_until_reset": ("latch", {}),
+         "test_a_paused_dob_re_arms_the_estimators_with_a_warning_instead_of_declaring": ("pause", {"pid_of": "dob"}),
+         "test_stray_wall_clock_stamps_neither_reset_the_estimators_nor_hide_the_fault": ("stray", {}),
+         "test_implausible_values_and_foreign_frames_are_rejected_or_named_with_their_reason": ("implausible", {}),
+         "test_low_rate_warns_and_silent_input_goes_stale": ("rate_silent", {}),
+         "test_nan_duplicates_out_of_order_and_reset": ("faults", {})}
+
+
+@pytest.fixture(scope="module")
+def injected(request, tmp_path_factory):
+    """``injected(mode)``: _run's (results, logs) of that mode, from the runs started for the
+    selected tests of this module, two at a time."""
+    from concurrent.futures import ThreadPoolExecutor
+    selected = {getattr(i, "originalname", i.name) for i in request.session.items
+                if getattr(i, "module", None) is request.module}
+    ex = ThreadPoolExecutor(2)
+    futures = {mode: ex.submit(_run, tmp_path_factory.mktemp(mode), mode, **kw)
+               for test, (mode, kw) in MODES.items() if test in selected}
+    yield lambda mode: futures[mode].result()
+    ex.shutdown(wait=True)
+
+
 def _last(diags, name, after=0.0):
     d = [x for x in diags if x[2] == name and x[0] >= after]
     assert d, (name, sorted({x[2] for x in diags}))
     return d[-1]
 
 
-def test_nan_duplicates_out_of_order_and_reset(tmp_path):
-    res, logs = _run(tmp_path, "faults")
+def test_nan_duplicates_out_of_order_and_reset(injected):
+    res, logs = injected("faults")
     st, dg = res["status"], res["diagnostics"]
     assert st, "no fault_status at all"
     assert not any(s[2] for s in st), [s for s in st if s[2]][:3]           # no false fault
@@ -101,8 +126,8 @@ def test_nan_duplicates_out_of_order_and_reset(tmp_path):
     assert stamps[k] < 0.1 and len(stamps) - k > 250, (stamps[k], len(stamps) - k)
 
 
-def test_low_rate_warns_and_silent_input_goes_stale(tmp_path):
-    res, logs = _run(tmp_path, "rate_silent")
+def test_low_rate_warns_and_silent_input_goes_stale(injected):
+    res, logs = injected("rate_silent")
     st, dg = res["status"], res["diagnostics"]
     t_silent = res["marks"]["silent_wall"]
     assert not any(s[2] for s in st)
@@ -154,12 +179,12 @@ def _named(dg, name, level, text):
     return [x for x in dg if x[2] == name and x[1] == level and text in x[3]]
 
 
-def test_stray_wall_clock_stamps_neither_reset_the_estimators_nor_hide_the_fault(tmp_path):
+def test_stray_wall_clock_stamps_neither_reset_the_estimators_nor_hide_the_fault(injected):
     """One Imu stamped with the wall clock and rejected for its NaN, one valid, then a flood
     through the fault at 2.0 s: a NaN wall-clock Imu after every sample for 2 s of stamps
     (1000) and 20 valid ones. Failed before: the rejected sample's stamp was kept and the next
     real sample "jumped back": both estimators reset once per stray, the fault never declared."""
-    res, logs = _run(tmp_path, "stray")
+    res, logs = injected("stray")
     _summary("stray", res, [("dob", "/imu", ("rejected_nonfinite", "stray_stamps")),
                             ("wind_ekf", "/imu", ("stray_stamps",))])
     st, dg = res["status"], res["diagnostics"]
@@ -179,12 +204,12 @@ def test_stray_wall_clock_stamps_neither_reset_the_estimators_nor_hide_the_fault
     assert "stray stamps dropped" in logs["wind_ekf"] and "estimators reset" not in logs["dob"]
 
 
-def test_implausible_values_and_foreign_frames_are_rejected_or_named_with_their_reason(tmp_path):
+def test_implausible_values_and_foreign_frames_are_rejected_or_named_with_their_reason(injected):
     """A command torque of 1e308 N m (50 samples), a gyro of 1e4 rad/s (10), an all-zero
     attitude quaternion, a motor thrust of 1e6 N (10) and an Imu in frame 'base_link' (20) in
     fault-free flight, then the fault at 2.0 s. Failed before: the finite 1e308 passed, the
     DOB's state went infinite and the real fault was never declared."""
-    res, logs = _run(tmp_path, "implausible")
+    res, logs = injected("implausible")
     _summary("implausible", res, [(n, t, ("rejected_implausible", "frame_mismatches", "last_rejection"))
                                   for n, t in (("dob", "/cmd_wrench"), ("dob", "/imu"), ("wind_ekf", "/imu"),
                                                ("fault_isolator", "/motor_commands"))])
@@ -208,12 +233,12 @@ def test_implausible_values_and_foreign_frames_are_rejected_or_named_with_their_
     assert "beyond input_limits.torque_n_m" in logs["dob"]
 
 
-def test_a_paused_dob_re_arms_the_estimators_with_a_warning_instead_of_declaring(tmp_path):
+def test_a_paused_dob_re_arms_the_estimators_with_a_warning_instead_of_declaring(injected):
     """The DOB process stopped (SIGSTOP) for 500 samples of a rolling hover (1 s of stamps,
     2.5 s of wall time), then continued: its inputs and the isolator's disturbance jump
     forward. Failed before: the DOB took the gap as one time step (a false declaration after
     it in process, "complete failure on motor 3" in the issue), and nothing said why."""
-    res, logs = _run(tmp_path, "pause", pid_of="dob")
+    res, logs = injected("pause")
     _summary("pause", res, [("dob", "/imu", ("last_reset",)), ("fault_isolator", "/disturbance", ("last_reset",))])
     st, dg = res["status"], res["diagnostics"]
     ref, got = _first(bi.in_process("pause")), _first(st)
@@ -233,12 +258,12 @@ def test_a_paused_dob_re_arms_the_estimators_with_a_warning_instead_of_declaring
     assert silent and not any(s[2] for s in silent)                            # said while it was silent
 
 
-def test_a_declared_fault_stays_through_silence_and_a_restart_until_reset(tmp_path):
+def test_a_declared_fault_stays_through_silence_and_a_restart_until_reset(injected):
     """NO_DATA from start-up; a fault declared; all inputs silent (the status keeps state
     NO_DATA with detected, motor and kind); the stream restarted from stamp 0 without the
     fault (the estimators re-armed, the fault latched); ~/reset clears it. Failed before:
     no status before the first input, and "no data" with detected false, motor 0."""
-    res, logs = _run(tmp_path, "latch")
+    res, logs = injected("latch")
     st, dg, mk = res["status"], res["diagnostics"], res["marks"]
     _summary("latch", res)
     for a, b in (("start_wall", "stream_wall"), ("silent_wall", "restart_wall"), ("restart_wall", "reset_wall"),
