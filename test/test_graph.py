@@ -193,10 +193,33 @@ def test_deployment_inputs_only_no_truth_and_a_slower_clock(tmp_path):
     assert 0.5 * n_clock <= counts["/clock"] <= n_clock, counts["/clock"]   # best effort: losses allowed
 
 
-def test_a_foreign_reader_that_never_matches_delays_the_start_with_a_warning(tmp_path):
-    """A subscriber outside the graph with an incompatible QoS (transient-local on the
-    volatile /pifdi/imu: the default namespace) is seen but never matched: the run starts after a bounded wait, names it
-    in a warning, and still records every sample."""
+# ---------------------------------------------------------------- runs that mostly wait, side by side
+# The foreign reader's run waits out the soft match wait (5 s); the killed-node and Ctrl-C runs
+# wait for their start, then 2 s. The module fixture `waiting_runs` runs those of the selected
+# tests side by side (threads waiting on their processes; each run its own domain and tag).
+WAITING = {}      # test name -> the function of its run (tmp_path -> what the test asserts on)
+
+
+def _waiting(fn):
+    WAITING[fn.__name__.lstrip("_")] = fn
+    return fn
+
+
+@pytest.fixture(scope="module")
+def waiting_runs(request, tmp_path_factory):
+    """``waiting_runs(test name)``: that test's run, from those started for the selected tests."""
+    from concurrent.futures import ThreadPoolExecutor
+    selected = {getattr(i, "originalname", i.name) for i in request.session.items
+                if getattr(i, "module", None) is request.module}
+    wanted = [name for name in WAITING if name in selected]
+    ex = ThreadPoolExecutor(max(1, len(wanted)))
+    futures = {name: ex.submit(WAITING[name], tmp_path_factory.mktemp(name[:40])) for name in wanted}
+    yield lambda name: futures[name].result()
+    ex.shutdown(wait=True)
+
+
+@_waiting
+def _test_a_foreign_reader_that_never_matches_delays_the_start_with_a_warning(tmp_path):
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     env = gh.graph_env(domain, tag)
     code = ("import rclpy, time\n"
@@ -219,6 +242,14 @@ def test_a_foreign_reader_that_never_matches_delays_the_start_with_a_warning(tmp
     finally:
         reader.kill()
         reader.wait(timeout=10)
+    return proc, out
+
+
+def test_a_foreign_reader_that_never_matches_delays_the_start_with_a_warning(waiting_runs):
+    """A subscriber outside the graph with an incompatible QoS (transient-local on the
+    volatile /pifdi/imu: the default namespace) is seen but never matched: the run starts after a bounded wait, names it
+    in a warning, and still records every sample."""
+    proc, out = waiting_runs("test_a_foreign_reader_that_never_matches_delays_the_start_with_a_warning")
     assert proc.returncode == 0, _fail_msg(proc)
     assert ("not every subscriber is matched" in proc.stderr
             and "/pifdi/imu (simulator's writer matched 2 of 3" in proc.stderr), _fail_msg(proc)
@@ -309,7 +340,8 @@ def test_closing_the_loop_through_the_graph_holds_a_failure_position_hold_cannot
     assert g["samples"] == g["samples_expected"]
 
 
-def test_killed_node_is_named_and_nothing_is_left(tmp_path):
+@_waiting
+def _test_killed_node_is_named_and_nothing_is_left(tmp_path):
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     p, log = _start_orchestrator(tmp_path, domain, tag)
     try:
@@ -320,19 +352,30 @@ def test_killed_node_is_named_and_nothing_is_left(tmp_path):
         if p.poll() is None:
             p.kill()
     log.seek(0)
-    text = log.read()
+    left = gh.wait_gone(tag, 10.0)
+    return rc, log.read(), left, [gh.cmdline(x) for x in left]
+
+
+def test_killed_node_is_named_and_nothing_is_left(waiting_runs):
+    rc, text, left, cmds = waiting_runs("test_killed_node_is_named_and_nothing_is_left")
     assert rc != 0, text
     assert "node 'dob'" in text and "SIGKILL" in text, text
-    assert gh.wait_gone(tag, 10.0) == [], [gh.cmdline(x) for x in gh.tagged_pids(tag)]
+    assert left == [], cmds
 
 
-def test_ctrl_c_stops_everything(tmp_path):
+@_waiting
+def _test_ctrl_c_stops_everything(tmp_path):
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     p, log = _start_orchestrator(tmp_path, domain, tag)
     rc = gh.interrupt(p)
     log.seek(0)
-    assert rc == 130, log.read()
-    assert gh.wait_gone(tag, 10.0) == []
+    return rc, log.read(), gh.wait_gone(tag, 10.0)
+
+
+def test_ctrl_c_stops_everything(waiting_runs):
+    rc, text, left = waiting_runs("test_ctrl_c_stops_everything")
+    assert rc == 130, text
+    assert left == []
 
 
 def test_invalid_parameter_is_rejected_by_name(tmp_path):
