@@ -30,14 +30,50 @@ def cmd(*args) -> subprocess.CompletedProcess:
     return subprocess.run([str(BIN / args[0]), *map(str, args[1:])], capture_output=True, text=True, timeout=600)
 
 
-@pytest.fixture(scope="module")
-def hexa(tmp_path_factory):
-    out = tmp_path_factory.mktemp("hexa")
+def _hexa(out):
     bag = out / "hexa1"
     assert cmd("pifdi-import", need("ardupilot_sitl/hexa-x_m1.bin"), "-o", bag).returncode == 0
     p = cmd("pifdi-identify", bag, "--write", out / "id.yaml", "--json", out / "id.json")
     assert p.returncode == 0, p.stderr
     return bag, out / "id.yaml", json.loads((out / "id.json").read_text()), p.stdout
+
+
+def _calibrated(tmp_path):
+    """A fault-free real-quad flight imported, identified, calibrated and replayed:
+    (calibrate's process, its JSON, the preset's text, replay's process, the replay's log report)."""
+    bag = tmp_path / "good"
+    assert cmd("pifdi-import", need("ardupilot_real_quad/straight_good_1.bin"), "-o", bag).returncode == 0
+    ident = tmp_path / "id.yaml"
+    assert cmd("pifdi-identify", bag, "--write", ident, "--no-threshold", "--observer", "keep").returncode == 0
+    preset = tmp_path / "thr.yaml"
+    p = cmd("pifdi-calibrate", "--bag", bag, "--params", ident, "--write-preset", preset, "--json", tmp_path / "c.json")
+    if p.returncode != 0:
+        return p, None, None, None, None
+    r = cmd("pifdi-replay", bag, "--in-process", "--params", ident, "--params", preset, "--json", tmp_path / "r.json")
+    rep = json.loads((tmp_path / "r.json").read_text())["log_report"] if r.returncode == 0 else None
+    return p, json.loads((tmp_path / "c.json").read_text()), preset.read_text(), r, rep
+
+
+@pytest.fixture(scope="module")
+def chains(request, tmp_path_factory):
+    """``chains(name)``: the hexa fixture's and the calibration test's command chains, those
+    of the selected tests started side by side (each its own processes, one after the other)."""
+    from concurrent.futures import ThreadPoolExecutor
+    selected = {getattr(i, "originalname", i.name) for i in request.session.items
+                if getattr(i, "module", None) is request.module}
+    wanted = {"calibrated": _calibrated} if "test_calibrate_bag_sets_a_threshold_the_flight_stays_under" in selected \
+        else {}
+    if selected - {"test_calibrate_bag_sets_a_threshold_the_flight_stays_under"}:
+        wanted["hexa"] = _hexa
+    ex = ThreadPoolExecutor(2)
+    futures = {k: ex.submit(fn, tmp_path_factory.mktemp(k)) for k, fn in wanted.items()}
+    yield lambda name: futures[name].result()
+    ex.shutdown(wait=True)
+
+
+@pytest.fixture(scope="module")
+def hexa(chains):
+    return chains("hexa")
 
 
 def test_identify_stops_before_the_injection_and_fits_the_sitl_copter(hexa):
@@ -71,18 +107,10 @@ def test_identify_refuses_a_bad_segment_in_one_line(hexa):
     assert p.returncode == 2 and "samples in flight" in p.stderr
 
 
-def test_calibrate_bag_sets_a_threshold_the_flight_stays_under(tmp_path):
-    bag = tmp_path / "good"
-    assert cmd("pifdi-import", need("ardupilot_real_quad/straight_good_1.bin"), "-o", bag).returncode == 0
-    ident = tmp_path / "id.yaml"
-    assert cmd("pifdi-identify", bag, "--write", ident, "--no-threshold", "--observer", "keep").returncode == 0
-    preset = tmp_path / "thr.yaml"
-    p = cmd("pifdi-calibrate", "--bag", bag, "--params", ident, "--write-preset", preset, "--json", tmp_path / "c.json")
+def test_calibrate_bag_sets_a_threshold_the_flight_stays_under(chains):
+    p, res, preset_text, r, rep = chains("calibrated")
     assert p.returncode == 0, p.stderr
-    res = json.loads((tmp_path / "c.json").read_text())
     assert res["threshold_n_m"] == pytest.approx(1.25 * res["per_bag"][0]["max_n_m"])
-    assert "threshold_n_m" in preset.read_text()
-    r = cmd("pifdi-replay", bag, "--in-process", "--params", ident, "--params", preset, "--json", tmp_path / "r.json")
+    assert "threshold_n_m" in preset_text
     assert r.returncode == 0, r.stderr
-    rep = json.loads((tmp_path / "r.json").read_text())["log_report"]
     assert rep["declaration"] is None, rep["declaration"]
