@@ -7,7 +7,7 @@ import pytest
 
 from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
 from pifdi_sim.experiments.montecarlo.metrics import mc_metrics
-from pifdi_sim.experiments.montecarlo.runner import run_case2, run_trials
+from pifdi_sim.experiments.montecarlo.runner import run_batches, run_case2, run_trials
 from pifdi_sim.experiments.scenario import Scenario
 from pifdi_sim.plant.simulation import merged_params, run_in_process
 
@@ -36,10 +36,13 @@ def short_mc():
 def small_runs(params, short_mc):
     trials = make_trials(short_mc, short_mc.seed, 6, True, 6)
     # a lower threshold than the calibrated one: these tests are about reproducibility, and
-    # more detections make the comparison cover more of the diagnosis
-    one = run_trials(params, trials, short_mc.duration_s, SMALL_THR, workers=1, chunk_size=3)
-    two = run_trials(params, trials, short_mc.duration_s, SMALL_THR, workers=2, chunk_size=3)
-    return trials, one, two
+    # more detections make the comparison cover more of the diagnosis. The one-core run goes
+    # on in this process while the two workers run (run_trials is run_batches of one batch)
+    one = []
+    two, = run_batches([(params, trials, short_mc.duration_s, SMALL_THR)], workers=2, chunk_size=3,
+                       meanwhile=lambda: one.append(run_trials(params, trials, short_mc.duration_s, SMALL_THR,
+                                                               workers=1, chunk_size=3)))
+    return trials, one[0], two
 
 
 def test_trials_are_drawn_from_their_own_streams(short_mc):
