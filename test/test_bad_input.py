@@ -70,8 +70,8 @@ def _run(tmp_path, mode, extra=(), pid_of=None):
 
 
 #: the injector tests: their mode and _run options. The module fixture `injected` runs the
-#: selected ones two at a time (each its own nodes and domain; an injector run is paced by its
-#: wall clock and keeps well under a core busy), the longest first.
+#: selected ones three at a time (each its own nodes and domain; an injector run is paced by its
+#: wall clock and keeps less than half a core busy), the longest first.
 MODES = {"test_a_declared_fault_stays_through_silence_and_a_restart_until_reset": ("latch", {}),
          "test_a_paused_dob_re_arms_the_estimators_with_a_warning_instead_of_declaring": ("pause", {"pid_of": "dob"}),
          "test_stray_wall_clock_stamps_neither_reset_the_estimators_nor_hide_the_fault": ("stray", {}),
@@ -83,11 +83,11 @@ MODES = {"test_a_declared_fault_stays_through_silence_and_a_restart_until_reset"
 @pytest.fixture(scope="module")
 def injected(request, tmp_path_factory):
     """``injected(mode)``: _run's (results, logs) of that mode, from the runs started for the
-    selected tests of this module, two at a time."""
+    selected tests of this module, three at a time."""
     from concurrent.futures import ThreadPoolExecutor
     selected = {getattr(i, "originalname", i.name) for i in request.session.items
                 if getattr(i, "module", None) is request.module}
-    ex = ThreadPoolExecutor(2)
+    ex = ThreadPoolExecutor(3)
     futures = {mode: ex.submit(_run, tmp_path_factory.mktemp(mode), mode, **kw)
                for test, (mode, kw) in MODES.items() if test in selected}
     yield lambda mode: futures[mode].result()
