@@ -303,6 +303,22 @@
       # direction test: the learners (online trim, RLS, the whitened rms) freeze while a motor's
       # CUSUM is above this fraction of the limit range [0, 1]
       freeze_fraction: 0.1
+    lag_calibration:
+      # online rotor-lag calibration (isolator/lag_calibration.py): learn each motor's lag error
+      # (rotor slower or faster than airframe.rotor_tau_s, command latency) from fault-free flight
+      # and take its moment off the residual (off: the paper)
+      online: false
+      # lag calibration: prior 1-sigma of each motor's lag error [s] range (0, inf)
+      prior_sd_s: 0.01
+      # lag calibration: the residual's noise per sample and axis the regression assumes [N m]
+      # range (0, inf)
+      noise_n_m: 0.05
+      # lag calibration: learns only while the statistic is below this fraction of the threshold
+      # (and nothing is suspected) range [0, 1]
+      freeze_fraction: 0.5
+      # lag calibration: the whitened test adds the lag moment's posterior 1-sigma to each axis'
+      # noise (needs whitened_test.sigmas > 0, full_covariance false)
+      widen: false
     statistic_filter:
       # the detector's own low-pass of the residual vector before its norm (isolator/residual.py
       # make_statistic_filter; 0: off, the paper's raw residual) [s] range [0, inf)

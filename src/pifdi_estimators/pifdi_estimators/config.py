@@ -15,7 +15,7 @@ from .schema import ESTIMATOR_SCHEMA, Section, make_section
 
 SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim", "airborne", "baseline",
             "online_trim", "noise_threshold", "normalised_threshold", "whitened_test",
-            "direction_test", "statistic_filter")
+            "direction_test", "lag_calibration", "statistic_filter")
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,7 @@ class FdiConfig:
     normalised_threshold: Section
     whitened_test: Section
     direction_test: Section
+    lag_calibration: Section
     statistic_filter: Section
 
     @classmethod
@@ -76,6 +77,10 @@ class FdiConfig:
         if self.direction_test.drift > 0 and (self.whitened_test.sigmas <= 0 or self.whitened_test.full_covariance):
             raise ParameterError("direction_test.drift", "the direction test needs the per-axis whitened test "
                                  "(whitened_test.sigmas > 0, whitened_test.full_covariance false) for its noise")
+        if self.lag_calibration.widen and (not self.lag_calibration.online or self.whitened_test.sigmas <= 0
+                                           or self.whitened_test.full_covariance):
+            raise ParameterError("lag_calibration.widen", "needs lag_calibration.online and the per-axis whitened "
+                                 "test (whitened_test.sigmas > 0, full_covariance false)")
         self._check_rate()
 
     def _check_rate(self) -> None:

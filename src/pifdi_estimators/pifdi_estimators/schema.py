@@ -476,6 +476,20 @@ DIRECTION_TEST = [
        "whitened rms) freeze while a motor's CUSUM is above this fraction of the limit", min=0.0, max=1.0),
 ]
 
+LAG_CALIBRATION = [
+    _b("lag_calibration.online", False, "online rotor-lag calibration (isolator/lag_calibration.py): learn each "
+       "motor's lag error (rotor slower or faster than airframe.rotor_tau_s, command latency) from fault-free "
+       "flight and take its moment off the residual (off: the paper)"),
+    _f("lag_calibration.prior_sd_s", 0.01, "s", "lag calibration: prior 1-sigma of each motor's lag error",
+       min=0.0, min_open=True),
+    _f("lag_calibration.noise_n_m", 0.05, "N m", "lag calibration: the residual's noise per sample and axis the "
+       "regression assumes", min=0.0, min_open=True),
+    _f("lag_calibration.freeze_fraction", 0.5, "-", "lag calibration: learns only while the statistic is below "
+       "this fraction of the threshold (and nothing is suspected)", min=0.0, max=1.0),
+    _b("lag_calibration.widen", False, "lag calibration: the whitened test adds the lag moment's posterior "
+       "1-sigma to each axis' noise (needs whitened_test.sigmas > 0, full_covariance false)"),
+]
+
 STATISTIC_FILTER = [
     _f("statistic_filter.time_constant_s", 0.0, "s", "the detector's own low-pass of the residual vector before "
        "its norm (isolator/residual.py make_statistic_filter; 0: off, the paper's raw residual)", min=0.0),
@@ -484,7 +498,7 @@ STATISTIC_FILTER = [
 #: the estimators' parameters
 ESTIMATOR_SCHEMA = Schema([*AIRFRAME, *EDGE, *WIND_EKF, *DOB, *DETECTOR, *ISOLATION, *CALIBRATION, *TRIM, *AIRBORNE,
                            *BASELINE, *ONLINE_TRIM, *NOISE_THRESHOLD, *NORMALISED_THRESHOLD,
-                           *WHITENED_TEST, *DIRECTION_TEST, *STATISTIC_FILTER],
+                           *WHITENED_TEST, *DIRECTION_TEST, *LAG_CALIBRATION, *STATISTIC_FILTER],
                           foreign_sections=FOREIGN_SECTIONS)
 
 #: why a parameter stays read-only on a running node, by section ("": the edge options);
@@ -505,6 +519,7 @@ READ_ONLY_REASONS = {
     "normalised_threshold": "the normalised threshold is built at start-up",
     "whitened_test": "the whitened test is built at start-up",
     "direction_test": "the direction test is built at start-up",
+    "lag_calibration": "the rotor-lag calibration is built at start-up",
     "statistic_filter": "the detector's low-pass is built at start-up",
     "input_qos": "the subscriptions are created with their QoS at start-up",
     "thrust_curve": "the thrust curve of the motor commands is built at start-up",
@@ -529,7 +544,7 @@ LIVE_PARAMETERS = tuple(p.name for p in ESTIMATOR_SCHEMA if p.live)
 #: stages read across sections (ros/parameters.py MODEL_SECTIONS)
 _MODEL_SECTIONS = ("airframe", "fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim",
                    "airborne", "baseline", "online_trim", "noise_threshold", "normalised_threshold",
-                   "whitened_test", "direction_test", "statistic_filter")
+                   "whitened_test", "direction_test", "lag_calibration", "statistic_filter")
 NODE_SECTIONS = {node: _MODEL_SECTIONS for node in ("wind_ekf", "dob", "fault_isolator", "fdi")}
 
 

@@ -3,6 +3,7 @@ r"""The isolator stage: residual (eq. 4), isolation (eq. 6), severity (eq. 7), d
 One sample, body FRD, batch B, the components of this subpackage composed::
 
     d_fault  = d_total - d_wind - trim                 residual       (eq. 4; trim, online C_moment optional)
+    d_fault <- d_fault - H theta                       lag_calibration (each motor's lag error learnt, optional)
     d_fault <- d_fault - b                             online_trim    (baseline learnt while quiet, optional)
     r_smooth = low-pass(d_fault, smoothing_s)          residual
     S, i*    = eq. 6 on r_smooth                       (the motor latched at the detection)
@@ -38,6 +39,7 @@ from ..rotor import RotorLag
 from .airborne import make_airborne_gate
 from .clock import SampleClock
 from .direction_test import make_direction_test
+from .lag_calibration import make_lag_calibration
 from .complete_failure import COMPLETE_IDLE_FRACTION, CompleteFailureHold, CompleteFailureTest, LeadCompensatedTest
 from .noise_threshold import make_noise_threshold, make_normalised_threshold
 from .online_trim import make_online_trim
@@ -75,9 +77,9 @@ class IsolatorStage:
 
     Components (``None`` when their feature is off): ``trim`` (a null object when zero),
     ``online_trim``, ``noise_threshold``, ``normalised_threshold``, ``direction`` (null objects when
-    off), ``whitened``,
-    ``statistic_filter``,
-    ``moment`` (online C_moment or the nominal one), ``smoother``, ``threshold``,
+    off), ``whitened``, ``statistic_filter``,
+    ``moment`` (online C_moment or the nominal one), ``lag_calibration`` (a null object when off),
+    ``smoother``, ``threshold``,
     ``airborne_gate``, ``saturation`` (with its ``exemption``),
     ``detector``, ``severity``, ``sign_test``, ``complete_test``, ``lead``, ``hold``.
     ``latched_motor`` (B,) is the motor reported once detected (0-based).
@@ -103,8 +105,10 @@ class IsolatorStage:
         self.noise_threshold = make_noise_threshold(cfg.noise_threshold, B)
         self.normalised_threshold = make_normalised_threshold(cfg.normalised_threshold, B)
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
+        self.lag_calibration = make_lag_calibration(cfg.lag_calibration, af.mixer, cfg.dob.tau_s, B)
         self.whitened = make_whitened_test(cfg.whitened_test, cfg.detector.axis_weights, B, self.moment,
-                                           self.lag, af.mixer)
+                                           self.lag, af.mixer,
+                                           self.lag_calibration if cfg.lag_calibration.widen else None)
         self.direction = make_direction_test(cfg.direction_test, af.mixer, B)
         self.airborne_gate = make_airborne_gate(cfg.airborne, af.mass_kg * af.gravity_m_s2, B)
         self.smoother = make_smoother(cfg.isolation)
@@ -146,7 +150,7 @@ class IsolatorStage:
         dt = self.clock.tick(t_s)
         t = float(t_s)
         f_model = self.lag.step(dt, f_cmd_n) if f_cmd_n is not None else None
-        d_total = self.trim.remove(d_total)
+        d_total = self.lag_calibration.remove(dt, self.trim.remove(d_total), f_model)
         d_raw = d_total - self.moment.correct(d_wind)                  # eq. (4)
         d_fault = self.online_trim.remove(d_raw)
         norm = _row_norm(d_fault)
@@ -176,6 +180,7 @@ class IsolatorStage:
         frozen = self.direction.frozen(self.detector.detected)
         self.moment.learn(self.online_trim.remove(d_total), frozen, stat, thr, armed, airborne, airspeed_m_s)
         self.online_trim.learn(t, dt, d_raw, frozen, stat, thr, armed)
+        self.lag_calibration.learn(d_fault, frozen, stat, thr, armed, airborne)
         self.noise_threshold.learn(dt, stat, frozen, thr, armed)
         self.normalised_threshold.learn(dt, stat, frozen, thr, armed)
         if self.whitened is not None:

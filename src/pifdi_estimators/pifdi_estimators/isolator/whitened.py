@@ -117,9 +117,14 @@ class ModelAwareWhitenedTest(WhitenedTest):
     With ``rotor_lag_uncertainty_s`` u_tau [s] the rotor model's lag is taken as uncertain by
     that much: a rotor slower or faster than the model leaves about u_tau times the modelled
     moment's rate, so ``s_lag = u_tau (M f_dot_model)_a`` [N m] is added the same way
-    (``f_dot_model`` the rotor-lag model's thrust rate, :attr:`RotorLag.rate`)."""
+    (``f_dot_model`` the rotor-lag model's thrust rate, :attr:`RotorLag.rate`).
 
-    def __init__(self, whitened_test, axis_weights, batch_size: int, moment, lag=None, mixer=None):
+    With ``lag_calibration.widen`` the learnt lags' posterior moment sd, ``sqrt(h_a^T P h_a)``
+    (:meth:`~.lag_calibration.OnlineLagCalibration.sd_n_m`), is added the same way: the learnt
+    counterpart of ``rotor_lag_uncertainty_s``, which narrows as the lags are learnt."""
+
+    def __init__(self, whitened_test, axis_weights, batch_size: int, moment, lag=None, mixer=None,
+                 lag_calibration=None):
         super().__init__(whitened_test, axis_weights, batch_size)
         self.moment = moment
         self.u = float(whitened_test.wind_moment_uncertainty)
@@ -127,7 +132,8 @@ class ModelAwareWhitenedTest(WhitenedTest):
         self.lag_u_s = float(whitened_test.rotor_lag_uncertainty_s)
         self.lag, self.M_t = lag, None if mixer is None else np.asarray(mixer, dtype=float).T
         # the model terms that are on, chosen here: the per-sample path tests no flag
-        self._terms = ([self._wind_term] if self.u > 0 else []) + ([self._lag_term] if self.lag_u_s > 0 else [])
+        self._terms = (([self._wind_term] if self.u > 0 else []) + ([self._lag_term] if self.lag_u_s > 0 else [])
+                       + ([lag_calibration.sd_n_m] if lag_calibration is not None else []))
         self._learners = [self._learn_phi_bar] if self.u > 0 else []
 
     def _wind_term(self) -> np.ndarray:
@@ -167,13 +173,15 @@ class ModelAwareWhitenedTest(WhitenedTest):
 
 
 def make_whitened_test(whitened_test, axis_weights, batch_size: int, moment=None, lag=None,
-                       mixer=None) -> WhitenedTest | None:
+                       mixer=None, lag_calibration=None) -> WhitenedTest | None:
     """The whitened test of the ``whitened_test`` section, or None when ``sigmas`` is 0;
     ``moment`` the stage's wind-moment correction (the RLS, for ``wind_moment_uncertainty``),
-    ``lag`` its rotor-lag model and ``mixer`` (3, N) [m] (for ``rotor_lag_uncertainty_s``)."""
+    ``lag`` its rotor-lag model and ``mixer`` (3, N) [m] (for ``rotor_lag_uncertainty_s``),
+    ``lag_calibration`` the online lag learner whose uncertainty widens the test (or None)."""
     if whitened_test.sigmas <= 0:
         return None
-    if whitened_test.wind_moment_uncertainty > 0 or whitened_test.rotor_lag_uncertainty_s > 0:
-        return ModelAwareWhitenedTest(whitened_test, axis_weights, batch_size, moment, lag, mixer)
+    if (whitened_test.wind_moment_uncertainty > 0 or whitened_test.rotor_lag_uncertainty_s > 0
+            or lag_calibration is not None):
+        return ModelAwareWhitenedTest(whitened_test, axis_weights, batch_size, moment, lag, mixer, lag_calibration)
     test = FullCovarianceTest if whitened_test.full_covariance else WhitenedTest
     return test(whitened_test, axis_weights, batch_size)
