@@ -151,3 +151,11 @@ def pytest_collection_modifyitems(config, items):
             for name in sorted(set(tests) - seen[module]):
                 warnings.warn(pytest.PytestWarning(
                     f"test/conftest.py FULL_TESTS: no test {module}::{name} (renamed? its tier is lost)"))
+
+
+@pytest.fixture(scope="module")
+def af():
+    """The default airframe (config/fdi.yaml's), for the detector component tests."""
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.params import default_param_files, load_params
+    return build_airframe(load_params(default_param_files()))

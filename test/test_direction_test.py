@@ -2,26 +2,15 @@
 import numpy as np
 import pytest
 
-from pifdi_estimators.airframe import build_airframe
+from detector_helpers import DT, make_cfg as _cfg
 from pifdi_estimators.isolator.direction_test import DirectionTest, NoDirectionTest, make_direction_test
-from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
-from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
+from pifdi_estimators.params import ParameterError, config_dir
+from pifdi_estimators.pipeline import IsolatorStage
 
-DT = 0.002
 JOINT = config_dir() / "presets" / "realistic_joint.yaml"
 
 
-def _params(files=(), **overrides):
-    return dict(load_params([*default_param_files(), *files]), **overrides)
 
-
-def _cfg(files=(), **overrides) -> FdiConfig:
-    return FdiConfig.from_params(_params(files, **overrides))
-
-
-@pytest.fixture(scope="module")
-def af():
-    return build_airframe(_params())
 
 
 def _test(af, drift=2.0, limit=0.2, freeze=0.1, B=1):

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from pifdi_estimators.airframe import build_airframe
+from detector_helpers import DT, make_cfg as _cfg
 from pifdi_estimators.detection import CusumDetector, ThresholdDetector, make_detector
 from pifdi_estimators.fault_kind import FaultKind
 from pifdi_estimators.isolation import MixerIsolation
@@ -14,23 +14,11 @@ from pifdi_estimators.isolator.saturation import SATURATION_LEAD_S, CompleteSign
 from pifdi_estimators.isolator.severity import SettledSeverity, loss_size_of
 from pifdi_estimators.isolator.sign_test import GAIN_EVIDENCE, SignTest, corrected_deficit
 from pifdi_estimators.isolator.threshold import FixedThreshold, ScheduledThreshold, make_threshold
-from pifdi_estimators.params import default_param_files, load_params
-from pifdi_estimators.pipeline import FdiConfig, IsolatorOutput, IsolatorStage, lost_thrust
-
-DT = 0.002
+from pifdi_estimators.pipeline import IsolatorOutput, IsolatorStage, lost_thrust
 
 
-def _params(**overrides):
-    return dict(load_params(default_param_files()), **overrides)
 
 
-@pytest.fixture(scope="module")
-def af():
-    return build_airframe(_params())
-
-
-def _cfg(**overrides) -> FdiConfig:
-    return FdiConfig.from_params(_params(**overrides))
 
 
 # ---------------------------------------------------------------- FaultKind

@@ -2,24 +2,16 @@
 import numpy as np
 import pytest
 
-from pifdi_estimators.airframe import build_airframe
+from detector_helpers import DT, make_cfg as _cfg
 from pifdi_estimators.isolator.lag_calibration import NoLagCalibration, OnlineLagCalibration, make_lag_calibration
 from pifdi_estimators.isolator.whitened import ModelAwareWhitenedTest
-from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
-from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
+from pifdi_estimators.params import ParameterError, config_dir
+from pifdi_estimators.pipeline import IsolatorStage
 
-DT = 0.002
 TAU_Q = 0.02
 JOINT = config_dir() / "presets" / "realistic_joint.yaml"
 
 
-def _cfg(files=(), **overrides) -> FdiConfig:
-    return FdiConfig.from_params(dict(load_params([*default_param_files(), *files]), **overrides))
-
-
-@pytest.fixture(scope="module")
-def af():
-    return build_airframe(load_params(default_param_files()))
 
 
 def _thrusts(n: int, n_motors: int, seed: int) -> np.ndarray:

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pifdi_estimators.airframe import build_airframe
+from detector_helpers import make_cfg as _cfg, make_params as _params
 from pifdi_estimators.isolation import MixerIsolation
 from pifdi_estimators.isolator.airborne import AirborneGate
 from pifdi_estimators.isolator.complete_failure import COMPLETE_IDLE_FRACTION
@@ -18,17 +18,7 @@ DT = 0.002                                  # the default fdi.rate_hz, 500 Hz
 TRIM = np.array([0.25, -0.15, 0.05])        # [N m], norm 0.30 > the default threshold 0.2327
 
 
-def _params(**overrides):
-    return dict(load_params(default_param_files()), **overrides)
 
-
-def _cfg(**overrides) -> FdiConfig:
-    return FdiConfig.from_params(_params(**overrides))
-
-
-@pytest.fixture(scope="module")
-def af():
-    return build_airframe(_params())
 
 
 def _loss_moment(af, motor: int, size_n_m: float) -> np.ndarray:

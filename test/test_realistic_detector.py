@@ -2,30 +2,19 @@
 import numpy as np
 import pytest
 
-from pifdi_estimators.airframe import build_airframe
+from detector_helpers import DT, make_cfg as _cfg
 from pifdi_estimators.isolator.noise_threshold import (NoiseThreshold, NormalisedThreshold, NoNoiseThreshold,
                                                        make_noise_threshold, make_normalised_threshold)
 from pifdi_estimators.isolator.residual import make_statistic_filter
 from pifdi_estimators.isolator.whitened import FullCovarianceTest, WhitenedTest, make_whitened_test
 from pifdi_estimators.isolator.online_trim import NoOnlineTrim, OnlineTrim, make_online_trim
-from pifdi_estimators.params import ParameterError, config_dir, default_param_files, load_params
-from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
+from pifdi_estimators.params import ParameterError, config_dir
+from pifdi_estimators.pipeline import IsolatorStage
 
-DT = 0.002
 PRESET = config_dir() / "presets" / "realistic.yaml"
 
 
-def _params(files=(), **overrides):
-    return dict(load_params([*default_param_files(), *files]), **overrides)
 
-
-def _cfg(files=(), **overrides) -> FdiConfig:
-    return FdiConfig.from_params(_params(files, **overrides))
-
-
-@pytest.fixture(scope="module")
-def af():
-    return build_airframe(_params())
 
 
 def _trim(tau=0.5, freeze=0.5, max_freeze=1e9, B=1):
