@@ -310,9 +310,9 @@
       online: false
       # lag calibration: prior 1-sigma of each motor's lag error [s] range (0, inf)
       prior_sd_s: 0.01
-      # lag calibration: the residual's noise per sample and axis the regression assumes [N m]
-      # range (0, inf)
-      noise_n_m: 0.05
+      # lag calibration: what the regression takes the rest of the residual to be, per sample and
+      # axis (several times its rms: the samples are correlated) [N m] range (0, inf)
+      noise_n_m: 0.2
       # lag calibration: learns only while the statistic is below this fraction of the threshold
       # (and nothing is suspected) range [0, 1]
       freeze_fraction: 0.5

@@ -482,8 +482,9 @@ LAG_CALIBRATION = [
        "flight and take its moment off the residual (off: the paper)"),
     _f("lag_calibration.prior_sd_s", 0.01, "s", "lag calibration: prior 1-sigma of each motor's lag error",
        min=0.0, min_open=True),
-    _f("lag_calibration.noise_n_m", 0.05, "N m", "lag calibration: the residual's noise per sample and axis the "
-       "regression assumes", min=0.0, min_open=True),
+    _f("lag_calibration.noise_n_m", 0.2, "N m", "lag calibration: what the regression takes the rest of the "
+       "residual to be, per sample and axis (several times its rms: the samples are correlated)", min=0.0,
+       min_open=True),
     _f("lag_calibration.freeze_fraction", 0.5, "-", "lag calibration: learns only while the statistic is below "
        "this fraction of the threshold (and nothing is suspected)", min=0.0, max=1.0),
     _b("lag_calibration.widen", False, "lag calibration: the whitened test adds the lag moment's posterior "

@@ -105,7 +105,7 @@ class IsolatorStage:
         self.noise_threshold = make_noise_threshold(cfg.noise_threshold, B)
         self.normalised_threshold = make_normalised_threshold(cfg.normalised_threshold, B)
         self.moment = make_wind_moment(cfg.calibration, af.c_moment_n_s, B)
-        self.lag_calibration = make_lag_calibration(cfg.lag_calibration, af.mixer, cfg.dob.tau_s, B)
+        self.lag_calibration = make_lag_calibration(cfg.lag_calibration, af.mixer, af.rotor_tau_s, cfg.dob.tau_s, B)
         self.whitened = make_whitened_test(cfg.whitened_test, cfg.detector.axis_weights, B, self.moment,
                                            self.lag, af.mixer,
                                            self.lag_calibration if cfg.lag_calibration.widen else None)
@@ -150,7 +150,7 @@ class IsolatorStage:
         dt = self.clock.tick(t_s)
         t = float(t_s)
         f_model = self.lag.step(dt, f_cmd_n) if f_cmd_n is not None else None
-        d_total = self.lag_calibration.remove(dt, self.trim.remove(d_total), f_model)
+        d_total = self.lag_calibration.remove(dt, self.trim.remove(d_total), f_model, f_cmd_n)
         d_raw = d_total - self.moment.correct(d_wind)                  # eq. (4)
         d_fault = self.online_trim.remove(d_raw)
         norm = _row_norm(d_fault)
