@@ -3,10 +3,11 @@ import numpy as np
 import pytest
 
 from detector_helpers import DT, make_cfg as _cfg
+from pifdi_estimators.airframe import build_airframe
 from pifdi_estimators.isolator.lag_calibration import NoLagCalibration, OnlineLagCalibration, make_lag_calibration
 from pifdi_estimators.isolator.whitened import ModelAwareWhitenedTest
 from pifdi_estimators.params import ParameterError, config_dir
-from pifdi_estimators.pipeline import IsolatorStage
+from pifdi_estimators.pipeline import FdiConfig, IsolatorStage
 
 TAU_Q = 0.02
 JOINT = config_dir() / "presets" / "realistic_joint.yaml"
@@ -131,3 +132,42 @@ def test_theta_stays_in_its_range(af):
     _run(lag, u, f_model, r)
     assert np.all(lag.theta <= 4.0 * 0.005 + 1e-15)
     assert np.all(af.rotor_tau_s + lag.theta >= 0.2 * af.rotor_tau_s - 1e-15)
+
+
+def test_slow_rotors_in_a_simulated_flight_are_learnt_instead_of_declared():
+    """A simulated flight in the case2_realistic world with the rotor lags at twice their range
+    (tuning seed 5, faulty trial 2: motors 3 and 4 at 2.2x and 2.7x the model's 20 ms, a 29 %
+    loss of motor 4 at 6.28 s, 12.9 m/s of wind): realistic_aware declares motor 4 at 4.27 s,
+    two seconds before the loss, on the slow rotors' moment; realistic_lag learns those two
+    rotors' lags (true +23 and +34 ms) and declares the loss itself, on motor 4, within 50 ms."""
+    from pifdi_sim.experiments.montecarlo.draw import McScenario
+    from pifdi_sim.experiments.robustness import Row, row_trials
+    from pifdi_sim.plant.simulation import Simulation, merged_params
+
+    from pifdi_estimators.pipeline import FdiPipeline
+    sc = McScenario.load("case2_realistic")
+    presets = config_dir() / "presets"
+    p_aware = merged_params([str(presets / "realistic_aware.yaml")], {})
+    p_lag = merged_params([str(presets / "realistic_lag.yaml")], {})
+    af = build_airframe(p_aware)
+    trials, _ = row_trials(sc, [Row("rotor_lags 2x", ("rotor_lags",), 2.0)], 5, 3, 0, af.n_motors, af.hover_thrust_n)
+    trial = trials[2]
+    fault_t = trial.fault["t_start_s"]
+    assert trial.fault["motor"] == 4 and 6.0 < fault_t < 6.5
+    scale = np.asarray(trial.overrides["truth.rotor_time_constant_scale"])
+    assert np.all(scale[2:4] > 2.0)                                    # motors 3 and 4 slow
+    sim = Simulation(p_aware, [trial])
+    aware = FdiPipeline(sim.af_nominal, FdiConfig.from_params(p_aware), 1, sc.threshold_n_m)
+    lag = FdiPipeline(sim.af_nominal, FdiConfig.from_params(p_lag), 1, sc.threshold_n_m)
+    for _ in range(int(round(6.5 / sim.dt_imu_s)) + 1):
+        s = sim.step(truth=False)
+        aware.step(s.fdi)
+        out_lag = lag.step(s.fdi)
+    t_aware = aware.isolator.detector.detection_time_s[0]
+    t_lag = lag.isolator.detector.detection_time_s[0]
+    assert t_aware < fault_t - 1.0                                     # a false alarm, before the loss
+    assert fault_t <= t_lag < fault_t + 0.05 and out_lag["iso"].motor_idx[0] == 3
+    learnt_s = lag.isolator.lag_calibration.theta[0]
+    true_s = (scale - 1.0) * af.rotor_tau_s
+    assert np.all(learnt_s[2:4] > 0.5 * true_s[2:4]), (learnt_s, true_s)    # the slow rotors, learnt
+    assert np.all(np.abs(learnt_s[[0, 1, 4, 5]]) < 0.5 * true_s[3])
