@@ -37,6 +37,7 @@ PRESET_RUNS = [
     ("realistic_joint", "case2_realistic", "realistic_joint.yaml"),
     ("realistic_direction", "case2_realistic", "realistic_direction.yaml"),
     ("realistic_aware", "case2_realistic", "realistic_aware.yaml"),
+    ("realistic_lag", "case2_realistic", "realistic_lag.yaml"),
 ]
 
 
