@@ -287,7 +287,10 @@ def _node_pid(tag, script):
 def test_online_calibration_reports_its_convergence_on_diagnostics(tmp_path):
     """Robust preset with calibration.online and the truth plant's C_moment 20 % above the
     nominal one: the isolator's "wind-moment calibration" status (recorded in the bag) is
-    WARN before it has learnt, then OK "converged" with the estimate 1.2 x nominal."""
+    WARN before it has learnt, then OK "converged" with the estimate 1.2 x nominal. With
+    lag_calibration.online and the rotors 1.5 x slower than the model (30 ms against 20), its
+    "rotor-lag calibration" status reports each motor's time constant moving from the model's
+    towards the truth."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
     from pifdi_sim.graph.bags import read_bag
@@ -296,15 +299,20 @@ def test_online_calibration_reports_its_convergence_on_diagnostics(tmp_path):
     bag = tmp_path / "bag"
     proc = gh.run_orchestrator("--scenario", "case1", "--duration", "6", "--params",
                                str(gh.REPO / "config/presets/robust.yaml"), "--set", "calibration.online=true",
-                               "--set", "truth.c_moment_scale=1.2", "--no-figures", "--record", str(bag), "-q",
+                               "--set", "truth.c_moment_scale=1.2", "--set", "lag_calibration.online=true",
+                               "--set", "truth.rotor_time_constant_scale=[1.5]", "--no-figures",
+                               "--record", str(bag), "-q",
                                domain=domain, tag=tag)
     assert proc.returncode == 0, _fail_msg(proc)
-    cal = []
+    cal, lag = [], []
     for _, _, _, data in read_bag(str(bag), ["/diagnostics"]):
         for st in deserialize_message(data, DiagnosticArray).status:
+            level = st.level[0] if isinstance(st.level, bytes) else int(st.level)   # byte field
+            entry = (level, st.message, {kv.key: kv.value for kv in st.values})
             if st.name == "fault_isolator: wind-moment calibration":
-                level = st.level[0] if isinstance(st.level, bytes) else int(st.level)   # byte field
-                cal.append((level, st.message, {kv.key: kv.value for kv in st.values}))
+                cal.append(entry)
+            elif st.name == "fault_isolator: rotor-lag calibration":
+                lag.append(entry)
     assert len(cal) >= 3, proc.stderr[-3000:]
     assert cal[0][0] == 1 and cal[0][1].startswith(("not excited yet", "converging")), cal[0]   # WARN first
     level, msg, kv = cal[-1]
@@ -312,6 +320,11 @@ def test_online_calibration_reports_its_convergence_on_diagnostics(tmp_path):
     ratio = [float(x) for x in kv["c_over_nominal"].split()]
     assert ratio[0] == pytest.approx(1.2, abs=0.02) and ratio[1] == pytest.approx(1.2, abs=0.02)
     assert kv["learning"] == "true" and int(kv["updates"]) >= 1000    # no fault in 6 s: still learning
+    assert len(lag) >= 3 and lag[0][0] == 1, lag[:1]                    # WARN: no data / learning first
+    first = [float(x) for x in lag[1][2]["time_constant_ms"].split()]
+    last = [float(x) for x in lag[-1][2]["time_constant_ms"].split()]
+    assert len(last) == 6 and lag[-1][2]["model_ms"] == "20.0"
+    assert all(22.0 < x <= 40.0 for x in last) and sum(last) > sum(first), (first, last)
 
 
 def test_closing_the_loop_through_the_graph_holds_a_failure_position_hold_cannot(tmp_path):

@@ -171,3 +171,19 @@ def test_slow_rotors_in_a_simulated_flight_are_learnt_instead_of_declared():
     true_s = (scale - 1.0) * af.rotor_tau_s
     assert np.all(learnt_s[2:4] > 0.5 * true_s[2:4]), (learnt_s, true_s)    # the slow rotors, learnt
     assert np.all(np.abs(learnt_s[[0, 1, 4, 5]]) < 0.5 * true_s[3])
+
+
+def test_its_summary_reports_time_constants_their_sigma_and_the_limits(af):
+    u = _commands(3000, af.n_motors, seed=8)
+    tau = af.rotor_tau_s + np.resize([0.01, 0.0, 0.2, 0.005], af.n_motors)    # motor 3 far beyond the range
+    r, f_model = _lag_residual(u, tau, af.rotor_tau_s, af.mixer)
+    lag = _learner(af)
+    before = lag.summary()
+    np.testing.assert_allclose(before["tau_s"], af.rotor_tau_s)
+    np.testing.assert_allclose(before["sd_s"], 0.01)
+    assert not before["learnt"].any() and not before["at_limit"].any()
+    _run(lag, u, f_model, r)
+    after = lag.summary()
+    assert after["learnt"].all() and after["learning"]
+    assert after["at_limit"].tolist() == [i == 2 for i in range(af.n_motors)]
+    assert after["tau_s"][2] == pytest.approx(af.rotor_tau_s + 0.04)           # clipped at 4 prior sigmas

@@ -52,6 +52,8 @@ class OnlineLagCalibration:
     (B, N) [N/s] their sensitivity; ``c`` (B, 3) [N m] and ``H`` (B, 3, N) [N m/s] through the
     DOB's Q-filter."""
 
+    online = True
+
     def __init__(self, section, mixer, rotor_tau_s: float, dob_tau_s: float, batch_size: int):
         self.M = np.asarray(mixer, dtype=float)                      # (3, N) [m]
         self.B, self.N = int(batch_size), self.M.shape[1]
@@ -121,6 +123,15 @@ class OnlineLagCalibration:
         self.theta = np.clip(theta, self._lo, self._hi)
         self.P = P
 
+    def summary(self, row: int = 0) -> dict:
+        """What /diagnostics reports of vehicle ``row``: ``tau_s`` (N,) the learnt time constants,
+        ``sd_s`` (N,) their 1-sigma, ``learnt`` (N,) bool (1-sigma below half the prior),
+        ``at_limit`` (N,) bool (theta clipped at its range), ``learning`` (at the last sample)."""
+        sd = np.sqrt(np.maximum(np.diagonal(self.P[row]), 0.0))
+        th = self.theta[row]
+        return {"tau_s": self.tau_m + th, "sd_s": sd, "learnt": sd < 0.5 * self.prior_sd_s,
+                "at_limit": (th <= self._lo + 1e-12) | (th >= self._hi - 1e-12), "learning": bool(self.learning[row])}
+
     def sd_n_m(self) -> np.ndarray:
         """s_a = sqrt(h_a^T P h_a) (B, 3) [N m]: the lag moment's 1-sigma uncertainty now."""
         PH = np.einsum("bij,baj->bai", self.P, self.H)
@@ -129,6 +140,8 @@ class OnlineLagCalibration:
 
 class NoLagCalibration:
     """``lag_calibration.online`` false: the residual as it comes, nothing learnt."""
+
+    online = False
 
     def remove(self, dt_s, d_n_m, f_model_n, f_cmd_n):
         return d_n_m

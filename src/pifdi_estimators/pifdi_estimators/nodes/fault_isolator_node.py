@@ -20,7 +20,9 @@ threshold or the sign test is on (robust preset) — pairs them by exact stamp, 
   named), STALE (no input yet, or an input silent for ``stale_timeout_s``). With
   ``calibration.online`` also "<node name>: wind-moment calibration": the RLS estimate of
   C_moment per axis, its 1-sigma, its ratio to the nominal value, whether it is learning
-  or frozen, and OK once every excited axis has converged (WARN before). Each estimator
+  or frozen, and OK once every excited axis has converged (WARN before). With
+  ``lag_calibration.online`` also "<node name>: rotor-lag calibration": each motor's learnt
+  time constant and its 1-sigma [ms], OK once all are learnt. Each estimator
   node also publishes "<node name>: input publishers" (WARN naming an input topic with
   more than one publisher, its count and their nodes) and "<node name>: live parameters".
 
@@ -247,7 +249,31 @@ class IsolatorEstimator(Estimator):
         out = [diagnostic_status(level, f"{self.node_name}: fault isolation", msg, kv, self.hardware_id)]
         if self.stage.rls is not None:
             out.append(self.calibration_status())
+        if self.stage.lag_calibration.online:
+            out.append(self.lag_calibration_status())
         return out + super().diagnostics(now)
+
+    def lag_calibration_status(self):
+        """"<node>: rotor-lag calibration" (``lag_calibration.online``): each motor's learnt time
+        constant and its 1-sigma [ms]; OK once every motor's 1-sigma is below half the prior,
+        WARN while one is still learning or a motor's lag sits at the limit of its range."""
+        sm = self.stage.lag_calibration.summary()
+        n = len(sm["tau_s"])
+        if self.samples == 0:
+            level, msg = WARN, "no data yet"
+        elif sm["at_limit"].any():
+            level, msg = WARN, ("at the limit of its range: motor "
+                                + ", ".join(str(i + 1) for i in range(n) if sm["at_limit"][i]))
+        elif sm["learnt"].all():
+            level, msg = OK, "learnt"
+        else:
+            level, msg = WARN, "learning: motor " + ", ".join(str(i + 1) for i in range(n) if not sm["learnt"][i])
+        msg += " (learning)" if sm["learning"] else " (frozen)"
+        kv = [("time_constant_ms", " ".join(f"{1000 * x:.1f}" for x in sm["tau_s"])),
+              ("std_ms", " ".join(f"{1000 * x:.1f}" for x in sm["sd_s"])),
+              ("model_ms", f"{1000 * self.af.rotor_tau_s:.1f}"),
+              ("learning", "true" if sm["learning"] else "false")]
+        return diagnostic_status(level, f"{self.node_name}: rotor-lag calibration", msg, kv, self.hardware_id)
 
     def calibration_status(self):
         """"<node>: wind-moment calibration" (online RLS of C_moment): OK once every excited
