@@ -42,6 +42,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .noise_threshold import quiet_mask
+
 CLIP_SIGMAS = 4.0       # theta stays below this many prior standard deviations ...
 MIN_TAU_FRACTION = 0.2  # ... and the learnt time constant above this fraction of the model's
 
@@ -104,8 +106,7 @@ class OnlineLagCalibration:
     def learn(self, d_fault_n_m, frozen, stat_n_m, threshold_n_m, armed, airborne=True) -> None:
         """Axis-by-axis updates of theta on this sample's residual (B,3) [N m] (already net of
         the lag moment c), where quiet (module docstring)."""
-        quiet = ((~np.asarray(frozen, dtype=bool)) & ((stat_n_m < self.freeze_fraction * threshold_n_m) | (not armed))
-                 & airborne)
+        quiet = quiet_mask(frozen, stat_n_m, threshold_n_m, self.freeze_fraction, armed) & airborne
         self.learning = quiet
         if not quiet.any():
             return

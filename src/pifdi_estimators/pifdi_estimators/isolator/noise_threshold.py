@@ -52,6 +52,19 @@ class NoiseThreshold:
         return quiet, alpha, np.asarray(stat_n_m, dtype=float)
 
 
+def quiet_mask(frozen, stat_n_m, threshold_n_m, freeze_fraction: float, armed: bool) -> np.ndarray:
+    """(B,) bool: may a learner learn from this sample? Not ``frozen`` (detected, or suspected
+    by the direction test) and, once armed, the statistic below ``freeze_fraction`` x the
+    threshold (before arming every unfrozen sample counts)::
+
+        quiet = not frozen and (stat < freeze_fraction thr or not armed)
+    """
+    quiet = ~np.asarray(frozen, dtype=bool)
+    if armed:
+        quiet = quiet & (np.asarray(stat_n_m) < freeze_fraction * np.asarray(threshold_n_m))
+    return quiet
+
+
 def quiet_weights(learner, dt_s, stat_n_m, detected, threshold_n_m, armed):
     """The learning weights of an online mean square of this module's kind (``learner`` has
     ``freeze_fraction``, ``tau_s``, ``n`` (B,) and an ``_alpha`` cache): (quiet (B,) bool,
@@ -60,9 +73,7 @@ def quiet_weights(learner, dt_s, stat_n_m, detected, threshold_n_m, armed):
         quiet   = not detected and (stat < freeze_fraction thr or not armed)
         alpha_k = min(exp(-dt_k / tau), 1 - 1 / n_k)
     """
-    quiet = ~np.asarray(detected, dtype=bool)
-    if armed:
-        quiet = quiet & (np.asarray(stat_n_m) < learner.freeze_fraction * np.asarray(threshold_n_m))
+    quiet = quiet_mask(detected, stat_n_m, threshold_n_m, learner.freeze_fraction, armed)
     a = learner._alpha.get(dt_s)
     if a is None:
         a = learner._alpha[dt_s] = float(np.exp(-dt_s / learner.tau_s)) if dt_s > 0 else 1.0

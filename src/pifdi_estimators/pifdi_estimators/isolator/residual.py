@@ -47,6 +47,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..moment_rls import MomentCoefficientRLS, MomentTrimRLS
+from .noise_threshold import quiet_mask
 
 
 class NoTrim:
@@ -130,7 +131,7 @@ class OnlineWindMoment:
         ``calibration.min_airspeed_m_s``, the estimated horizontal airspeed (B,) [m/s] reaches it:
         in a weak wind the regressor is mostly the wind estimate's own noise, which biases the
         coefficient towards zero (errors in variables)."""
-        quiet = ((~detected) & ((stat_n_m < self.freeze_fraction * threshold_n_m) | (not armed)) & airborne
+        quiet = (quiet_mask(detected, stat_n_m, threshold_n_m, self.freeze_fraction, armed) & airborne
                  & self._excited(airspeed_m_s))
         self.rls.update(self.phi, d_total_n_m, quiet)
         self.learning = quiet
