@@ -61,6 +61,30 @@ def run_orchestrator(*args: str, domain: int, tag: str, timeout: float = 240.0) 
                           capture_output=True, text=True, timeout=timeout)
 
 
+def start(cmd: list[str], *, domain: int, out_dir: Path, name: str):
+    """``cmd`` started in the background on its own domain, its output into ``out_dir/name.out``
+    and ``.err``: finish it with :func:`finish`."""
+    files = open(out_dir / f"{name}.out", "w+"), open(out_dir / f"{name}.err", "w+")
+    p = subprocess.Popen(cmd, cwd=REPO, env=graph_env(domain, uuid.uuid4().hex), stdout=files[0],
+                         stderr=files[1], text=True)
+    return p, cmd, files
+
+
+def finish(started, timeout: float = 240.0) -> subprocess.CompletedProcess:
+    """Wait for a process :func:`start` started (killed after ``timeout`` s): its CompletedProcess,
+    as ``subprocess.run`` gives it."""
+    p, cmd, files = started
+    try:
+        p.wait(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    out, err = [f.seek(0) or f.read() for f in files]
+    for f in files:
+        f.close()
+    return subprocess.CompletedProcess(cmd, p.returncode, out, err)
+
+
 def tagged_pids(tag: str) -> list[int]:
     """Live processes (not zombies) whose environment carries PIFDI_TEST_TAG=tag."""
     want = f"PIFDI_TEST_TAG={tag}".encode()

@@ -313,26 +313,16 @@ def _cut(src, dst, t0_s, t1_s):
 def _start_replay(tmp_path, bag, name, *args):
     """pifdi-replay of ``bag`` started (its output into files): finish it with :func:`_replayed`."""
     js, domain = tmp_path / f"{name}.json", gh.new_domain_id()
-    out, err = open(tmp_path / f"{name}.out", "w+"), open(tmp_path / f"{name}.err", "w+")
-    p = subprocess.Popen([str(gh.BIN / "pifdi-replay"), str(bag), "--json", str(js), "--node-output", "warn",
-                          "--domain-id", str(domain), *args], cwd=gh.REPO, env=gh.graph_env(domain, uuid.uuid4().hex),
-                         stdout=out, stderr=err, text=True)
-    return p, js, out, err
+    cmd = [str(gh.BIN / "pifdi-replay"), str(bag), "--json", str(js), "--node-output", "warn",
+           "--domain-id", str(domain), *args]
+    return gh.start(cmd, domain=domain, out_dir=tmp_path, name=name), js
 
 
 def _replayed(started):
     """(its --json results, its stdout + stderr) of a replay :func:`_start_replay` started."""
-    p, js, *files = started
-    try:
-        p.wait(timeout=300)
-    finally:
-        if p.poll() is None:
-            p.kill()
-    stdout, stderr = [f.seek(0) or f.read() for f in files]
-    for f in files:
-        f.close()
-    assert p.returncode == 0, stdout[-3000:] + stderr[-3000:]
-    return json.loads(js.read_text()), stdout + stderr
+    proc, js = gh.finish(started[0], timeout=300), started[1]
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return json.loads(js.read_text()), proc.stdout + proc.stderr
 
 
 def _replay(tmp_path, bag, name, *args):

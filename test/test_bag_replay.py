@@ -28,28 +28,10 @@ gh.run_orchestrator_like = _run_tool
 
 def _start_tool(script, *args, tmp_path):
     """``script`` started in the background on its own domain (output into files in tmp_path):
-    finish it with :func:`_finished`, a CompletedProcess as from :func:`_run_tool`."""
-    import subprocess
+    finish it with :func:`graph_helpers.finish`, a CompletedProcess as from :func:`_run_tool`."""
     domain = gh.new_domain_id()
-    cmd = [str(gh.BIN / script), *args, "--domain-id", str(domain)]
-    files = open(tmp_path / f"{script}.out", "w+"), open(tmp_path / f"{script}.err", "w+")
-    p = subprocess.Popen(cmd, cwd=gh.REPO, env=gh.graph_env(domain, uuid.uuid4().hex), stdout=files[0],
-                         stderr=files[1], text=True)
-    return p, cmd, files
-
-
-def _finished(started, timeout=240.0):
-    import subprocess
-    p, cmd, files = started
-    try:
-        p.wait(timeout=timeout)
-    finally:
-        if p.poll() is None:
-            p.kill()
-    out, err = [f.seek(0) or f.read() for f in files]
-    for f in files:
-        f.close()
-    return subprocess.CompletedProcess(cmd, p.returncode, out, err)
+    return gh.start([str(gh.BIN / script), *args, "--domain-id", str(domain)], domain=domain, out_dir=tmp_path,
+                    name=script)
 
 from conftest import CASE1_BAG_S as CUT_S  # noqa: E402
 
@@ -173,7 +155,7 @@ def test_flu_enu_best_effort_bag_gives_the_same_diagnosis(recorded, tmp_path):
     through_graph = _start_tool("pifdi-replay", *args, tmp_path=tmp_path)
     params = replay_params(tmp_path / "native_bag")      # the in-process reference meanwhile
     ref, _ = results(analyse_bag(tmp_path / "native_bag", params), params, bag_run_info(bag), "native window")
-    p = _finished(through_graph)
+    p = gh.finish(through_graph)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     r = json.loads(js.read_text())
     print(f"native window: {ref['detection_time_s']} {ref['isolated_motor']} {ref['severity_fraction']}; "
@@ -299,7 +281,7 @@ def test_graph_replay_of_a_motors_only_bag_with_a_geometry_from_a_file(recorded,
     args = [str(tmp_path / "motors_bag"), "--params", str(params), "-q"]
     through_graph = _start_tool("pifdi-replay", *args, "--json", str(tmp_path / "graph.json"), tmp_path=tmp_path)
     assert replay.main(args + ["--in-process", "--json", str(tmp_path / "ref.json")]) == 0     # meanwhile
-    p = _finished(through_graph)
+    p = gh.finish(through_graph)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     ref, r = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("ref", "graph"))
     print(f"in-process: {ref['detection_time_s']} {ref['isolated_motor']} {ref['severity_fraction']}; "
