@@ -140,20 +140,16 @@ class OnlineWindMoment:
         """(B,) yaw coefficient C_z [N s] per vehicle: the RLS estimate."""
         return self.rls.C[:, 2]
 
-    def coefficient_sd_n_m(self, rel_sd: float) -> np.ndarray:
-        r"""The wind moment's 1-sigma uncertainty (B,3) [N m] at the last regressor phi [m/s]: the
-        posterior standard deviation of each coefficient from a prior of ``rel_sd`` [-] times the
-        nominal one and the information the RLS has taken in, I = 1/P - 1/p0 (its regressors'
-        sum of squares, forgotten as they are), with its innovation variance e2 as the noise::
+    def coefficient_sd_n_s(self, rel_sd: float) -> np.ndarray:
+        r"""Each coefficient's 1-sigma uncertainty sd_C (B,3) [N s]: its posterior standard
+        deviation from a prior of ``rel_sd`` [-] times the nominal one and the information the
+        RLS has taken in, I = 1/P - 1/p0 (its regressors' sum of squares, forgotten as they
+        are), with its innovation variance e2 as the noise::
 
-            sd_C = u |C_nom| / sqrt(1 + I (u C_nom)^2 / e2),     s = sd_C |phi|
+            sd_C = u |C_nom| / sqrt(1 + I (u C_nom)^2 / e2)
 
         Large before the RLS has learnt anything (in a weak wind with min_airspeed_m_s: I = 0),
-        a small fraction of the noise once it has."""
-        return self.coefficient_sd_n_s(rel_sd) * np.abs(self.phi)
-
-    def coefficient_sd_n_s(self, rel_sd: float) -> np.ndarray:
-        """sd_C (B,3) [N s] of :meth:`coefficient_sd_n_m`."""
+        small once it has."""
         prior = rel_sd * self._c_abs
         info = np.maximum(1.0 / self.rls.P - 1.0 / self.rls.p0, 0.0)
         return prior / np.sqrt(1.0 + info * prior * prior / self.rls.innov_var)

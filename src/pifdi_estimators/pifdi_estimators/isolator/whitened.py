@@ -104,8 +104,8 @@ class ModelAwareWhitenedTest(WhitenedTest):
     law's own uncertainty. The online RLS (``calibration.online``) knows how much it has learnt
     of each axis' coefficient. With ``u`` the law's relative 1-sigma error before anything is
     learnt and ``s_a`` the posterior standard deviation of the wind moment at this sample's
-    regressor (``OnlineWindMoment.coefficient_sd_n_m``: prior u |C_nom,a|, the RLS's information
-    and innovation variance)::
+    regressor (``OnlineWindMoment.coefficient_sd_n_s``, prior u |C_nom,a|, the RLS's information
+    and innovation variance, times the regressor's departure from its mean)::
 
         sigma_a = sqrt(max(v_a, floor_a^2) + s_a^2)
 
