@@ -79,6 +79,10 @@ FULL_TESTS = {
         "test_lead_compensated_test_reports_a_complete_failure_sooner_and_not_a_partial_loss":
             "closed-loop runs (~10 s)",
     },
+    "test_realistic_detector": {
+        "test_learning_on_the_noise_alone_keeps_a_loss_the_gust_widening_hides":
+            "a 9.5 s simulated flight through two detector pipelines (~10 s)",
+    },
     "test_lag_calibration": {
         "test_slow_rotors_in_a_simulated_flight_are_learnt_instead_of_declared":
             "a 6.5 s simulated flight through two detector pipelines (~8 s)",

@@ -407,3 +407,55 @@ def test_the_rotor_lag_uncertainty_widens_the_test_by_the_modelled_moment_rate(a
     assert RotorLag(1, 2, 0.02).rate is None
     with pytest.raises(ParameterError, match="rotor_lag_uncertainty_s"):
         _cfg(**{"whitened_test.rotor_lag_uncertainty_s": 0.01})
+
+
+def test_learning_on_the_noise_alone_keeps_a_loss_the_gust_widening_hides():
+    """Case 2 (today's world), tuning seed 5, faulty trial 258: a 33 % loss of motor 1 at
+    6.51 s, as a 3.8 m/s gust peaks in a 1.2 m/s wind. The widening by the unlearnt wind-moment
+    law hides the 0.21 N m roll step (the statistic stays under half the threshold), so with the
+    realistic_lag preset's learners on the widened statistic the mean square, the regressor mean
+    and the online trim take it in and the residual fades below 0.02 N m by 9 s: never declared.
+    With whitened_test.learn_on_noise_only the step is kept and declared on motor 1 within a
+    second, and the gate's statistic is the one over the noise alone."""
+    from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
+    from pifdi_sim.plant.simulation import Simulation, merged_params
+
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.isolator.whitened import ModelAwareWhitenedTest, NoiseGatedWhitenedTest
+    from pifdi_estimators.pipeline import FdiConfig, FdiPipeline
+    sc = McScenario.load("case2")
+    gated = merged_params([str(config_dir() / "presets" / "realistic_lag.yaml")], {})
+    plain = {**gated, "whitened_test.learn_on_noise_only": False}
+    af = build_airframe(gated)
+    trial = make_trials(sc, 5, 259, True, af.n_motors, hover_thrust_n=af.hover_thrust_n)[258]
+    fault_t = trial.fault["t_start_s"]
+    assert trial.fault["motor"] == 1 and trial.fault["fraction"] > 0.3 and 6.4 < fault_t < 6.6
+    sim = Simulation(gated, [trial])
+    runs = {name: FdiPipeline(sim.af_nominal, FdiConfig.from_params(p), 1, sc.threshold_n_m)
+            for name, p in (("plain", plain), ("gated", gated))}
+    assert type(runs["plain"].isolator.whitened) is ModelAwareWhitenedTest
+    assert isinstance(runs["gated"].isolator.whitened, NoiseGatedWhitenedTest)
+    peak = {name: 0.0 for name in runs}
+    late = {name: [] for name in runs}
+    for _ in range(int(round(9.5 / sim.dt_imu_s)) + 1):
+        s = sim.step(truth=False)
+        for name, fdi in runs.items():
+            iso = fdi.step(s.fdi)["iso"]
+            if fault_t <= s.t_s < fault_t + 0.3 and not iso.detected[0]:
+                peak[name] = max(peak[name], iso.statistic_n_m[0] / iso.threshold_n_m[0])
+            if s.t_s >= 9.0:
+                late[name].append(abs(iso.d_fault_n_m[0, 0]))
+            w = fdi.isolator.whitened
+            if name == "gated":
+                np.testing.assert_array_equal(w.learning_statistic(iso.statistic_n_m), w.noise_stat_n_m)
+    det = {name: fdi.isolator.detector.detection_time_s[0] for name, fdi in runs.items()}
+    assert peak["plain"] < 0.5                                          # hidden by the widening
+    assert not np.isfinite(det["plain"]) and max(late["plain"]) < 0.03  # and learnt away
+    assert fault_t < det["gated"] < fault_t + 1.0
+    assert runs["gated"].isolator.latched_motor[0] == 0                 # motor 1
+    assert min(late["gated"]) > 0.15                                    # the step is still there
+
+
+def test_learning_on_the_noise_alone_needs_a_model_term():
+    with pytest.raises(ParameterError, match="whitened_test.learn_on_noise_only"):
+        _cfg(**{"whitened_test.sigmas": 8.0, "whitened_test.learn_on_noise_only": True})

@@ -74,6 +74,12 @@ class FdiConfig:
                 self.whitened_test.full_covariance or self.whitened_test.sigmas <= 0):
             raise ParameterError("whitened_test.rotor_lag_uncertainty_s", "needs the per-axis whitened test "
                                  "(whitened_test.sigmas > 0, full_covariance false)")
+        if self.whitened_test.learn_on_noise_only and not (
+                self.whitened_test.wind_moment_uncertainty > 0 or self.whitened_test.rotor_lag_uncertainty_s > 0
+                or self.lag_calibration.widen):
+            raise ParameterError("whitened_test.learn_on_noise_only", "needs a model-uncertainty term of the "
+                                 "whitened test (whitened_test.wind_moment_uncertainty or rotor_lag_uncertainty_s "
+                                 "> 0, or lag_calibration.widen)")
         if self.direction_test.drift > 0 and (self.whitened_test.sigmas <= 0 or self.whitened_test.full_covariance):
             raise ParameterError("direction_test.drift", "the direction test needs the per-axis whitened test "
                                  "(whitened_test.sigmas > 0, whitened_test.full_covariance false) for its noise")

@@ -59,6 +59,11 @@ class WhitenedTest:
         r = np.asarray(d_fault_n_m, dtype=float)
         self.v = np.where(quiet[:, None], alpha[:, None] * self.v + (1.0 - alpha[:, None]) * r * r, self.v)
 
+    def learning_statistic(self, stat_n_m) -> np.ndarray:
+        """The statistic (B,) [N m] whose freeze levels gate the learning of noise and trim
+        (this test's mean square, the online trim): the detector's statistic itself."""
+        return stat_n_m
+
     def _quiet_alpha(self, dt_s, stat_n_m, detected, threshold_n_m, armed):
         """(quiet (B,) bool, alpha (B,)) of this sample; counts the quiet samples."""
         return quiet_weights(self, dt_s, stat_n_m, detected, threshold_n_m, armed)
@@ -164,12 +169,38 @@ class ModelAwareWhitenedTest(WhitenedTest):
         thr = np.asarray(threshold_n_m, dtype=float)
         floor = (thr / self.k)[:, None] * self._inv_w
         var = np.maximum(self.v, floor * floor)
+        self._noise_only(d_fault_n_m, var, thr)
         for term in self._terms:
             s = term()
             var = var + s * s
         self.sigma = sigma = np.sqrt(var)
         z = np.sqrt(np.sum((d_fault_n_m / sigma) ** 2, axis=1))
         return z * thr / self.k
+
+    def _noise_only(self, d_fault_n_m, var_noise, thr) -> None:
+        """(:class:`NoiseGatedWhitenedTest` keeps the statistic over the noise alone.)"""
+
+
+class NoiseGatedWhitenedTest(ModelAwareWhitenedTest):
+    r"""``whitened_test.learn_on_noise_only``: the model-aware test whose learners are gated
+    by the residual over its noise alone. The widening makes the test blind to a step while a
+    gust departs from the mean regressor; learning on the widened statistic then takes the step
+    for noise (``v_a``), for the regressor's mean (``phi_bar``, which narrows the widening back)
+    and for trim (the online trim), and a 33 % loss under a 3.8 m/s gust in a calm wind faded
+    from 0.21 to 0.01 N m within 2.5 s, never declared. Here they learn on::
+
+        stat_noise = (thr / k) sqrt(sum_a r_a^2 / max(v_a, floor_a^2))
+
+    (:meth:`learning_statistic`), the statistic with the model terms left out: a sample the
+    noise cannot explain is neither noise nor trim. The detector still sees the widened
+    statistic."""
+
+    def _noise_only(self, d_fault_n_m, var_noise, thr) -> None:
+        self.noise_stat_n_m = np.sqrt(np.sum(d_fault_n_m * d_fault_n_m / var_noise, axis=1)) * thr / self.k
+
+    def learning_statistic(self, stat_n_m) -> np.ndarray:
+        """stat_noise (B,) [N m] of the last :meth:`statistic` (class docstring)."""
+        return self.noise_stat_n_m
 
 
 def make_whitened_test(whitened_test, axis_weights, batch_size: int, moment=None, lag=None,
@@ -182,6 +213,7 @@ def make_whitened_test(whitened_test, axis_weights, batch_size: int, moment=None
         return None
     if (whitened_test.wind_moment_uncertainty > 0 or whitened_test.rotor_lag_uncertainty_s > 0
             or lag_calibration is not None):
-        return ModelAwareWhitenedTest(whitened_test, axis_weights, batch_size, moment, lag, mixer, lag_calibration)
+        test = NoiseGatedWhitenedTest if whitened_test.learn_on_noise_only else ModelAwareWhitenedTest
+        return test(whitened_test, axis_weights, batch_size, moment, lag, mixer, lag_calibration)
     test = FullCovarianceTest if whitened_test.full_covariance else WhitenedTest
     return test(whitened_test, axis_weights, batch_size)
