@@ -165,3 +165,33 @@ if __name__ == "__main__":
         probe(sys.argv[2], float(sys.argv[3]))
     else:
         sys.exit("usage: test_fdi_process.py probe OUT.json TIMEOUT_S")
+
+
+def test_a_graph_replay_through_the_single_process_gives_the_in_process_replay(case1_recorded, tmp_path):
+    """``pifdi-replay --fdi-process single``: the first 3 s of the session's Case 1 bag through
+    pifdi-fdi (one process) and the bag player over DDS give the in-process replay's results,
+    every field to 1e-9, with no sample lost; the replay says which processes it started."""
+    from pifdi_sim.graph.bags import bag_run_info, read_bag, write_bag
+    cut = tmp_path / "first_3_s"
+    write_bag(cut, [r for r in read_bag(case1_recorded[0]) if r[2] < 3e9], run_info=bag_run_info(case1_recorded[0]))
+    out = {}
+    for mode, args in (("graph", ["--fdi-process", "single", "--domain-id", str(gh.new_domain_id())]),
+                       ("in_process", ["--in-process"])):
+        js = tmp_path / f"{mode}.json"
+        p = subprocess.run([str(gh.BIN / "pifdi-replay"), str(cut), "--json", str(js), *args], cwd=gh.REPO,
+                           env=gh.graph_env(gh.new_domain_id(), uuid.uuid4().hex), capture_output=True, text=True,
+                           timeout=240)
+        assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+        out[mode] = (json.loads(js.read_text()), p.stderr)
+    graph, ip = out["graph"][0], out["in_process"][0]
+    assert "estimator processes: fdi (pifdi-fdi)" in out["graph"][1]
+    assert graph["lost"] == {} and graph["samples"] == ip["samples"] > 1000
+    compared = 0
+    for key in sorted(set(ip) - {"mode", "wall_time_s", "lost", "bag"}):
+        a, b = graph[key], ip[key]
+        if isinstance(b, float) and math.isfinite(b):
+            assert a == pytest.approx(b, abs=1e-9), key
+            compared += 1
+        else:
+            assert a == b, key
+    assert compared >= 3          # p1_max_residual_n_m (every status), the attitude errors, ...

@@ -4,7 +4,8 @@ Two ways, same table (built like the live run's: :func:`recording.build_record` 
 :func:`case1_metrics.case1_metrics`):
 
 * through the node graph (default): starts pifdi-wind-ekf, pifdi-dob,
-  pifdi-fault-isolator and pifdi-bag-player as processes on a private DDS domain
+  pifdi-fault-isolator (with ``--fdi-process single`` pifdi-fdi, the three stages in one
+  process, instead) and pifdi-bag-player as processes on a private DDS domain
   (lockstep: nothing is dropped), records the estimators' outputs with the
   orchestrator's recorder; the truth topics and the run info come from the bag;
 * ``--in-process``: no DDS at all; the bag is read with rosbags and the messages go
@@ -40,6 +41,8 @@ import numpy as np
 log = logging.getLogger("pifdi.replay")
 
 ESTIMATORS = (("wind_ekf", "pifdi-wind-ekf"), ("dob", "pifdi-dob"), ("fault_isolator", "pifdi-fault-isolator"))
+#: the estimator processes per ``--fdi-process`` (node name, console script)
+ESTIMATOR_PROCESSES = {"separate": ESTIMATORS, "single": (("fdi", "pifdi-fdi"),)}
 
 
 # ------------------------------------------------------------------ parameters
@@ -265,14 +268,16 @@ def summary(msgs, rec, info, title: str, why: str, declared: Mapping[str, Any]) 
 ESTIMATOR_OUTPUTS = ("disturbance", "wind_moment", "air_data", "fault_status")   # topics the graph makes itself
 
 
-def graph_links(params: Mapping[str, Any], available=None) -> tuple[tuple[str, int, int], ...]:
+def graph_links(params: Mapping[str, Any], available=None,
+                fdi_process: str = "separate") -> tuple[tuple[str, int, int], ...]:
     """(topic, publishers, subscribers) of every link of the replay graph for these parameters:
     the bag inputs as the estimator nodes subscribe them (their own ``input_topics``:
     ``command_source`` picks /cmd_wrench or /motor_commands, the isolator reads
     /motor_commands too, /battery with ``thrust_curve.reference_voltage_v``), then the
     estimators' outputs (the next node and the replay's recorder; /fault_status: the bag
     player's lockstep). With ``available`` (the topics the player plays), an input it does
-    not play is left out (no publisher to wait for)."""
+    not play is left out (no publisher to wait for). ``fdi_process`` single: one process
+    reads each input once and /disturbance, /wind_moment only go to the recorder."""
     from pifdi_estimators.nodes import dob_node, fault_isolator_node, wind_ekf_node
     from pifdi_estimators.ros.parameters import edge_defaults
     opts = edge_defaults()
@@ -282,8 +287,13 @@ def graph_links(params: Mapping[str, Any], available=None) -> tuple[tuple[str, i
         for topic in mod.input_topics(opts):
             if topic not in ESTIMATOR_OUTPUTS:
                 subs["/" + topic] = subs.get("/" + topic, 0) + 1
+    inner = 2
+    if fdi_process == "single":
+        subs, inner = dict.fromkeys(subs, 1), 1
+    elif fdi_process != "separate":
+        raise ValueError(f"fdi_process must be separate or single, got {fdi_process!r}")
     inputs = tuple((t, 1, n) for t, n in subs.items() if available is None or t in available)
-    return inputs + (("/disturbance", 1, 2), ("/wind_moment", 1, 2), ("/fault_status", 1, 2))
+    return inputs + (("/disturbance", 1, inner), ("/wind_moment", 1, inner), ("/fault_status", 1, 2))
 
 
 def missing_inputs(links, available, tmap: Mapping[str, str]) -> tuple[list[str], list[str]]:
@@ -304,6 +314,7 @@ class GraphReplay:
         # (topic, publishers, subscribers) of the graph (graph_links(), bag names) as named in --namespace
         from .namespace import graph_topic
         self.links = tuple((graph_topic(t, args.namespace), p, n) for t, p, n in links)
+        self.estimators = ESTIMATOR_PROCESSES[getattr(args, "fdi_process", "separate")]
         self.children = []
 
     def run(self, n_expected: int) -> dict[str, dict[int, Any]]:
@@ -346,7 +357,7 @@ class GraphReplay:
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         node = GraphRecorder("pifdi_replay", topics=("fault_status", "fault_residual", "disturbance", "wind_moment",
                                                       "wind_velocity"), namespace=self.args.namespace)
-        watch = WriterMatchWatch(node, [name for name, _ in ESTIMATORS] + ["bag_player"], self.args.namespace)
+        watch = WriterMatchWatch(node, [name for name, _ in self.estimators] + ["bag_player"], self.args.namespace)
         ex = make_executor()
         ex.add_node(node)
         return node, watch, ex
@@ -356,7 +367,8 @@ class GraphReplay:
         from std_srvs.srv import Trigger
         from .orchestrator import Child, node_command
         a = self.args
-        for name, script in ESTIMATORS:
+        log.info("estimator processes: %s", ", ".join(f"{name} ({script})" for name, script in self.estimators))
+        for name, script in self.estimators:
             cmd = node_command(script, name, True, files, [], [], a.namespace)
             self.children.append(Child(name, script, cmd, env, a.node_output))
         cmd = node_command("pifdi-bag-player", "bag_player", False, files + [str(self.player_file)], [], [],
@@ -437,6 +449,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--event-window", type=float, default=None, metavar="S",
                     help="mark the log events within S seconds of the declaration (default 2)")
     ap.add_argument("--domain-id", type=int, default=None, metavar="N", help="ROS_DOMAIN_ID (default from the pid)")
+    ap.add_argument("--fdi-process", choices=("separate", "single"), default="separate",
+                    help="graph replay: the estimator stages as three nodes (separate, default) or in one process "
+                         "(single: pifdi-fdi)")
     from .namespace import add_namespace_argument
     add_namespace_argument(ap, "the replay graph's nodes (the bag's /imu is played on NS/imu)")
     ap.add_argument("--node-output", choices=("all", "warn", "none"), default="warn")
@@ -608,7 +623,7 @@ def _replay_through_graph(a, params, tmap) -> tuple[dict[str, dict[int, Any]], d
     wanted = list(INPUT_TOPICS) + [t for t, _, _ in graph_links(params) if t not in INPUT_TOPICS
                                    and t.lstrip("/") not in ESTIMATOR_OUTPUTS]
     play = [inv.get(t, t) for t in wanted if inv.get(t, t) in available]
-    links = graph_links(params, {tmap.get(t, t) for t in play})
+    links = graph_links(params, {tmap.get(t, t) for t in play}, a.fdi_process)
     params_file, player_file = _write_run_files(a, params, tmap, play)
     lock_stamps = _lock_stamps(a.bag, inv.get("/imu", "/imu"))
     n_expected = len(lock_stamps)
