@@ -163,3 +163,26 @@ def test_a_missing_input_or_one_of_another_type_is_named_before_any_node_starts(
     print(f"{change.__name__}: exit {rc}: {[r.getMessage() for r in logs]}")
     assert rc == 2
     assert len(logs) == 1 and says in logs[0].getMessage() and "\n" not in logs[0].getMessage()
+
+
+def test_the_lockstep_window_is_one_with_fault_status_feedback_and_a_bad_count_is_refused(caplog):
+    """``pifdi-replay --lockstep-window``: auto plays 8 IMU samples ahead of the statuses with
+    the defaults (no node takes fault_status back: the same messages in the same order;
+    test_bag_replay's live-against-replay test runs so), and 1 when the wind EKF does
+    (wind_ekf.measurement body_3d, the robust preset); a count is taken, with a warning there;
+    0, 51 or a word is refused."""
+    from pifdi_estimators.params import config_dir
+    from pifdi_sim.graph.replay import AUTO_LOCKSTEP_WINDOW, lockstep_window
+    from pifdi_sim.plant.simulation import merged_params
+    plain = merged_params([], {})
+    robust = merged_params([str(config_dir() / "presets" / "robust.yaml")], {})
+    assert robust["wind_ekf.measurement"] == "body_3d" != plain["wind_ekf.measurement"]
+    assert lockstep_window(plain) == AUTO_LOCKSTEP_WINDOW == 8
+    assert lockstep_window(robust) == 1
+    assert lockstep_window(plain, "3") == 3 and lockstep_window(robust, "1") == 1
+    assert not [r for r in caplog.records if "lockstep-window" in r.getMessage()]
+    assert lockstep_window(robust, "4") == 4
+    assert any("sees it up to 3 samples later" in r.getMessage() for r in caplog.records)
+    for bad in ("0", "51", "fast"):
+        with pytest.raises(ValueError, match="--lockstep-window must be auto or a count of 1-50"):
+            lockstep_window(plain, bad)

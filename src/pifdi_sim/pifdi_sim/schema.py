@@ -170,6 +170,10 @@ NODE_SCHEMAS = {
            "fault_status"),
         _n("lockstep_timeout_s", "double", 2.0, "s", "lockstep: move on when fault_status of a sample does not come "
            "within this", min=0.0, min_open=True),
+        _n("lockstep_window", "int", 1, "-", "lockstep: samples of lockstep_topic in flight; the next one waits for "
+           "the fault_status of the one this many back (1: of the last one). More is faster and plays the same "
+           "messages in the same order, but a node that takes fault_status back (the wind EKF with "
+           "wind_ekf.measurement body_3d) then sees it later: keep 1 there", min=1, max=50),
         _n("autostart", "bool", False, "", "start at once instead of waiting for ~/start"),
     ]),
 }

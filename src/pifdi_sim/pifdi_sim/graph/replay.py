@@ -41,6 +41,8 @@ import numpy as np
 log = logging.getLogger("pifdi.replay")
 
 ESTIMATORS = (("wind_ekf", "pifdi-wind-ekf"), ("dob", "pifdi-dob"), ("fault_isolator", "pifdi-fault-isolator"))
+#: --lockstep-window auto: samples in flight when no node takes fault_status back
+AUTO_LOCKSTEP_WINDOW = 8
 #: the estimator processes per ``--fdi-process`` (node name, console script)
 ESTIMATOR_PROCESSES = {"separate": ESTIMATORS, "single": (("fdi", "pifdi-fdi"),)}
 
@@ -296,6 +298,27 @@ def graph_links(params: Mapping[str, Any], available=None,
     return inputs + (("/disturbance", 1, inner), ("/wind_moment", 1, inner), ("/fault_status", 1, 2))
 
 
+def lockstep_window(params: Mapping[str, Any], requested: str = "auto") -> int:
+    """The bag player's ``lockstep_window`` for ``--lockstep-window`` (``auto`` or a count):
+    auto is 1 when the wind EKF takes fault_status back (``wind_ekf.measurement`` body_3d:
+    with more samples in flight it would see each status later than in-process), else
+    :data:`AUTO_LOCKSTEP_WINDOW` (the same messages, in the same order, a quarter faster); a
+    count above 1 with that feedback is taken, with a warning."""
+    feedback = params.get("wind_ekf.measurement") == "body_3d"
+    if requested == "auto":
+        return 1 if feedback else AUTO_LOCKSTEP_WINDOW
+    try:
+        n = int(requested)
+    except ValueError:
+        raise ValueError(f"--lockstep-window must be auto or a count of 1-50, got {requested!r}") from None
+    if not 1 <= n <= 50:
+        raise ValueError(f"--lockstep-window must be auto or a count of 1-50, got {n}")
+    if n > 1 and feedback:
+        log.warning("--lockstep-window %d with wind_ekf.measurement body_3d: the wind EKF takes fault_status back "
+                    "and sees it up to %d samples later than in-process", n, n - 1)
+    return n
+
+
 def missing_inputs(links, available, tmap: Mapping[str, str]) -> tuple[list[str], list[str]]:
     """(required, optional): the estimators' input topics of ``links`` that the bag (topics
     ``available``, renamed by ``tmap``) lacks; required are the IMU, odometry and command
@@ -449,6 +472,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--event-window", type=float, default=None, metavar="S",
                     help="mark the log events within S seconds of the declaration (default 2)")
     ap.add_argument("--domain-id", type=int, default=None, metavar="N", help="ROS_DOMAIN_ID (default from the pid)")
+    ap.add_argument("--lockstep-window", default="auto", metavar="N",
+                    help="graph replay: IMU samples in flight before the player waits for a fault_status (auto: "
+                         f"{AUTO_LOCKSTEP_WINDOW}, or 1 when the wind EKF takes fault_status back with "
+                         "wind_ekf.measurement body_3d; 1: one at a time)")
     ap.add_argument("--fdi-process", choices=("separate", "single"), default="separate",
                     help="graph replay: the estimator stages as three nodes (separate, default) or in one process "
                          "(single: pifdi-fdi)")
@@ -624,7 +651,13 @@ def _replay_through_graph(a, params, tmap) -> tuple[dict[str, dict[int, Any]], d
                                    and t.lstrip("/") not in ESTIMATOR_OUTPUTS]
     play = [inv.get(t, t) for t in wanted if inv.get(t, t) in available]
     links = graph_links(params, {tmap.get(t, t) for t in play}, a.fdi_process)
-    params_file, player_file = _write_run_files(a, params, tmap, play)
+    try:
+        window = lockstep_window(params, a.lockstep_window)
+    except ValueError as exc:
+        log.error("%s", exc)
+        raise _ExitCode(2) from None
+    log.info("lockstep window: %d sample%s in flight", window, "" if window == 1 else "s")
+    params_file, player_file = _write_run_files(a, params, tmap, play, window)
     lock_stamps = _lock_stamps(a.bag, inv.get("/imu", "/imu"))
     n_expected = len(lock_stamps)
     install_stop_signals()     # Ctrl-C / SIGTERM: GraphReplay.run's finally stops the nodes, exit 130
@@ -645,14 +678,15 @@ def _replay_through_graph(a, params, tmap) -> tuple[dict[str, dict[int, Any]], d
     return msgs, lost
 
 
-def _write_run_files(a, params, tmap, play) -> tuple[Path, Path]:
+def _write_run_files(a, params, tmap, play, window: int = 1) -> tuple[Path, Path]:
     """(estimators' params file, bag player's params file), in a new temporary directory."""
     tmp = Path(tempfile.mkdtemp(prefix="pifdi-replay-"))
     pf = write_params_file(tmp / "params.yaml", params)
     import yaml
     (tmp / "player.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": {
         "bag": str(Path(a.bag).resolve()), "topics": play,
-        "topic_map": [f"{k}:={v}" for k, v in tmap.items()] or [""], "qos": a.player_qos}}}))
+        "topic_map": [f"{k}:={v}" for k, v in tmap.items()] or [""], "qos": a.player_qos,
+        "lockstep_window": int(window)}}}))
     return pf, tmp / "player.yaml"
 
 

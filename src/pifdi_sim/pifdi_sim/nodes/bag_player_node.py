@@ -12,8 +12,10 @@ publishes ``/clock`` = that time (the bag's own /clock is not replayed).
 Pacing: ``lockstep`` (default) publishes the next ``lockstep_topic`` message only after the
 isolator's ``fault_status`` with the stamp of the previous one came back (nothing is
 dropped, as fast as the chain goes; after ``lockstep_timeout_s`` it moves on with a
-warning); ``realtime`` follows the bag times scaled by ``rate``. Starts on its ``~/start``
-service (std_srvs/Trigger) or at once with ``autostart``; exits 0 at the end of the bag.
+warning); with ``lockstep_window`` N, of the one N back (N samples in flight: faster, the
+same messages in the same order, for a graph with no fault_status feedback); ``realtime``
+follows the bag times scaled by ``rate``. Starts on its ``~/start`` service
+(std_srvs/Trigger) or at once with ``autostart``; exits 0 at the end of the bag.
 Before it plays, it waits until each of its writers has matched a subscriber (then up to
 2 s more for all the subscribers it sees) and reports its writers' matched counts on /diagnostics
 ("bag_player: outputs"), which pifdi-replay waits on before it calls ~/start.
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 
 from rclpy.node import Node
 
@@ -58,6 +61,7 @@ class BagPlayerNode(Node):
         self.bag, topics, tmap = v["bag"], list(v["topics"]), list(v["topic_map"])
         self.qos_kind, self.pacing, self.rate = v["qos"], v["pacing"], v["rate"]
         self.lock_topic, self.timeout_s, self.autostart = v["lockstep_topic"], v["lockstep_timeout_s"], v["autostart"]
+        self.window = int(v["lockstep_window"])
         if not self.bag:
             raise ParameterError("bag", "a bag path is required")
         try:
@@ -92,7 +96,9 @@ class BagPlayerNode(Node):
         self.create_service(Trigger, "~/start", self._on_start)
         self.outputs_report = OutputsReporter(self, self.pubs.values())
         self.get_logger().info(f"bag {self.bag}: {len(self.items)} messages on {', '.join(self.out_name.values())}; "
-                               f"pacing {self.pacing}, QoS {self.qos_kind}")
+                               f"pacing {self.pacing}"
+                               + (f" (window {self.window})" if self.pacing == "lockstep" else "")
+                               + f", QoS {self.qos_kind}")
 
     def _on_status(self, msg) -> None:
         if not msg.message.startswith("no data"):
@@ -121,14 +127,16 @@ class BagPlayerNode(Node):
         lockstep = self.pacing == "lockstep"
         wall0, t0 = time.monotonic(), (self.items[0][1] if self.items else 0)
         last_clock, prev_lock, timeouts = None, None, 0
+        in_flight: deque[int] = deque(maxlen=self.window)   # stamps of the last lockstep_window lock messages
         clk = self.Clock()
         for topic, t_ns, data, stamp in self.items:
-            if stamp is not None and lockstep and prev_lock is not None:
+            if stamp is not None and lockstep and len(in_flight) == self.window:
                 deadline = time.monotonic() + self.timeout_s
-                while self.status_ns < prev_lock:
+                oldest = in_flight[0]
+                while self.status_ns < oldest:
                     if time.monotonic() > deadline:
                         timeouts += 1
-                        log.warn(f"lockstep: no fault_status for t={prev_lock * 1e-9:.4f} s within "
+                        log.warn(f"lockstep: no fault_status for t={oldest * 1e-9:.4f} s within "
                                  f"{self.timeout_s:g} s; moving on ({timeouts} so far)", throttle_duration_sec=2.0)
                         break
                     executor.spin_once(timeout_sec=0.01)
@@ -143,6 +151,7 @@ class BagPlayerNode(Node):
             self.pubs[topic].publish(data)
             if stamp is not None:
                 prev_lock = stamp
+                in_flight.append(stamp)
             executor.spin_once(timeout_sec=0)
         deadline = time.monotonic() + 2.0
         while prev_lock is not None and self.status_ns < prev_lock and time.monotonic() < deadline:
