@@ -40,11 +40,8 @@ import numpy as np
 
 log = logging.getLogger("pifdi.replay")
 
-ESTIMATORS = (("wind_ekf", "pifdi-wind-ekf"), ("dob", "pifdi-dob"), ("fault_isolator", "pifdi-fault-isolator"))
 #: --lockstep-window auto: samples in flight when no node takes fault_status back
 AUTO_LOCKSTEP_WINDOW = 8
-#: the estimator processes per ``--fdi-process`` (node name, console script)
-ESTIMATOR_PROCESSES = {"separate": ESTIMATORS, "single": (("fdi", "pifdi-fdi"),)}
 
 
 # ------------------------------------------------------------------ parameters
@@ -303,16 +300,19 @@ def lockstep_window(params: Mapping[str, Any], requested: str = "auto") -> int:
     auto is 1 when the wind EKF takes fault_status back (``wind_ekf.measurement`` body_3d:
     with more samples in flight it would see each status later than in-process), else
     :data:`AUTO_LOCKSTEP_WINDOW` (the same messages, in the same order, a quarter faster); a
-    count above 1 with that feedback is taken, with a warning."""
+    count above 1 with that feedback is taken, with a warning; its range is the bag player's
+    ``lockstep_window`` parameter's."""
+    from ..schema import NODE_SCHEMAS
+    spec = NODE_SCHEMAS["bag_player"].params["lockstep_window"]
     feedback = params.get("wind_ekf.measurement") == "body_3d"
     if requested == "auto":
         return 1 if feedback else AUTO_LOCKSTEP_WINDOW
     try:
         n = int(requested)
     except ValueError:
-        raise ValueError(f"--lockstep-window must be auto or a count of 1-50, got {requested!r}") from None
-    if not 1 <= n <= 50:
-        raise ValueError(f"--lockstep-window must be auto or a count of 1-50, got {n}")
+        n = None
+    if n is None or not spec.min <= n <= spec.max:
+        raise ValueError(f"--lockstep-window must be auto or a count of {spec.min}-{spec.max}, got {requested!r}")
     if n > 1 and feedback:
         log.warning("--lockstep-window %d with wind_ekf.measurement body_3d: the wind EKF takes fault_status back "
                     "and sees it up to %d samples later than in-process", n, n - 1)
@@ -337,7 +337,10 @@ class GraphReplay:
         # (topic, publishers, subscribers) of the graph (graph_links(), bag names) as named in --namespace
         from .namespace import graph_topic
         self.links = tuple((graph_topic(t, args.namespace), p, n) for t, p, n in links)
-        self.estimators = ESTIMATOR_PROCESSES[getattr(args, "fdi_process", "separate")]
+        from .orchestrator import GRAPH_NODES
+        # the orchestrator's graph for --fdi-process without its simulator: (node name, console script)
+        self.estimators = tuple((name, script) for name, script, _ in GRAPH_NODES[args.fdi_process]
+                                if name != "simulator")
         self.children = []
 
     def run(self, n_expected: int) -> dict[str, dict[int, Any]]:
