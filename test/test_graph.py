@@ -319,7 +319,11 @@ def test_online_calibration_reports_its_convergence_on_diagnostics(tmp_path):
     assert level == 0 and msg.startswith("converged on x, y"), msg          # OK
     ratio = [float(x) for x in kv["c_over_nominal"].split()]
     assert ratio[0] == pytest.approx(1.2, abs=0.02) and ratio[1] == pytest.approx(1.2, abs=0.02)
-    assert kv["learning"] == "true" and int(kv["updates"]) >= 1000    # no fault in 6 s: still learning
+    # no fault in 6 s: still learning at the end (a status may fall in a short freeze, when the
+    # statistic crosses the freeze level, so the last few are looked at, not only the last one)
+    assert int(kv["updates"]) >= 1000, kv
+    assert any(e[2]["learning"] == "true" for e in cal[-3:]), [e[2]["learning"] for e in cal]
+    print("learning:", "".join("1" if e[2]["learning"] == "true" else "0" for e in cal))
     assert len(lag) >= 3 and lag[0][0] == 1, lag[:1]                    # WARN: no data / learning first
     first = [float(x) for x in lag[1][2]["time_constant_ms"].split()]
     last = [float(x) for x in lag[-1][2]["time_constant_ms"].split()]
