@@ -24,7 +24,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", package_files("config/*.yaml")),
+        ("share/" + package_name + "/config", package_files("config/*.yaml") + package_files("config/*.xml")),
         ("share/" + package_name + "/config/scenarios", package_files("config/scenarios/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "PyYAML", "matplotlib", "rosbags", "pymavlink", "pyulog",

@@ -63,8 +63,22 @@ class OutputsReporter:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.clock import Clock, ClockType
         self.node, self.pubs, self.hardware_id, self.Array = node, list(pubs), hardware_id, DiagnosticArray
-        self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10,
+                                         event_callbacks=self.on_match_events(self))
         self.timer = node.create_timer(period_s, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    @staticmethod
+    def on_match_events(owner, attr: str | None = None):
+        """``event_callbacks`` for a writer: when it matches (or loses) a reader, the
+        reporter (``owner``, or ``owner.<attr>`` once it exists) publishes (:class:`OnMatch`)
+        while it still waits for its start."""
+        node = owner if attr is not None else owner.node
+
+        def publish():
+            rep = owner if attr is None else getattr(owner, attr, None)
+            if rep is not None and rep.timer is not None:
+                rep.publish()
+        return OnMatch(node, publish).events
 
     def publish(self) -> None:
         arr = self.Array(status=[outputs_status(self.node.get_name(), self.pubs, self.hardware_id)])
@@ -76,6 +90,29 @@ class OutputsReporter:
             self.timer.cancel()
             self.node.destroy_timer(self.timer)
             self.timer = None
+
+
+class OnMatch:
+    """``events``: ``event_callbacks`` for writers; when one of them matches or loses a reader,
+    ``publish()`` is called once, ``delay_s`` later, so a harness waiting for the writers to
+    match (:class:`pifdi_sim.graph.recording.WriterMatchWatch`) sees it without waiting for a
+    diagnostics period, and the burst of matches at start-up is one message, not one each."""
+
+    def __init__(self, node, publish, delay_s: float = 0.02):
+        from rclpy.event_handler import PublisherEventCallbacks
+        self.node, self.publish, self.delay_s, self.timer = node, publish, delay_s, None
+        self.events = PublisherEventCallbacks(matched=self._matched)
+
+    def _matched(self, _info) -> None:
+        from rclpy.clock import Clock, ClockType
+        if self.timer is None and self.node.context.ok():
+            self.timer = self.node.create_timer(self.delay_s, self._fire, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _fire(self) -> None:
+        self.node.destroy_timer(self.timer)
+        self.timer = None
+        if self.node.context.ok():
+            self.publish()
 
 
 def writers_matched(node, pubs, every_seen: bool = True) -> bool:

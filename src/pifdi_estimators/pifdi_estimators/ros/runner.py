@@ -10,7 +10,7 @@ import sys
 from typing import Any, Callable, Mapping, Sequence
 
 from .conversions import header, stamp_from_ns, vec_to_msg, wrench_stamped
-from .diagnostics import ThrottledLog, diagnostic_status, outputs_status, publishers_status
+from .diagnostics import OnMatch, ThrottledLog, diagnostic_status, outputs_status, publishers_status
 from .live import LiveParameters
 from .parameters import start_recording_declarations, stop_recording_declarations
 from .qos import data_qos, input_qos, qos_param
@@ -42,8 +42,12 @@ class EstimatorNodeBase:
         from rclpy.clock import Clock, ClockType
         self.est = est
         self.DiagnosticArray = DiagnosticArray
-        self.pubs = {name: self.create_publisher(typ, topic, data_qos()) for name, (topic, typ) in est.outputs.items()}
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # a writer's match is reported at once (not at the next diagnostics period): a harness
+        # waiting for the graph's writers to match starts sooner
+        events = OnMatch(self, self._until_shutdown(self._publish_outputs)).events
+        self.pubs = {name: self.create_publisher(typ, topic, data_qos(), event_callbacks=events)
+                     for name, (topic, typ) in est.outputs.items()}
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10, event_callbacks=events)
         est.emit = lambda name, msg: self.pubs[name].publish(msg)
         from . import cdr
         pubs = self.pubs
@@ -80,6 +84,12 @@ class EstimatorNodeBase:
                 if context.ok():
                     raise
         return guarded
+
+    def _publish_outputs(self) -> None:
+        """A writer (an output or /diagnostics) matched or lost a reader: the outputs status alone."""
+        arr = self.DiagnosticArray(status=[outputs_status(self.get_name(), self.pubs.values(), self.est.hardware_id)])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
 
     def publish_diagnostics(self) -> None:
         self._until_shutdown(self._publish_diagnostics)()

@@ -491,8 +491,9 @@ class Orchestrator:
             os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
         else:
             os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        log.info("scenario %s, pacing %s, ROS_DOMAIN_ID=%d, discovery %s, namespace %s", scenario.name, a.pacing,
-                 domain, a.discovery_range, a.namespace)
+        from .dds import discovery_profile
+        log.info("scenario %s, pacing %s, ROS_DOMAIN_ID=%d, discovery %s, namespace %s; %s", scenario.name, a.pacing,
+                 domain, a.discovery_range, a.namespace, discovery_profile(env))
         return env
 
     def _run_graph(self, scenario, files, env) -> float:

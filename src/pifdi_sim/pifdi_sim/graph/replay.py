@@ -372,6 +372,8 @@ class GraphReplay:
         env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
                    RCUTILS_COLORIZED_OUTPUT="0", RCUTILS_LOGGING_BUFFERED_STREAM="0")
         os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"], ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        from .dds import discovery_profile
+        log.info("graph replay on ROS_DOMAIN_ID=%s; %s", env["ROS_DOMAIN_ID"], discovery_profile(env))
         return env
 
     def _init_ros(self):

@@ -75,10 +75,12 @@ class BagPlayerNode(Node):
                                            f"(it has {', '.join(sorted(available))})")
         qos = input_qos(self.qos_kind, 100)
         self.pubs = {}
+        events = OutputsReporter.on_match_events(self, "outputs_report")
         for t in topics:          # bag names are the graph's names relative to its namespace
-            self.pubs[t] = self.create_publisher(ros_class(available[t]), _in_namespace(mapping.get(t, t)), qos)
+            self.pubs[t] = self.create_publisher(ros_class(available[t]), _in_namespace(mapping.get(t, t)), qos,
+                                                 event_callbacks=events)
         self.out_name = {t: mapping.get(t, t) for t in topics}
-        self.pub_clock = self.create_publisher(Clock, "/clock", 10)
+        self.pub_clock = self.create_publisher(Clock, "/clock", 10, event_callbacks=events)
         self.Clock = Clock
         # the whole selection in memory (bag order); stamps of the lockstep topic
         self.items = []

@@ -129,7 +129,10 @@ class SimulatorNode(Node):
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Imu
         qos = data_qos()
-        P = self.create_publisher
+        events = OutputsReporter.on_match_events(self, "outputs_report")
+
+        def P(typ, topic, q):
+            return self.create_publisher(typ, topic, q, event_callbacks=events)
         self.pub = {
             "clock": P(Clock, "/clock", 10),
             "imu": P(Imu, "imu", qos), "odom": P(Odometry, "odom", qos),
