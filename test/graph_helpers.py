@@ -49,6 +49,8 @@ def graph_env(domain: int, tag: str | None = None) -> dict:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
                PIFDI_TEST_TAG=tag or uuid.uuid4().hex)
+    from pifdi_sim.graph.dds import discovery_profile
+    discovery_profile(env, this_process=False)      # the orchestrator's own DDS profile, for nodes started here too
     return env
 
 

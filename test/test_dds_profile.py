@@ -15,6 +15,8 @@ def test_the_profile_is_set_for_fast_dds_and_left_alone_otherwise(monkeypatch):
     assert "faster discovery" in dds.discovery_profile(env)
     for var in dds.PROFILE_VARS:                          # Fast DDS 2.x and 3.x names, here and for children
         assert env[var] == os.environ[var] == str(dds.profile_path())
+    again = dict(env)                                     # pifdi's own, set by a parent: kept
+    assert "faster discovery" in dds.discovery_profile(again, this_process=False) and again == env
     mine = {"FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/my_dds.xml"}
     assert "the user's" in dds.discovery_profile(mine) and mine == {"FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/my_dds.xml"}
     cyclone = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}

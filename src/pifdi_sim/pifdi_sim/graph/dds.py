@@ -21,18 +21,20 @@ def profile_path() -> Path:
     return sim_config_dir() / "fastdds_discovery.xml"
 
 
-def discovery_profile(env: dict) -> str:
-    """Set pifdi's Fast DDS discovery profile in ``env`` and ``os.environ`` where it applies;
-    what was done, for the log."""
+def discovery_profile(env: dict, this_process: bool = True) -> str:
+    """Set pifdi's Fast DDS discovery profile in ``env`` (and, with ``this_process``, in
+    ``os.environ``) where it applies; what was done, for the log."""
     rmw = env.get("RMW_IMPLEMENTATION", "")
     if rmw not in FASTDDS_RMWS:
         return f"DDS profile: none ({rmw})"
-    for var in PROFILE_VARS:
-        if env.get(var):
-            return f"DDS profile: the user's ({var}={env[var]})"
     path = profile_path()
+    for var in PROFILE_VARS:
+        if env.get(var) and env[var] != str(path):
+            return f"DDS profile: the user's ({var}={env[var]})"
     if not path.is_file():
         return f"DDS profile: none ({path} is missing)"
     for var in PROFILE_VARS:
-        env[var] = os.environ[var] = str(path)
+        env[var] = str(path)
+        if this_process:
+            os.environ[var] = str(path)
     return f"DDS profile: {path.name} (faster discovery)"
