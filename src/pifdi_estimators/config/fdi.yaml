@@ -292,11 +292,11 @@
       # whitened test: whiten by the residual's online 3x3 mean square (correlated axes) instead
       # of each axis's own, with the same floor
       full_covariance: false
-      # whitened test with model terms: its per-axis mean square, the regressor mean it widens by
-      # and the online trim learn only while the residual over its noise alone (the model-
-      # uncertainty terms left out) is below their freeze level, so a fault the widening hides in
-      # a gust is not learnt as noise or trim (needs wind_moment_uncertainty,
-      # rotor_lag_uncertainty_s or lag_calibration.widen)
+      # whitened test with model terms: its per-axis mean square and the regressor mean it widens
+      # by learn only while the residual over its noise alone (the model-uncertainty terms left
+      # out) is below their freeze level, so a fault the widening hides in a gust is not learnt as
+      # noise (the online trim still learns on the detector's statistic; needs
+      # wind_moment_uncertainty, rotor_lag_uncertainty_s or lag_calibration.widen)
       learn_on_noise_only: false
     direction_test:
       # direction test (isolator/direction_test.py): a CUSUM per motor of the whitened residual

@@ -464,10 +464,11 @@ WHITENED_TEST = [
        "uncertainty of the rotor time constant times the modelled moment's rate (0: off)", min=0.0),
     _b("whitened_test.full_covariance", False, "whitened test: whiten by the residual's online 3x3 mean square "
        "(correlated axes) instead of each axis's own, with the same floor"),
-    _b("whitened_test.learn_on_noise_only", False, "whitened test with model terms: its per-axis mean square, the "
-       "regressor mean it widens by and the online trim learn only while the residual over its noise alone (the "
+    _b("whitened_test.learn_on_noise_only", False, "whitened test with model terms: its per-axis mean square and the "
+       "regressor mean it widens by learn only while the residual over its noise alone (the "
        "model-uncertainty terms left out) is below their freeze level, so a fault the widening hides in a gust is "
-       "not learnt as noise or trim (needs wind_moment_uncertainty, rotor_lag_uncertainty_s or "
+       "not learnt as noise (the online trim still learns on the detector's statistic; needs wind_moment_uncertainty, "
+       "rotor_lag_uncertainty_s or "
        "lag_calibration.widen)"),
 ]
 

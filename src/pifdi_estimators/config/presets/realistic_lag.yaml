@@ -35,7 +35,7 @@
       sigmas: 8.0                   # declare when the residual, each axis over its own online rms (floored at the schedule), has a norm above 8 [-]
       time_constant_s: 2.0          # time constant of the per-axis mean square [s]
       wind_moment_uncertainty: 0.3  # the wind-moment coefficient's prior 1-sigma error, relative to the nominal one [-]
-      learn_on_noise_only: true     # the mean square, the regressor mean and the online trim learn on the residual over its noise alone: a loss the widening hides in a gust is not learnt away
+      learn_on_noise_only: true     # the mean square and the regressor mean learn on the residual over its noise alone: a loss the widening hides in a gust is not learnt as noise
     calibration:
       online: true                  # RLS estimate of C_moment from fault-free flight, frozen while a fault is suspected
       learn_trim: true              # ... with a per-axis trim beside C_moment (one RLS per axis, regressor [phi, 1])

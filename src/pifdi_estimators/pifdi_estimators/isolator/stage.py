@@ -179,13 +179,12 @@ class IsolatorStage:
         new = new | new_dir
         frozen = self.direction.frozen(self.detector.detected)
         self.moment.learn(self.online_trim.remove(d_total), frozen, stat, thr, armed, airborne, airspeed_m_s)
-        stat_learn = stat if self.whitened is None else self.whitened.learning_statistic(stat)
-        self.online_trim.learn(t, dt, d_raw, frozen, stat_learn, thr, armed)
+        self.online_trim.learn(t, dt, d_raw, frozen, stat, thr, armed)
         self.lag_calibration.learn(d_fault, frozen, stat, thr, armed, airborne)
         self.noise_threshold.learn(dt, stat, frozen, thr, armed)
         self.normalised_threshold.learn(dt, stat, frozen, thr, armed)
         if self.whitened is not None:
-            self.whitened.learn(dt, r_det, stat_learn, frozen, thr, armed)
+            self.whitened.learn(dt, r_det, self.whitened.learning_statistic(stat), frozen, thr, armed)
         det = self.detector.detected
         any_det = bool(det.any())
         if self.sign_test is not None and thrust_deficit_n is not None:

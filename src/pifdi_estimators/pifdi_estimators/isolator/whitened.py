@@ -60,8 +60,8 @@ class WhitenedTest:
         self.v = np.where(quiet[:, None], alpha[:, None] * self.v + (1.0 - alpha[:, None]) * r * r, self.v)
 
     def learning_statistic(self, stat_n_m) -> np.ndarray:
-        """The statistic (B,) [N m] whose freeze levels gate the learning of noise and trim
-        (this test's mean square, the online trim): the detector's statistic itself."""
+        """The statistic (B,) [N m] whose freeze levels gate this test's own learning (its mean
+        square, and the regressor mean of the model-aware test): the detector's statistic itself."""
         return stat_n_m
 
     def _quiet_alpha(self, dt_s, stat_n_m, detected, threshold_n_m, armed):
@@ -182,18 +182,19 @@ class ModelAwareWhitenedTest(WhitenedTest):
 
 
 class NoiseGatedWhitenedTest(ModelAwareWhitenedTest):
-    r"""``whitened_test.learn_on_noise_only``: the model-aware test whose learners are gated
-    by the residual over its noise alone. The widening makes the test blind to a step while a
-    gust departs from the mean regressor; learning on the widened statistic then takes the step
-    for noise (``v_a``), for the regressor's mean (``phi_bar``, which narrows the widening back)
-    and for trim (the online trim), and a 33 % loss under a 3.8 m/s gust in a calm wind faded
-    from 0.21 to 0.01 N m within 2.5 s, never declared. Here they learn on::
+    r"""``whitened_test.learn_on_noise_only``: the model-aware test whose own learners are
+    gated by the residual over its noise alone. The widening makes the test blind to a step
+    while a gust departs from the mean regressor; learning on the widened statistic then takes
+    the step for noise (``v_a``) and for the regressor's mean (``phi_bar``, which narrows the
+    widening back), and a 33 % loss under a 3.8 m/s gust in a calm wind faded from 0.21 to
+    0.01 N m within 2.5 s, never declared. Here those two learn on::
 
         stat_noise = (thr / k) sqrt(sum_a r_a^2 / max(v_a, floor_a^2))
 
     (:meth:`learning_statistic`), the statistic with the model terms left out: a sample the
-    noise cannot explain is neither noise nor trim. The detector still sees the widened
-    statistic."""
+    noise cannot explain is not noise. The detector, and the online trim, still see the
+    widened statistic (gating the trim too cost false alarms with drag and C_moment errors,
+    docs/realistic.md)."""
 
     def _noise_only(self, d_fault_n_m, var_noise, thr) -> None:
         self.noise_stat_n_m = np.sqrt(np.sum(d_fault_n_m * d_fault_n_m / var_noise, axis=1)) * thr / self.k
