@@ -184,7 +184,7 @@ class IsolatorStage:
         self.noise_threshold.learn(dt, stat, frozen, thr, armed)
         self.normalised_threshold.learn(dt, stat, frozen, thr, armed)
         if self.whitened is not None:
-            self.whitened.learn(dt, r_det, self.whitened.learning_statistic(stat), frozen, thr, armed)
+            self.whitened.learn(dt, r_det, stat, frozen, thr, armed)
         det = self.detector.detected
         any_det = bool(det.any())
         if self.sign_test is not None and thrust_deficit_n is not None:

@@ -65,8 +65,9 @@ class WhitenedTest:
         return stat_n_m
 
     def _quiet_alpha(self, dt_s, stat_n_m, detected, threshold_n_m, armed):
-        """(quiet (B,) bool, alpha (B,)) of this sample; counts the quiet samples."""
-        return quiet_weights(self, dt_s, stat_n_m, detected, threshold_n_m, armed)
+        """(quiet (B,) bool, alpha (B,)) of this sample, gated on :meth:`learning_statistic` of the
+        detector's statistic ``stat_n_m``; counts the quiet samples."""
+        return quiet_weights(self, dt_s, self.learning_statistic(stat_n_m), detected, threshold_n_m, armed)
 
 
 class FullCovarianceTest(WhitenedTest):

@@ -64,32 +64,35 @@ class OutputsReporter:
         from rclpy.clock import Clock, ClockType
         self.node, self.pubs, self.hardware_id, self.Array = node, list(pubs), hardware_id, DiagnosticArray
         self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10,
-                                         event_callbacks=self.on_match_events(self))
+                                         event_callbacks=self.on_match_events(node))
         self.timer = node.create_timer(period_s, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     @staticmethod
-    def on_match_events(owner, attr: str | None = None):
-        """``event_callbacks`` for a writer: when it matches (or loses) a reader, the
-        reporter (``owner``, or ``owner.<attr>`` once it exists) publishes (:class:`OnMatch`)
-        while it still waits for its start."""
-        node = owner if attr is not None else owner.node
-
+    def on_match_events(node):
+        """``event_callbacks`` for a writer of ``node``: when it matches (or loses) a reader, the
+        node's ``outputs_report`` (once it exists) publishes (:class:`OnMatch`) while it still
+        waits for its start."""
         def publish():
-            rep = owner if attr is None else getattr(owner, attr, None)
+            rep = getattr(node, "outputs_report", None)
             if rep is not None and rep.timer is not None:
                 rep.publish()
         return OnMatch(node, publish).events
 
     def publish(self) -> None:
-        arr = self.Array(status=[outputs_status(self.node.get_name(), self.pubs, self.hardware_id)])
-        arr.header.stamp = self.node.get_clock().now().to_msg()
-        self.pub.publish(arr)
+        self.pub.publish(outputs_message(self.node, self.pubs, self.hardware_id, self.Array))
 
     def stop(self) -> None:
         if self.timer is not None:
             self.timer.cancel()
             self.node.destroy_timer(self.timer)
             self.timer = None
+
+
+def outputs_message(node, pubs, hardware_id: str, array_type):
+    """A stamped DiagnosticArray (``array_type``) holding ``node``'s :func:`outputs_status` alone."""
+    arr = array_type(status=[outputs_status(node.get_name(), pubs, hardware_id)])
+    arr.header.stamp = node.get_clock().now().to_msg()
+    return arr
 
 
 class OnMatch:

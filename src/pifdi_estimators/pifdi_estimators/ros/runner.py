@@ -10,7 +10,8 @@ import sys
 from typing import Any, Callable, Mapping, Sequence
 
 from .conversions import header, stamp_from_ns, vec_to_msg, wrench_stamped
-from .diagnostics import OnMatch, ThrottledLog, diagnostic_status, outputs_status, publishers_status
+from .diagnostics import (OnMatch, ThrottledLog, diagnostic_status, outputs_message, outputs_status,
+                          publishers_status)
 from .live import LiveParameters
 from .parameters import start_recording_declarations, stop_recording_declarations
 from .qos import data_qos, input_qos, qos_param
@@ -87,9 +88,7 @@ class EstimatorNodeBase:
 
     def _publish_outputs(self) -> None:
         """A writer (an output or /diagnostics) matched or lost a reader: the outputs status alone."""
-        arr = self.DiagnosticArray(status=[outputs_status(self.get_name(), self.pubs.values(), self.est.hardware_id)])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(arr)
+        self.pub_diag.publish(outputs_message(self, self.pubs.values(), self.est.hardware_id, self.DiagnosticArray))
 
     def publish_diagnostics(self) -> None:
         self._until_shutdown(self._publish_diagnostics)()

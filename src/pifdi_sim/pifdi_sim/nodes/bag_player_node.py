@@ -75,7 +75,7 @@ class BagPlayerNode(Node):
                                            f"(it has {', '.join(sorted(available))})")
         qos = input_qos(self.qos_kind, 100)
         self.pubs = {}
-        events = OutputsReporter.on_match_events(self, "outputs_report")
+        events = OutputsReporter.on_match_events(self)
         for t in topics:          # bag names are the graph's names relative to its namespace
             self.pubs[t] = self.create_publisher(ros_class(available[t]), _in_namespace(mapping.get(t, t)), qos,
                                                  event_callbacks=events)

@@ -129,7 +129,7 @@ class SimulatorNode(Node):
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Imu
         qos = data_qos()
-        events = OutputsReporter.on_match_events(self, "outputs_report")
+        events = OutputsReporter.on_match_events(self)
 
         def P(typ, topic, q):
             return self.create_publisher(typ, topic, q, event_callbacks=events)
