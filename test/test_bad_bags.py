@@ -186,3 +186,12 @@ def test_the_lockstep_window_is_one_with_fault_status_feedback_and_a_bad_count_i
     for bad in ("0", "51", "fast"):
         with pytest.raises(ValueError, match="--lockstep-window must be auto or a count of 1-50"):
             lockstep_window(plain, bad)
+    # pifdi-orchestrator's simulator: also 1 when it reconfigures on the status it takes back
+    reconf = merged_params([], {"controller.reconfigure_on_failure": True})
+    assert lockstep_window(plain, "auto", "simulator") == 8
+    assert lockstep_window(reconf, "auto", "simulator") == 1 == lockstep_window(robust, "auto", "simulator")
+    assert lockstep_window(reconf) == 8             # the bag player has no simulator to reconfigure
+    caplog.clear()
+    assert lockstep_window(reconf, "2", "simulator") == 2
+    assert any("reconfigures on fault_status" in r.getMessage() and "up to 1 sample later" in r.getMessage()
+               for r in caplog.records)

@@ -127,3 +127,55 @@ def test_the_bag_readers_read_what_rclpy_deserializes():
             buf = serialize_message(_fill_more(typ(), rng))
             _same(read(buf), deserialize_message(buf, typ))
         assert cdr.read_light(read, buf[:len(buf) // 3]) is None and cdr.read_light(read, b"\x00\x00" + buf[2:]) is None
+
+
+def test_the_simulators_packed_messages_deserialize_to_the_message():
+    """The bytes pifdi-simulator publishes (cdr.*_bytes) are the message: rclpy deserializes
+    them to the same fields and its own serialization has the same length (rclpy reserves up
+    to 8 unset bytes more for each empty sequence), for frame ids of every length mod 8 and
+    commands of 0-8 motors."""
+    from geometry_msgs.msg import QuaternionStamped
+    from pifdi_msgs.msg import FaultTruth, MotorCommands
+    from rosgraph_msgs.msg import Clock
+    rng = random.Random(11)
+
+    def check(b, m):
+        ref = len(serialize_message(m))
+        empty = sum(len(x) == 0 for x in (m.thrust_n, m.normalized)) if isinstance(m, MotorCommands) else 0
+        assert 0 <= ref - len(b) <= 8 * empty, (type(m).__name__, ref, len(b))
+        _same(deserialize_message(b, type(m)), m)
+
+    for _ in range(40):
+        ns = rng.randint(0, 2**40)
+        sec, nanosec = divmod(ns, 10**9)
+        frame, child = "b" * rng.randint(0, 17), "c" * rng.randint(0, 17)
+        imu = _fill(Imu(), rng)
+        imu.header.stamp.sec, imu.header.stamp.nanosec, imu.header.frame_id = sec, nanosec, frame
+        o, w, a = imu.orientation, imu.angular_velocity, imu.linear_acceleration
+        check(cdr.imu_bytes(ns, frame, (o.x, o.y, o.z, o.w), imu.orientation_covariance, (w.x, w.y, w.z),
+                            imu.angular_velocity_covariance, (a.x, a.y, a.z), imu.linear_acceleration_covariance), imu)
+        od = _fill(Odometry(), rng)
+        od.header.stamp.sec, od.header.stamp.nanosec, od.header.frame_id, od.child_frame_id = sec, nanosec, frame, child
+        p, q, t = od.pose.pose.position, od.pose.pose.orientation, od.twist.twist
+        check(cdr.odometry_bytes(ns, frame, child, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w), od.pose.covariance,
+                                 (t.linear.x, t.linear.y, t.linear.z), (t.angular.x, t.angular.y, t.angular.z),
+                                 od.twist.covariance), od)
+        qs = QuaternionStamped()
+        qs.header.stamp.sec, qs.header.stamp.nanosec, qs.header.frame_id = sec, nanosec, frame
+        qs.quaternion.x, qs.quaternion.y, qs.quaternion.z, qs.quaternion.w = (rng.uniform(-1, 1) for _ in range(4))
+        check(cdr.quaternion_stamped_bytes(ns, frame, (qs.quaternion.x, qs.quaternion.y, qs.quaternion.z,
+                                                       qs.quaternion.w)), qs)
+        n = rng.randint(0, 8)
+        mc = MotorCommands(thrust_n=[rng.uniform(0, 9) for _ in range(n)],
+                           normalized=[rng.uniform(0, 1) for _ in range(rng.choice((0, n)))])
+        mc.header.stamp.sec, mc.header.stamp.nanosec, mc.header.frame_id = sec, nanosec, frame
+        check(cdr.motor_commands_bytes(ns, frame, list(mc.thrust_n), list(mc.normalized)), mc)
+        start = rng.randint(0, 2**36)
+        ft = FaultTruth(mode=rng.randint(0, 3), active=rng.random() < 0.5, motor=rng.randint(-1, 8),
+                        loss_fraction=rng.uniform(0, 1), bias_n=rng.uniform(-3, 3))
+        ft.header.stamp.sec, ft.header.stamp.nanosec, ft.header.frame_id = sec, nanosec, frame
+        ft.start_time.sec, ft.start_time.nanosec = divmod(start, 10**9)
+        check(cdr.fault_truth_bytes(ns, frame, ft.mode, ft.active, ft.motor, ft.loss_fraction, ft.bias_n, start), ft)
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = sec, nanosec
+        check(cdr.clock_bytes(ns), c)

@@ -142,6 +142,11 @@ NODE_SCHEMAS = {
            min=0.0, min_open=True),
         _n("lockstep_timeout_s", "double", 10.0, "s", "lockstep: give up (exit 1) when fault_status of a sample "
            "does not arrive within this", min=0.0, min_open=True),
+        _n("lockstep_window", "int", 1, "-", "lockstep: samples in flight; sample k waits for the fault_status of "
+           "sample k - N (1: of the last one). More is faster and gives the estimators the same messages in the "
+           "same order, but a node that takes fault_status back (this node with "
+           "controller.reconfigure_on_failure, the wind EKF with wind_ekf.measurement body_3d) then sees it up to "
+           "N - 1 samples later: keep 1 there (pifdi-orchestrator --lockstep-window auto does)", min=1, max=50),
         _n("autostart", "bool", False, "", "start at once instead of waiting for ~/start"),
         _n("precompute", "bool", False, "", "simulate the whole trial and serialize its messages before starting "
            "(the plant does not depend on the estimators), so publication is not limited by the plant's or the "

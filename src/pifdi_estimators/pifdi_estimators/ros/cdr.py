@@ -254,6 +254,73 @@ def vector3_stamped_bytes(ns: int, frame_id: str, v) -> bytes:
     return _stamped(ns, frame_id) + _V3.pack(float(v[0]), float(v[1]), float(v[2]))
 
 
+# The simulator's messages (pifdi-simulator publishes every sample as bytes packed here: an
+# Odometry built as a message object and converted by rclpy costs about 70 us more per
+# publication than its bytes, and the simulator publishes eleven messages a sample).
+_CLOCK = struct.Struct("<4siI")
+_SEQ_LEN = struct.Struct("<I")
+_FAULT_TRUTH_TAIL = struct.Struct("<2diI")  # loss_fraction, bias_n, start_time sec, nanosec
+
+
+def _pad(b: bytes, n: int) -> bytes:
+    """``b`` (encapsulation header included) padded to an ``n``-aligned data offset."""
+    return b + b"\x00" * (-(len(b) - 4) % n)
+
+
+def _head(ns: int, frame_id: str) -> bytes:
+    """Encapsulation + std_msgs/Header, unpadded."""
+    fid = frame_id.encode("utf-8") + b"\x00"
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return _PREFIX.pack(b"\x00\x01\x00\x00", sec, nanosec, len(fid)) + fid
+
+
+def _seq_doubles(b: bytes, values) -> bytes:
+    """``b`` + a float64[] (count, then the items 8-aligned; nothing more when empty)."""
+    b = _pad(b, 4) + _SEQ_LEN.pack(len(values))
+    return _pad(b, 8) + struct.pack(f"<{len(values)}d", *values) if len(values) else b
+
+
+def clock_bytes(ns: int) -> bytes:
+    """CDR of a rosgraph_msgs/Clock at ``ns`` [ns]."""
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return _CLOCK.pack(b"\x00\x01\x00\x00", sec, nanosec)
+
+
+def imu_bytes(ns: int, frame_id: str, orientation_xyzw, orientation_cov, angular_velocity, angular_velocity_cov,
+              linear_acceleration, linear_acceleration_cov) -> bytes:
+    """CDR of a sensor_msgs/Imu (the quaternion in the message's x, y, z, w order; 9-element
+    covariances)."""
+    return _pad(_head(ns, frame_id), 8) + _IMU.pack(*orientation_xyzw, *orientation_cov, *angular_velocity,
+                                                     *angular_velocity_cov, *linear_acceleration,
+                                                     *linear_acceleration_cov)
+
+
+def odometry_bytes(ns: int, frame_id: str, child_frame_id: str, position, orientation_xyzw, pose_cov, linear,
+                   angular, twist_cov) -> bytes:
+    """CDR of a nav_msgs/Odometry (36-element covariances)."""
+    child = child_frame_id.encode("utf-8") + b"\x00"
+    b = _pad(_head(ns, frame_id), 4) + _U32.pack(len(child)) + child
+    return _pad(b, 8) + _ODOM.pack(*position, *orientation_xyzw, *pose_cov, *linear, *angular, *twist_cov)
+
+
+def quaternion_stamped_bytes(ns: int, frame_id: str, q_xyzw) -> bytes:
+    """CDR of a geometry_msgs/QuaternionStamped (x, y, z, w)."""
+    return _pad(_head(ns, frame_id), 8) + _Q4.pack(*q_xyzw)
+
+
+def motor_commands_bytes(ns: int, frame_id: str, thrust_n, normalized) -> bytes:
+    """CDR of a pifdi_msgs/MotorCommands."""
+    return _seq_doubles(_seq_doubles(_head(ns, frame_id), thrust_n), normalized)
+
+
+def fault_truth_bytes(ns: int, frame_id: str, mode: int, active: bool, motor: int, loss_fraction: float,
+                      bias_n: float, start_ns: int) -> bytes:
+    """CDR of a pifdi_msgs/FaultTruth (start_time at ``start_ns`` [ns])."""
+    sec, nanosec = divmod(int(start_ns), 1_000_000_000)
+    b = _pad(_head(ns, frame_id) + bytes((int(mode), 1 if active else 0)), 4) + _I32.pack(int(motor))
+    return _pad(b, 8) + _FAULT_TRUTH_TAIL.pack(float(loss_fraction), float(bias_n), sec, nanosec)
+
+
 def read_fault_status_head(buf: bytes):
     """(header namespace, faulty_motor, fault_kind) of a pifdi_msgs/FaultStatus: its first
     fields are ``header``, ``uint8 state``, ``bool detected``, ``int32 faulty_motor``,

@@ -17,10 +17,15 @@ FRAME_BODY = "base_link_frd"      # body frame, forward-right-down
 FRAME_WORLD = "map_ned"           # world frame, north-east-down
 
 
+def to_ns(t_s: float) -> int:
+    """Simulation time [s] -> integer nanoseconds (rounded), as :func:`to_stamp` stamps it."""
+    return int(round(float(t_s) * 1e9))
+
+
 def to_stamp(t_s: float):
     """Simulation time [s] -> builtin_interfaces/Time (rounded to the nanosecond)."""
     from builtin_interfaces.msg import Time
-    ns = int(round(float(t_s) * 1e9))
+    ns = to_ns(t_s)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 

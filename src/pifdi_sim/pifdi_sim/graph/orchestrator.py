@@ -244,6 +244,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="give up when the graph is not connected after S seconds (default 60)")
     ap.add_argument("--lockstep-timeout", type=float, default=10.0, metavar="S",
                     help="lockstep: the simulator gives up when a sample's fault_status takes longer (default 10)")
+    ap.add_argument("--lockstep-window", default="auto", metavar="N",
+                    help="lockstep: IMU samples in flight before the simulator waits for a fault_status (auto: "
+                         "8, or 1 when a node takes fault_status back: wind_ekf.measurement body_3d or "
+                         "controller.reconfigure_on_failure; 1: one at a time; the same results either way "
+                         "without that feedback)")
     _add_graph_arguments(ap)
     return ap
 
@@ -323,7 +328,8 @@ class Orchestrator:
             if name == "simulator":
                 extra = ["-p", f"scenario:={self.scenario_path}", "-p", f"pacing:={a.pacing}",
                          "-p", f"realtime_factor:={float(a.realtime_factor)!r}",
-                         "-p", f"lockstep_timeout_s:={float(a.lockstep_timeout)!r}"]
+                         "-p", f"lockstep_timeout_s:={float(a.lockstep_timeout)!r}",
+                         "-p", f"lockstep_window:={self.window}"]
                 if a.seed is not None:
                     extra += ["-p", f"seed:={int(a.seed)}"]
                 if a.duration is not None:
@@ -472,7 +478,11 @@ class Orchestrator:
         self.scenario_path = str(resolve_scenario_path(self.args.scenario).resolve())
         scenario = load_scenario(self.scenario_path)
         files = self.param_files()
-        self._params(files)          # names and values checked before any node starts
+        params = self._params(files)          # names and values checked before any node starts
+        self.window = 1
+        if self.args.pacing == "lockstep":
+            from .lockstep import lockstep_window
+            self.window = lockstep_window(params, self.args.lockstep_window, "simulator")
         return scenario, files
 
     def _ros_environment(self, scenario) -> dict:
@@ -492,7 +502,9 @@ class Orchestrator:
         else:
             os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
         from .dds import discovery_profile
-        log.info("scenario %s, pacing %s, ROS_DOMAIN_ID=%d, discovery %s, namespace %s; %s", scenario.name, a.pacing,
+        pacing = a.pacing + (f" ({self.window} sample{'' if self.window == 1 else 's'} in flight)"
+                             if a.pacing == "lockstep" else "")
+        log.info("scenario %s, pacing %s, ROS_DOMAIN_ID=%d, discovery %s, namespace %s; %s", scenario.name, pacing,
                  domain, a.discovery_range, a.namespace, discovery_profile(env))
         return env
 

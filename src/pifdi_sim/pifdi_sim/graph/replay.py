@@ -38,10 +38,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .lockstep import AUTO_LOCKSTEP_WINDOW, lockstep_window
+
 log = logging.getLogger("pifdi.replay")
 
-#: --lockstep-window auto: samples in flight when no node takes fault_status back
-AUTO_LOCKSTEP_WINDOW = 8
 
 
 # ------------------------------------------------------------------ parameters
@@ -293,30 +293,6 @@ def graph_links(params: Mapping[str, Any], available=None,
         raise ValueError(f"fdi_process must be separate or single, got {fdi_process!r}")
     inputs = tuple((t, 1, n) for t, n in subs.items() if available is None or t in available)
     return inputs + (("/disturbance", 1, inner), ("/wind_moment", 1, inner), ("/fault_status", 1, 2))
-
-
-def lockstep_window(params: Mapping[str, Any], requested: str = "auto") -> int:
-    """The bag player's ``lockstep_window`` for ``--lockstep-window`` (``auto`` or a count):
-    auto is 1 when the wind EKF takes fault_status back (``wind_ekf.measurement`` body_3d:
-    with more samples in flight it would see each status later than in-process), else
-    :data:`AUTO_LOCKSTEP_WINDOW` (the same messages, in the same order, a quarter faster); a
-    count above 1 with that feedback is taken, with a warning; its range is the bag player's
-    ``lockstep_window`` parameter's."""
-    from ..schema import NODE_SCHEMAS
-    spec = NODE_SCHEMAS["bag_player"].params["lockstep_window"]
-    feedback = params.get("wind_ekf.measurement") == "body_3d"
-    if requested == "auto":
-        return 1 if feedback else AUTO_LOCKSTEP_WINDOW
-    try:
-        n = int(requested)
-    except ValueError:
-        n = None
-    if n is None or not spec.min <= n <= spec.max:
-        raise ValueError(f"--lockstep-window must be auto or a count of {spec.min}-{spec.max}, got {requested!r}")
-    if n > 1 and feedback:
-        log.warning("--lockstep-window %d with wind_ekf.measurement body_3d: the wind EKF takes fault_status back "
-                    "and sees it up to %d samples later than in-process", n, n - 1)
-    return n
 
 
 def missing_inputs(links, available, tmap: Mapping[str, str]) -> tuple[list[str], list[str]]:

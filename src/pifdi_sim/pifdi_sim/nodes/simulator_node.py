@@ -13,8 +13,11 @@ Pacing (parameter ``pacing``):
 
 * ``lockstep``: sample k+1 is published only after ``fault_status`` with the stamp of
   sample k arrived (the end of the chain, so every estimator consumed it); nothing is
-  dropped and results do not depend on the graph's speed. No status within
-  ``lockstep_timeout_s`` -> error log, exit code 1.
+  dropped and results do not depend on the graph's speed. With ``lockstep_window`` N,
+  sample k+1 waits for the status of sample k+1-N (N samples in flight: the three stages
+  work on consecutive samples at once; the same messages in the same order, for a graph
+  where no node takes fault_status back, see :mod:`pifdi_sim.graph.lockstep`). No status
+  within ``lockstep_timeout_s`` -> error log, exit code 1.
 * ``realtime``: samples are published on the wall clock at ``realtime_factor`` x real
   time; while behind schedule the node still dispatches what has arrived between samples
   (``spin_once`` with timeout 0), so a reported failure reconfigures the allocation at
@@ -37,13 +40,14 @@ import math
 import struct
 import sys
 import time
+from collections import deque
 
 import numpy as np
 from rclpy.node import Node
 
 from pifdi_estimators.frames import euler_to_quat, quat_to_rotmat
 from pifdi_estimators.ros import cdr
-from pifdi_estimators.ros.conversions import FRAME_BODY, FRAME_WORLD, quat_to_msg, stamp_ns, to_stamp, vec_to_msg
+from pifdi_estimators.ros.conversions import FRAME_BODY, FRAME_WORLD, stamp_ns, to_ns, to_stamp
 from pifdi_estimators.ros.diagnostics import (OK, WARN, OutputsReporter, ThrottledLog, diagnostic_status,
                                              wait_for_writers)
 from pifdi_estimators.ros.parameters import declare_model_parameters, declare_schema_parameters
@@ -68,6 +72,7 @@ class SimulatorNode(Node):
         own = declare_schema_parameters(self, NODE_SCHEMAS[NODE_NAME], names=list(NODE_SCHEMAS[NODE_NAME].params))
         scen, seed, dur = own["scenario"], own["seed"], own["duration_s"]
         self.pacing, self.factor, self.timeout_s = own["pacing"], own["realtime_factor"], own["lockstep_timeout_s"]
+        self.window = int(own["lockstep_window"])
         self.autostart, self.precompute = own["autostart"], own["precompute"]
         self.publish_truth, self.clock_rate_hz = own["publish_truth"], own["clock_rate_hz"]
         self._clock_tick = None
@@ -98,18 +103,17 @@ class SimulatorNode(Node):
         self.status_sub = self.create_subscription(FaultStatus, "fault_status", self._on_status_bytes, data_qos(),
                                                    raw=True)
         self.samples = None
+        if self.window > 1 and self.pacing == "lockstep" and self.sim.controller.k.reconfigure_on_failure:
+            self.get_logger().warn(f"lockstep_window {self.window} with controller.reconfigure_on_failure: a "
+                                   f"reported failure reconfigures up to {self.window - 1} samples later than with 1")
         if self.precompute and self.sim.controller.k.reconfigure_on_failure:
             self.get_logger().warn("precompute: the samples are computed before the run, so "
                                    "controller.reconfigure_on_failure cannot act on the fault status")
         self._capture = None
         self.serialized = None        # precompute: per sample, [(publisher, CDR bytes)]
         if self.precompute:
-            from rclpy.serialization import serialize_message
-            self._serialize = serialize_message
             t0 = time.perf_counter()
             self.samples = [self.sim.step() for _ in range(self.n_steps)]
-            # messages serialized before the run as well: publishing bytes skips the Python ->
-            # C conversion and the serialization, the simulator's main cost at 500 Hz
             self.serialized = [self.serialize_sample(smp) for smp in self.samples]
             self.get_logger().info(f"precomputed and serialized {self.n_steps} samples in "
                                    f"{time.perf_counter() - t0:.1f} s")
@@ -148,39 +152,21 @@ class SimulatorNode(Node):
                 "attitude_setpoint": P(QuaternionStamped, "attitude_setpoint", qos),
             })
         sc = self.sim.sensor_cfg
-        self.m_clock = Clock()
-        self.m_imu = Imu()
-        self.m_imu.header.frame_id = FRAME_BODY
-        self.m_imu.orientation_covariance = list(np.eye(3).ravel() * sc.attitude_noise_rad ** 2)
-        self.m_imu.angular_velocity_covariance = list(np.eye(3).ravel() * sc.gyro_noise_rad_s ** 2)
-        self.m_imu.linear_acceleration_covariance = list(np.eye(3).ravel() * sc.accel_noise_m_s2 ** 2)
-        self.m_odom = Odometry()
-        self.m_odom.header.frame_id, self.m_odom.child_frame_id = FRAME_WORLD, FRAME_BODY
+        eye = np.eye(3).ravel()
+        self._imu_cov = (tuple(eye * sc.attitude_noise_rad ** 2), tuple(eye * sc.gyro_noise_rad_s ** 2),
+                         tuple(eye * sc.accel_noise_m_s2 ** 2))
         pc = np.zeros((6, 6))
         pc[3:, 3:] = np.eye(3) * sc.attitude_noise_rad ** 2      # position: truth (no position sensor modelled)
         tc = np.zeros((6, 6))
         tc[:3, :3] = np.eye(3) * sc.velocity_noise_m_s ** 2
         tc[3:, 3:] = np.eye(3) * sc.gyro_noise_rad_s ** 2
-        self.m_odom.pose.covariance, self.m_odom.twist.covariance = list(pc.ravel()), list(tc.ravel())
-        self.m_truth = Odometry()
-        self.m_truth.header.frame_id, self.m_truth.child_frame_id = FRAME_WORLD, FRAME_BODY
-        self.m_cmd = WrenchStamped()
-        self.m_cmd.header.frame_id = FRAME_BODY
-        self.m_motors = MotorCommands()
-        self.m_motors.header.frame_id = FRAME_BODY
-        self.m_wind = Vector3Stamped()
-        self.m_wind.header.frame_id = FRAME_WORLD
-        self.m_wmom = WrenchStamped()
-        self.m_wmom.header.frame_id = FRAME_BODY
-        self.m_fmom = WrenchStamped()
-        self.m_fmom.header.frame_id = FRAME_BODY
-        self.m_att = QuaternionStamped()
-        self.m_att.header.frame_id = FRAME_WORLD
+        self._odom_cov = (tuple(pc.ravel()), tuple(tc.ravel()))
+        self._truth_cov = (0.0,) * 36                            # truth/odometry: no covariance
         f = self.sim.faults
-        self.m_fault = FaultTruth(mode=int(f.mode[0]), motor=int(f.motor[0]), loss_fraction=float(f.fraction[0]),
-                                  bias_n=float(f.bias_n[0]))
-        if math.isfinite(float(f.t_start_s[0])) and f.mode[0] > 0:
-            self.m_fault.start_time = to_stamp(float(f.t_start_s[0]))
+        t_start = float(f.t_start_s[0])
+        start_ns = to_ns(t_start) if math.isfinite(t_start) and f.mode[0] > 0 else 0
+        # truth/fault: (mode, motor, loss_fraction, bias_n, start_time [ns]); its frame_id is empty
+        self._fault = (int(f.mode[0]), int(f.motor[0]), float(f.fraction[0]), float(f.bias_n[0]), start_ns)
         self.f_max_n = float(self.sim.af_nominal.f_max_n)
 
     def _clock_due(self, t_s: float) -> bool:
@@ -193,11 +179,11 @@ class SimulatorNode(Node):
         self._clock_tick = tick
         return True
 
-    def _emit(self, key: str, msg) -> None:
+    def _emit(self, key: str, data: bytes) -> None:
         if self._capture is None:
-            self.pub[key].publish(msg)
-        else:                          # precompute: serialize now, publish the bytes in the run
-            self._capture.append((self.pub[key], self._serialize(msg)))
+            self.pub[key].publish(data)
+        else:                          # precompute: the bytes, published in the run
+            self._capture.append((self.pub[key], data))
 
     def serialize_sample(self, s) -> list:
         """[(publisher, CDR bytes)] of one sample, in publication order."""
@@ -209,74 +195,51 @@ class SimulatorNode(Node):
             self._capture = None
 
     def publish_sample(self, s) -> None:
-        """Publish one sample: /clock when due, the estimator inputs, then the truth topics."""
-        stamp = to_stamp(s.t_s)
+        """Publish one sample: /clock when due, the estimator inputs, then the truth topics,
+        each as its CDR bytes (:mod:`pifdi_estimators.ros.cdr`: a message object converted by
+        rclpy costs 40-70 us more per publication, eleven publications a sample)."""
+        ns = to_ns(s.t_s)
         if self._clock_due(s.t_s):
-            self.m_clock.clock = stamp
-            self._emit("clock", self.m_clock)
-        self._publish_inputs(s, stamp)
+            self._emit("clock", cdr.clock_bytes(ns))
+        self._publish_inputs(s, ns)
         if not self.publish_truth:
             return
-        self._publish_truth(s, stamp)
+        self._publish_truth(s, ns)
 
-    def _publish_inputs(self, s, stamp) -> None:
+    def _publish_inputs(self, s, ns: int) -> None:
         """The estimator inputs of one sample: imu, odom, cmd_wrench, motor_commands."""
         fdi = s.fdi
-        q = fdi.q_nb[0]
+        q = fdi.q_nb[0].tolist()
+        q_xyzw = (q[1], q[2], q[3], q[0])
         R = quat_to_rotmat(fdi.q_nb)[0]
-        m = self.m_imu
-        m.header.stamp = stamp
-        quat_to_msg(q, m.orientation)
-        vec_to_msg(fdi.omega_b_rad_s[0], m.angular_velocity)
-        vec_to_msg(fdi.f_b_m_s2[0], m.linear_acceleration)
-        self._emit("imu", m)
-        o = self.m_odom
-        o.header.stamp = stamp
-        vec_to_msg(s.p_n_m[0], o.pose.pose.position)
-        quat_to_msg(q, o.pose.pose.orientation)
-        vec_to_msg(R.T @ fdi.v_n_m_s[0], o.twist.twist.linear)        # body frame (child_frame_id)
-        vec_to_msg(fdi.omega_b_rad_s[0], o.twist.twist.angular)
-        self._emit("odom", o)
-        w = self.m_cmd
-        w.header.stamp = stamp
+        w = fdi.omega_b_rad_s[0].tolist()
+        c_att, c_gyro, c_acc = self._imu_cov
+        self._emit("imu", cdr.imu_bytes(ns, FRAME_BODY, q_xyzw, c_att, w, c_gyro, fdi.f_b_m_s2[0].tolist(), c_acc))
+        self._emit("odom", cdr.odometry_bytes(ns, FRAME_WORLD, FRAME_BODY, s.p_n_m[0].tolist(), q_xyzw,
+                                              self._odom_cov[0], (R.T @ fdi.v_n_m_s[0]).tolist(), w,  # body frame
+                                              self._odom_cov[1]))
         T = float(s.wrench_cmd[0, 0])
-        vec_to_msg((0.0, 0.0, -T), w.wrench.force)
-        vec_to_msg(s.wrench_cmd[0, 1:4], w.wrench.torque)
-        self._emit("cmd_wrench", w)
-        mc = self.m_motors
-        mc.header.stamp = stamp
+        self._emit("cmd_wrench", cdr.wrench_stamped_bytes(ns, FRAME_BODY, (0.0, 0.0, -T), s.wrench_cmd[0, 1:4]))
         f_cmd = np.asarray(fdi.f_cmd_n[0], dtype=float)
-        mc.thrust_n = [float(x) for x in f_cmd]
-        mc.normalized = [float(x) for x in f_cmd / self.f_max_n]
-        self._emit("motor_commands", mc)
+        self._emit("motor_commands", cdr.motor_commands_bytes(ns, FRAME_BODY, f_cmd.tolist(),
+                                                              (f_cmd / self.f_max_n).tolist()))
 
-    def _publish_truth(self, s, stamp) -> None:
+    def _publish_truth(self, s, ns: int) -> None:
         """The truth topics of one sample (evaluation only)."""
-        tw = self.m_wind
-        tw.header.stamp = stamp
-        vec_to_msg(s.wind_n_m_s[0], tw.vector)
-        self._emit("truth/wind", tw)
-        self.m_wmom.header.stamp = stamp
-        vec_to_msg(s.wind_moment_n_m[0], self.m_wmom.wrench.torque)
-        self._emit("truth/wind_moment", self.m_wmom)
-        self.m_fmom.header.stamp = stamp
-        vec_to_msg(s.fault_moment_n_m[0], self.m_fmom.wrench.torque)
-        self._emit("truth/fault_moment", self.m_fmom)
-        self.m_fault.header.stamp = stamp
-        self.m_fault.active = bool(s.fault_active[0])
-        self._emit("truth/fault", self.m_fault)
-        to = self.m_truth
-        to.header.stamp = stamp
-        vec_to_msg(s.p_n_m[0], to.pose.pose.position)
-        quat_to_msg(s.q_nb[0], to.pose.pose.orientation)
-        vec_to_msg(quat_to_rotmat(s.q_nb)[0].T @ s.v_n_m_s[0], to.twist.twist.linear)
-        vec_to_msg(s.omega_b_rad_s[0], to.twist.twist.angular)
-        self._emit("truth/odometry", to)
-        a = self.m_att
-        a.header.stamp = stamp
+        self._emit("truth/wind", cdr.vector3_stamped_bytes(ns, FRAME_WORLD, s.wind_n_m_s[0]))
+        zero = (0.0, 0.0, 0.0)
+        self._emit("truth/wind_moment", cdr.wrench_stamped_bytes(ns, FRAME_BODY, zero, s.wind_moment_n_m[0]))
+        self._emit("truth/fault_moment", cdr.wrench_stamped_bytes(ns, FRAME_BODY, zero, s.fault_moment_n_m[0]))
+        mode, motor, fraction, bias, start_ns = self._fault
+        self._emit("truth/fault", cdr.fault_truth_bytes(ns, "", mode, bool(s.fault_active[0]), motor, fraction,
+                                                        bias, start_ns))
+        q = s.q_nb[0].tolist()
+        self._emit("truth/odometry", cdr.odometry_bytes(
+            ns, FRAME_WORLD, FRAME_BODY, s.p_n_m[0].tolist(), (q[1], q[2], q[3], q[0]), self._truth_cov,
+            (quat_to_rotmat(s.q_nb)[0].T @ s.v_n_m_s[0]).tolist(), s.omega_b_rad_s[0].tolist(), self._truth_cov))
         e = s.euler_des_rad[0]
-        quat_to_msg(euler_to_quat(e[0], e[1], e[2]), a.quaternion)
-        self._emit("attitude_setpoint", a)
+        a = np.asarray(euler_to_quat(e[0], e[1], e[2]), dtype=float).reshape(4).tolist()
+        self._emit("attitude_setpoint", cdr.quaternion_stamped_bytes(ns, FRAME_WORLD, (a[1], a[2], a[3], a[0])))
 
     # -------------------------------------------------------------- callbacks
     def _on_status_bytes(self, buf: bytes) -> None:
@@ -423,11 +386,14 @@ class SimulatorNode(Node):
         next_report = 0
         lockstep = self.pacing == "lockstep"
         late = 0
+        in_flight: deque[tuple[int, int, float]] = deque()   # lockstep: (stamp [ns], k, t [s]) awaiting status
         nxt = self.samples[0] if self.samples is not None else self.sim.step()
         for k in range(self.n_steps):
             s = nxt
             if not lockstep:
                 late += self._pace(executor, wall0 + s.t_s / self.factor, dt / self.factor)
+            elif len(in_flight) == self.window and not self._await_status(executor, *in_flight.popleft()):
+                return None
             if self.serialized is not None:
                 for pub, data in self.serialized[k]:
                     pub.publish(data)
@@ -439,17 +405,27 @@ class SimulatorNode(Node):
             if k + 1 < self.n_steps:
                 nxt = self.samples[k + 1] if self.samples is not None else self.sim.step()
             if lockstep:
-                deadline = time.monotonic() + self.timeout_s
-                while self.status_ns < want:
-                    if time.monotonic() > deadline:
-                        log.error(f"lockstep: no fault_status for t={s.t_s:.4f} s within {self.timeout_s:g} s "
-                                  f"(sample {k + 1}/{self.n_steps}); is the estimator chain running?")
-                        return None
-                    executor.spin_once(timeout_sec=0.05)
+                in_flight.append((want, k, s.t_s))
             if k >= next_report:
                 log.info(f"t = {s.t_s:6.2f} s ({100 * k / self.n_steps:3.0f} %)")
                 next_report += max(1, self.n_steps // 10)
+        while in_flight:
+            if not self._await_status(executor, *in_flight.popleft()):
+                return None
         return late
+
+    def _await_status(self, executor, want_ns: int, k: int, t_s: float) -> bool:
+        """Lockstep: dispatch callbacks until the fault_status of sample ``k`` (stamp
+        ``want_ns``) or a later one came back; False (error logged) after lockstep_timeout_s."""
+        deadline = time.monotonic() + self.timeout_s
+        while self.status_ns < want_ns:
+            if time.monotonic() > deadline:
+                self.get_logger().error(
+                    f"lockstep: no fault_status for t={t_s:.4f} s within {self.timeout_s:g} s "
+                    f"(sample {k + 1}/{self.n_steps}); is the estimator chain running?")
+                return False
+            executor.spin_once(timeout_sec=0.05)
+        return True
 
     #: realtime pacing behind schedule: at most this many callbacks dispatched between two samples
     MAX_DISPATCH_BEHIND = 50
