@@ -1,6 +1,7 @@
 """Shared test set-up: headless plotting, project paths, and the two test tiers."""
 import os
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -29,9 +30,10 @@ if "numpy" in sys.modules:      # loaded before this file (a plugin): the variab
 # traffic; a plain `pytest` runs it (pytest.ini: -m "not full"). The full tier is marked
 # `full` here (not in the test files): tests that start ROS node processes over DDS, run
 # Monte Carlo batches, replay bags, or take more than ~4 s on their own (one exception: the
-# in-process Case 1 of test_case1.py, ~10 s for six tests, the core's acceptance test, stays
-# fast). Run the full tier with `pytest -m full`, both with `pytest -m ""` or scripts/test.sh
-# (CI). Times: the test with its module fixtures, on the 2-core machine, others idle.
+# in-process Case 1 of test_case1.py, the core's acceptance test, stays fast: it runs in a
+# process of its own beside the rest of the tier, see "Background Case 1 runs" below). Run
+# the full tier with `pytest -m full`, both with `pytest -m ""` or scripts/test.sh (CI).
+# Times: the test with its module fixtures, on the 2-core machine, others idle.
 # A new slow test goes here, by module or by test function name (parameters left out).
 
 FULL_MODULES = {
@@ -65,6 +67,7 @@ FULL_TESTS = {
         "test_monte_carlo_reports_detection_by_severity_band_and_beats_the_baseline": "the full Monte Carlo",
     },
     "test_fault_modes": {
+        "test_fault_mode_is_detected_isolated_signed_and_sized": "a batch of six 8 s closed-loop trials (~7 s fixture)",
         "test_bias_monte_carlo_isolates_motor_and_sign_and_sizes_the_bias": "a Monte Carlo batch (~5 s)",
         "test_a_complete_failure_while_another_motor_is_saturated_is_still_declared": "slow simulation (~10 s)",
         "test_a_bias_on_a_lightly_loaded_motor_is_not_taken_for_a_complete_failure": "slow simulation (~8 s)",
@@ -82,6 +85,10 @@ FULL_TESTS = {
     "test_realistic_detector": {
         "test_learning_on_the_noise_alone_keeps_a_loss_the_gust_widening_hides":
             "a 9.5 s simulated flight through two detector pipelines (~10 s)",
+        "test_the_joint_preset_learns_a_c_moment_error_that_hides_a_step_from_the_whitened_one":
+            "a simulated flight through two detector pipelines (~8 s)",
+        "test_the_wind_moment_uncertainty_keeps_a_sharp_gust_on_an_unlearnt_law_from_declaring":
+            "simulated flights through two detector pipelines (~7 s)",
     },
     "test_lag_calibration": {
         "test_slow_rotors_in_a_simulated_flight_are_learnt_instead_of_declared":
@@ -138,6 +145,83 @@ def case1_recorded(tmp_path_factory):
     return bag, json.loads(js.read_text())
 
 
+# --- Background Case 1 runs ----------------------------------------------------------------
+# A test module may define ``background_case1_args(item)``: the pifdi_sim.experiments.case1
+# arguments of the in-process Case 1 run that test reads (or None). The runs of the selected
+# tests (identical argument lists once) go to two processes of their own. In the fast tier
+# (one pytest process, about one core) they start when the session begins and those tests
+# run last (pytest_collection_modifyitems), so the runs overlap the rest of the tier instead
+# of adding to it; with full-tier tests in the session they start when the first test asks.
+# The test reads its run with the fixture ``background_case1`` (``background_case1(request)``:
+# (the run's --json, its directory, which "{out}" in the arguments names)).
+
+@pytest.fixture(scope="session", autouse=True)
+def _background_case1_runs(request, tmp_path_factory):
+    import json
+    import subprocess
+    jobs, index = [], {}
+    for item in request.session.items:
+        fn = getattr(getattr(item, "module", None), "background_case1_args", None)
+        args = fn(item) if fn else None
+        if args is None:
+            continue
+        key = tuple(args)
+        if key not in index:
+            index[key] = len(jobs)
+            jobs.append(list(args))
+        index[item.nodeid] = index[key]
+    if not jobs:
+        yield None
+        return
+    d = tmp_path_factory.mktemp("case1_background")
+    outs = [d / str(k) for k in range(len(jobs))]
+    spec = [[[x.replace("{out}", str(o)) for x in a] + ["--quiet", "--json", str(o / "case1.json")], str(o / "rc")]
+            for a, o in zip(jobs, outs)]
+    for o in outs:
+        o.mkdir()
+    code = ("import json, os, sys\nfrom pifdi_sim.experiments import case1\n"
+            "for args, rc_path in json.load(open(sys.argv[1])):\n"
+            "    rc = case1.main(args)\n"
+            "    open(rc_path + '.tmp', 'w').write(str(rc))\n"
+            "    os.replace(rc_path + '.tmp', rc_path)\n")
+    procs = []
+
+    def start():
+        """The jobs in two processes (the first, third, ... job in one, the others in the other)."""
+        for w in range(min(2, len(spec))):
+            (d / f"jobs{w}.json").write_text(json.dumps(spec[w::2]))
+            with open(d / f"stderr{w}", "w") as err:
+                procs.append(subprocess.Popen([sys.executable, "-c", code, str(d / f"jobs{w}.json")], cwd=REPO,
+                                              stdout=subprocess.DEVNULL, stderr=err))
+    # With full-tier tests in the session both cores are busy anyway: start when the first test
+    # that reads a run asks for it; in the fast tier (one pytest process) at once.
+    if not any(item.get_closest_marker("full") for item in request.session.items):
+        start()
+
+    def get(req):
+        k = index[req.node.nodeid]
+        if not procs:
+            start()
+        out, proc = outs[k], procs[k % 2]
+        while not (out / "rc").exists() and proc.poll() is None:     # a process runs its jobs in order
+            time.sleep(0.1)
+        assert (out / "rc").exists() and (out / "rc").read_text() == "0", (d / f"stderr{k % 2}").read_text()[-3000:]
+        return json.loads((out / "case1.json").read_text()), out
+    yield get
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.fixture
+def background_case1(_background_case1_runs):
+    """``background_case1(request)``: (the --json results, the output directory) of the
+    requesting test's background Case 1 run (its module's ``background_case1_args``)."""
+    assert _background_case1_runs is not None, "no background_case1_args for this test"
+    return _background_case1_runs
+
+
 def _full_reason(item):
     module = item.path.stem
     return FULL_MODULES.get(module) or FULL_TESTS.get(module, {}).get(getattr(item, "originalname", item.name))
@@ -150,6 +234,8 @@ def pytest_collection_modifyitems(config, items):
         seen.setdefault(item.path.stem, set()).add(getattr(item, "originalname", item.name))
         if _full_reason(item):
             item.add_marker(pytest.mark.full)
+    # the tests that read a background Case 1 run go last (see _background_case1_runs)
+    items.sort(key=lambda i: hasattr(getattr(i, "module", None), "background_case1_args"))
     # A renamed slow test would silently land in the fast tier: name the stale entries
     # (only when whole modules were collected, not single tests).
     if any("::" in a for a in config.args):

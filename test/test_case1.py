@@ -1,67 +1,30 @@
 """Case 1 of the paper, in-process (the acceptance test of the core issue)."""
-import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pifdi_sim.experiments import case1
-
-REPO = Path(__file__).resolve().parents[1]
 
 
-def _side_args(item):
-    """The pifdi_sim.experiments.case1 arguments of a test that runs its own Case 1 variant, or None."""
+
+def background_case1_args(item):
+    """The Case 1 run each test reads, run in the background (conftest._background_case1_runs):
+    the paper's Case 1 with figures for the tests of ``result``, a shorter variant for the
+    wind-law tests."""
     name = getattr(item, "originalname", item.name)
     if name == "test_the_flapping_law_works_when_estimator_and_plant_match":
         laws = item.callspec.params
-        return ["--duration", "12", "--set", f"truth.wind_moment_law={laws['truth_law']}",
+        return ["--duration", "12", "--no-figures", "--set", f"truth.wind_moment_law={laws['truth_law']}",
                 "--set", f"airframe.wind_moment_law={laws['est_law']}"]
     if name == "test_a_mismatched_wind_law_wrecks_the_residual":
-        return ["--duration", "6", "--set", "truth.wind_moment_law=paper_eq2",
+        return ["--duration", "6", "--no-figures", "--set", "truth.wind_moment_law=paper_eq2",
                 "--set", "airframe.wind_moment_law=flapping"]
-    return None
+    return ["--figures", "{out}/fig"]
 
 
-@pytest.fixture(scope="module")
-def side_runs(request, tmp_path_factory):
-    """``side_runs(request)``: the metrics of the requesting test's Case 1 variant. The variants
-    of the selected tests run in one process of their own, one after the other, beside the
-    module's Case 1 (started before it)."""
-    d = tmp_path_factory.mktemp("case1_variants")
-    index, jobs = {}, []
-    for item in request.session.items:
-        args = _side_args(item) if getattr(item, "module", None) is request.module else None
-        if args is not None:
-            k = index[item.nodeid] = len(jobs)
-            jobs.append([args + ["--no-figures", "--quiet", "--json", str(d / f"{k}.json")], str(d / f"{k}.rc")])
-    (d / "jobs.json").write_text(json.dumps(jobs))
-    code = ("import json, sys\nfrom pifdi_sim.experiments import case1\n"
-            "for args, rc_path in json.load(open(sys.argv[1])):\n"
-            "    open(rc_path, 'w').write(str(case1.main(args)))\n")
-    with open(d / "stderr", "w") as err:
-        proc = subprocess.Popen([sys.executable, "-c", code, str(d / "jobs.json")], cwd=REPO,
-                                stdout=subprocess.DEVNULL, stderr=err)
-
-    def get(req):
-        k = index[req.node.nodeid]
-        proc.wait(timeout=600)
-        rc = d / f"{k}.rc"
-        assert rc.exists() and rc.read_text() == "0", (d / "stderr").read_text()[-3000:]
-        return json.loads((d / f"{k}.json").read_text())
-    yield get
-    if proc.poll() is None:
-        proc.kill()
-
-
-@pytest.fixture(scope="module")
-def result(tmp_path_factory, side_runs):
-    out = tmp_path_factory.mktemp("case1")
-    rc = case1.main(["--json", str(out / "case1.json"), "--figures", str(out / "fig"), "--quiet"])
-    assert rc == 0
-    return json.loads((out / "case1.json").read_text()), out
+@pytest.fixture
+def result(background_case1, request):
+    """(metrics, output directory) of the paper's Case 1, in-process (with its figures)."""
+    return background_case1(request)
 
 
 def test_no_alarm_before_the_fault(result):
@@ -109,16 +72,16 @@ def test_figures_are_written_as_png(result):
 
 
 @pytest.mark.parametrize("truth_law, est_law", [("flapping", "flapping")])
-def test_the_flapping_law_works_when_estimator_and_plant_match(truth_law, est_law, side_runs, request):
+def test_the_flapping_law_works_when_estimator_and_plant_match(truth_law, est_law, background_case1, request):
     """The notes: either law works if the estimator's law matches the plant's (Case 1 for 12 s,
-    truth.wind_moment_law=truth_law, airframe.wind_moment_law=est_law: _side_args)."""
-    m = side_runs(request)
+    truth.wind_moment_law=truth_law, airframe.wind_moment_law=est_law: background_case1_args)."""
+    m, _ = background_case1(request)
     assert m["false_alarm"] is False and m["isolated_motor"] == 1 and m["latency_s"] <= 0.10
 
 
-def test_a_mismatched_wind_law_wrecks_the_residual(side_runs, request):
+def test_a_mismatched_wind_law_wrecks_the_residual(background_case1, request):
     """paper_eq2 plant, flapping estimator: residual of order sqrt(2) C_m |v_w| (> 1 N m) before the fault
-    (Case 1 for 6 s: _side_args)."""
-    m = side_runs(request)
+    (Case 1 for 6 s: background_case1_args)."""
+    m, _ = background_case1(request)
     assert m["p1_max_residual_n_m"] > 1.0
     assert np.isfinite(m["detection_time_s"]) and m["detection_time_s"] < 2.0   # alarm at once
