@@ -67,16 +67,18 @@ class InputLimits:
         tol = self.bound["quaternion"]
         reason = self._reason
 
+        # (the array methods, not np.all: on the inputs' few values its Python wrapper costs
+        # several times the comparison, and this runs for every input message)
         def check(value):
             arrays = value if isinstance(value, tuple) else (value,)
             for a, (q, b) in zip(arrays, specs):
                 if b is not None:
-                    if not np.all(np.abs(a) <= b):
+                    if not (np.abs(a) <= b).all():
                         return reason(q, a)
                 elif q == "quaternion":
                     if not abs(float(np.sqrt((a * a).sum())) - 1.0) <= tol:
                         return reason(q, a)
-                elif not np.all(np.isfinite(a)):
+                elif not np.isfinite(a).all():
                     return NONFINITE, "NaN or infinite value"
             return None
         return check
@@ -85,7 +87,7 @@ class InputLimits:
 def finite_check(value) -> tuple[str, str] | None:
     """The check of an input without declared quantities: every value finite."""
     arrays = value if isinstance(value, tuple) else (value,)
-    return None if all(np.all(np.isfinite(a)) for a in arrays) else (NONFINITE, "NaN or infinite value")
+    return None if all(np.isfinite(a).all() for a in arrays) else (NONFINITE, "NaN or infinite value")
 
 
 FRAME_MODES = ("warn", "reject", "off")
