@@ -69,6 +69,17 @@ def test_the_command_line_refuses_a_misspelled_set_with_exit_2():
     assert "detector.treshold_n_m" in r.stderr and "detector.threshold_n_m" in r.stderr
 
 
+@pytest.mark.parametrize("window", ["0", "51", "fast"])
+def test_the_orchestrator_refuses_a_bad_lockstep_window_before_any_node_starts(window):
+    """``pifdi-orchestrator --lockstep-window``: one error line naming the range, exit 2, and
+    nothing started (no "scenario ..., pacing" line)."""
+    r = subprocess.run([sys.executable, "-m", "pifdi_sim.graph.orchestrator", "--lockstep-window", window,
+                        "--no-figures", "-q"], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "--lockstep-window must be auto or a count of 1-50" in lines[0], r.stderr
+
+
 def test_fdi_config_defaults_come_from_the_schema_and_nest_by_section():
     cfg = FdiConfig.from_params({})
     assert cfg.detector.threshold_n_m == ESTIMATOR_SCHEMA["detector.threshold_n_m"].default
