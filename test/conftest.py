@@ -159,17 +159,15 @@ def case1_recorded(tmp_path_factory):
 def _background_case1_runs(request, tmp_path_factory):
     import json
     import subprocess
-    jobs, index = [], {}
+    jobs, job_of = [], {}                  # the distinct argument lists; a test's job index
     for item in request.session.items:
         fn = getattr(getattr(item, "module", None), "background_case1_args", None)
         args = fn(item) if fn else None
         if args is None:
             continue
-        key = tuple(args)
-        if key not in index:
-            index[key] = len(jobs)
+        if list(args) not in jobs:
             jobs.append(list(args))
-        index[item.nodeid] = index[key]
+        job_of[item.nodeid] = jobs.index(list(args))
     if not jobs:
         yield None
         return
@@ -199,7 +197,7 @@ def _background_case1_runs(request, tmp_path_factory):
         start()
 
     def get(req):
-        k = index[req.node.nodeid]
+        k = job_of[req.node.nodeid]
         if not procs:
             start()
         out, proc = outs[k], procs[k % 2]

@@ -467,9 +467,8 @@ WHITENED_TEST = [
     _b("whitened_test.learn_on_noise_only", False, "whitened test with model terms: its per-axis mean square and the "
        "regressor mean it widens by learn only while the residual over its noise alone (the "
        "model-uncertainty terms left out) is below their freeze level, so a fault the widening hides in a gust is "
-       "not learnt as noise (the online trim still learns on the detector's statistic; needs wind_moment_uncertainty, "
-       "rotor_lag_uncertainty_s or "
-       "lag_calibration.widen)"),
+       "not learnt as noise (the online trim still learns on the detector's statistic; needs "
+       "wind_moment_uncertainty, rotor_lag_uncertainty_s or lag_calibration.widen)"),
 ]
 
 DIRECTION_TEST = [

@@ -237,10 +237,7 @@ _V6 = struct.Struct("<6d")
 
 def _stamped(ns: int, frame_id: str) -> bytes:
     """Encapsulation + std_msgs/Header, padded so that doubles follow at an 8-aligned offset."""
-    fid = frame_id.encode("utf-8") + b"\x00"
-    sec, nanosec = divmod(int(ns), 1_000_000_000)
-    head = _PREFIX.pack(b"\x00\x01\x00\x00", sec, nanosec, len(fid)) + fid
-    return head + b"\x00" * (-(len(head) - 4) % 8)
+    return _pad(_head(ns, frame_id), 8)
 
 
 def wrench_stamped_bytes(ns: int, frame_id: str, force, torque) -> bytes:
@@ -290,7 +287,7 @@ def imu_bytes(ns: int, frame_id: str, orientation_xyzw, orientation_cov, angular
               linear_acceleration, linear_acceleration_cov) -> bytes:
     """CDR of a sensor_msgs/Imu (the quaternion in the message's x, y, z, w order; 9-element
     covariances)."""
-    return _pad(_head(ns, frame_id), 8) + _IMU.pack(*orientation_xyzw, *orientation_cov, *angular_velocity,
+    return _stamped(ns, frame_id) + _IMU.pack(*orientation_xyzw, *orientation_cov, *angular_velocity,
                                                      *angular_velocity_cov, *linear_acceleration,
                                                      *linear_acceleration_cov)
 
@@ -305,7 +302,7 @@ def odometry_bytes(ns: int, frame_id: str, child_frame_id: str, position, orient
 
 def quaternion_stamped_bytes(ns: int, frame_id: str, q_xyzw) -> bytes:
     """CDR of a geometry_msgs/QuaternionStamped (x, y, z, w)."""
-    return _pad(_head(ns, frame_id), 8) + _Q4.pack(*q_xyzw)
+    return _stamped(ns, frame_id) + _Q4.pack(*q_xyzw)
 
 
 def motor_commands_bytes(ns: int, frame_id: str, thrust_n, normalized) -> bytes:

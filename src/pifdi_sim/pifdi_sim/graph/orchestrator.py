@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 
 from ..nodes.status_guard import ForeignWriterWatch, qualified
+from .lockstep import AUTO_LOCKSTEP_WINDOW, lockstep_window
 from .losses import LossCounts
 from .namespace import add_namespace_argument, graph_topic, namespaces_overlap
 
@@ -246,9 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="lockstep: the simulator gives up when a sample's fault_status takes longer (default 10)")
     ap.add_argument("--lockstep-window", default="auto", metavar="N",
                     help="lockstep: IMU samples in flight before the simulator waits for a fault_status (auto: "
-                         "8, or 1 when a node takes fault_status back: wind_ekf.measurement body_3d or "
-                         "controller.reconfigure_on_failure; 1: one at a time; the same results either way "
-                         "without that feedback)")
+                         f"{AUTO_LOCKSTEP_WINDOW}, or 1 when a node takes fault_status back: wind_ekf.measurement "
+                         "body_3d or controller.reconfigure_on_failure; 1: one at a time; the same results "
+                         "either way without that feedback)")
     _add_graph_arguments(ap)
     return ap
 
@@ -481,7 +482,6 @@ class Orchestrator:
         params = self._params(files)          # names and values checked before any node starts
         self.window = 1
         if self.args.pacing == "lockstep":
-            from .lockstep import lockstep_window
             self.window = lockstep_window(params, self.args.lockstep_window, "simulator")
         return scenario, files
 

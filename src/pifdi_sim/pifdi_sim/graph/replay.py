@@ -43,7 +43,6 @@ from .lockstep import AUTO_LOCKSTEP_WINDOW, lockstep_window
 log = logging.getLogger("pifdi.replay")
 
 
-
 # ------------------------------------------------------------------ parameters
 def replay_params(bag, extra_files=(), sets: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """config/ defaults, the bag's recorded params, extra files, overrides (flat dict)."""

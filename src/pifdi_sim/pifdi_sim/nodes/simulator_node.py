@@ -47,7 +47,7 @@ from rclpy.node import Node
 
 from pifdi_estimators.frames import euler_to_quat, quat_to_rotmat
 from pifdi_estimators.ros import cdr
-from pifdi_estimators.ros.conversions import FRAME_BODY, FRAME_WORLD, stamp_ns, to_ns, to_stamp
+from pifdi_estimators.ros.conversions import FRAME_BODY, FRAME_WORLD, stamp_ns, to_ns
 from pifdi_estimators.ros.diagnostics import (OK, WARN, OutputsReporter, ThrottledLog, diagnostic_status,
                                              wait_for_writers)
 from pifdi_estimators.ros.parameters import declare_model_parameters, declare_schema_parameters
@@ -372,7 +372,7 @@ class SimulatorNode(Node):
         if late is None:
             return EXIT_ERROR
         # let the last statuses come back
-        want = stamp_ns(to_stamp((self.n_steps - 1) * self.sim.dt_imu_s))
+        want = to_ns((self.n_steps - 1) * self.sim.dt_imu_s)
         deadline = time.monotonic() + 2.0
         while self.status_ns < want and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
@@ -399,7 +399,7 @@ class SimulatorNode(Node):
                     pub.publish(data)
             else:
                 self.publish_sample(s)
-            want = stamp_ns(to_stamp(s.t_s))
+            want = to_ns(s.t_s)
             self.latest_ns = want
             # the plant does not depend on the estimators: step it while they work
             if k + 1 < self.n_steps:
