@@ -107,7 +107,11 @@ def test_sigkill_loses_at_most_the_last_second(killed):
           f"(lost {lost_s:.3f} s simulated), {sum(n.values())} messages on {len(n)} topics")
     assert rc == -signal.SIGKILL
     assert not (bag / "metadata.yaml").exists()              # killed: no summary, no metadata.yaml
-    assert n["/imu"] >= RATE_HZ and 0.0 <= lost_s <= 1.0
+    # the listener is a reference that can only undercount: a reader process that lags behind
+    # the recorder loses what was still in flight to it when the SIGKILL took its writers down
+    # (seen once: the bag 30 samples ahead of it with 8 samples in flight, three graphs side by
+    # side), so the bag may hold up to a quarter second more than it heard
+    assert n["/imu"] >= RATE_HZ and -0.25 <= lost_s <= 1.0
     stamps = [r[2] for r in read_bag(bag, ["/imu"])]
     assert stamps == [round(k * 1e9 / RATE_HZ) for k in range(len(stamps))]     # nothing missing before
     info = bag_run_info(bag)
