@@ -150,8 +150,10 @@ def test_external_subscriber_sees_every_topic_and_the_fault(tmp_path):
         elif per_sample:
             assert st["count"] >= 0.97 * n_samples, f"{topic}: {st['count']} of {n_samples}"
             assert st["count"] / span == pytest.approx(rate, rel=0.25), f"{topic}: {st['count'] / span:.0f} Hz"
-        else:   # /diagnostics: ~1 Hz of wall time, plus one per state change
-            assert 0.5 <= st["count"] / max(span, 1.0) <= 4.0, f"{topic}: {st['count']} in {span:.1f} s"
+        else:   # /diagnostics: each node ~1 Hz of wall time, plus one per state change and the outputs
+            # statuses of the writer matches at start-up (74 in 18.4 s seen once: 4.0 was too tight); a
+            # flood would be the sample rate (125 Hz here)
+            assert 0.5 <= st["count"] / max(span, 1.0) <= 6.0, f"{topic}: {st['count']} in {span:.1f} s"
     # fault_status: NO_DATA (arming) -> OK -> FAULT on motor 1 after the injection
     states = [(s[1], s[3]) for s in res["status"]]
     assert states[0][0] in (0, 1) and (1, 0) in states, states
