@@ -90,6 +90,10 @@ FULL_TESTS = {
         "test_the_wind_moment_uncertainty_keeps_a_sharp_gust_on_an_unlearnt_law_from_declaring":
             "simulated flights through two detector pipelines (~7 s)",
     },
+    "test_direction_test": {
+        "test_the_steady_air_cusum_declares_a_six_percent_loss_the_first_one_misses":
+            "a 6 s simulated flight through two detector pipelines (~7 s)",
+    },
     "test_lag_calibration": {
         "test_slow_rotors_in_a_simulated_flight_are_learnt_instead_of_declared":
             "a 6.5 s simulated flight through two detector pipelines (~8 s)",

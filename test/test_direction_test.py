@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from detector_helpers import DT, make_cfg as _cfg
-from pifdi_estimators.isolator.direction_test import DirectionTest, NoDirectionTest, make_direction_test
+from pifdi_estimators.isolator.direction_test import (DirectionTest, NoDirectionTest, SteadyAirDirectionTest,
+                                                      make_direction_test)
 from pifdi_estimators.params import ParameterError, config_dir
 from pifdi_estimators.pipeline import IsolatorStage
 
@@ -106,3 +107,84 @@ def test_in_the_stage_it_declares_a_loss_the_whitened_test_misses_and_names_the_
     t_d, m_d = _stage_run(af, with_dir, loss_n, 1)
     assert t_w is None, f"the whitened test alone declared the small loss at {t_w}"
     assert t_d is not None and 3.0 <= t_d < 4.0 and m_d == 1
+
+
+class _Share:
+    """The whitened test's noise_share, as the steady-air CUSUM reads it."""
+
+    def __init__(self, share):
+        self.noise_share = np.array([share])
+
+
+def test_steady_air_cusum_adds_up_a_small_step_in_steady_air_not_in_a_gust(af):
+    cfg = _cfg([JOINT], **{"direction_test.drift": 3.5, "direction_test.limit_s": 0.1,
+                           "direction_test.steady_drift": 1.5, "direction_test.steady_limit_s": 0.05,
+                           "direction_test.steady_noise_share": 0.8,
+                           "direction_test.steady_freeze_fraction": 0.1})
+    sigma = np.array([[0.01, 0.01, 0.04]])
+    i = 4
+    a = -af.mixer[:, i] / sigma[0]
+    step = 2.5 * (-af.mixer[:, i]) / np.linalg.norm(a)        # z_i = 2.5: under the first drift (3.5)
+    steady, gust = _Share(1.0), _Share(0.5)
+    tests = {name: SteadyAirDirectionTest(cfg.direction_test, af.mixer, 1, share)
+             for name, share in (("steady", steady), ("gust", gust))}
+    plain = DirectionTest(cfg.direction_test, af.mixer, 1)
+    fired_at = {}
+    for k in range(500):
+        r = step[None, :] if k >= 100 else np.zeros((1, 3))
+        for name, test in tests.items():
+            fired, motor = test.step(DT, r, sigma, True)
+            if fired[0] and name not in fired_at:
+                fired_at[name] = (k, motor[0])
+        assert not plain.step(DT, r, sigma, True)[0][0]       # the first CUSUM alone never fires
+    k, motor = fired_at["steady"]
+    assert motor == i
+    assert (k - 100) * DT == pytest.approx(0.05 / (2.5 - 1.5), abs=2 * DT)   # h2 / (z - nu2)
+    assert "gust" not in fired_at                             # the model terms were half the variance
+    assert tests["gust"].g2.max() == 0.0 and tests["gust"].frozen(np.array([False]))[0] == (
+        tests["gust"].g.max() > 0.01)
+    assert tests["steady"].frozen(np.array([False]))[0]     # suspected once g2 > 10 % of h2
+
+
+def test_steady_air_cusum_needs_the_model_aware_whitened_test(af):
+    cfg = _cfg([JOINT], **{"direction_test.drift": 3.5, "direction_test.steady_drift": 1.5})
+    with pytest.raises(ValueError, match="steady_drift.*wind_moment_uncertainty"):
+        IsolatorStage(af, cfg, 1)
+    aware = config_dir() / "presets" / "realistic_lag.yaml"
+    stage = IsolatorStage(af, _cfg([aware], **{"direction_test.steady_drift": 1.5}), 1)
+    assert isinstance(stage.direction, SteadyAirDirectionTest) and stage.direction.whitened is stage.whitened
+    assert isinstance(IsolatorStage(af, _cfg([aware]), 1).direction, DirectionTest)
+    assert not isinstance(IsolatorStage(af, _cfg([aware]), 1).direction, SteadyAirDirectionTest)
+
+
+def test_the_steady_air_cusum_declares_a_six_percent_loss_the_first_one_misses():
+    """case2_realistic, tuning seed 5, faulty trial 83: a 6.1 % loss of motor 5 at 4.75 s in a
+    4.1 m/s wind (a 0.9 m/s gust). The residual steps by 3-4 noise standard deviations along
+    motor 5's signature: realistic_lag's CUSUM (drift 3.5) barely adds it up before the learners
+    take it in, and nothing is declared by 6 s; realistic_steady's second CUSUM (drift 2.5, in
+    steady air) declares motor 5 (measured: 78 ms after the loss). Neither declares before it."""
+    from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
+    from pifdi_sim.plant.simulation import Simulation, merged_params
+
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.pipeline import FdiConfig, FdiPipeline
+    sc = McScenario.load("case2_realistic")
+    params = {name: merged_params([str(config_dir() / "presets" / f"{name}.yaml")], {})
+              for name in ("realistic_lag", "realistic_steady")}
+    af = build_airframe(params["realistic_lag"])
+    trial = make_trials(sc, 5, 84, True, af.n_motors, hover_thrust_n=af.hover_thrust_n)[83]
+    fault_t = trial.fault["t_start_s"]
+    assert trial.fault["motor"] == 5 and 0.05 < trial.fault["fraction"] < 0.07 and 4.7 < fault_t < 4.8
+    sim = Simulation(params["realistic_lag"], [trial])
+    runs = {name: FdiPipeline(sim.af_nominal, FdiConfig.from_params(p), 1, sc.threshold_n_m)
+            for name, p in params.items()}
+    assert isinstance(runs["realistic_steady"].isolator.direction, SteadyAirDirectionTest)
+    assert not isinstance(runs["realistic_lag"].isolator.direction, SteadyAirDirectionTest)
+    for _ in range(int(round(6.0 / sim.dt_imu_s)) + 1):
+        s = sim.step(truth=False)
+        for fdi in runs.values():
+            fdi.step(s.fdi)
+    det = {name: fdi.isolator.detector.detection_time_s[0] for name, fdi in runs.items()}
+    assert not np.isfinite(det["realistic_lag"])
+    assert fault_t < det["realistic_steady"] < fault_t + 0.2
+    assert runs["realistic_steady"].isolator.latched_motor[0] == 4          # motor 5

@@ -22,6 +22,21 @@ Suspicion: while ``max_i g_i > direction_test.freeze_fraction h`` the learners (
 C_moment / trim RLS, the whitened and noise-scaled rms) are frozen as they are after a
 detection, so a small persistent loss is not learnt away as trim while the evidence builds.
 
+**In steady air** (``direction_test.steady_drift`` > 0, :class:`SteadyAirDirectionTest`): a
+second CUSUM on the same z_i, with its own drift and limit (``steady_drift``, ``steady_limit_s``,
+smaller than the first's), that runs only where the whitened test's model terms are a small
+part of its variance (the wind-moment law's uncertainty at the regressor's departure from its
+mean, :class:`~.whitened.ModelAwareWhitenedTest`)::
+
+    share = min_a  max(v_a, floor_a^2) / sigma_a^2            1 in steady air, < 1 in a gust
+    g2_i <- max(0, g2_i + (z_i - nu2) dt)   while enabled and share >= steady_noise_share; else 0
+    fire  when max_i g2_i > h2 as well
+
+A 5-10 % loss steps z along its motor's signature by about 3-4 (the 50 ms mean, against a noise
+sd of 0.4 there), and the learners take it in within a few hundred milliseconds unless
+something suspects it first; a gust's unmodelled moment, which the low drift would add up as
+well, comes with a regressor away from its mean. The suspicion freeze counts either CUSUM.
+
 Off (``drift`` 0, the default) it is absent (:class:`NoDirectionTest`: never fires, suspects
 nothing).
 """
@@ -64,6 +79,36 @@ class DirectionTest:
         return np.asarray(detected, dtype=bool) | (self.g.max(axis=1) > self.freeze_fraction * self.h_s)
 
 
+class SteadyAirDirectionTest(DirectionTest):
+    """The direction test with its steady-air CUSUM (module docstring). ``whitened`` is the
+    whitened test whose ``noise_share`` (B,) gates it. State: ``g2`` (B, N) [s]."""
+
+    def __init__(self, direction_test, mixer, batch_size: int, whitened):
+        super().__init__(direction_test, mixer, batch_size)
+        self.nu2 = float(direction_test.steady_drift)
+        self.h2_s = float(direction_test.steady_limit_s)
+        self.share_min = float(direction_test.steady_noise_share)
+        self.freeze2 = float(direction_test.steady_freeze_fraction)
+        self.whitened = whitened
+        self.g2 = np.zeros_like(self.g)
+        self._rows = np.arange(self.B)
+
+    def step(self, dt_s: float, r_n_m, sigma_n_m, enabled) -> tuple[np.ndarray, np.ndarray]:
+        z = self.z(r_n_m, sigma_n_m)
+        en = np.broadcast_to(np.asarray(enabled, dtype=bool), (self.B,))
+        self.g = np.where(en[:, None], np.maximum(0.0, self.g + (z - self.nu) * dt_s), 0.0)
+        steady = en & (self.whitened.noise_share >= self.share_min)
+        self.g2 = np.where(steady[:, None], np.maximum(0.0, self.g2 + (z - self.nu2) * dt_s), 0.0)
+        motor, motor2 = np.argmax(self.g, axis=1), np.argmax(self.g2, axis=1)
+        fired = self.g[self._rows, motor] > self.h_s
+        fired2 = self.g2[self._rows, motor2] > self.h2_s
+        return fired | fired2, np.where(fired, motor, motor2)
+
+    def frozen(self, detected) -> np.ndarray:
+        return (super().frozen(detected)
+                | (self.g2.max(axis=1) > self.freeze2 * self.h2_s))
+
+
 class NoDirectionTest:
     """``direction_test.drift`` 0: fires never, suspects nothing."""
 
@@ -78,8 +123,15 @@ class NoDirectionTest:
         return detected
 
 
-def make_direction_test(direction_test, mixer, batch_size: int) -> DirectionTest | NoDirectionTest:
-    """The direction test of the ``direction_test`` section (a null object when off)."""
+def make_direction_test(direction_test, mixer, batch_size: int, whitened=None) -> DirectionTest | NoDirectionTest:
+    """The direction test of the ``direction_test`` section (a null object when off); with
+    ``steady_drift`` > 0 its steady-air CUSUM, gated by ``whitened`` (the stage's whitened test,
+    which must be model-aware: it raises ValueError otherwise)."""
     if direction_test.drift <= 0:
         return NoDirectionTest(batch_size)
-    return DirectionTest(direction_test, mixer, batch_size)
+    if direction_test.steady_drift <= 0:
+        return DirectionTest(direction_test, mixer, batch_size)
+    if not hasattr(whitened, "noise_share"):
+        raise ValueError("direction_test.steady_drift needs the model-aware whitened test "
+                         "(whitened_test.wind_moment_uncertainty > 0)")
+    return SteadyAirDirectionTest(direction_test, mixer, batch_size, whitened)

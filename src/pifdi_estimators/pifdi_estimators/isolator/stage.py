@@ -109,7 +109,7 @@ class IsolatorStage:
         self.whitened = make_whitened_test(cfg.whitened_test, cfg.detector.axis_weights, B, self.moment,
                                            self.lag, af.mixer,
                                            self.lag_calibration if cfg.lag_calibration.widen else None)
-        self.direction = make_direction_test(cfg.direction_test, af.mixer, B)
+        self.direction = make_direction_test(cfg.direction_test, af.mixer, B, self.whitened)
         self.airborne_gate = make_airborne_gate(cfg.airborne, af.mass_kg * af.gravity_m_s2, B)
         self.smoother = make_smoother(cfg.isolation)
         self.statistic_filter = make_statistic_filter(cfg.statistic_filter)

@@ -132,6 +132,7 @@ class ModelAwareWhitenedTest(WhitenedTest):
     def __init__(self, whitened_test, axis_weights, batch_size: int, moment, lag=None, mixer=None,
                  lag_calibration=None):
         super().__init__(whitened_test, axis_weights, batch_size)
+        self.noise_share = np.ones(self.B)      # min_a of the noise's part of sigma_a^2 [-] (last statistic)
         self.moment = moment
         self.u = float(whitened_test.wind_moment_uncertainty)
         self.phi_bar = None
@@ -169,11 +170,12 @@ class ModelAwareWhitenedTest(WhitenedTest):
     def statistic(self, d_fault_n_m, threshold_n_m) -> np.ndarray:
         thr = np.asarray(threshold_n_m, dtype=float)
         floor = (thr / self.k)[:, None] * self._inv_w
-        var = np.maximum(self.v, floor * floor)
+        var_noise = var = np.maximum(self.v, floor * floor)
         self._noise_only(d_fault_n_m, var, thr)
         for term in self._terms:
             s = term()
             var = var + s * s
+        self.noise_share = np.min(var_noise / var, axis=1)
         self.sigma = sigma = np.sqrt(var)
         z = np.sqrt(np.sum((d_fault_n_m / sigma) ** 2, axis=1))
         return z * thr / self.k
