@@ -38,6 +38,7 @@ PRESET_RUNS = [
     ("realistic_direction", "case2_realistic", "realistic_direction.yaml"),
     ("realistic_aware", "case2_realistic", "realistic_aware.yaml"),
     ("realistic_lag", "case2_realistic", "realistic_lag.yaml"),
+    ("realistic_steady", "case2_realistic", "realistic_steady.yaml"),
 ]
 
 

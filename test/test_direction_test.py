@@ -161,8 +161,8 @@ def test_the_steady_air_cusum_declares_a_six_percent_loss_the_first_one_misses()
     """case2_realistic, tuning seed 5, faulty trial 83: a 6.1 % loss of motor 5 at 4.75 s in a
     4.1 m/s wind (a 0.9 m/s gust). The residual steps by 3-4 noise standard deviations along
     motor 5's signature: realistic_lag's CUSUM (drift 3.5) barely adds it up before the learners
-    take it in, and nothing is declared by 6 s; realistic_steady's second CUSUM (drift 2.5, in
-    steady air) declares motor 5 (measured: 78 ms after the loss). Neither declares before it."""
+    take it in, and nothing is declared by 6 s; realistic_steady's second CUSUM (drift 2.75, in
+    steady air) declares motor 5 (measured: 114 ms after the loss). Neither declares before it."""
     from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
     from pifdi_sim.plant.simulation import Simulation, merged_params
 

@@ -46,8 +46,8 @@
       drift: 3.5                    # CUSUM drift, in noise standard deviations along the signature [-]
       limit_s: 0.1                  # declare when a motor's CUSUM exceeds 0.1 standard-deviation seconds [s]
       freeze_fraction: 0.1          # the learners freeze while a CUSUM is above 10 % of the limit [-]
-      steady_drift: 2.5             # a second CUSUM with this drift, in steady air only [-]
-      steady_limit_s: 0.07          # ... declares above 0.07 standard-deviation seconds [s]
+      steady_drift: 2.75            # a second CUSUM with this drift, in steady air only [-]
+      steady_limit_s: 0.1           # ... declares above 0.1 standard-deviation seconds [s]
       steady_noise_share: 0.95      # steady air: the noise is at least 95 % of the whitened variance on every axis [-]
       steady_freeze_fraction: 0.5   # ... and freezes the learners above half its limit (lower: a gust's slow drift adds up) [-]
     lag_calibration:
