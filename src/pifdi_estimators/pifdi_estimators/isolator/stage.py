@@ -13,6 +13,7 @@ One sample, body FRD, batch B, the components of this subpackage composed::
     thr     <- max(thr, mu + k sd (stat))              normalised_threshold (online mean, std; optional)
     stat    <- (thr / k) ||d_fault / sigma_axis||      whitened_test (per-axis online rms; optional)
     g_i      = CUSUM of r_det along -m_i / sigma       direction_test (declares too; freezes the learners)
+    g2_i     = the same, lower drift, in steady air     direction_test.steady_drift (optional)
     enabled  = armed and airborne and not blocked      airborne       (min_thrust_fraction > 0, optional),
                                                        saturation     (inhibit_on_saturation, optional)
     declared = debounce or CUSUM on stat / thr         detector       (detection.py)
