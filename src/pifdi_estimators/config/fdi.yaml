@@ -315,15 +315,15 @@
       steady_drift: 0.0
       # steady-air CUSUM: declare when a motor's CUSUM exceeds this many standard-deviation
       # seconds [s] range (0, inf)
-      steady_limit_s: 0.05
+      steady_limit_s: 0.1
       # steady-air CUSUM: runs while the noise is at least this share of the whitened test's
       # variance on every axis (the rest: the wind-moment law's uncertainty in a gust) range [0,
       # 1]
-      steady_noise_share: 0.8
+      steady_noise_share: 0.95
       # steady-air CUSUM: the learners freeze while a motor's steady-air CUSUM is above this
       # fraction of its limit (1: only once it fires; below, the online trim stops taking in a
       # slow drift, which the low drift then adds up) range [0, 1]
-      steady_freeze_fraction: 1.0
+      steady_freeze_fraction: 0.5
     lag_calibration:
       # online rotor-lag calibration (isolator/lag_calibration.py): learn each motor's lag error
       # (rotor slower or faster than airframe.rotor_tau_s, command latency) from fault-free flight

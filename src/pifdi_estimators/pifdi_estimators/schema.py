@@ -482,12 +482,12 @@ DIRECTION_TEST = [
     _f("direction_test.steady_drift", 0.0, "-", "direction test: a second CUSUM on the same whitened residual "
        "with this lower drift, only in steady air (below); 0: off; needs whitened_test.wind_moment_uncertainty "
        "> 0", min=0.0),
-    _f("direction_test.steady_limit_s", 0.05, "s", "steady-air CUSUM: declare when a motor's CUSUM exceeds this "
+    _f("direction_test.steady_limit_s", 0.1, "s", "steady-air CUSUM: declare when a motor's CUSUM exceeds this "
        "many standard-deviation seconds", min=0.0, min_open=True),
-    _f("direction_test.steady_noise_share", 0.8, "-", "steady-air CUSUM: runs while the noise is at least this "
+    _f("direction_test.steady_noise_share", 0.95, "-", "steady-air CUSUM: runs while the noise is at least this "
        "share of the whitened test's variance on every axis (the rest: the wind-moment law's uncertainty in a "
        "gust)", min=0.0, max=1.0),
-    _f("direction_test.steady_freeze_fraction", 1.0, "-", "steady-air CUSUM: the learners freeze while a motor's "
+    _f("direction_test.steady_freeze_fraction", 0.5, "-", "steady-air CUSUM: the learners freeze while a motor's "
        "steady-air CUSUM is above this fraction of its limit (1: only once it fires; below, the online trim "
        "stops taking in a slow drift, which the low drift then adds up)", min=0.0, max=1.0),
 ]
