@@ -35,7 +35,10 @@ mean, :class:`~.whitened.ModelAwareWhitenedTest`)::
 A 5-10 % loss steps z along its motor's signature by about 3-4 (the 50 ms mean, against a noise
 sd of 0.4 there), and the learners take it in within a few hundred milliseconds unless
 something suspects it first; a gust's unmodelled moment, which the low drift would add up as
-well, comes with a regressor away from its mean. The suspicion freeze counts either CUSUM.
+well, mostly comes with a regressor away from its mean. The learners also freeze while
+``max_i g2_i > steady_freeze_fraction h2``: not sooner, since a frozen online trim stops taking
+in a gust's slow rise where the share stays near 1, and the low drift then adds that up
+(docs/realistic.md, "A second CUSUM in steady air").
 
 Off (``drift`` 0, the default) it is absent (:class:`NoDirectionTest`: never fires, suspects
 nothing).
