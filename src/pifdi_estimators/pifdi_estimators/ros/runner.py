@@ -14,7 +14,7 @@ from .diagnostics import (OnMatch, ThrottledLog, diagnostic_status, outputs_mess
                           publishers_status)
 from .live import LiveParameters
 from .parameters import start_recording_declarations, stop_recording_declarations
-from .qos import data_qos, input_qos, qos_param
+from .qos import WRITER_DEPTH, data_qos, input_qos, qos_param
 from .sync import InputFrontEnd
 
 EXIT_OK = 0
@@ -46,7 +46,7 @@ class EstimatorNodeBase:
         # a writer's match is reported at once (not at the next diagnostics period): a harness
         # waiting for the graph's writers to match starts sooner
         events = OnMatch(self, self._until_shutdown(self._publish_outputs)).events
-        self.pubs = {name: self.create_publisher(typ, topic, data_qos(), event_callbacks=events)
+        self.pubs = {name: self.create_publisher(typ, topic, data_qos(WRITER_DEPTH), event_callbacks=events)
                      for name, (topic, typ) in est.outputs.items()}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10, event_callbacks=events)
         est.emit = lambda name, msg: self.pubs[name].publish(msg)

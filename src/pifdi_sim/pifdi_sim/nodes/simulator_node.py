@@ -51,7 +51,7 @@ from pifdi_estimators.ros.conversions import FRAME_BODY, FRAME_WORLD, stamp_ns, 
 from pifdi_estimators.ros.diagnostics import (OK, WARN, OutputsReporter, ThrottledLog, diagnostic_status,
                                              wait_for_writers)
 from pifdi_estimators.ros.parameters import declare_model_parameters, declare_schema_parameters
-from pifdi_estimators.ros.qos import data_qos
+from pifdi_estimators.ros.qos import WRITER_DEPTH, data_qos
 from pifdi_estimators.ros.runner import EXIT_ERROR, EXIT_OK, run_node
 
 from ..experiments.scenario import load_scenario
@@ -132,7 +132,7 @@ class SimulatorNode(Node):
         from pifdi_msgs.msg import FaultTruth, MotorCommands
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Imu
-        qos = data_qos()
+        qos = data_qos(WRITER_DEPTH)
         events = OutputsReporter.on_match_events(self)
 
         def P(typ, topic, q):
