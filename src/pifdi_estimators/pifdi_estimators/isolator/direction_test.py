@@ -70,9 +70,12 @@ class DirectionTest:
 
     def step(self, dt_s: float, r_n_m, sigma_n_m, enabled) -> tuple[np.ndarray, np.ndarray]:
         """One update; (fired (B,) bool, motor (B,) 0-based: the largest g)."""
-        z = self.z(r_n_m, sigma_n_m)
-        g = np.maximum(0.0, self.g + (z - self.nu) * dt_s)
         en = np.broadcast_to(np.asarray(enabled, dtype=bool), (self.B,))
+        return self._cusum(dt_s, self.z(r_n_m, sigma_n_m), en)
+
+    def _cusum(self, dt_s: float, z, en) -> tuple[np.ndarray, np.ndarray]:
+        """g's update on z (B, N) where ``en`` (B,); (fired, motor) as :meth:`step`."""
+        g = np.maximum(0.0, self.g + (z - self.nu) * dt_s)
         self.g = np.where(en[:, None], g, 0.0)
         motor = np.argmax(self.g, axis=1)
         return self.g[np.arange(self.B), motor] > self.h_s, motor
@@ -94,17 +97,15 @@ class SteadyAirDirectionTest(DirectionTest):
         self.freeze2 = float(direction_test.steady_freeze_fraction)
         self.whitened = whitened
         self.g2 = np.zeros_like(self.g)
-        self._rows = np.arange(self.B)
 
     def step(self, dt_s: float, r_n_m, sigma_n_m, enabled) -> tuple[np.ndarray, np.ndarray]:
         z = self.z(r_n_m, sigma_n_m)
         en = np.broadcast_to(np.asarray(enabled, dtype=bool), (self.B,))
-        self.g = np.where(en[:, None], np.maximum(0.0, self.g + (z - self.nu) * dt_s), 0.0)
+        fired, motor = self._cusum(dt_s, z, en)
         steady = en & (self.whitened.noise_share >= self.share_min)
         self.g2 = np.where(steady[:, None], np.maximum(0.0, self.g2 + (z - self.nu2) * dt_s), 0.0)
-        motor, motor2 = np.argmax(self.g, axis=1), np.argmax(self.g2, axis=1)
-        fired = self.g[self._rows, motor] > self.h_s
-        fired2 = self.g2[self._rows, motor2] > self.h2_s
+        motor2 = np.argmax(self.g2, axis=1)
+        fired2 = self.g2[np.arange(self.B), motor2] > self.h2_s
         return fired | fired2, np.where(fired, motor, motor2)
 
     def frozen(self, detected) -> np.ndarray:

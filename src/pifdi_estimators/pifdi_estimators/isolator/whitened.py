@@ -132,7 +132,7 @@ class ModelAwareWhitenedTest(WhitenedTest):
     def __init__(self, whitened_test, axis_weights, batch_size: int, moment, lag=None, mixer=None,
                  lag_calibration=None):
         super().__init__(whitened_test, axis_weights, batch_size)
-        self.noise_share = np.ones(self.B)      # min_a of the noise's part of sigma_a^2 [-] (last statistic)
+        self._var_noise = self._var = np.ones((self.B, 3))    # the last statistic's variances [N² m²]
         self.moment = moment
         self.u = float(whitened_test.wind_moment_uncertainty)
         self.phi_bar = None
@@ -175,10 +175,16 @@ class ModelAwareWhitenedTest(WhitenedTest):
         for term in self._terms:
             s = term()
             var = var + s * s
-        self.noise_share = np.min(var_noise / var, axis=1)
+        self._var_noise, self._var = var_noise, var
         self.sigma = sigma = np.sqrt(var)
         z = np.sqrt(np.sum((d_fault_n_m / sigma) ** 2, axis=1))
         return z * thr / self.k
+
+    @property
+    def noise_share(self) -> np.ndarray:
+        """(B,) [-]: min over the axes of the noise's part of sigma_a^2 at the last statistic (1
+        before it); computed on demand, for the steady-air direction test."""
+        return np.min(self._var_noise / self._var, axis=1)
 
     def _noise_only(self, d_fault_n_m, var_noise, thr) -> None:
         """(:class:`NoiseGatedWhitenedTest` keeps the statistic over the noise alone.)"""

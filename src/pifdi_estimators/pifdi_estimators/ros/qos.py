@@ -8,6 +8,7 @@ from __future__ import annotations
 #: running side by side.
 WRITER_DEPTH = 1000
 
+
 def data_qos(depth: int = 100):
     """QoS of every pifdi data topic: reliable, volatile, keep-last ``depth``."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
