@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Benchmark: wall time of the 300-trial Monte Carlo (median of N, default 3), trials/s.
 
-Measures the batched engine (chunks of 150 trials on the batch axis, spread over the
-machine's cores) on the 300 faulty trials of config/scenarios/case2.yaml, and, as the
+Measures the batched engine (equal chunks of at most ``CHUNK_SIZE`` trials on the batch axis,
+spread over the machine's cores) on the 300 faulty trials of config/scenarios/case2.yaml, and, as the
 baseline run in the same process, the plain per-trial path (B = 1, filterpy EKF, one
 trial after another) on a few trials, extrapolated to 300. No assertion.
 
@@ -10,10 +10,13 @@ With ``--presets`` (or ``--presets-only``) it also times, in the same run, the 3
 Monte Carlo (300 faulty and 300 fault-free trials of 10 s, ``run_case2``, the engine of
 ``pifdi-montecarlo``) per preset: the paper-faithful default and the robust preset in
 today's world (``case2``) and in ``case2_realistic``, and the realistic presets there
-(issue 16's benchmark; vehicle-seconds simulated per wall second beside each).
+(issue 16's benchmark; vehicle-seconds simulated per wall second beside each). Each run
+there is timed twice, alternately: with the default chunking and with chunks of
+``--baseline-chunk`` trials (150, the fixed chunk before 2026-12-25), the ratio beside;
+``--baseline-chunk 0`` leaves the baseline out.
 
     .venv/bin/python bench/bench_montecarlo.py [--repeats 3] [--baseline-trials 2] [--presets]
-    .venv/bin/python bench/bench_montecarlo.py --presets-only [--repeats 3]
+    .venv/bin/python bench/bench_montecarlo.py --presets-only [--repeats 3] [--baseline-chunk 150]
 """
 from __future__ import annotations
 
@@ -23,7 +26,7 @@ import statistics
 import time
 
 from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
-from pifdi_sim.experiments.montecarlo.runner import run_case2, run_trials
+from pifdi_sim.experiments.montecarlo.runner import CHUNK_SIZE, balanced_chunk_size, run_case2, run_trials
 from pifdi_sim.experiments.scenario import Scenario
 from pifdi_sim.config_paths import find_params_file
 from pifdi_sim.plant.simulation import merged_params, run_in_process
@@ -42,29 +45,45 @@ PRESET_RUNS = [
 ]
 
 
-def bench_presets(repeats: int, workers, n: int = 300) -> None:
-    """Median wall time of the n + n Monte Carlo per (preset, scenario) of PRESET_RUNS."""
+def bench_presets(repeats: int, workers, n: int = 300, baseline_chunk: int = 150) -> None:
+    """Median wall time of the n + n Monte Carlo per (preset, scenario) of PRESET_RUNS, with
+    the default chunks and (``baseline_chunk`` > 0) chunks of ``baseline_chunk``, alternately."""
+    w = workers or os.cpu_count() or 1
+    modes = [("default", CHUNK_SIZE)] + ([("baseline", baseline_chunk)] if baseline_chunk > 0 else [])
     rows = []
     for label, scenario, preset in PRESET_RUNS:
         params = merged_params([] if preset is None else [str(find_params_file(preset))])
         sc = McScenario.load(scenario)
-        walls = []
+        walls = {m: [] for m, _ in modes}
         for i in range(repeats):
-            t0 = time.perf_counter()
-            run_case2(params, sc, n_faulty=n, n_free=n, seed=sc.seed, threshold=sc.threshold_n_m,
-                      workers=workers, chunk_size=150)
-            walls.append(time.perf_counter() - t0)
-            print(f"{label} on {scenario}, run {i + 1}/{repeats}: {walls[-1]:.1f} s", flush=True)
+            for mode, chunk in modes:
+                t0 = time.perf_counter()
+                run_case2(params, sc, n_faulty=n, n_free=n, seed=sc.seed, threshold=sc.threshold_n_m,
+                          workers=workers, chunk_size=chunk)
+                walls[mode].append(time.perf_counter() - t0)
+                print(f"{label} on {scenario}, {mode} chunks, run {i + 1}/{repeats}: {walls[mode][-1]:.1f} s",
+                      flush=True)
         rows.append((label, scenario, walls))
-    base = statistics.median(rows[0][2])
-    print(f"\nMonte Carlo {n} + {n} trials of 10 s per preset, {workers or os.cpu_count()} workers, "
+    base = statistics.median(rows[0][2]["default"])
+    sizes = ", ".join(f"{m} {balanced_chunk_size(2 * n, c)}" for m, c in modes)
+    print(f"\nMonte Carlo {n} + {n} trials of 10 s per preset, {w} workers, chunks of {sizes} trials, "
           f"median of {repeats}:")
-    print("| preset | scenario | wall (runs) | vehicle-s / s | vs paper-faithful on case2 |")
-    print("|---|---|---|---|---|")
+    head = "| preset | scenario | wall (runs) | vehicle-s / s | vs paper-faithful on case2 |"
+    rule = "|---|---|---|---|---|"
+    if len(modes) > 1:
+        head += f" baseline chunks of {baseline_chunk} (runs) | default / baseline |"
+        rule += "---|---|"
+    print(head)
+    print(rule)
     for label, scenario, walls in rows:
-        med = statistics.median(walls)
-        runs = ", ".join(f"{w:.1f}" for w in walls)
-        print(f"| {label} | {scenario} | {med:.1f} s ({runs}) | {2 * n * 10.0 / med:.0f} | {med / base:.2f}x |")
+        med = statistics.median(walls["default"])
+        runs = ", ".join(f"{x:.1f}" for x in walls["default"])
+        line = f"| {label} | {scenario} | {med:.1f} s ({runs}) | {2 * n * 10.0 / med:.0f} | {med / base:.2f}x |"
+        if len(modes) > 1:
+            bmed = statistics.median(walls["baseline"])
+            bruns = ", ".join(f"{x:.1f}" for x in walls["baseline"])
+            line += f" {bmed:.1f} s ({bruns}) | {med / bmed:.2f} |"
+        print(line)
 
 
 def main() -> None:
@@ -75,9 +94,11 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--presets", action="store_true", help="also time the 300 + 300 Monte Carlo per preset")
     ap.add_argument("--presets-only", action="store_true", help="only the per-preset part")
+    ap.add_argument("--baseline-chunk", type=int, default=150,
+                    help="per-preset part: also time chunks of this many trials (0: not)")
     args = ap.parse_args()
     if args.presets_only:
-        bench_presets(args.repeats, args.workers)
+        bench_presets(args.repeats, args.workers, baseline_chunk=args.baseline_chunk)
         return
     params = merged_params()
     sc = McScenario.load("case2")
@@ -96,7 +117,8 @@ def main() -> None:
     med = statistics.median(walls)
     per_trial = statistics.median(base)
     print(f"\nMonte Carlo, {args.trials} trials of {sc.duration_s:.0f} s (RK4 1 kHz, IMU 500 Hz), "
-          f"{args.workers or os.cpu_count()} workers, chunks of 150:")
+          f"{args.workers or os.cpu_count()} workers, chunks of "
+          f"{balanced_chunk_size(args.trials)}:")
     print(f"  batched engine: median {med:.1f} s over {args.repeats} runs = {args.trials / med:.1f} trials/s "
           f"(target: 300 trials in 15 s)")
     print(f"  baseline, per-trial loop (B = 1): {per_trial:.1f} s per trial -> {per_trial * args.trials / 60:.1f} min "
@@ -104,7 +126,7 @@ def main() -> None:
     print(f"  speed-up of the batched engine over the per-trial loop: {per_trial * args.trials / med:.1f}x")
     if args.presets:
         print()
-        bench_presets(args.repeats, args.workers)
+        bench_presets(args.repeats, args.workers, baseline_chunk=args.baseline_chunk)
 
 
 if __name__ == "__main__":

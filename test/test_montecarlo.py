@@ -7,7 +7,7 @@ import pytest
 
 from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
 from pifdi_sim.experiments.montecarlo.metrics import mc_metrics
-from pifdi_sim.experiments.montecarlo.runner import run_batches, run_case2, run_trials
+from pifdi_sim.experiments.montecarlo.runner import balanced_chunk_size, run_batches, run_case2, run_trials
 from pifdi_sim.experiments.scenario import Scenario
 from pifdi_sim.plant.simulation import merged_params, run_in_process
 
@@ -57,6 +57,16 @@ def test_trials_are_drawn_from_their_own_streams(short_mc):
     assert all(0.25 <= t.fault["fraction"] <= 0.40 for t in a)
 
 
+def test_the_trials_are_cut_into_an_even_number_of_equal_chunks_whatever_the_workers():
+    assert balanced_chunk_size(600, 400) == 300           # 2 chunks
+    assert balanced_chunk_size(1300, 400) == 325          # 4 x 325, not 400, 400, 400, 100
+    assert balanced_chunk_size(900, 400) == 225           # 4, not 3: two workers busy to the end
+    assert balanced_chunk_size(1300, 150) == 130          # 10 x 130
+    assert balanced_chunk_size(6, 6) == 3                 # at least two chunks
+    assert balanced_chunk_size(1, 400) == 1
+    assert balanced_chunk_size(0, 400) == 1
+
+
 def test_same_seed_same_results_on_one_core_and_two(small_runs):
     _, one, two = small_runs
     assert one.keys() == two.keys()
@@ -81,7 +91,7 @@ def full_mc(params):
     sc = McScenario.load("case2")
     assert sc.n_trials == 300 and sc.fault_free_trials == 300
     faulty, free = run_case2(params, sc, n_faulty=300, n_free=300, seed=sc.seed, threshold=sc.threshold_n_m,
-                             workers=None, chunk_size=150)
+                             workers=None)
     return sc, faulty, free, mc_metrics(faulty, free, sc, 6, sc.threshold_n_m)
 
 

@@ -169,7 +169,7 @@ def _run_plan(plan: dict, args, meanwhile=None):
     n = sum(len(plan[k][0][1]) for k in keys)
     t0 = time.perf_counter()
     prog = Progress(f"Monte Carlo ({n} trials in {len(keys)} batches)", not args.quiet)
-    res = run_batches([plan[k][0] for k in keys], workers=args.workers, chunk_size=150, progress=prog,
+    res = run_batches([plan[k][0] for k in keys], workers=args.workers, progress=prog,
                       meanwhile=meanwhile)
     prog.done()
     return {k: split_case2(r, plan[k][1]) for k, r in zip(keys, res)}, time.perf_counter() - t0

@@ -176,7 +176,9 @@ def build_parser():
     ap.add_argument("--threshold", type=float, default=None,
                     help="fixed detector threshold [N m] (default: the scenario's threshold_n_m)")
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
-    ap.add_argument("--chunk-size", type=int, default=150, help="trials per batch (default 150)")
+    from .montecarlo.runner import CHUNK_SIZE
+    ap.add_argument("--chunk-size", type=int, default=CHUNK_SIZE,
+                    help=f"most trials one worker steps together (default {CHUNK_SIZE})")
     ap.add_argument("--out", default="out/robustness", help="output directory (default: out/robustness)")
     ap.add_argument("--quick", action="store_true", help="a smoke run: 1 + 1 trials per row, 1 s trials, "
                     "scale 1, the first group and the combined world")

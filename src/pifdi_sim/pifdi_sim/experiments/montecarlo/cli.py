@@ -7,7 +7,7 @@ import numpy as np
 
 from .draw import McScenario
 from .metrics import closed_loop_metrics, mc_metrics
-from .runner import run_case2
+from .runner import CHUNK_SIZE, run_case2
 from .tables import metrics_table, table2, write_csv
 
 
@@ -26,8 +26,9 @@ def build_parser():
     ap.add_argument("--threshold", type=float, default=None,
                     help="detector threshold [N m] (default: the scenario's calibrated threshold_n_m)")
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
-    ap.add_argument("--chunk-size", type=int, default=150,
-                    help="trials per batch (fixed, so results do not depend on --workers)")
+    ap.add_argument("--chunk-size", type=int, default=CHUNK_SIZE,
+                    help=f"most trials one worker steps together (default {CHUNK_SIZE}); the trials are cut into "
+                         "an even number of equal chunks, whatever --workers, so results do not depend on it")
     ap.add_argument("--out", default="out/case2", help="directory for CSV, JSON and figures (default: out/case2)")
     ap.add_argument("--json", metavar="PATH", help="JSON summary path (default: OUT/case2.json)")
     ap.add_argument("--no-figures", action="store_true")

@@ -31,6 +31,11 @@ from .draw import McScenario, make_trials
 
 
 AIRSPEED_BIN_EDGES_M_S = np.arange(0.0, 32.5, 2.5)     # for calibrating an airspeed-scheduled threshold
+#: The largest chunk of trials one worker steps together on the batch axis. Per vehicle a step
+#: costs less the more vehicles share its numpy calls, up to about 300-450 on the 2-core machine
+#: (one process, realistic_steady, 2 s: 86, 136, 147 and 146 vehicle-seconds per second with 150,
+#: 300, 450 and 650); :func:`run_batches` cuts the trials into equal chunks of at most this.
+CHUNK_SIZE = 400
 SUMMARY_FIELDS = ("det_t", "det_motor", "det_kind", "sev_frac", "sev_n", "settled", "res_roll", "res_pitch", "res_yaw",
                   "max_prefault_res", "base_det_t", "base_det_motor", "base_sev_frac", "base_res_roll",
                   "base_res_pitch", "base_res_yaw", "base_max_prefault_res")
@@ -305,27 +310,33 @@ def _worker(args):
 
 
 def run_trials(params: Mapping[str, Any], trials: Sequence[TrialSpec], duration_s: float, threshold_n_m: float,
-               *, workers: int | None = None, chunk_size: int = 150, progress=None) -> dict[str, np.ndarray]:
-    """Run trials in chunks of at most ``chunk_size`` on ``workers`` processes (fewer trials than
-    ``workers`` full chunks: one chunk per worker); concatenate in trial order. A trial's
-    results do not depend on its chunk (test_montecarlo)."""
+               *, workers: int | None = None, chunk_size: int = CHUNK_SIZE, progress=None) -> dict[str, np.ndarray]:
+    """Run trials in equal chunks of at most ``chunk_size`` on ``workers`` processes
+    (:func:`run_batches`); concatenate in trial order. A trial's results do not depend on the
+    number of workers (test_montecarlo)."""
     return run_batches([(params, trials, duration_s, threshold_n_m)], workers=workers, chunk_size=chunk_size,
                        progress=progress)[0]
 
 
 def run_batches(batches: Sequence[tuple[Mapping[str, Any], Sequence[TrialSpec], float, float]], *,
-                workers: int | None = None, chunk_size: int = 150, progress=None,
+                workers: int | None = None, chunk_size: int = CHUNK_SIZE, progress=None,
                 meanwhile=None) -> list[dict[str, np.ndarray]]:
     """Several batches ``(params, trials, duration_s, threshold_n_m)`` with their chunks on one
     pool of ``workers`` processes: small batches run side by side instead of one after the
     other, and batches with the same parameters, duration and threshold share their chunks
     (a chunk of a few trials costs about as much as one of a single trial: the time steps,
-    not the trials, take the time). Chunks of at most ``chunk_size``, smaller when all the
-    trials are fewer than ``workers`` full chunks (one chunk per worker); each batch's
-    results in trial order, as :func:`run_trials` gives them for it alone. ``meanwhile``: a
-    function called in this process while the workers run (before the chunks with one worker)."""
+    not the trials, take the time). The trials are cut into equal chunks of at most
+    ``chunk_size``, an even number of them (:func:`balanced_chunk_size`: 600 trials in 2 of
+    300, 1300 in 4 of 325), which depends on the trials alone: a trial's results do not
+    depend on the number of workers. (The chunk size itself changes some batched products in
+    their last bits; in the closed loop of a vehicle at its limits these grow: 1300 trials of
+    case2_realistic in chunks of 150 and of 325 gave the same detections, motors and
+    severities, and differed by up to 1e-5 in the baseline's fault-free figures of 4 trials.)
+    Each batch's results in trial order, as :func:`run_trials` gives them for it alone.
+    ``meanwhile``: a function called in this process while the workers run (before the chunks
+    with one worker)."""
     workers = max(1, workers or os.cpu_count() or 1)
-    size = max(1, min(chunk_size, math.ceil(sum(len(b[1]) for b in batches) / workers)))
+    size = balanced_chunk_size(sum(len(b[1]) for b in batches), chunk_size)
     groups: list[list[int]] = []          # the batches that share their chunks
     for i, b in enumerate(batches):
         for g in groups:
@@ -354,6 +365,18 @@ def run_batches(batches: Sequence[tuple[Mapping[str, Any], Sequence[TrialSpec], 
             out[i] = {k: v[start:start + n] for k, v in res.items()}
             start += n
     return out
+
+
+def balanced_chunk_size(n_trials: int, chunk_size: int = CHUNK_SIZE) -> int:
+    """The chunk size of :func:`run_batches` for ``n_trials``: the fewest chunks of at most
+    ``chunk_size``, made an even number (at least two: both cores of a 2-core machine busy to
+    the end) and cut equally. It depends on the trials alone, not on the number of workers,
+    so a run gives the same numbers on any machine."""
+    if n_trials <= 1:
+        return 1
+    k = math.ceil(n_trials / max(1, chunk_size))
+    k = min(n_trials, k + k % 2)
+    return math.ceil(n_trials / k)
 
 
 def _same_run(a, b) -> bool:
@@ -414,7 +437,8 @@ def split_case2(res: dict[str, np.ndarray], n_faulty: int) -> tuple[dict, dict]:
     return faulty, free
 
 
-def run_case2(params, sc: McScenario, *, n_faulty, n_free, seed, threshold, workers, chunk_size, progress=None):
+def run_case2(params, sc: McScenario, *, n_faulty, n_free, seed, threshold, workers=None, chunk_size=CHUNK_SIZE,
+              progress=None):
     allt = case2_trials(params, sc, n_faulty=n_faulty, n_free=n_free, seed=seed)
     res = run_trials(params, allt, sc.duration_s, threshold, workers=workers, chunk_size=chunk_size, progress=progress)
     return split_case2(res, n_faulty)
