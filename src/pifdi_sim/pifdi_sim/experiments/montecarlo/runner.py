@@ -2,8 +2,9 @@
 
 Every trial draws its wind, gust and fault from its own random stream
 (``SeedSequence([master_seed, kind, index])``) and its sensor/turbulence noise from
-streams keyed by its own seed, and trials are always grouped into chunks of a fixed size
-whatever the number of worker processes. So the same master seed gives the same numbers
+streams keyed by its own seed, and trials are grouped into chunks whose size depends on
+the number of trials alone, whatever the number of worker processes
+(:func:`balanced_chunk_size`). So the same master seed gives the same numbers
 per trial on one core or on many, and a trial run alone through the single-vehicle path
 gives the same result as inside a batch (to floating-point rounding of batched products).
 
