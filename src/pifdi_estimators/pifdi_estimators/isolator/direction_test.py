@@ -71,14 +71,12 @@ class DirectionTest:
     def step(self, dt_s: float, r_n_m, sigma_n_m, enabled) -> tuple[np.ndarray, np.ndarray]:
         """One update; (fired (B,) bool, motor (B,) 0-based: the largest g)."""
         en = np.broadcast_to(np.asarray(enabled, dtype=bool), (self.B,))
-        return self._cusum(dt_s, self.z(r_n_m, sigma_n_m), en)
+        return self._cusums(dt_s, self.z(r_n_m, sigma_n_m), en)
 
-    def _cusum(self, dt_s: float, z, en) -> tuple[np.ndarray, np.ndarray]:
-        """g's update on z (B, N) where ``en`` (B,); (fired, motor) as :meth:`step`."""
-        g = np.maximum(0.0, self.g + (z - self.nu) * dt_s)
-        self.g = np.where(en[:, None], g, 0.0)
-        motor = np.argmax(self.g, axis=1)
-        return self.g[np.arange(self.B), motor] > self.h_s, motor
+    def _cusums(self, dt_s: float, z, en) -> tuple[np.ndarray, np.ndarray]:
+        """The CUSUMs' update on z (B, N) where ``en`` (B,); (fired, motor) as :meth:`step`."""
+        self.g, fired, motor = _cusum(self.g, z, self.nu, self.h_s, dt_s, en)
+        return fired, motor
 
     def frozen(self, detected) -> np.ndarray:
         """(B,) bool: the learners freeze here: detected, or suspected (module docstring)."""
@@ -98,19 +96,23 @@ class SteadyAirDirectionTest(DirectionTest):
         self.whitened = whitened
         self.g2 = np.zeros_like(self.g)
 
-    def step(self, dt_s: float, r_n_m, sigma_n_m, enabled) -> tuple[np.ndarray, np.ndarray]:
-        z = self.z(r_n_m, sigma_n_m)
-        en = np.broadcast_to(np.asarray(enabled, dtype=bool), (self.B,))
-        fired, motor = self._cusum(dt_s, z, en)
+    def _cusums(self, dt_s: float, z, en) -> tuple[np.ndarray, np.ndarray]:
+        fired, motor = super()._cusums(dt_s, z, en)
         steady = en & (self.whitened.noise_share >= self.share_min)
-        self.g2 = np.where(steady[:, None], np.maximum(0.0, self.g2 + (z - self.nu2) * dt_s), 0.0)
-        motor2 = np.argmax(self.g2, axis=1)
-        fired2 = self.g2[np.arange(self.B), motor2] > self.h2_s
+        self.g2, fired2, motor2 = _cusum(self.g2, z, self.nu2, self.h2_s, dt_s, steady)
         return fired | fired2, np.where(fired, motor, motor2)
 
     def frozen(self, detected) -> np.ndarray:
         return (super().frozen(detected)
                 | (self.g2.max(axis=1) > self.freeze2 * self.h2_s))
+
+
+def _cusum(g, z, nu: float, h_s: float, dt_s: float, en) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One CUSUM update g <- max(0, g + (z - nu) dt), reset to 0 where not ``en`` (B,):
+    (new g (B, N), fired (B,) where max_i g_i > h_s, motor (B,) argmax_i g_i)."""
+    g = np.where(en[:, None], np.maximum(0.0, g + (z - nu) * dt_s), 0.0)
+    motor = np.argmax(g, axis=1)
+    return g, g[np.arange(g.shape[0]), motor] > h_s, motor
 
 
 class NoDirectionTest:
