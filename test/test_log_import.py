@@ -409,3 +409,17 @@ def test_injections_are_recorded_with_their_motor_and_window():
     assert [(i["motors"], round(i["t_s"], 3), round(i["earliest_s"], 3)) for i in hexa] == [([5], 72.951, 72.951)]
     real = importer.injections(importer.import_log(need(REAL / "hover_good_1.bin")))
     assert real == []
+
+
+def test_the_debounce_follows_the_rate_and_spans_an_observer_longer_than_its_cap():
+    """rates.py: the rate rule (at most 0.1 s, 2-5 samples) for a rate-matched observer; one
+    time constant for the longer observers pifdi-identify chooses for a noisy vehicle."""
+    from pifdi_sim.logs.rates import DEBOUNCE_MAX_S, observer_settings, rate_matched
+    assert rate_matched(500.0)["detector.debounce_samples"] == 5            # the paper's default back
+    assert rate_matched(250.0)["detector.debounce_samples"] == 5
+    assert rate_matched(25.0)["detector.debounce_samples"] == 2             # 0.08 s: the observer's two samples
+    assert rate_matched(9.8)["detector.debounce_samples"] == 2
+    assert observer_settings(2.0, 25.0)["detector.debounce_samples"] == 50  # 2 s at 25 Hz
+    assert observer_settings(0.25, 24.84)["detector.debounce_samples"] == 7  # ceil(6.21)
+    assert observer_settings(DEBOUNCE_MAX_S, 25.0)["detector.debounce_samples"] == 2
+    assert "detector.debounce_samples" not in observer_settings(2.0)        # no rate: the params' own kept

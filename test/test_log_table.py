@@ -5,7 +5,9 @@ written by hand. Here on two ArduPilot SITL logs (a loss; a gain, whose moment i
 the mirror motor's) and one PX4 log (the whole folder takes about two minutes:
 ``scripts/log_table.py --out DIR --write-docs``): the fault is declared on the right motor
 with the right kind, nothing before the injection, within 0.25 s of it at the log's IMU
-rate, and the rows equal those docs/logs.md shows. Skipped when ../shared/logs is absent.
+rate, and the rows equal those docs/logs.md shows. And the real quadcopter's two good-propeller
+flights, each replayed with the params, trim and threshold pifdi-identify wrote from the
+other: no alarm. Skipped when ../shared/logs is absent.
 """
 from __future__ import annotations
 
@@ -22,10 +24,13 @@ ONLY = ("ardupilot_sitl/hexa-x_m1.bin", "ardupilot_sitl/hexa-x_m5.bin", "px4_rfl
 # hexa-x_m5: the passthrough first drives motor 5 *up*, a gain whose moment is that of a loss
 # on its mirror motor 2; the thrust deficit at the declaration tells them apart
 KIND = {"ardupilot_sitl/hexa-x_m5.bin": "GAIN"}
+GOOD = "ardupilot_real_quad/*good*"     # the real quad's good-propeller flights, each the other's reference
 
 
 @pytest.fixture(scope="module")
 def table(tmp_path_factory):
+    if not any(LOGS.glob(GOOD)):
+        pytest.skip(f"public logs {LOGS / GOOD} not found (the logs live outside the repository in ../shared/logs)")
     for rel in ONLY:
         if not (LOGS / rel).exists():
             pytest.skip(f"public log {LOGS / rel} not found (the logs live outside the repository in ../shared/logs)")
@@ -33,7 +38,7 @@ def table(tmp_path_factory):
     # identify and replay of that log alone); their rows and tables put together in ONLY's order
     out = tmp_path_factory.mktemp("logtable")
     procs = []
-    for i, rel in enumerate(ONLY):
+    for i, rel in enumerate((*ONLY, GOOD)):
         d = out / str(i)
         d.mkdir()
         o, e = open(d / "stdout", "w+"), open(d / "stderr", "w+")
@@ -71,6 +76,22 @@ def test_each_failure_is_declared_on_the_right_motor_in_time_without_false_alarm
         kind = KIND.get(r["log"], "LOSS")
         assert r["declared_kind"] == kind, r
         assert r["after_1"].startswith(f"motor {r['motor']} {kind}"), r
+
+
+def test_a_good_flight_raises_no_alarm_with_another_good_flights_params(table):
+    """Trim, threshold and observer from one good flight; the other flight of the same vehicle
+    stays below it (the debounce spans the long observer the identification chose: rates.py)."""
+    res, text = table
+    flights = res["flights"]
+    assert len(flights) == 2 and {f["reference"] for f in flights} == {f["flight"] for f in flights}, flights
+    for f in flights:
+        assert f["n_declarations"] == 0 and f["declared_s"] is None, f
+        assert f["tau_s"] > 0.1, f                            # the vehicle is too noisy for the rate-matched observer
+    doc = (REPO / "docs" / "logs.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| ") and "good" in line.split("|")[1]]
+    assert len(rows) == 2
+    for row in rows:
+        assert row in doc, f"docs/logs.md is stale (run scripts/log_table.py --out DIR --write-docs): {row}"
 
 
 def test_the_rate_follows_the_log(table):

@@ -167,7 +167,7 @@ def _trim_and_threshold(a, fitted, ident, d, segment) -> None:
     """The observer (``--observer auto``: the shortest that sees ``--detectable-loss``), the trim
     and the threshold, printed and put into ``ident.params``."""
     from .identify import choose_observer, observer_trial, reference_residual_n_m
-    from .rates import observer_settings
+    from .rates import DEBOUNCE_MAX_S, observer_settings
     target = reference_residual_n_m(fitted, a.detectable_loss)
     if a.observer == "auto":
         best, trials = choose_observer(a.bag, fitted, d, segment, a.margin, target, not a.no_trim)
@@ -179,7 +179,12 @@ def _trim_and_threshold(a, fitted, ident, d, segment) -> None:
         tail = "" if ok else ": the longest is kept; smaller losses than that are not seen"
         print(f"  dob.tau_s {best.tau_s:g} s  written ({why} below the residual of a {a.detectable_loss:.0%} loss of "
               f"one motor's hover thrust, {target:.4f} N m{tail})")
-        ident.params.update(observer_settings(best.tau_s))
+        ident.params.update(observer_settings(best.tau_s, fitted["fdi.rate_hz"]))
+        n_db = ident.params["detector.debounce_samples"]
+        print(f"  detector.debounce_samples {n_db:<7d} written ({n_db / fitted['fdi.rate_hz']:.3g} s at "
+              f"{fitted['fdi.rate_hz']:g} Hz: " + ("one observer time constant, an observer longer than "
+              f"{DEBOUNCE_MAX_S:g} s" if best.tau_s > DEBOUNCE_MAX_S else f"the rate rule, at most {DEBOUNCE_MAX_S:g} s")
+              + ")")
     else:
         best = observer_trial(a.bag, fitted, d, segment, float(fitted.get("dob.tau_s", 0.02)), a.margin,
                              not a.no_trim)

@@ -9,8 +9,17 @@ interval dt = 1 / rate_hz::
     wind_ekf.bandwidth_rad_s    = 1 / dob.tau_s           matched to the DOB (the default's rule)
     isolation.severity_delay_s  = max(0.06, 3 dob.tau_s)  the DOB has settled
     detector.debounce_samples   = clip(round(0.1 s / dt), 2, 5)   at most 0.1 s, at least 2 samples
+                                  or, for an observer longer than 0.1 s, ceil(tau_s / dt)
     airborne.min_thrust_fraction = 0.6                    no detection on the ground ...
     airborne.settle_s           = max(2 s, 3 dob.tau_s)   ... nor before the observer has forgotten it
+
+An observer longer than 0.1 s is one pifdi-identify chose because the vehicle's residual
+was too noisy with the short one (:data:`pifdi_sim.logs.identify.OBSERVER_LADDER_S`). Its
+output is a running mean over about tau_s, so consecutive samples within tau_s are one piece
+of evidence, not several, and an excursion of the vehicle's own (a take-off transient, a
+trim that wanders) lasts about tau_s too: the debounce then spans one time constant, not
+0.1 s. It costs that much latency (a fault is declared about tau_s later), which such an
+observer costs already.
 
 At 500 Hz this gives the defaults back (except the airborne gate, which a log needs: it
 holds take-off, landing and ground contact).
@@ -22,19 +31,30 @@ motor mirrored to it (:data:`LOG_FEATURES`).
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 AIRBORNE_FRACTION = 0.6
 AIRBORNE_SETTLE_S = 2.0
+DEBOUNCE_MAX_S = 0.1        # the rate rule's debounce at most [s]; a longer observer's debounce spans it
 
 
-def observer_settings(tau_s: float) -> dict[str, Any]:
+def debounce_samples(rate_hz: float, tau_s: float) -> int:
+    """detector.debounce_samples for an IMU at ``rate_hz`` and the observer ``tau_s`` (module docstring)."""
+    dt = 1.0 / float(rate_hz)
+    if tau_s > DEBOUNCE_MAX_S:
+        return int(max(2, math.ceil(tau_s / dt - 1e-3)))      # (tau_s is rounded to 0.1 ms)
+    return int(min(5, max(2, round(DEBOUNCE_MAX_S / dt))))
+
+
+def observer_settings(tau_s: float, rate_hz: float | None = None) -> dict[str, Any]:
     """dob.tau_s and what follows it (module docstring): the wind EKF's bandwidth, the
-    severity delay, the airborne settling time."""
+    severity delay, the airborne settling time and, with ``rate_hz``, the debounce."""
     tau = round(float(tau_s), 4)
+    debounce = {} if rate_hz is None else {"detector.debounce_samples": debounce_samples(rate_hz, tau)}
     return {"dob.tau_s": tau, "wind_ekf.bandwidth_rad_s": round(1.0 / tau, 3),
             "isolation.severity_delay_s": round(max(0.06, 3.0 * tau), 4),
-            "airborne.settle_s": round(max(AIRBORNE_SETTLE_S, 3.0 * tau), 4)}
+            "airborne.settle_s": round(max(AIRBORNE_SETTLE_S, 3.0 * tau), 4), **debounce}
 
 
 LOG_FEATURES = {"isolation.sign_test": True, "wind_ekf.publish_air_data": True}
@@ -48,6 +68,4 @@ def log_settings(rate_hz: float) -> dict[str, Any]:
 def rate_matched(rate_hz: float) -> dict[str, Any]:
     """The settings of the module docstring for an IMU at ``rate_hz``."""
     dt = 1.0 / float(rate_hz)
-    return {**observer_settings(max(0.02, 2.0 * dt)),
-            "detector.debounce_samples": int(min(5, max(2, round(0.1 / dt)))),
-            "airborne.min_thrust_fraction": AIRBORNE_FRACTION}
+    return {**observer_settings(max(0.02, 2.0 * dt), rate_hz), "airborne.min_thrust_fraction": AIRBORNE_FRACTION}
