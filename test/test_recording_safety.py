@@ -72,14 +72,18 @@ def _stop_when_recorded(tmp, sig, listen: bool):
 
 @pytest.fixture(scope="module")
 def stopped(tmp_path_factory):
-    """The three recordings stopped by a signal (SIGKILL with the listener, SIGTERM, SIGINT),
-    side by side (each on its own domain; threads that wait on their processes): {signal: run}."""
+    """The three recordings stopped by a signal: SIGKILL with the listener first, alone, then
+    SIGTERM and SIGINT side by side (each on its own domain; threads that wait on their
+    processes): {signal: run}. The SIGKILL run is alone because its loss is measured against
+    the listener: with three graphs on two cores the recorder fell behind the listener by
+    more than half a second (seen twice), which is load, not what the kill loses."""
     from concurrent.futures import ThreadPoolExecutor
-    runs = {signal.SIGKILL: (tmp_path_factory.mktemp("killed"), True)}
-    runs.update({sig: (tmp_path_factory.mktemp("terminated"), False) for sig in (signal.SIGTERM, signal.SIGINT)})
-    with ThreadPoolExecutor(len(runs)) as ex:
-        futures = {sig: ex.submit(_stop_when_recorded, tmp, sig, listen) for sig, (tmp, listen) in runs.items()}
-    return {sig: f.result() for sig, f in futures.items()}
+    out = {signal.SIGKILL: _stop_when_recorded(tmp_path_factory.mktemp("killed"), signal.SIGKILL, True)}
+    with ThreadPoolExecutor(2) as ex:
+        futures = {sig: ex.submit(_stop_when_recorded, tmp_path_factory.mktemp("terminated"), sig, False)
+                   for sig in (signal.SIGTERM, signal.SIGINT)}
+    out.update({sig: f.result() for sig, f in futures.items()})
+    return out
 
 
 @pytest.fixture(scope="module")
