@@ -62,6 +62,36 @@ def test_hexa_cw_x_preset_is_arducopters_layout():
     assert g.sigma.tolist() == [1.0, -1.0, 1.0, -1.0, 1.0, -1.0]   # CCW, CW, ... from motor 1
 
 
+def test_every_ardupilot_frame_preset_is_a_layout_of_its_class():
+    """Each FRAME_CLASS / FRAME_TYPE preset: the class's motor count, arms evenly spaced, half
+    the rotors each way; the X-like quad orders (X, BF_X, DJI_X, CW_X) the same rotors as
+    QUAD/X renumbered; H, PLUSREV and BF_X_REV their base layout with every spin reversed;
+    a balanced mixer (no net moment at equal thrusts)."""
+    from pifdi_estimators.airframe import build_airframe, get_geometry
+    from pifdi_sim.logs.vehicle import AP_FRAMES
+    count = {1: 4, 2: 6, 3: 8}
+
+    def rotors(name):
+        g = get_geometry(name)
+        return sorted(zip(np.round(np.rad2deg(g.azimuth_rad) % 360, 6), g.sigma))
+
+    for (c, t), name in AP_FRAMES.items():
+        g = get_geometry(name)
+        assert len(g.sigma) == count[c], name
+        assert sorted(np.round(np.rad2deg(g.azimuth_rad) % 360 - np.rad2deg(g.azimuth_rad[0]) % 360, 6) % 360) == \
+            pytest.approx(np.arange(count[c]) * 360.0 / count[c]), name
+        assert g.sigma.sum() == 0, name
+        af = build_airframe({"airframe.geometry": name})
+        np.testing.assert_allclose(af.mixer.sum(axis=1), 0.0, atol=1e-12, err_msg=name)
+    for name in ("quad_bf_x", "quad_dji_x", "quad_cw_x"):
+        assert rotors(name) == rotors("quad_x"), name
+    for rev, base in (("quad_h", "quad_x"), ("quad_plusrev", "quad_plus"), ("quad_bf_x_rev", "quad_bf_x")):
+        a, b = get_geometry(rev), get_geometry(base)
+        np.testing.assert_allclose(a.azimuth_rad, b.azimuth_rad)
+        assert (a.sigma == -b.sigma).all(), rev
+    assert rotors("octo_dji_x") == rotors("octo_cw_x") and rotors("hexa_dji_x") == rotors("hexa_cw_x")
+
+
 def test_hexa_passthrough_found_at_the_readme_time_and_rebuilt(hexa1):
     imp, _, _, _ = hexa1
     assert len(imp.passthrough) == 1
@@ -203,14 +233,14 @@ def test_unsupported_frame_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
     from pifdi_sim.logs import ardupilot
     real = ardupilot._params
 
-    def h_frame(parm):
+    def v_frame(parm):
         params, changes = real(parm)
-        params["FRAME_TYPE"] = 3.0                      # QUAD/H: no preset
+        params["FRAME_TYPE"] = 2.0                      # QUAD/V: no preset (its yaw factors are not +-1)
         return params, changes
-    monkeypatch.setattr(ardupilot, "_params", h_frame)
+    monkeypatch.setattr(ardupilot, "_params", v_frame)
     assert importer.main([str(need(REAL / "hover_good_1.bin")), "-o", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "frame QUAD/H (FRAME_CLASS 1, FRAME_TYPE 3) is not supported" in err
+    assert err.count("\n") == 0 and "frame QUAD/V (FRAME_CLASS 1, FRAME_TYPE 2) is not supported" in err
 
 
 def test_existing_bag_is_refused_without_force(hexa1, capsys):

@@ -45,3 +45,35 @@ octo_plus:
   description: "ArduPilot OCTA/PLUS (FRAME_CLASS 3, FRAME_TYPE 0): motor 1 on the nose."
   azimuth_deg: [0.0, 180.0, 45.0, 135.0, -45.0, -135.0, -90.0, 90.0]
   spin: [CW, CW, CCW, CCW, CCW, CCW, CW, CW]
+quad_h:
+  description: "ArduPilot QUAD/H (FRAME_CLASS 1, FRAME_TYPE 3): X positions with the spins reversed (ArduPilot mixes an H frame as an X; a real H frame's arms are not at 45 deg)."
+  azimuth_deg: [45.0, -135.0, -45.0, 135.0]
+  spin: [CW, CW, CCW, CCW]
+quad_plusrev:
+  description: "ArduPilot QUAD/PLUSREV (FRAME_CLASS 1, FRAME_TYPE 6): PLUS with the spins reversed."
+  azimuth_deg: [90.0, -90.0, 0.0, 180.0]
+  spin: [CW, CW, CCW, CCW]
+quad_bf_x:
+  description: "ArduPilot QUAD/BF_X (FRAME_CLASS 1, FRAME_TYPE 12): Betaflight order, motor 1 rear right."
+  azimuth_deg: [135.0, 45.0, -135.0, -45.0]
+  spin: [CW, CCW, CCW, CW]
+quad_bf_x_rev:
+  description: "ArduPilot QUAD/BF_X_REV (FRAME_CLASS 1, FRAME_TYPE 18): Betaflight order, spins reversed."
+  azimuth_deg: [135.0, 45.0, -135.0, -45.0]
+  spin: [CCW, CW, CW, CCW]
+quad_dji_x:
+  description: "ArduPilot QUAD/DJI_X (FRAME_CLASS 1, FRAME_TYPE 13): motors numbered anticlockwise from front right."
+  azimuth_deg: [45.0, -45.0, -135.0, 135.0]
+  spin: [CCW, CW, CCW, CW]
+hexa_dji_x:
+  description: "ArduPilot HEXA/DJI_X (FRAME_CLASS 2, FRAME_TYPE 13): motors numbered anticlockwise from front right (30 deg)."
+  azimuth_deg: [30.0, -30.0, -90.0, -150.0, 150.0, 90.0]
+  spin: [CCW, CW, CCW, CW, CCW, CW]
+octo_dji_x:
+  description: "ArduPilot OCTA/DJI_X (FRAME_CLASS 3, FRAME_TYPE 13): motors numbered anticlockwise from front right (22.5 deg)."
+  azimuth_deg: [22.5, -22.5, -67.5, -112.5, -157.5, 157.5, 112.5, 67.5]
+  spin: [CCW, CW, CCW, CW, CCW, CW, CCW, CW]
+octo_cw_x:
+  description: "ArduPilot OCTA/CW_X (FRAME_CLASS 3, FRAME_TYPE 14): motors numbered clockwise from front right (22.5 deg)."
+  azimuth_deg: [22.5, 67.5, 112.5, 157.5, -157.5, -112.5, -67.5, -22.5]
+  spin: [CCW, CW, CCW, CW, CCW, CW, CCW, CW]

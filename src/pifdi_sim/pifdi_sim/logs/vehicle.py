@@ -27,8 +27,10 @@ import numpy as np
 from .common import FlightLog, LogImportError
 
 # (FRAME_CLASS, FRAME_TYPE) -> geometries.yaml preset
-AP_FRAMES = {(1, 0): "quad_plus", (1, 1): "quad_x", (1, 14): "quad_cw_x", (2, 0): "hexa_plus_ap", (2, 1): "hexa_x",
-             (2, 14): "hexa_cw_x", (3, 0): "octo_plus", (3, 1): "octo_x"}
+AP_FRAMES = {(1, 0): "quad_plus", (1, 1): "quad_x", (1, 3): "quad_h", (1, 6): "quad_plusrev", (1, 12): "quad_bf_x",
+             (1, 13): "quad_dji_x", (1, 14): "quad_cw_x", (1, 18): "quad_bf_x_rev",
+             (2, 0): "hexa_plus_ap", (2, 1): "hexa_x", (2, 13): "hexa_dji_x", (2, 14): "hexa_cw_x",
+             (3, 0): "octo_plus", (3, 1): "octo_x", (3, 13): "octo_dji_x", (3, 14): "octo_cw_x"}
 AP_CLASS_NAMES = {1: "QUAD", 2: "HEXA", 3: "OCTA", 4: "OCTAQUAD", 5: "Y6", 7: "TRI", 10: "DODECAHEXA",
                   12: "DECA", 14: "SCRIPTING"}
 AP_TYPE_NAMES = {0: "PLUS", 1: "X", 2: "V", 3: "H", 4: "VTAIL", 5: "ATAIL", 6: "PLUSREV", 10: "Y6B", 11: "Y6F",
