@@ -18,8 +18,9 @@ was too noisy with the short one (:data:`pifdi_sim.logs.identify.OBSERVER_LADDER
 output is a running mean over about tau_s, so consecutive samples within tau_s are one piece
 of evidence, not several, and an excursion of the vehicle's own (a take-off transient, a
 trim that wanders) lasts about tau_s too: the debounce then spans one time constant, not
-0.1 s. It costs that much latency (a fault is declared about tau_s later), which such an
-observer costs already.
+0.1 s. It costs latency: a fault is declared at least tau_s after the residual first crosses
+the threshold, where a large one crosses it early in the observer's rise (about 0.1 tau_s for
+ten times the threshold), so for large faults the debounce, not the observer, sets it.
 
 At 500 Hz this gives the defaults back (except the airborne gate, which a log needs: it
 holds take-off, landing and ground contact).
