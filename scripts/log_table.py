@@ -125,7 +125,11 @@ def evaluate(logs: Path, out: Path, progress=print, only=()) -> dict:
         else:
             groups.setdefault(log.parent, []).append((log, bag))
     for folder, members in groups.items():
-        for ref_log, ref_bag in [m for m in members if "good" in m[0].stem]:
+        refs = [m for m in members if "good" in m[0].stem]
+        if not refs:
+            progress(f"{folder.name}: {len(members)} log(s) without a recorded injection and no 'good' flight "
+                     f"to identify the vehicle on: not replayed ({', '.join(m[0].name for m in members)})")
+        for ref_log, ref_bag in refs:
             progress(f"identify {ref_log.relative_to(logs)}; replay the other flights of {folder.name}")
             params, ident = identify(ref_bag)
             for log, bag in members:
