@@ -453,3 +453,41 @@ def test_the_debounce_follows_the_rate_and_spans_an_observer_longer_than_its_cap
     assert observer_settings(0.25, 24.84)["detector.debounce_samples"] == 7  # ceil(6.21)
     assert observer_settings(DEBOUNCE_MAX_S, 25.0)["detector.debounce_samples"] == 2
     assert "detector.debounce_samples" not in observer_settings(2.0)        # no rate: the params' own kept
+
+
+def _declared_after(settings, size_x_thr: float, hold_s: float, thr: float = 0.2, rate_hz: float = 25.0):
+    """Seconds from a step of the residual to ``size_x_thr`` x the threshold, held ``hold_s``, to
+    the declaration (None: none) of the isolator stage configured with ``settings``."""
+    from detector_helpers import make_cfg
+    from pifdi_estimators.airframe import build_airframe
+    from pifdi_estimators.isolator.stage import IsolatorStage
+    cfg = make_cfg(**{**settings, "fdi.rate_hz": rate_hz, "detector.threshold_n_m": thr,
+                      "detector.arm_time_s": 0.0})
+    af = build_airframe({})
+    stage = IsolatorStage(af, cfg, 1)
+    m = af.mixer[:, 0]
+    step = (-m / np.linalg.norm(m) * size_x_thr * thr)[None]       # a loss on motor 1, |d| = size x thr
+    dt, t0 = 1.0 / rate_hz, 2.0
+    for k in range(int(6.0 * rate_hz)):
+        t = k * dt
+        d = step if t0 <= t < t0 + hold_s else np.zeros((1, 3))
+        out = stage.step(t, d, np.zeros((1, 3)))
+        if out.new_detection[0]:
+            return t - t0
+    return None
+
+
+def test_a_long_observer_declares_a_large_fault_fast_and_outlasts_a_marginal_excursion():
+    """rates.py, a 2 s observer at 25 Hz: the CUSUM on the excess over the threshold declares a
+    residual at ten times it at its third sample (g = 3 x 9 x 0.04 s > 0.5 tau = 1 s: 0.08 s
+    after the step), where the debounce alone (50 samples) waits 1.96 s; an excursion to 1.64 x for 1.44 s (the real quad's largest, on a
+    good flight) is not declared; one at 1.3 x held 3 s is, by the debounce, after 2 s."""
+    from pifdi_sim.logs.rates import observer_settings
+    s = observer_settings(2.0, 25.0)
+    assert s["detector.sequential"] == "cusum" and s["detector.cusum_limit_s"] == 1.0
+    assert _declared_after(s, 10.0, 3.0) == pytest.approx(0.08, abs=1e-9)     # the third sample above (g 1.08 s)
+    plain = {k: v for k, v in s.items() if not k.startswith("detector.") or k == "detector.debounce_samples"}
+    assert _declared_after(plain, 10.0, 3.0) == pytest.approx(49 / 25.0)       # the debounce alone: 50 samples
+    assert _declared_after(s, 1.64, 1.44) is None
+    assert _declared_after(s, 1.3, 3.0) == pytest.approx(49 / 25.0)
+    assert "detector.sequential" not in observer_settings(0.08, 25.0)          # a rate-matched observer: none

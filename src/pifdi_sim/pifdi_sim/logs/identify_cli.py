@@ -185,6 +185,9 @@ def _trim_and_threshold(a, fitted, ident, d, segment) -> None:
               f"{fitted['fdi.rate_hz']:g} Hz: " + ("one observer time constant, an observer longer than "
               f"{DEBOUNCE_MAX_S:g} s" if best.tau_s > DEBOUNCE_MAX_S else f"the rate rule, at most {DEBOUNCE_MAX_S:g} s")
               + ")")
+        if best.tau_s > DEBOUNCE_MAX_S:
+            print(f"  detector.sequential cusum     written (drift {ident.params['detector.cusum_drift']:g}, "
+                  f"limit {ident.params['detector.cusum_limit_s']:g} s: a large fault is declared before the debounce)")
     else:
         best = observer_trial(a.bag, fitted, d, segment, float(fitted.get("dob.tau_s", 0.02)), a.margin,
                              not a.no_trim)

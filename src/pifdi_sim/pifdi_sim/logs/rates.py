@@ -18,9 +18,19 @@ was too noisy with the short one (:data:`pifdi_sim.logs.identify.OBSERVER_LADDER
 output is a running mean over about tau_s, so consecutive samples within tau_s are one piece
 of evidence, not several, and an excursion of the vehicle's own (a take-off transient, a
 trim that wanders) lasts about tau_s too: the debounce then spans one time constant, not
-0.1 s. It costs latency: a fault is declared at least tau_s after the residual first crosses
-the threshold, where a large one crosses it early in the observer's rise (about 0.1 tau_s for
-ten times the threshold), so for large faults the debounce, not the observer, sets it.
+0.1 s. Alone that would cost a large fault latency: it crosses the threshold early in the
+observer's rise (about 0.1 tau_s for ten times the threshold) and would wait tau_s more. So
+such an observer also gets the CUSUM of :mod:`pifdi_estimators.detection` on the excess over
+the threshold (drift 1), with the limit half a time constant::
+
+    detector.sequential = cusum, cusum_drift = 1.0, cusum_limit_s = 0.5 tau_s
+    g = sum max(0, stat / thr - 1) dt > 0.5 tau_s       declares
+
+A residual held at k times the threshold is declared 0.5 tau_s / (k - 1) after it crosses
+(0.11 s at ten times, for tau_s 2 s); one just over the threshold by the debounce, tau_s
+after. On the real quad's good flights (observers 2 and 4 s), the largest g of one flight
+with the other's params was 0.52 s, against the 1 s limit of straight_good_1's file; on the
+cut flights g reached 3.0-82 s. Both limits were chosen on these flights.
 
 At 500 Hz this gives the defaults back (except the airborne gate, which a log needs: it
 holds take-off, landing and ground contact).
@@ -38,6 +48,7 @@ from typing import Any
 AIRBORNE_FRACTION = 0.6
 AIRBORNE_SETTLE_S = 2.0
 DEBOUNCE_MAX_S = 0.1        # the rate rule's debounce at most [s]; a longer observer's debounce spans it
+LONG_OBSERVER_CUSUM_LIMIT = 0.5   # ... and its CUSUM on the excess over the threshold declares at this x tau_s
 
 
 def debounce_samples(rate_hz: float, tau_s: float) -> int:
@@ -53,6 +64,9 @@ def observer_settings(tau_s: float, rate_hz: float | None = None) -> dict[str, A
     severity delay, the airborne settling time and, with ``rate_hz``, the debounce."""
     tau = round(float(tau_s), 4)
     debounce = {} if rate_hz is None else {"detector.debounce_samples": debounce_samples(rate_hz, tau)}
+    if rate_hz is not None and tau > DEBOUNCE_MAX_S:
+        debounce.update({"detector.sequential": "cusum", "detector.cusum_drift": 1.0,
+                         "detector.cusum_limit_s": round(LONG_OBSERVER_CUSUM_LIMIT * tau, 4)})
     return {"dob.tau_s": tau, "wind_ekf.bandwidth_rad_s": round(1.0 / tau, 3),
             "isolation.severity_delay_s": round(max(0.06, 3.0 * tau), 4),
             "airborne.settle_s": round(max(AIRBORNE_SETTLE_S, 3.0 * tau), 4), **debounce}
