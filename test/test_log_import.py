@@ -480,8 +480,9 @@ def _declared_after(settings, size_x_thr: float, hold_s: float, thr: float = 0.2
 def test_a_long_observer_declares_a_large_fault_fast_and_outlasts_a_marginal_excursion():
     """rates.py, a 2 s observer at 25 Hz: the CUSUM on the excess over the threshold declares a
     residual at ten times it at its third sample (g = 3 x 9 x 0.04 s > 0.5 tau = 1 s: 0.08 s
-    after the step), where the debounce alone (50 samples) waits 1.96 s; an excursion to 1.64 x for 1.44 s (the real quad's largest, on a
-    good flight) is not declared; one at 1.3 x held 3 s is, by the debounce, after 2 s."""
+    after the step), where the debounce alone (50 samples) waits 1.96 s; an excursion to 1.64 x
+    for 1.44 s (the real quad's largest, on a good flight) is not declared; one at 1.3 x held
+    3 s is, by the debounce, after 1.96 s."""
     from pifdi_sim.logs.rates import observer_settings
     s = observer_settings(2.0, 25.0)
     assert s["detector.sequential"] == "cusum" and s["detector.cusum_limit_s"] == 1.0

@@ -180,12 +180,11 @@ def _trim_and_threshold(a, fitted, ident, d, segment) -> None:
         print(f"  dob.tau_s {best.tau_s:g} s  written ({why} below the residual of a {a.detectable_loss:.0%} loss of "
               f"one motor's hover thrust, {target:.4f} N m{tail})")
         ident.params.update(observer_settings(best.tau_s, fitted["fdi.rate_hz"]))
-        n_db = ident.params["detector.debounce_samples"]
-        print(f"  detector.debounce_samples {n_db:<7d} written ({n_db / fitted['fdi.rate_hz']:.3g} s at "
-              f"{fitted['fdi.rate_hz']:g} Hz: " + ("one observer time constant, an observer longer than "
-              f"{DEBOUNCE_MAX_S:g} s" if best.tau_s > DEBOUNCE_MAX_S else f"the rate rule, at most {DEBOUNCE_MAX_S:g} s")
-              + ")")
-        if best.tau_s > DEBOUNCE_MAX_S:
+        n_db, rate, long = ident.params["detector.debounce_samples"], fitted["fdi.rate_hz"], best.tau_s > DEBOUNCE_MAX_S
+        why = (f"one observer time constant, an observer longer than {DEBOUNCE_MAX_S:g} s" if long
+               else f"the rate rule, at most {DEBOUNCE_MAX_S:g} s")
+        print(f"  detector.debounce_samples {n_db:<7d} written ({n_db / rate:.3g} s at {rate:g} Hz: {why})")
+        if long:
             print(f"  detector.sequential cusum     written (drift {ident.params['detector.cusum_drift']:g}, "
                   f"limit {ident.params['detector.cusum_limit_s']:g} s: a large fault is declared before the debounce)")
     else:

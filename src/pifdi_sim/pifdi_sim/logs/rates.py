@@ -63,13 +63,15 @@ def observer_settings(tau_s: float, rate_hz: float | None = None) -> dict[str, A
     """dob.tau_s and what follows it (module docstring): the wind EKF's bandwidth, the
     severity delay, the airborne settling time and, with ``rate_hz``, the debounce."""
     tau = round(float(tau_s), 4)
-    debounce = {} if rate_hz is None else {"detector.debounce_samples": debounce_samples(rate_hz, tau)}
-    if rate_hz is not None and tau > DEBOUNCE_MAX_S:
-        debounce.update({"detector.sequential": "cusum", "detector.cusum_drift": 1.0,
-                         "detector.cusum_limit_s": round(LONG_OBSERVER_CUSUM_LIMIT * tau, 4)})
-    return {"dob.tau_s": tau, "wind_ekf.bandwidth_rad_s": round(1.0 / tau, 3),
-            "isolation.severity_delay_s": round(max(0.06, 3.0 * tau), 4),
-            "airborne.settle_s": round(max(AIRBORNE_SETTLE_S, 3.0 * tau), 4), **debounce}
+    out = {"dob.tau_s": tau, "wind_ekf.bandwidth_rad_s": round(1.0 / tau, 3),
+           "isolation.severity_delay_s": round(max(0.06, 3.0 * tau), 4),
+           "airborne.settle_s": round(max(AIRBORNE_SETTLE_S, 3.0 * tau), 4)}
+    if rate_hz is not None:
+        out["detector.debounce_samples"] = debounce_samples(rate_hz, tau)
+        if tau > DEBOUNCE_MAX_S:
+            out.update({"detector.sequential": "cusum", "detector.cusum_drift": 1.0,
+                        "detector.cusum_limit_s": round(LONG_OBSERVER_CUSUM_LIMIT * tau, 4)})
+    return out
 
 
 LOG_FEATURES = {"isolation.sign_test": True, "wind_ekf.publish_air_data": True}
