@@ -94,6 +94,10 @@ FULL_TESTS = {
         "test_the_steady_air_cusum_declares_a_six_percent_loss_the_first_one_misses":
             "a 6 s simulated flight through two detector pipelines (~7 s)",
     },
+    "test_step_test": {
+        "test_the_step_test_declares_a_small_loss_the_steady_preset_misses":
+            "a 7 s simulated flight through two detector pipelines (~10 s)",
+    },
     "test_lag_calibration": {
         "test_slow_rotors_in_a_simulated_flight_are_learnt_instead_of_declared":
             "a 6.5 s simulated flight through two detector pipelines (~8 s)",

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from detector_helpers import DT, make_cfg as _cfg
+from detector_helpers import DT, fly_faulty_trial, make_cfg as _cfg
 from pifdi_estimators.isolator.direction_test import (DirectionTest, NoDirectionTest, SteadyAirDirectionTest,
                                                       make_direction_test)
 from pifdi_estimators.params import ParameterError, config_dir
@@ -163,27 +163,11 @@ def test_the_steady_air_cusum_declares_a_six_percent_loss_the_first_one_misses()
     motor 5's signature: realistic_lag's CUSUM (drift 3.5) barely adds it up before the learners
     take it in, and nothing is declared by 6 s; realistic_steady's second CUSUM (drift 2.75, in
     steady air) declares motor 5 (measured: 114 ms after the loss). Neither declares before it."""
-    from pifdi_sim.experiments.montecarlo.draw import McScenario, make_trials
-    from pifdi_sim.plant.simulation import Simulation, merged_params
-
-    from pifdi_estimators.airframe import build_airframe
-    from pifdi_estimators.pipeline import FdiConfig, FdiPipeline
-    sc = McScenario.load("case2_realistic")
-    params = {name: merged_params([str(config_dir() / "presets" / f"{name}.yaml")], {})
-              for name in ("realistic_lag", "realistic_steady")}
-    af = build_airframe(params["realistic_lag"])
-    trial = make_trials(sc, 5, 84, True, af.n_motors, hover_thrust_n=af.hover_thrust_n)[83]
+    trial, runs = fly_faulty_trial(("realistic_lag", "realistic_steady"), 5, 83, 6.0)
     fault_t = trial.fault["t_start_s"]
     assert trial.fault["motor"] == 5 and 0.05 < trial.fault["fraction"] < 0.07 and 4.7 < fault_t < 4.8
-    sim = Simulation(params["realistic_lag"], [trial])
-    runs = {name: FdiPipeline(sim.af_nominal, FdiConfig.from_params(p), 1, sc.threshold_n_m)
-            for name, p in params.items()}
     assert isinstance(runs["realistic_steady"].isolator.direction, SteadyAirDirectionTest)
     assert not isinstance(runs["realistic_lag"].isolator.direction, SteadyAirDirectionTest)
-    for _ in range(int(round(6.0 / sim.dt_imu_s)) + 1):
-        s = sim.step(truth=False)
-        for fdi in runs.values():
-            fdi.step(s.fdi)
     det = {name: fdi.isolator.detector.detection_time_s[0] for name, fdi in runs.items()}
     assert not np.isfinite(det["realistic_lag"])
     assert fault_t < det["realistic_steady"] < fault_t + 0.2

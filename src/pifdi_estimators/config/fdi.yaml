@@ -324,6 +324,17 @@
       # fraction of its limit (1: only once it fires; below, the online trim stops taking in a
       # slow drift, which the low drift then adds up) range [0, 1]
       steady_freeze_fraction: 0.5
+      # step test (isolator/step_test.py): declare when the fast mean of a motor's whitened
+      # residual along its signature exceeds its slow mean by this many noise standard deviations
+      # (an abrupt change; 0: off; needs direction_test.drift > 0) range [0, inf)
+      step_limit: 0.0
+      # step test: time constant of the fast mean [s] range (0, inf)
+      step_fast_s: 0.05
+      # step test: time constant of the slow mean (longer than step_fast_s) [s] range (0, inf)
+      step_slow_s: 1.0
+      # step test: the learners freeze while the change is above this fraction of step_limit (1:
+      # only once it fires) range [0, 1]
+      step_freeze_fraction: 1.0
     lag_calibration:
       # online rotor-lag calibration (isolator/lag_calibration.py): learn each motor's lag error
       # (rotor slower or faster than airframe.rotor_tau_s, command latency) from fault-free flight

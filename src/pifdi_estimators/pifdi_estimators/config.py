@@ -83,6 +83,12 @@ class FdiConfig:
         if self.direction_test.drift > 0 and (self.whitened_test.sigmas <= 0 or self.whitened_test.full_covariance):
             raise ParameterError("direction_test.drift", "the direction test needs the per-axis whitened test "
                                  "(whitened_test.sigmas > 0, whitened_test.full_covariance false) for its noise")
+        if self.direction_test.step_limit > 0 and self.direction_test.drift <= 0:
+            raise ParameterError("direction_test.step_limit", "the step test reads the direction test's whitened "
+                                 "residual: needs direction_test.drift > 0")
+        if self.direction_test.step_limit > 0 and self.direction_test.step_slow_s <= self.direction_test.step_fast_s:
+            raise ParameterError("direction_test.step_slow_s", f"must exceed direction_test.step_fast_s "
+                                 f"({self.direction_test.step_fast_s:g} s)")
         if self.lag_calibration.widen and (not self.lag_calibration.online or self.whitened_test.sigmas <= 0
                                            or self.whitened_test.full_covariance):
             raise ParameterError("lag_calibration.widen", "needs lag_calibration.online and the per-axis whitened "

@@ -490,6 +490,15 @@ DIRECTION_TEST = [
     _f("direction_test.steady_freeze_fraction", 0.5, "-", "steady-air CUSUM: the learners freeze while a motor's "
        "steady-air CUSUM is above this fraction of its limit (1: only once it fires; below, the online trim "
        "stops taking in a slow drift, which the low drift then adds up)", min=0.0, max=1.0),
+    _f("direction_test.step_limit", 0.0, "-", "step test (isolator/step_test.py): declare when the fast mean "
+       "of a motor's whitened residual along its signature exceeds its slow mean by this many noise standard "
+       "deviations (an abrupt change; 0: off; needs direction_test.drift > 0)", min=0.0),
+    _f("direction_test.step_fast_s", 0.05, "s", "step test: time constant of the fast mean", min=0.0,
+       min_open=True),
+    _f("direction_test.step_slow_s", 1.0, "s", "step test: time constant of the slow mean (longer than "
+       "step_fast_s)", min=0.0, min_open=True),
+    _f("direction_test.step_freeze_fraction", 1.0, "-", "step test: the learners freeze while the change is "
+       "above this fraction of step_limit (1: only once it fires)", min=0.0, max=1.0),
 ]
 
 LAG_CALIBRATION = [

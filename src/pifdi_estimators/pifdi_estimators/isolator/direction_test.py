@@ -40,12 +40,18 @@ well, mostly comes with a regressor away from its mean. The learners also freeze
 in a gust's slow rise where the share stays near 1, and the low drift then adds that up
 (docs/realistic.md, "A second CUSUM in steady air").
 
+**A step** (``direction_test.step_limit`` > 0, :class:`StepDirectionTest`): the same z_i
+also feed the step test of :mod:`.step_test` (a fast mean less a slow one), which declares
+and suspects beside the CUSUMs.
+
 Off (``drift`` 0, the default) it is absent (:class:`NoDirectionTest`: never fires, suspects
 nothing).
 """
 from __future__ import annotations
 
 import numpy as np
+
+from .step_test import StepTest, make_step_test
 
 
 class DirectionTest:
@@ -107,6 +113,25 @@ class SteadyAirDirectionTest(DirectionTest):
                 | (self.g2.max(axis=1) > self.freeze2 * self.h2_s))
 
 
+class StepDirectionTest:
+    """A direction test (either class above) with the step test on its z (module docstring):
+    it fires when either does (the CUSUMs' motor first) and suspects when either does."""
+
+    def __init__(self, inner: DirectionTest, step_test: StepTest):
+        self.inner, self.step_test = inner, step_test
+
+    def step(self, dt_s: float, r_n_m, sigma_n_m, enabled) -> tuple[np.ndarray, np.ndarray]:
+        inner = self.inner
+        en = np.broadcast_to(np.asarray(enabled, dtype=bool), (inner.B,))
+        z = inner.z(r_n_m, sigma_n_m)
+        fired, motor = inner._cusums(dt_s, z, en)
+        fired_s, motor_s = self.step_test.step(dt_s, z, en)
+        return fired | fired_s, np.where(fired, motor, motor_s)
+
+    def frozen(self, detected) -> np.ndarray:
+        return self.inner.frozen(detected) | self.step_test.suspects()
+
+
 def _cusum(g, z, nu: float, h_s: float, dt_s: float, en) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One CUSUM update g <- max(0, g + (z - nu) dt), reset to 0 where not ``en`` (B,):
     (new g (B, N), fired (B,) where max_i g_i > h_s, motor (B,) argmax_i g_i)."""
@@ -129,15 +154,20 @@ class NoDirectionTest:
         return detected
 
 
-def make_direction_test(direction_test, mixer, batch_size: int, whitened=None) -> DirectionTest | NoDirectionTest:
+def make_direction_test(direction_test, mixer, batch_size: int,
+                        whitened=None) -> DirectionTest | StepDirectionTest | NoDirectionTest:
     """The direction test of the ``direction_test`` section (a null object when off); with
     ``steady_drift`` > 0 its steady-air CUSUM, gated by ``whitened`` (the stage's whitened test,
-    which must be model-aware: it raises ValueError otherwise)."""
+    which must be model-aware: it raises ValueError otherwise); with ``step_limit`` > 0 the
+    step test beside it."""
     if direction_test.drift <= 0:
         return NoDirectionTest(batch_size)
     if direction_test.steady_drift <= 0:
-        return DirectionTest(direction_test, mixer, batch_size)
-    if not hasattr(whitened, "noise_share"):
+        test = DirectionTest(direction_test, mixer, batch_size)
+    elif not hasattr(whitened, "noise_share"):
         raise ValueError("direction_test.steady_drift needs the model-aware whitened test "
                          "(whitened_test.wind_moment_uncertainty > 0)")
-    return SteadyAirDirectionTest(direction_test, mixer, batch_size, whitened)
+    else:
+        test = SteadyAirDirectionTest(direction_test, mixer, batch_size, whitened)
+    step = make_step_test(direction_test, batch_size, test.M.shape[1])
+    return test if step is None else StepDirectionTest(test, step)
