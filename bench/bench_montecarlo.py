@@ -42,6 +42,7 @@ PRESET_RUNS = [
     ("realistic_aware", "case2_realistic", "realistic_aware.yaml"),
     ("realistic_lag", "case2_realistic", "realistic_lag.yaml"),
     ("realistic_steady", "case2_realistic", "realistic_steady.yaml"),
+    ("realistic_step", "case2_realistic", "realistic_step.yaml"),
 ]
 
 
