@@ -8,6 +8,8 @@ For each bag it times, in this process:
   inputs as the nodes do, the three estimator stages per IMU sample) on its two paths: the
   message path (``fast=False``: the inputs and truth through rclpy's message objects) and the fast
   path (the default: the estimators' topics only, read from their CDR bytes);
+* the fast path once more with Python's cyclic garbage collector left on during the feed
+  (as before :func:`pifdi_sim.graph.replay.cyclic_gc_paused`): the baseline of that change;
 * on the fast path, the estimator core alone (the stages' ``step`` calls, timed around
   each call) per IMU sample, and the rest (reading, front end, outputs);
 
@@ -25,6 +27,7 @@ about 30 s on 2 cores). Without any, the public log ../shared/logs/ardupilot_sit
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import subprocess
@@ -90,6 +93,18 @@ class CoreClock:
             c.step = self.orig[k]
 
 
+@contextlib.contextmanager
+def _collector_left_on():
+    """analyse_bag with its feed's ``cyclic_gc_paused`` replaced by a block that changes nothing."""
+    from pifdi_sim.graph import replay
+    paused = replay.cyclic_gc_paused
+    replay.cyclic_gc_paused = contextlib.nullcontext
+    try:
+        yield
+    finally:
+        replay.cyclic_gc_paused = paused
+
+
 def _imu_stamps(bag) -> list[int]:
     """Read every message's bytes (the floor any replay pays); the /imu bag times [ns]."""
     from pifdi_sim.graph.bags import read_bag
@@ -104,7 +119,7 @@ def time_bag(bag: Path, extra_params: list[str], repeats: int) -> dict:
     import logging
     logging.getLogger("pifdi.replay.estimators").setLevel(logging.CRITICAL)
     params = replay_params(bag, extra_params)
-    runs: dict[str, list] = {"read": [], "message": [], "fast": [], "core": []}
+    runs: dict[str, list] = {"read": [], "message": [], "fast": [], "core": [], "gc_on": []}
     stages: dict[str, list] = {}
     t_imu: list[int] = []
     for i in range(repeats):
@@ -119,18 +134,23 @@ def time_bag(bag: Path, extra_params: list[str], repeats: int) -> dict:
             msgs = analyse_bag(bag, params, {}, edge_options(params))
             runs["fast"].append(time.perf_counter() - t0)
         runs["core"].append(sum(core.spent.values()))
+        with _collector_left_on():
+            t0 = time.perf_counter()
+            analyse_bag(bag, params, {}, edge_options(params))
+            runs["gc_on"].append(time.perf_counter() - t0)
         for k, v in core.spent.items():
             stages.setdefault(k, []).append(v)
         same = len(msgs["fault_status"]) == len(ref["fault_status"])
         print(f"  {bag.name} run {i + 1}/{repeats}: read {runs['read'][-1]:.2f} s, message path "
               f"{runs['message'][-1]:.2f} s, fast path {runs['fast'][-1]:.2f} s (core {runs['core'][-1]:.2f} s; "
+              f"collector on {runs['gc_on'][-1]:.2f} s; "
               f"{len(msgs['fault_status'])} statuses{'' if same else ', COUNTS DIFFER'})", flush=True)
     span_s = float(np.ptp(t_imu)) * 1e-9 if t_imu else 0.0
     n_imu = len(t_imu)
     rate = (n_imu - 1) / span_s if span_s > 0 else float("nan")
     med = {k: statistics.median(v) for k, v in runs.items()}
     return dict(bag=bag.name, samples=n_imu, span_s=span_s, rate_hz=rate, read_s=med["read"],
-                message_s=med["message"], fast_s=med["fast"], core_s=med["core"],
+                message_s=med["message"], fast_s=med["fast"], core_s=med["core"], gc_on_s=med["gc_on"],
                 stages_s={k: statistics.median(v) for k, v in stages.items()})
 
 
@@ -145,6 +165,12 @@ def print_rows(rows: list[dict], repeats: int) -> None:
               f"{r['message_s']:.2f} s | {r['fast_s']:.2f} s | {r['message_s'] / r['fast_s']:.2f} | "
               f"{r['span_s'] / r['message_s']:.1f} / {r['span_s'] / r['fast_s']:.1f} | "
               f"{1e6 * r['message_s'] / n:.0f} / {1e6 * r['fast_s'] / n:.0f} us |")
+    print("\nfast path with the cyclic collector left on during the feed (the baseline) and paused (today):")
+    print("| bag | collector on | paused | ratio | x real time (on / paused) |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['bag']} | {r['gc_on_s']:.2f} s | {r['fast_s']:.2f} s | {r['gc_on_s'] / r['fast_s']:.2f} | "
+              f"{r['span_s'] / r['gc_on_s']:.1f} / {r['span_s'] / r['fast_s']:.1f} |")
     print("\nfast path per IMU sample: the estimator core (stage step calls) and the rest:")
     print("| bag | wind stage | DOB stage | isolator stage | core | rest (read, front end, outputs) |")
     print("|---|---|---|---|---|---|")

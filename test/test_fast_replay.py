@@ -137,3 +137,25 @@ def test_the_case1_bag_replays_the_same_on_both_paths(case1_recorded):
     ref = _compare(bag, edge_options(params), "case1", params)
     assert any(s.detected and s.faulty_motor == 1 for s in ref["fault_status"].values())
     assert all(len(ref[t]) == len(ref["fault_status"]) for t in ("truth/odometry", "attitude_setpoint", "truth/wind"))
+
+
+def test_the_replay_pauses_the_cyclic_collector_and_restores_it_as_it_was():
+    """analyse_bag runs its feed with the cyclic garbage collector off (its passes over the
+    kept messages cost a third of the fast path) and gives it back as it found it, also when
+    the feed raises and when the caller had it off already."""
+    import gc
+    from pifdi_sim.graph.replay import cyclic_gc_paused
+    assert gc.isenabled()
+    with cyclic_gc_paused():
+        assert not gc.isenabled()
+    assert gc.isenabled()
+    with pytest.raises(RuntimeError, match="feed failed"), cyclic_gc_paused():
+        raise RuntimeError("feed failed")
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        with cyclic_gc_paused():
+            pass
+        assert not gc.isenabled()
+    finally:
+        gc.enable()

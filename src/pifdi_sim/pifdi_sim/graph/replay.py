@@ -26,6 +26,8 @@ input_frame=flu_enu`` etc. set the edge parameters of the nodes.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import logging
 import math
 import os
@@ -101,12 +103,32 @@ def analyse_bag(bag, params: Mapping[str, Any], topic_map: Mapping[str, str] | N
     out: dict[str, list] = {t: [] for t in RECORDED_TOPICS}
     route = _estimator_routes(params, o, out, light=fast)
     truth = {"/" + t for t in RECORDED_TOPICS if t.startswith("truth/") or t == "attitude_setpoint"}
-    if fast:
-        inputs = {t for t, _, _ in graph_links({**params, **o}) if t.lstrip("/") not in ESTIMATOR_OUTPUTS}
-        _feed_light(bag, dict(topic_map or {}), route, truth, out, inputs | set(route))
-    else:
-        _feed_bag(bag, dict(topic_map or {}), route, truth, out)
+    with cyclic_gc_paused():
+        if fast:
+            inputs = {t for t, _, _ in graph_links({**params, **o}) if t.lstrip("/") not in ESTIMATOR_OUTPUTS}
+            _feed_light(bag, dict(topic_map or {}), route, truth, out, inputs | set(route))
+        else:
+            _feed_bag(bag, dict(topic_map or {}), route, truth, out)
     return {t: index_by_stamp(t, lst) for t, lst in out.items()}
+
+
+@contextlib.contextmanager
+def cyclic_gc_paused():
+    """Python's cyclic garbage collector off for the block (restored after it, as it was).
+
+    A replay keeps every output and truth message it makes (about a million small objects
+    for 20 s at 500 Hz), so each of the collector's passes over the older generations
+    walks all of them: a third of the fast path's wall time on the Case 1 bag
+    (docs/benchmarks.md). The replay itself makes almost no cyclic garbage (a few thousand
+    objects for that bag), which reference counting does not free anyway; with the
+    collector off they wait for the next pass after the block. Results are unchanged."""
+    was_on = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_on:
+            gc.enable()
 
 
 def _light_outputs(est) -> None:
