@@ -16,6 +16,13 @@ Nothing is written by hand: every parameter comes from the logs. The tables go t
 ``--json FILE``, and with ``--write-docs`` between the markers of docs/logs.md.
 
     .venv/bin/python scripts/log_table.py --out /tmp/logtable --write-docs
+
+``--params FILE`` (repeatable) puts a params file under each identified one in every replay
+and ``--set NAME=VALUE`` a parameter over both: a detector preset on the same logs, with the
+vehicle's identified values kept (docs/logs.md, "A simulation preset on the logs")::
+
+    .venv/bin/python scripts/log_table.py --out /tmp/lt_step \
+        --params config/presets/realistic_step.yaml --set detector.threshold_mode=fixed
 """
 from __future__ import annotations
 
@@ -55,10 +62,16 @@ def identify(bag: Path) -> tuple[Path, dict]:
     return params, json.loads(js.read_text())
 
 
-def replay(bag: Path, params: Path, tag: str, fault=None) -> dict:
+def replay(bag: Path, params: Path, tag: str, fault=None, under=(), sets=()) -> dict:
+    """``pifdi-replay --in-process`` of ``bag`` with the params files ``under``, then the
+    identified ``params`` (the vehicle's values win), then ``--set`` each of ``sets``."""
     js, png = bag.with_name(f"{bag.name}_{tag}.json"), bag.with_name(f"{bag.name}_{tag}.png")
-    cmd = ["pifdi-replay", str(bag), "--in-process", "--params", str(params), "--json", str(js), "--png", str(png),
-           "-q"]
+    cmd = ["pifdi-replay", str(bag), "--in-process"]
+    for f in under:
+        cmd += ["--params", str(f)]
+    cmd += ["--params", str(params), "--json", str(js), "--png", str(png), "-q"]
+    for kv in sets:
+        cmd += ["--set", kv]
     if fault:
         cmd += ["--fault-time", f"{fault['earliest_s']:.6f}", "--fault-motor", str(fault["motors"][0])]
     run(cmd)
@@ -110,7 +123,9 @@ def find_logs(logs: Path, only=()) -> list[Path]:
     return [p for p in found if not only or any(p.relative_to(logs).match(pat) for pat in only)]
 
 
-def evaluate(logs: Path, out: Path, progress=print, only=()) -> dict:
+def evaluate(logs: Path, out: Path, progress=print, only=(), under=(), sets=()) -> dict:
+    """The rows of every log (module docstring); each replay with the params files ``under``
+    beneath the identified file and ``sets`` above it (:func:`replay`)."""
     out.mkdir(parents=True, exist_ok=True)
     failures, flights = [], []
     groups: dict[Path, list[tuple[Path, Path]]] = {}
@@ -120,7 +135,7 @@ def evaluate(logs: Path, out: Path, progress=print, only=()) -> dict:
         inj = info["source"].get("injections") or []
         if inj and inj[0]["motors"]:
             params, ident = identify(bag)
-            rep = replay(bag, params, "replay", inj[0])
+            rep = replay(bag, params, "replay", inj[0], under, sets)
             failures.append(failure_row(log, info, ident, rep))
         else:
             groups.setdefault(log.parent, []).append((log, bag))
@@ -134,7 +149,8 @@ def evaluate(logs: Path, out: Path, progress=print, only=()) -> dict:
             params, ident = identify(ref_bag)
             for log, bag in members:
                 if log != ref_log:
-                    flights.append(flight_row(ref_log, log, ident, replay(bag, params, f"by_{ref_log.stem}")))
+                    rep = replay(bag, params, f"by_{ref_log.stem}", None, under, sets)
+                    flights.append(flight_row(ref_log, log, ident, rep))
     return dict(failures=failures, flights=flights)
 
 
@@ -173,6 +189,21 @@ def write_docs(text: str, path: Path = REPO / "docs" / "logs.md") -> None:
     path.write_text(doc[:a] + "\n" + text + "\n" + doc[b:])
 
 
+def options_problem(files, sets) -> str | None:
+    """What is wrong with ``--params`` / ``--set`` before any log is read (a missing file, a
+    misspelled or out-of-range name, as the schema says), else None."""
+    from pifdi_sim.graph.replay import parse_sets
+    from pifdi_sim.parameters import run_params
+    for f in files:
+        if not Path(f).is_file():
+            return f"no params file {f}"
+    try:
+        run_params(files, parse_sets(sets))
+    except (ValueError, SystemExit) as exc:     # ParameterError is a ValueError
+        return str(exc)
+    return None
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--logs", type=Path, default=REPO.parent / "shared" / "logs", help="folder of logs")
@@ -181,6 +212,12 @@ def main(argv=None) -> int:
     ap.add_argument("--write-docs", action="store_true", help="put the tables into docs/logs.md")
     ap.add_argument("--only", action="append", default=[], metavar="GLOB",
                     help="only the logs whose path under --logs matches (repeatable), e.g. 'px4_rflymad/*'")
+    ap.add_argument("--params", action="append", default=[], type=Path, metavar="FILE",
+                    help="a params file under each identified one in every replay (repeatable), e.g. a "
+                         "detector preset: the identified vehicle values win over it")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a parameter over both in every replay (repeatable), e.g. detector.threshold_mode=fixed "
+                         "to keep the identified threshold under a preset with an airspeed schedule")
     a = ap.parse_args(argv)
     if not a.logs.is_dir():
         print(f"log_table: error: no folder {a.logs}", file=sys.stderr)
@@ -188,7 +225,16 @@ def main(argv=None) -> int:
     if a.write_docs and a.only:
         print("log_table: error: --write-docs needs every log (no --only)", file=sys.stderr)
         return 2
-    res = evaluate(a.logs, a.out, progress=lambda s: print(f"[log_table] {s}", file=sys.stderr), only=a.only)
+    if a.write_docs and (a.params or a.set):
+        print("log_table: error: --write-docs writes the identified parameters' table (no --params / --set)",
+              file=sys.stderr)
+        return 2
+    problem = options_problem(a.params, a.set)
+    if problem:
+        print(f"log_table: error: {problem}", file=sys.stderr)
+        return 2
+    res = evaluate(a.logs, a.out, progress=lambda s: print(f"[log_table] {s}", file=sys.stderr), only=a.only,
+                   under=a.params, sets=a.set)
     text = markdown(res)
     print(text)
     if a.json:

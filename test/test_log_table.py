@@ -7,7 +7,8 @@ the mirror motor's) and one PX4 log (the whole folder takes about two minutes:
 with the right kind, nothing before the injection, within 0.25 s of it at the log's IMU
 rate, and the rows equal those docs/logs.md shows. And the real quadcopter's two good-propeller
 flights, each replayed with the params, trim and threshold pifdi-identify wrote from the
-other: no alarm. Skipped when ../shared/logs is absent.
+other: no alarm. Skipped when ../shared/logs is absent; the script's refusal of a bad
+``--params`` / ``--set`` is checked without them.
 """
 from __future__ import annotations
 
@@ -108,3 +109,20 @@ def test_docs_show_the_same_rows(table):
     assert len(rows) == len(ONLY)
     for row in rows:
         assert row in doc, f"docs/logs.md is stale (run scripts/log_table.py --out DIR --write-docs): {row}"
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--set", "detector.treshold_mode=fixed"], "did you mean 'detector.threshold_mode'"),
+    (["--set", "detector.threshold_mode=fixd"], "must be one of fixed, airspeed_schedule"),
+    (["--params", "no_such_file.yaml"], "no params file no_such_file.yaml"),
+    (["--params", "config/presets/realistic_step.yaml", "--write-docs"], "--write-docs writes the identified"),
+])
+def test_a_bad_preset_option_is_refused_before_any_log_is_read(tmp_path, args, says):
+    """--params / --set are checked against the schema first: one error line, exit 2, nothing
+    imported (the output folder stays empty)."""
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, str(REPO / "scripts" / "log_table.py"), "--out", str(out),
+                        "--logs", str(tmp_path), *args], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert says in p.stderr and p.stderr.startswith("log_table: error:"), p.stderr
+    assert not out.exists() or not any(out.iterdir())
