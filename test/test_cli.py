@@ -47,3 +47,27 @@ def test_node_help_still_lists_the_parameters_of_a_node_that_refuses_them():
     assert r.returncode == 0, r.stderr
     assert "bag = ''" in r.stdout and "lockstep_timeout_s = 2.0" in r.stdout
     assert "does not start: parameter 'bag': a bag path is required" in r.stdout
+
+
+@pytest.mark.parametrize("env, option, says", [
+    ({"ROS_DOMAIN_ID": "abc"}, [], "ROS_DOMAIN_ID must be an integer 0..232, got 'abc'"),
+    ({"ROS_DOMAIN_ID": "300"}, [], "ROS_DOMAIN_ID must be 0..232"),
+    ({}, ["--domain-id", "-1"], "--domain-id must be 0..232"),
+])
+def test_a_bad_domain_id_is_refused_before_any_node_starts(env, option, says):
+    """The orchestrator's domain: --domain-id, else the shell's ROS_DOMAIN_ID, else one of its
+    own; a value DDS cannot use ends with one line naming where it came from, exit 2."""
+    import os
+    e = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"} | env
+    p = subprocess.run([str(BIN / "pifdi-orchestrator"), *option, "--no-figures"], cwd=REPO, env=e,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert says in p.stderr and "starting the simulator" not in p.stderr, p.stderr
+
+
+def test_the_domain_id_comes_from_the_option_then_the_environment_then_the_pid():
+    from pifdi_sim.graph.orchestrator import default_domain_id, run_domain_id
+    assert run_domain_id(7, {"ROS_DOMAIN_ID": "42"}) == 7
+    assert run_domain_id(None, {"ROS_DOMAIN_ID": " 42 "}) == 42
+    assert run_domain_id(None, {"ROS_DOMAIN_ID": ""}) == default_domain_id() == run_domain_id(None, {})
+    assert 1 <= default_domain_id() <= 100

@@ -110,15 +110,17 @@ def _short_scenario(tmp_path):
 
 def _run_with_listener(tmp_path, *orch_args):
     """The orchestrator (waiting for one extra subscriber) with graph_helpers' listener as its
-    own process on the same private domain: (orchestrator process, listener results)."""
+    own process on the same private domain, which both take from the shell's ROS_DOMAIN_ID
+    as a ROS user's tools would (no --domain-id; the orchestrator waits for the listener, so a
+run on another domain would time out): (orchestrator process, listener results)."""
     domain, tag = gh.new_domain_id(), uuid.uuid4().hex
     listen_out = tmp_path / "listen.json"
     env = gh.graph_env(domain, tag)
     listener = subprocess.Popen([sys.executable, str(Path(gh.__file__)), "listen", str(listen_out), "90"],
                                 cwd=gh.REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:       # (no head start for the listener: the orchestrator waits for it, --extra-subscribers)
-        proc = subprocess.run(gh.orchestrator_cmd(*orch_args, "--no-figures", "--extra-subscribers", "1",
-                                                  domain=domain),
+        proc = subprocess.run([str(gh.BIN / "pifdi-orchestrator"), *orch_args, "--no-figures",
+                               "--extra-subscribers", "1"],
                               cwd=gh.REPO, env=env, capture_output=True, text=True, timeout=150)
         assert proc.returncode == 0, _fail_msg(proc)
         Path(str(listen_out) + ".stop").write_text("")

@@ -2,8 +2,9 @@
 
 Starts each node as its own process (pifdi-simulator, pifdi-wind-ekf, pifdi-dob,
 pifdi-fault-isolator; with ``--fdi-process single`` pifdi-fdi instead of the last three)
-with the project's params files, on a private DDS domain
-(ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless told otherwise), records
+with the project's params files, on a DDS domain of its own (``--domain-id``, else the
+shell's ROS_DOMAIN_ID when set, else one from the pid; ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+unless told otherwise), records
 the estimators' outputs and the truth topics with its own node, waits until the graph is
 connected, starts the simulator (its ~/start service), shows progress and at the end
 prints the Case 1 results table built from what the graph published, writes the figures
@@ -209,6 +210,31 @@ def default_domain_id() -> int:
     return 1 + os.getpid() % 100
 
 
+# the largest ROS_DOMAIN_ID whose DDS ports fit (ROS 2 docs; 0..101 avoid Linux's ephemeral ports)
+DOMAIN_ID_MAX = 232
+
+
+def run_domain_id(option: int | None, environ=os.environ) -> int:
+    """The run's ROS_DOMAIN_ID: ``--domain-id`` if given, else ``ROS_DOMAIN_ID`` of the
+    environment if set (the shell's domain, as a ROS 2 launch would use it), else
+    :func:`default_domain_id`. ValueError naming the source for a value outside 0..232."""
+    if option is not None:
+        value, where = option, "--domain-id"
+    elif environ.get("ROS_DOMAIN_ID", "").strip():
+        where = "ROS_DOMAIN_ID"
+        try:
+            value = int(environ["ROS_DOMAIN_ID"].strip())
+        except ValueError:
+            raise ValueError(f"ROS_DOMAIN_ID must be an integer 0..{DOMAIN_ID_MAX}, got "
+                             f"{environ['ROS_DOMAIN_ID']!r}") from None
+    else:
+        return default_domain_id()
+    if not 0 <= value <= DOMAIN_ID_MAX:
+        raise ValueError(f"{where} must be 0..{DOMAIN_ID_MAX} (0..101 on Linux keeps DDS off the ephemeral "
+                         f"ports), got {value}")
+    return int(value)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="pifdi-orchestrator", formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -237,7 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-figures", action="store_true", help="do not write figures")
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     ap.add_argument("--domain-id", type=int, default=None, metavar="N",
-                    help="ROS_DOMAIN_ID of the run (default: derived from the pid, 1..100)")
+                    help="ROS_DOMAIN_ID of the run (default: ROS_DOMAIN_ID of the environment when set, "
+                         "else one derived from the pid, 1..100)")
     add_namespace_argument(ap)
     ap.add_argument("--discovery-range", default="LOCALHOST", choices=("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT"),
                     help="ROS_AUTOMATIC_DISCOVERY_RANGE of the run (default: LOCALHOST)")
@@ -477,6 +504,7 @@ class Orchestrator:
         """(scenario, params files) of the run; every name and value checked before any node starts."""
         from ..experiments.scenario import load_scenario, resolve_scenario_path
         self.scenario_path = str(resolve_scenario_path(self.args.scenario).resolve())
+        self.domain_id = run_domain_id(self.args.domain_id)
         scenario = load_scenario(self.scenario_path)
         files = self.param_files()
         params = self._params(files)          # names and values checked before any node starts
@@ -488,7 +516,7 @@ class Orchestrator:
     def _ros_environment(self, scenario) -> dict:
         """The children's environment (private domain, discovery range); also set in this process."""
         a = self.args
-        domain = default_domain_id() if a.domain_id is None else a.domain_id
+        domain = self.domain_id
         env = dict(os.environ)
         env.update(ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0",
                    RCUTILS_LOGGING_BUFFERED_STREAM="0")

@@ -362,9 +362,8 @@ class GraphReplay:
 
     def _environment(self) -> dict:
         """The children's environment (private domain, localhost discovery); also set in this process."""
-        from .orchestrator import default_domain_id
         a = self.args
-        domain = default_domain_id() if a.domain_id is None else a.domain_id
+        domain = a.domain_id        # checked, and the environment's or the pid's filled in, by _inputs
         env = dict(os.environ)
         env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
                    RCUTILS_COLORIZED_OUTPUT="0", RCUTILS_LOGGING_BUFFERED_STREAM="0")
@@ -473,7 +472,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                  "time and the log's events")
     ap.add_argument("--event-window", type=float, default=None, metavar="S",
                     help="mark the log events within S seconds of the declaration (default 2)")
-    ap.add_argument("--domain-id", type=int, default=None, metavar="N", help="ROS_DOMAIN_ID (default from the pid)")
+    ap.add_argument("--domain-id", type=int, default=None, metavar="N",
+                    help="graph replay: ROS_DOMAIN_ID (default: the environment's when set, else one from the pid)")
     ap.add_argument("--lockstep-window", default="auto", metavar="N",
                     help="graph replay: IMU samples in flight before the player waits for a fault_status (auto: "
                          f"{AUTO_LOCKSTEP_WINDOW}, or 1 when the wind EKF takes fault_status back with "
@@ -535,6 +535,9 @@ def _inputs(a) -> tuple[dict, dict, dict]:
         tmap = parse_topic_map(a.map)
         sets = parse_sets(a.set)
         params = replay_params(a.bag, a.params, sets)
+        if not a.in_process:
+            from .orchestrator import run_domain_id
+            a.domain_id = run_domain_id(a.domain_id)
     except (ValueError, FileNotFoundError) as exc:
         fail("%s", exc)
     if a.fault_time is not None and not math.isfinite(a.fault_time):
