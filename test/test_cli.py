@@ -71,3 +71,18 @@ def test_the_domain_id_comes_from_the_option_then_the_environment_then_the_pid()
     assert run_domain_id(None, {"ROS_DOMAIN_ID": " 42 "}) == 42
     assert run_domain_id(None, {"ROS_DOMAIN_ID": ""}) == default_domain_id() == run_domain_id(None, {})
     assert 1 <= default_domain_id() <= 100
+
+
+@pytest.mark.parametrize("cmd", ["pifdi-simulator", "pifdi-dob"])
+def test_a_node_stopped_while_it_is_still_importing_says_so_in_one_line(cmd):
+    """SIGINT 0.1 s after the start lands in the node's imports (0.3-0.8 s of numpy, scipy,
+    rclpy): one line, no traceback, exit 0 as for a stop once it runs."""
+    import signal
+    import time
+    p = subprocess.Popen([str(BIN / cmd)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(0.1)
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=30)
+    assert p.returncode == 0, out
+    assert "Traceback" not in out and "KeyboardInterrupt" not in out, out
+    assert out.strip() == f"{cmd}: interrupted while starting", out

@@ -36,10 +36,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "pifdi-wind-ekf = pifdi_estimators.nodes.wind_ekf_node:main",
-            "pifdi-dob = pifdi_estimators.nodes.dob_node:main",
-            "pifdi-fault-isolator = pifdi_estimators.nodes.fault_isolator_node:main",
-            "pifdi-fdi = pifdi_estimators.nodes.fdi_node:main",
+            "pifdi-wind-ekf = pifdi_estimators.nodes:wind_ekf",
+            "pifdi-dob = pifdi_estimators.nodes:dob",
+            "pifdi-fault-isolator = pifdi_estimators.nodes:fault_isolator",
+            "pifdi-fdi = pifdi_estimators.nodes:fdi",
         ],
     },
 )
