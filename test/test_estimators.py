@@ -181,3 +181,25 @@ def test_invalid_estimator_parameters_are_refused():
         FdiConfig.from_params(dict(p, **{"detector.debounce_samples": 0}))
     with pytest.raises(ParameterError, match="detector.threshold_n_m"):
         FdiConfig.from_params(dict(p, **{"detector.threshold_n_m": float("nan")}))
+
+
+def test_the_filterpy_backend_starts_without_scipy_stats_and_leaves_filterpy_whole():
+    """In a fresh interpreter (a node's start-up): building a filterpy EKF imports filterpy
+    without scipy.stats (0.5-1 s), the EKF's logpdf still works (imported on its first
+    call), and a later ``import filterpy.stats`` is the real module."""
+    import subprocess
+    import sys
+    code = (
+        "import sys, numpy as np\n"
+        "from pifdi_estimators.wind_ekf import WindEKF\n"
+        "WindEKF(1, c_drag_n_s_m=0.3, mass_kg=1.5, dt_nominal_s=0.002, backend='filterpy')\n"
+        "assert 'filterpy.kalman' in sys.modules and 'scipy.stats' not in sys.modules, 'scipy.stats imported'\n"
+        "import filterpy.kalman.EKF as m\n"
+        "import filterpy.stats as real\n"
+        "assert real.__file__.endswith('stats/__init__.py'), real\n"
+        "x = np.array([0.1]); mu = np.array([0.0]); cov = np.eye(1)\n"
+        "assert m.logpdf(x, mu, cov) == real.logpdf(x, mu, cov)\n"
+        "assert abs(m.logpdf(x, mu, cov) - (-0.5 * np.log(2 * np.pi) - 0.005)) < 1e-12\n"
+        "print('ok')\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stdout + p.stderr

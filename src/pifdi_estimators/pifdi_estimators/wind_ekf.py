@@ -55,6 +55,45 @@ import numpy as np
 from ._checks import batch_array, positive_dt
 
 BACKENDS = ("filterpy", "vectorized")
+
+
+def _lazy_logpdf(*args, **kwargs):
+    """filterpy.stats.logpdf, imported on its first call (see :func:`_filterpy_ekf_class`)."""
+    import filterpy.stats
+    return filterpy.stats.logpdf(*args, **kwargs)
+
+
+def _filterpy_ekf_class():
+    """filterpy's ExtendedKalmanFilter, imported without scipy.stats.
+
+    filterpy's package init imports all of filterpy, and each filter of ``filterpy.kalman`` binds
+    ``logpdf`` from ``filterpy.stats``, which imports scipy.stats: 0.5-1 s of a node's
+    start-up (the wind EKF node was the last of the graph to be ready), for a function that
+    only the filters' ``log_likelihood`` properties call, which pifdi never reads. So while
+    filterpy.kalman is imported, ``filterpy.stats`` is a module holding only a ``logpdf``
+    that imports the real one when first called; the placeholder is then taken out again,
+    so a later ``import filterpy.stats`` anywhere in the process gets the real module. When
+    filterpy.stats (or filterpy.kalman) is already imported this is a plain import. Only
+    the processes that build a filterpy EKF import filterpy at all (the DOB and isolator
+    nodes, the simulator and the Monte Carlo's vectorized backend do not).
+    """
+    import sys
+    if "filterpy.kalman" in sys.modules or "filterpy.stats" in sys.modules:
+        from filterpy.kalman import ExtendedKalmanFilter
+        return ExtendedKalmanFilter
+    import types
+    placeholder = types.ModuleType("filterpy.stats", "placeholder while filterpy.kalman is imported")
+    placeholder.logpdf = _lazy_logpdf
+    sys.modules["filterpy.stats"] = placeholder
+    try:
+        from filterpy.kalman import ExtendedKalmanFilter    # (filterpy's own init imports all of it)
+    finally:
+        if sys.modules.get("filterpy.stats") is placeholder:
+            del sys.modules["filterpy.stats"]
+        fp = sys.modules.get("filterpy")
+        if fp is not None and getattr(fp, "stats", None) is placeholder:
+            del fp.stats
+    return ExtendedKalmanFilter
 MEASUREMENTS = ("body_xy", "ned_command", "body_3d")
 FROZEN_NOISE_M_S2 = 1.0e6      # accelerometer std given to a frozen row: the update ignores it [m/s^2]
 
@@ -108,10 +147,8 @@ class WindEKF:
         B, n = self.batch_size, self.dim
         P0 = np.eye(n) * self.initial_std_m_s ** 2
         if self.backend == "filterpy":
-            # imported here: filterpy brings scipy.stats (about 1 s), which the processes that
-            # build no filterpy EKF (the DOB and isolator nodes, the simulator, Monte Carlo
-            # workers on the vectorized backend) do not need
-            from filterpy.kalman import ExtendedKalmanFilter
+            # imported here, and without scipy.stats (_filterpy_ekf_class)
+            ExtendedKalmanFilter = _filterpy_ekf_class()
             self._kf = []
             for _ in range(B):
                 kf = ExtendedKalmanFilter(dim_x=n, dim_z=n)
