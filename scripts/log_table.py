@@ -12,6 +12,9 @@ For every ArduPilot ``.bin`` and PX4 ``.ulg`` under LOGS (default ../shared/logs
   fault-free reference: ``pifdi-identify`` on the whole of it, then every *other* flight of
   the folder replayed with the params it wrote.
 
+Each failure log, and each reference with its replays, is one job; ``--jobs`` run at a time
+(default: the cores), and the rows do not depend on it.
+
 Nothing is written by hand: every parameter comes from the logs. The tables go to stdout,
 ``--json FILE``, and with ``--write-docs`` between the markers of docs/logs.md.
 
@@ -28,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -123,20 +127,22 @@ def find_logs(logs: Path, only=()) -> list[Path]:
     return [p for p in found if not only or any(p.relative_to(logs).match(pat) for pat in only)]
 
 
-def evaluate(logs: Path, out: Path, progress=print, only=(), under=(), sets=()) -> dict:
+def evaluate(logs: Path, out: Path, progress=print, only=(), under=(), sets=(), jobs: int = 1) -> dict:
     """The rows of every log (module docstring); each replay with the params files ``under``
-    beneath the identified file and ``sets`` above it (:func:`replay`)."""
+    beneath the identified file and ``sets`` above it (:func:`replay`). The logs are imported
+    one after the other; then each failure log, and each reference flight with the replays of
+    the others by its file, is one job, ``jobs`` at a time (each job's commands are processes
+    of their own, and its files are its own); the rows keep the order of the logs."""
     out.mkdir(parents=True, exist_ok=True)
-    failures, flights = [], []
+    tasks = []                   # (kind, function) in the order of the rows
     groups: dict[Path, list[tuple[Path, Path]]] = {}
     for log in find_logs(logs, only):
         progress(f"import {log.relative_to(logs)}")
         bag, info = import_log(log, out)
         inj = info["source"].get("injections") or []
         if inj and inj[0]["motors"]:
-            params, ident = identify(bag)
-            rep = replay(bag, params, "replay", inj[0], under, sets)
-            failures.append(failure_row(log, info, ident, rep))
+            tasks.append(("failures", lambda log=log, bag=bag, info=info, inj=inj: _failure_job(
+                log, bag, info, inj[0], under, sets, logs, progress)))
         else:
             groups.setdefault(log.parent, []).append((log, bag))
     for folder, members in groups.items():
@@ -145,13 +151,34 @@ def evaluate(logs: Path, out: Path, progress=print, only=(), under=(), sets=()) 
             progress(f"{folder.name}: {len(members)} log(s) without a recorded injection and no 'good' flight "
                      f"to identify the vehicle on: not replayed ({', '.join(m[0].name for m in members)})")
         for ref_log, ref_bag in refs:
-            progress(f"identify {ref_log.relative_to(logs)}; replay the other flights of {folder.name}")
-            params, ident = identify(ref_bag)
-            for log, bag in members:
-                if log != ref_log:
-                    rep = replay(bag, params, f"by_{ref_log.stem}", None, under, sets)
-                    flights.append(flight_row(ref_log, log, ident, rep))
-    return dict(failures=failures, flights=flights)
+            tasks.append(("flights", lambda ref_log=ref_log, ref_bag=ref_bag, members=members, folder=folder:
+                          _reference_job(ref_log, ref_bag, members, folder, under, sets, logs, progress)))
+    from concurrent.futures import ThreadPoolExecutor
+    res = {"failures": [], "flights": []}
+    with ThreadPoolExecutor(max(1, int(jobs))) as ex:
+        futures = [(kind, ex.submit(fn)) for kind, fn in tasks]
+        for kind, fut in futures:
+            res[kind] += fut.result()
+    return res
+
+
+def _failure_job(log, bag, info, injection, under, sets, logs, progress) -> list[dict]:
+    """The row of one failure log: identified before its injection, replayed with that file."""
+    progress(f"identify and replay {log.relative_to(logs)}")
+    params, ident = identify(bag)
+    return [failure_row(log, info, ident, replay(bag, params, "replay", injection, under, sets))]
+
+
+def _reference_job(ref_log, ref_bag, members, folder, under, sets, logs, progress) -> list[dict]:
+    """The rows of one reference flight: the other flights of its folder replayed with its file."""
+    progress(f"identify {ref_log.relative_to(logs)}; replay the other flights of {folder.name}")
+    params, ident = identify(ref_bag)
+    rows = []
+    for log, bag in members:
+        if log != ref_log:
+            rep = replay(bag, params, f"by_{ref_log.stem}", None, under, sets)
+            rows.append(flight_row(ref_log, log, ident, rep))
+    return rows
 
 
 def _t(x, fmt="{:.3f}") -> str:
@@ -212,6 +239,9 @@ def main(argv=None) -> int:
     ap.add_argument("--write-docs", action="store_true", help="put the tables into docs/logs.md")
     ap.add_argument("--only", action="append", default=[], metavar="GLOB",
                     help="only the logs whose path under --logs matches (repeatable), e.g. 'px4_rflymad/*'")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N",
+                    help="identify-and-replay jobs at a time (default: the cores, %(default)s); the rows do not "
+                         "depend on it")
     ap.add_argument("--params", action="append", default=[], type=Path, metavar="FILE",
                     help="a params file under each identified one in every replay (repeatable), e.g. a "
                          "detector preset: the identified vehicle values win over it")
@@ -229,12 +259,15 @@ def main(argv=None) -> int:
         print("log_table: error: --write-docs writes the identified parameters' table (no --params / --set)",
               file=sys.stderr)
         return 2
+    if a.jobs < 1:
+        print(f"log_table: error: --jobs must be >= 1, got {a.jobs}", file=sys.stderr)
+        return 2
     problem = options_problem(a.params, a.set)
     if problem:
         print(f"log_table: error: {problem}", file=sys.stderr)
         return 2
     res = evaluate(a.logs, a.out, progress=lambda s: print(f"[log_table] {s}", file=sys.stderr), only=a.only,
-                   under=a.params, sets=a.set)
+                   under=a.params, sets=a.set, jobs=a.jobs)
     text = markdown(res)
     print(text)
     if a.json:
