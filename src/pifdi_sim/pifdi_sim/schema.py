@@ -147,6 +147,9 @@ NODE_SCHEMAS = {
            "same order, but a node that takes fault_status back (this node with "
            "controller.reconfigure_on_failure, the wind EKF with wind_ekf.measurement body_3d) then sees it up to "
            "N - 1 samples later: keep 1 there (pifdi-orchestrator --lockstep-window auto does)", min=1, max=50),
+        _n("start_settle_s", "double", 0.5, "s", "after ~/start and once its writers have matched, wait this "
+           "long before the first message, for the estimators' own links to match (pifdi-orchestrator and "
+           "pifdi-replay check every link on /diagnostics before ~/start and set 0)", min=0.0),
         _n("autostart", "bool", False, "", "start at once instead of waiting for ~/start"),
         _n("precompute", "bool", False, "", "simulate the whole trial and serialize its messages before starting "
            "(the plant does not depend on the estimators), so publication is not limited by the plant's or the "
@@ -179,6 +182,9 @@ NODE_SCHEMAS = {
            "the fault_status of the one this many back (1: of the last one). More is faster and plays the same "
            "messages in the same order, but a node that takes fault_status back (the wind EKF with "
            "wind_ekf.measurement body_3d) then sees it later: keep 1 there", min=1, max=50),
+        _n("start_settle_s", "double", 0.5, "s", "after ~/start and once its writers have matched, wait this "
+           "long before the first message, for the estimators' own links to match (pifdi-orchestrator and "
+           "pifdi-replay check every link on /diagnostics before ~/start and set 0)", min=0.0),
         _n("autostart", "bool", False, "", "start at once instead of waiting for ~/start"),
     ]),
 }

@@ -357,7 +357,8 @@ class Orchestrator:
                 extra = ["-p", f"scenario:={self.scenario_path}", "-p", f"pacing:={a.pacing}",
                          "-p", f"realtime_factor:={float(a.realtime_factor)!r}",
                          "-p", f"lockstep_timeout_s:={float(a.lockstep_timeout)!r}",
-                         "-p", f"lockstep_window:={self.window}"]
+                         "-p", f"lockstep_window:={self.window}",
+                         "-p", "start_settle_s:=0.0"]      # wait_connected checks every link before ~/start
                 if a.seed is not None:
                     extra += ["-p", f"seed:={int(a.seed)}"]
                 if a.duration is not None:

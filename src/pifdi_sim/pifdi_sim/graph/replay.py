@@ -691,7 +691,7 @@ def _write_run_files(a, params, tmap, play, window: int = 1) -> tuple[Path, Path
     (tmp / "player.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": {
         "bag": str(Path(a.bag).resolve()), "topics": play,
         "topic_map": [f"{k}:={v}" for k, v in tmap.items()] or [""], "qos": a.player_qos,
-        "lockstep_window": int(window)}}}))
+        "lockstep_window": int(window), "start_settle_s": 0.0}}}))   # _wait_connected checks every link first
     return pf, tmp / "player.yaml"
 
 

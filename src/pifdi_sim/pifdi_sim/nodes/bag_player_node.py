@@ -62,6 +62,7 @@ class BagPlayerNode(Node):
         self.qos_kind, self.pacing, self.rate = v["qos"], v["pacing"], v["rate"]
         self.lock_topic, self.timeout_s, self.autostart = v["lockstep_topic"], v["lockstep_timeout_s"], v["autostart"]
         self.window = int(v["lockstep_window"])
+        self.start_settle_s = float(v["start_settle_s"])
         if not self.bag:
             raise ParameterError("bag", "a bag path is required")
         try:
@@ -121,7 +122,7 @@ class BagPlayerNode(Node):
             executor.spin_once(timeout_sec=0.1)
         if not wait_for_writers(self, executor, list(self.pubs.values()), timeout_s=30.0):
             log.warn("some of the bag's topics have no subscriber after 30 s; playing anyway")
-        t_settle = time.monotonic() + 0.5
+        t_settle = time.monotonic() + self.start_settle_s     # (pifdi-replay checks every link first: 0)
         while time.monotonic() < t_settle:
             executor.spin_once(timeout_sec=0.05)
         self.outputs_report.stop()

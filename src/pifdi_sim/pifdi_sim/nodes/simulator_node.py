@@ -73,6 +73,7 @@ class SimulatorNode(Node):
         scen, seed, dur = own["scenario"], own["seed"], own["duration_s"]
         self.pacing, self.factor, self.timeout_s = own["pacing"], own["realtime_factor"], own["lockstep_timeout_s"]
         self.window = int(own["lockstep_window"])
+        self.start_settle_s = float(own["start_settle_s"])
         self.autostart, self.precompute = own["autostart"], own["precompute"]
         self.publish_truth, self.clock_rate_hz = own["publish_truth"], own["clock_rate_hz"]
         self._clock_tick = None
@@ -340,9 +341,9 @@ class SimulatorNode(Node):
     def _wait_for_chain(self, executor) -> None:
         """Before the first sample: every estimator input's writer has matched a subscriber
         (and for 2 s more, all the subscribers this node sees) and fault_status a publisher (reliable,
-        volatile topics drop what is published before matching), then a short settling
-        time for the estimators' own matching (the orchestrator checks that one exactly,
-        on /diagnostics, before it calls ~/start)."""
+        volatile topics drop what is published before matching), then ``start_settle_s`` for
+        the estimators' own matching (the orchestrator checks that one exactly, on
+        /diagnostics, before it calls ~/start, and sets 0)."""
         log = self.get_logger()
         t_end = time.monotonic() + 30.0
         ins = ("imu", "odom", "cmd_wrench", "motor_commands")
@@ -352,7 +353,7 @@ class SimulatorNode(Node):
             executor.spin_once(timeout_sec=0.05)
         if not ok or sub.get_publisher_count() == 0:
             log.warn("estimator chain not (fully) connected after 30 s; starting anyway")
-        t_settle = time.monotonic() + 0.5
+        t_settle = time.monotonic() + self.start_settle_s
         while time.monotonic() < t_settle:
             executor.spin_once(timeout_sec=0.05)
 
