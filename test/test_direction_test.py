@@ -172,3 +172,22 @@ def test_the_steady_air_cusum_declares_a_six_percent_loss_the_first_one_misses()
     assert not np.isfinite(det["realistic_lag"])
     assert fault_t < det["realistic_steady"] < fault_t + 0.2
     assert runs["realistic_steady"].isolator.latched_motor[0] == 4          # motor 5
+
+
+def test_at_a_low_imu_rate_a_limit_of_a_few_samples_is_refused_by_name():
+    """A CUSUM limit (or the step test's fast mean) shorter than five samples would declare on
+    one or two noisy samples: refused with the rate and the value that would do, as the DOB's
+    time constant is; at 500 and 250 Hz the realistic presets pass."""
+    step = str(config_dir() / "presets" / "realistic_step.yaml")
+    for rate in (500.0, 250.0, 100.0):
+        assert _cfg([step], **{"fdi.rate_hz": rate}).direction_test.limit_s == 0.1
+    with pytest.raises(ParameterError, match=r"direction_test.limit_s.*2.5 samples at fdi.rate_hz 25 Hz.*>= 0.2 s"):
+        _cfg([step], **{"fdi.rate_hz": 25.0})
+    with pytest.raises(ParameterError, match=r"direction_test.steady_limit_s.*fewer than 5"):
+        _cfg([step], **{"fdi.rate_hz": 25.0, "direction_test.limit_s": 0.2})
+    with pytest.raises(ParameterError, match=r"direction_test.step_fast_s.*1.25 samples"):
+        _cfg([step], **{"fdi.rate_hz": 25.0, "direction_test.limit_s": 0.2, "direction_test.steady_limit_s": 0.2})
+    ok = _cfg([step], **{"fdi.rate_hz": 25.0, "direction_test.limit_s": 0.2, "direction_test.steady_limit_s": 0.2,
+                         "direction_test.step_fast_s": 0.2, "dob.tau_s": 0.08})
+    assert ok.direction_test.step_fast_s == 0.2
+    assert _cfg(**{"fdi.rate_hz": 25.0, "dob.tau_s": 0.08}).direction_test.drift == 0    # off: nothing to check

@@ -303,8 +303,8 @@
       # along that motor's loss signature, less this drift in noise standard deviations (0: off;
       # needs whitened_test.sigmas > 0) range [0, inf)
       drift: 0.0
-      # direction test: declare when a motor's CUSUM exceeds this many standard-deviation
-      # seconds [s] range (0, inf)
+      # direction test: declare when a motor's CUSUM exceeds this many standard-deviation seconds;
+      # at least 5 IMU samples (5 / fdi.rate_hz) [s] range (0, inf)
       limit_s: 0.2
       # direction test: the learners (online trim, RLS, the whitened rms) freeze while a motor's
       # CUSUM is above this fraction of the limit range [0, 1]
@@ -314,7 +314,7 @@
       # inf)
       steady_drift: 0.0
       # steady-air CUSUM: declare when a motor's CUSUM exceeds this many standard-deviation
-      # seconds [s] range (0, inf)
+      # seconds; at least 5 IMU samples [s] range (0, inf)
       steady_limit_s: 0.1
       # steady-air CUSUM: runs while the noise is at least this share of the whitened test's
       # variance on every axis (the rest: the wind-moment law's uncertainty in a gust) range [0,
@@ -328,7 +328,7 @@
       # residual along its signature exceeds its slow mean by this many noise standard deviations
       # (an abrupt change; 0: off; needs direction_test.drift > 0) range [0, inf)
       step_limit: 0.0
-      # step test: time constant of the fast mean [s] range (0, inf)
+      # step test: time constant of the fast mean; at least 5 IMU samples [s] range (0, inf)
       step_fast_s: 0.05
       # step test: time constant of the slow mean (longer than step_fast_s) [s] range (0, inf)
       step_slow_s: 1.0

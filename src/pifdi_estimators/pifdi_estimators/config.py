@@ -13,6 +13,9 @@ import numpy as np
 from .params import ParameterError
 from .schema import ESTIMATOR_SCHEMA, Section, make_section
 
+#: the direction test's CUSUM limits and the step test's fast mean span at least this many IMU samples
+DIRECTION_MIN_SAMPLES = 5
+
 SECTIONS = ("fdi", "wind_ekf", "dob", "detector", "isolation", "calibration", "trim", "airborne", "baseline",
             "online_trim", "noise_threshold", "normalised_threshold", "whitened_test",
             "direction_test", "lag_calibration", "statistic_filter")
@@ -98,9 +101,12 @@ class FdiConfig:
     def _check_rate(self) -> None:
         """Refuse time constants and bandwidths the estimator rate ``fdi.rate_hz`` cannot
         resolve: a DOB Q-filter faster than one sample, a wind-EKF bandwidth above the
-        Nyquist rate pi * rate_hz [rad/s] (the discrete filter's gain saturates there)."""
+        Nyquist rate pi * rate_hz [rad/s] (the discrete filter's gain saturates there), and a
+        direction-test CUSUM limit or step-test fast mean shorter than
+        :data:`DIRECTION_MIN_SAMPLES` samples (one or two noisy samples would then declare)."""
         rate = self.fdi.rate_hz
         dt = 1.0 / rate
+        self._check_direction_rate(rate, dt)
         tau = self.dob.tau_s
         if tau < dt * (1 - 1e-9):
             raise ParameterError("dob.tau_s", f"{tau:g} s is shorter than one sample at fdi.rate_hz {rate:g} Hz "
@@ -114,6 +120,30 @@ class FdiConfig:
                                      f"{bw:g} rad/s is above the Nyquist rate at fdi.rate_hz {rate:g} Hz "
                                      f"(pi * rate = {nyquist:.1f} rad/s): the sampled filter cannot reach it; "
                                      f"set wind_ekf.{name} <= {np.floor(nyquist * 10) / 10:g}")
+
+    def _check_direction_rate(self, rate: float, dt: float) -> None:
+        """The direction test's limits are in noise standard deviations times seconds and its
+        step test's means in seconds, chosen at 500 Hz, where the 0.1 s limit spans 50 samples
+        and five observer time constants. At 25 Hz the same 0.1 s is 2.5 samples, and one
+        noisy sample above drift + limit / dt (6 sd for drift 3.5) declares: measured on
+        ArduPilot logs at 25 Hz, a false alarm before the injection on both SITL failure logs
+        and on a good real flight (docs/logs.md, "A simulation preset on the logs")."""
+        dt_min = DIRECTION_MIN_SAMPLES * dt
+        d = self.direction_test
+        if d.drift <= 0:
+            return
+        checks = [("limit_s", d.limit_s)]
+        if d.steady_drift > 0:
+            checks.append(("steady_limit_s", d.steady_limit_s))
+        if d.step_limit > 0:
+            checks.append(("step_fast_s", d.step_fast_s))
+        for name, value in checks:
+            if value < dt_min * (1 - 1e-9):
+                raise ParameterError(f"direction_test.{name}",
+                                     f"{value:g} s is {value / dt:.3g} samples at fdi.rate_hz {rate:g} Hz, fewer "
+                                     f"than {DIRECTION_MIN_SAMPLES}: one or two noisy samples would declare; set "
+                                     f"direction_test.{name} >= {_ceil3(dt_min):g} s, or leave the direction test "
+                                     f"off (direction_test.drift 0) at this rate")
 
     def replace(self, **changes: Any) -> "FdiConfig":
         """A copy with some parameters changed, by dotted name: ``replace(**{"dob.tau_s": 0.03})``."""

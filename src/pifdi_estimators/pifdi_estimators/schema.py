@@ -476,14 +476,14 @@ DIRECTION_TEST = [
        "whitened residual along that motor's loss signature, less this drift in noise standard deviations "
        "(0: off; needs whitened_test.sigmas > 0)", min=0.0),
     _f("direction_test.limit_s", 0.2, "s", "direction test: declare when a motor's CUSUM exceeds this many "
-       "standard-deviation seconds", min=0.0, min_open=True),
+       "standard-deviation seconds; at least 5 IMU samples (5 / fdi.rate_hz)", min=0.0, min_open=True),
     _f("direction_test.freeze_fraction", 0.1, "-", "direction test: the learners (online trim, RLS, the "
        "whitened rms) freeze while a motor's CUSUM is above this fraction of the limit", min=0.0, max=1.0),
     _f("direction_test.steady_drift", 0.0, "-", "direction test: a second CUSUM on the same whitened residual "
        "with this lower drift, only in steady air (below); 0: off; needs whitened_test.wind_moment_uncertainty "
        "> 0", min=0.0),
     _f("direction_test.steady_limit_s", 0.1, "s", "steady-air CUSUM: declare when a motor's CUSUM exceeds this "
-       "many standard-deviation seconds", min=0.0, min_open=True),
+       "many standard-deviation seconds; at least 5 IMU samples", min=0.0, min_open=True),
     _f("direction_test.steady_noise_share", 0.95, "-", "steady-air CUSUM: runs while the noise is at least this "
        "share of the whitened test's variance on every axis (the rest: the wind-moment law's uncertainty in a "
        "gust)", min=0.0, max=1.0),
@@ -493,8 +493,8 @@ DIRECTION_TEST = [
     _f("direction_test.step_limit", 0.0, "-", "step test (isolator/step_test.py): declare when the fast mean "
        "of a motor's whitened residual along its signature exceeds its slow mean by this many noise standard "
        "deviations (an abrupt change; 0: off; needs direction_test.drift > 0)", min=0.0),
-    _f("direction_test.step_fast_s", 0.05, "s", "step test: time constant of the fast mean", min=0.0,
-       min_open=True),
+    _f("direction_test.step_fast_s", 0.05, "s", "step test: time constant of the fast mean; at least 5 IMU "
+       "samples", min=0.0, min_open=True),
     _f("direction_test.step_slow_s", 1.0, "s", "step test: time constant of the slow mean (longer than "
        "step_fast_s)", min=0.0, min_open=True),
     _f("direction_test.step_freeze_fraction", 1.0, "-", "step test: the learners freeze while the change is "
