@@ -22,7 +22,9 @@ Nothing is written by hand: every parameter comes from the logs. The tables go t
 
 ``--params FILE`` (repeatable) puts a params file under each identified one in every replay
 and ``--set NAME=VALUE`` a parameter over both: a detector preset on the same logs, with the
-vehicle's identified values kept (docs/logs.md, "A simulation preset on the logs")::
+vehicle's identified values kept (docs/logs.md, "A simulation preset on the logs"). A replay
+that refuses the parameters for a log (one that its IMU rate cannot resolve) gives a row
+"refused: NAME at RATE" instead of a diagnosis::
 
     .venv/bin/python scripts/log_table.py --out /tmp/lt_step \
         --params config/presets/realistic_step.yaml --set detector.threshold_mode=fixed
@@ -78,8 +80,25 @@ def replay(bag: Path, params: Path, tag: str, fault=None, under=(), sets=()) -> 
         cmd += ["--set", kv]
     if fault:
         cmd += ["--fault-time", f"{fault['earliest_s']:.6f}", "--fault-motor", str(fault["motors"][0])]
-    run(cmd)
+    p = subprocess.run([str(BIN / cmd[0]), *cmd[1:]], capture_output=True, text=True)
+    refusal = next((ln.split("]: ", 1)[1] for ln in p.stderr.splitlines()
+                    if ln.startswith("[ERROR] [replay]: ") and "parameter '" in ln), None)
+    if p.returncode == 2 and refusal:
+        return {"refused": refusal}     # the parameters do not fit this log (e.g. its IMU rate): a row says so
+    if p.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stderr[-2000:]}")
     return json.loads(js.read_text())["log_report"]
+
+
+def _refused(rep: dict) -> str | None:
+    """The short reason of a replay that refused the parameters (``parameter 'NAME'`` and
+    the log's rate), else None."""
+    why = rep.get("refused")
+    if why is None:
+        return None
+    name = why.split("parameter '", 1)[1].split("'", 1)[0] if "parameter '" in why else "a parameter"
+    rate = why.split(" Hz:", 1)[0].rsplit(" ", 1)[-1] + " Hz" if "runs at" in why else ""
+    return f"refused: {name}" + (f" at {rate}" if rate else "")
 
 
 def _decl(rep: dict) -> dict | None:
@@ -98,17 +117,18 @@ def _after(decl: dict | None, s: float) -> str:
 
 def failure_row(log: Path, info: dict, ident: dict, rep: dict) -> dict:
     inj = info["source"]["injections"][0]
-    f = rep["fault"]
+    f = {} if _refused(rep) else rep["fault"]
     d = f.get("declaration")
     full = rep.get("declaration") if d and rep.get("declaration", {}).get("t_s") == d["t_s"] else None
     return dict(log=f"{log.parent.name}/{log.name}", autopilot=info["source"]["version"].split(" (")[0],
                 geometry=info["params"]["airframe.geometry"], imu_hz=info["source"]["rates_hz"]["imu"],
                 injection_s=inj["earliest_s"], injection_logged_s=inj["t_s"], motor=inj["motors"][0],
-                false_alarms=len(f["false_alarms"]), declared_s=d["t_s"] if d else None,
+                false_alarms=len(f.get("false_alarms", [])), declared_s=d["t_s"] if d else None,
                 declared_motor=d["motor"] if d else None, declared_kind=d["kind"] if d else None,
                 latency_s=f.get("latency_s"), motor_correct=f.get("motor_correct"),
                 after_05=_after(full, 0.5), after_1=_after(full, 1.0),
-                tau_s=ident["params"].get("dob.tau_s"), threshold_n_m=ident["params"].get("detector.threshold_n_m"))
+                tau_s=ident["params"].get("dob.tau_s"), threshold_n_m=ident["params"].get("detector.threshold_n_m"),
+                refused=_refused(rep))
 
 
 def flight_row(ref: Path, flight: Path, ident: dict, rep: dict) -> dict:
@@ -117,7 +137,7 @@ def flight_row(ref: Path, flight: Path, ident: dict, rep: dict) -> dict:
                 declared_motor=d["motor"] if d else None, declared_kind=d["kind"] if d else None,
                 after_1=_after(d, 1.0), n_declarations=len(rep.get("declarations") or []),
                 tau_s=ident["params"].get("dob.tau_s"), threshold_n_m=ident["params"].get("detector.threshold_n_m"),
-                trim_n_m=ident["params"].get("trim.moment_n_m"))
+                trim_n_m=ident["params"].get("trim.moment_n_m"), refused=_refused(rep))
 
 
 def find_logs(logs: Path, only=()) -> list[Path]:
@@ -193,9 +213,11 @@ def markdown(res: dict) -> str:
         right = "" if r["motor_correct"] is None else (" (right)" if r["motor_correct"] else " (WRONG)")
         logged = "" if abs(r["injection_logged_s"] - r["injection_s"]) < 1e-6 else \
             f", logged {r['injection_logged_s']:.3f}"
+        declared = r.get("refused") or f"{_t(r['declared_s'])}, {r['declared_motor']}{right}, {r['declared_kind']}"
+        alarms = "-" if r.get("refused") else r["false_alarms"]
         lines.append(f"| {r['log']} | {r['autopilot']}, {r['geometry']} | {r['imu_hz']:.0f} Hz | "
-                     f"{r['injection_s']:.3f}{logged} ({r['motor']}) | {r['false_alarms']} | "
-                     f"{_t(r['declared_s'])}, {r['declared_motor']}{right}, {r['declared_kind']} | "
+                     f"{r['injection_s']:.3f}{logged} ({r['motor']}) | {alarms} | "
+                     f"{declared} | "
                      f"{_t(r['latency_s'], '{:+.3f} s')} | {r['after_05']} | {r['after_1']} | "
                      f"{r['tau_s']:g} s, {r['threshold_n_m']:.3f} N m |")
     lines += ["", "| flight | params, trim, threshold identified on | first declaration [s], motor, kind | at +1 s "
@@ -203,7 +225,9 @@ def markdown(res: dict) -> str:
     for r in res["flights"]:
         decl = "none" if r["declared_s"] is None else f"{r['declared_s']:.3f}, {r['declared_motor']}, " \
                                                      f"{r['declared_kind']}"
-        lines.append(f"| {r['flight']} | {r['reference']} | {decl} | {r['after_1']} | {r['n_declarations']} | "
+        decl = r.get("refused") or decl
+        n = "-" if r.get("refused") else r["n_declarations"]
+        lines.append(f"| {r['flight']} | {r['reference']} | {decl} | {r['after_1']} | {n} | "
                      f"{r['tau_s']:g} s, {r['threshold_n_m']:.3f} N m |")
     return "\n".join(lines)
 

@@ -126,3 +126,18 @@ def test_a_bad_preset_option_is_refused_before_any_log_is_read(tmp_path, args, s
     assert p.returncode == 2, p.stderr
     assert says in p.stderr and p.stderr.startswith("log_table: error:"), p.stderr
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_preset_the_logs_rate_cannot_resolve_gives_a_refused_row(tmp_path):
+    """The realistic preset at a 25 Hz log: its direction-test limits span fewer than five
+    samples, so pifdi-replay refuses them and the row says so (the table is still made)."""
+    rel = "ardupilot_sitl/hexa-x_m1.bin"
+    if not (LOGS / rel).exists():
+        pytest.skip(f"public log {LOGS / rel} not found (the logs live outside the repository in ../shared/logs)")
+    p = subprocess.run([sys.executable, str(REPO / "scripts" / "log_table.py"), "--out", str(tmp_path / "o"),
+                        "--only", rel, "--params", "config/presets/realistic_step.yaml", "--json",
+                        str(tmp_path / "t.json")], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    row = json.loads((tmp_path / "t.json").read_text())["failures"][0]
+    assert row["refused"] == "refused: direction_test.limit_s at 25.01 Hz" and row["declared_s"] is None, row
+    assert "| refused: direction_test.limit_s at 25.01 Hz | - |" in p.stdout, p.stdout
