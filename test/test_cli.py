@@ -86,3 +86,18 @@ def test_a_node_stopped_while_it_is_still_importing_says_so_in_one_line(cmd):
     assert p.returncode == 0, out
     assert "Traceback" not in out and "KeyboardInterrupt" not in out, out
     assert out.strip() == f"{cmd}: interrupted while starting", out
+
+
+def test_an_estimator_rate_apart_from_the_simulated_imus_is_refused_naming_both():
+    """fdi.rate_hz is the estimators' nominal rate, which a simulated run's IMU sets: setting
+    one alone is refused (in process and by the orchestrator before any node starts)."""
+    from pifdi_estimators.params import ParameterError
+    from pifdi_sim.plant.simulation import check_estimator_rate
+    check_estimator_rate({"sensors.imu_rate_hz": 1000.0, "fdi.rate_hz": 1000.0})
+    with pytest.raises(ParameterError, match=r"'fdi.rate_hz': 1000 Hz, but the simulated IMU runs at "
+                                             r"sensors.imu_rate_hz 500 Hz: set both"):
+        check_estimator_rate({"sensors.imu_rate_hz": 500.0, "fdi.rate_hz": 1000.0})
+    p = subprocess.run([str(BIN / "pifdi-orchestrator"), "--set", "fdi.rate_hz=1000.0", "--no-figures"], cwd=REPO,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "sensors.imu_rate_hz 500 Hz: set both" in p.stderr, p.stderr
+    assert "starting the simulator" not in p.stderr

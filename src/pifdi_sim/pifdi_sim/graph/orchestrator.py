@@ -509,6 +509,8 @@ class Orchestrator:
         scenario = load_scenario(self.scenario_path)
         files = self.param_files()
         params = self._params(files)          # names and values checked before any node starts
+        from ..plant.simulation import check_estimator_rate
+        check_estimator_rate(params)
         self.window = 1
         if self.args.pacing == "lockstep":
             self.window = lockstep_window(params, self.args.lockstep_window, "simulator")

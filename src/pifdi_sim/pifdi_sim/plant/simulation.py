@@ -63,6 +63,19 @@ class SimSample:
     f_n: np.ndarray                      # produced thrust before faults [N]
 
 
+def check_estimator_rate(params: Mapping[str, Any]) -> None:
+    """A simulated run's estimators take the simulated IMU's rate as their nominal one
+    (``fdi.rate_hz``: the rate their time constants are checked against and the stamps are
+    expected at); ParameterError naming both when they differ, as they do when only one is set."""
+    from pifdi_estimators.params import ParameterError
+    imu = float(params.get("sensors.imu_rate_hz", 500.0))
+    fdi = float(params.get("fdi.rate_hz", 500.0))
+    if abs(fdi - imu) > 1e-9 * imu:
+        raise ParameterError("fdi.rate_hz", f"{fdi:g} Hz, but the simulated IMU runs at sensors.imu_rate_hz "
+                             f"{imu:g} Hz: set both (--set sensors.imu_rate_hz={fdi!r} --set fdi.rate_hz={fdi!r}, "
+                             f"and sim.rate_hz a multiple of it)")
+
+
 class Simulation:
     """B trials of one airframe. ``params``: merged params (airframe + sim); see config/."""
 
@@ -75,6 +88,7 @@ class Simulation:
         self.af_truth: Airframe = truth_airframe(params)
         self.af_nominal: Airframe = build_airframe(params)
         self.sensor_cfg = SensorConfig.from_params(params)
+        check_estimator_rate(params)
         sim_rate = make_section(SIM_SCHEMA, params, "sim").rate_hz
         ratio = sim_rate / self.sensor_cfg.imu_rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
