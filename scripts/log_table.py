@@ -43,9 +43,19 @@ BIN = Path(sys.executable).parent
 START, END = "<!-- log-table:start (scripts/log_table.py) -->", "<!-- log-table:end -->"
 
 
-def run(cmd: list[str]) -> str:
-    """Run one pifdi command; its stdout, or SystemExit with its stderr."""
+class Refused(Exception):
+    """A command refused a parameter for this log: its text is "refused: NAME at RATE"."""
+
+
+def run(cmd: list[str], refusable: bool = False) -> str:
+    """Run one pifdi command; its stdout, or SystemExit with its stderr. With ``refusable``, a
+    command that refused a parameter for this log (exit 2 and its one line "parameter 'NAME'")
+    raises :class:`Refused` instead."""
     p = subprocess.run([str(BIN / cmd[0]), *cmd[1:]], capture_output=True, text=True)
+    if refusable and p.returncode == 2:
+        why = next((ln for ln in p.stderr.splitlines() if ln.startswith("[ERROR] [") and "parameter '" in ln), None)
+        if why:
+            raise Refused(_short_refusal(why))
     if p.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stderr[-2000:]}")
     return p.stdout
@@ -80,24 +90,18 @@ def replay(bag: Path, params: Path, tag: str, fault=None, under=(), sets=()) -> 
         cmd += ["--set", kv]
     if fault:
         cmd += ["--fault-time", f"{fault['earliest_s']:.6f}", "--fault-motor", str(fault["motors"][0])]
-    p = subprocess.run([str(BIN / cmd[0]), *cmd[1:]], capture_output=True, text=True)
-    refusal = next((ln.split("]: ", 1)[1] for ln in p.stderr.splitlines()
-                    if ln.startswith("[ERROR] [replay]: ") and "parameter '" in ln), None)
-    if p.returncode == 2 and refusal:
-        return {"refused": refusal}     # the parameters do not fit this log (e.g. its IMU rate): a row says so
-    if p.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stderr[-2000:]}")
+    try:
+        run(cmd, refusable=True)
+    except Refused as exc:            # the parameters do not fit this log (e.g. its IMU rate): a row says so
+        return {"refused": str(exc)}
     return json.loads(js.read_text())["log_report"]
 
 
-def _refused(rep: dict) -> str | None:
-    """The short reason of a replay that refused the parameters (``parameter 'NAME'`` and
-    the log's rate), else None."""
-    why = rep.get("refused")
-    if why is None:
-        return None
-    name = why.split("parameter '", 1)[1].split("'", 1)[0] if "parameter '" in why else "a parameter"
-    rate = why.split(" Hz:", 1)[0].rsplit(" ", 1)[-1] + " Hz" if "runs at" in why else ""
+def _short_refusal(line: str) -> str:
+    """"refused: NAME at RATE" of a command's one-line refusal ("... the bag's IMU runs at
+    25.01 Hz: parameter 'NAME': ...")."""
+    name = line.split("parameter '", 1)[1].split("'", 1)[0]
+    rate = line.split(" Hz:", 1)[0].rsplit(" ", 1)[-1] + " Hz" if "runs at" in line else ""
     return f"refused: {name}" + (f" at {rate}" if rate else "")
 
 
@@ -117,7 +121,7 @@ def _after(decl: dict | None, s: float) -> str:
 
 def failure_row(log: Path, info: dict, ident: dict, rep: dict) -> dict:
     inj = info["source"]["injections"][0]
-    f = {} if _refused(rep) else rep["fault"]
+    f = rep.get("fault", {})
     d = f.get("declaration")
     full = rep.get("declaration") if d and rep.get("declaration", {}).get("t_s") == d["t_s"] else None
     return dict(log=f"{log.parent.name}/{log.name}", autopilot=info["source"]["version"].split(" (")[0],
@@ -128,7 +132,7 @@ def failure_row(log: Path, info: dict, ident: dict, rep: dict) -> dict:
                 latency_s=f.get("latency_s"), motor_correct=f.get("motor_correct"),
                 after_05=_after(full, 0.5), after_1=_after(full, 1.0),
                 tau_s=ident["params"].get("dob.tau_s"), threshold_n_m=ident["params"].get("detector.threshold_n_m"),
-                refused=_refused(rep))
+                refused=rep.get("refused"))
 
 
 def flight_row(ref: Path, flight: Path, ident: dict, rep: dict) -> dict:
@@ -137,7 +141,7 @@ def flight_row(ref: Path, flight: Path, ident: dict, rep: dict) -> dict:
                 declared_motor=d["motor"] if d else None, declared_kind=d["kind"] if d else None,
                 after_1=_after(d, 1.0), n_declarations=len(rep.get("declarations") or []),
                 tau_s=ident["params"].get("dob.tau_s"), threshold_n_m=ident["params"].get("detector.threshold_n_m"),
-                trim_n_m=ident["params"].get("trim.moment_n_m"), refused=_refused(rep))
+                trim_n_m=ident["params"].get("trim.moment_n_m"), refused=rep.get("refused"))
 
 
 def find_logs(logs: Path, only=()) -> list[Path]:
